@@ -1,0 +1,2 @@
+//! One module per `trajaird` subcommand.
+pub mod decode;
