@@ -22,5 +22,6 @@ pub mod metar;
 pub mod model;
 pub mod modes;
 pub mod resample;
+pub mod scene;
 pub mod tracks;
 pub mod uat;

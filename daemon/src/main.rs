@@ -17,6 +17,18 @@ struct Cli {
 enum Command {
     /// Decode a capture (Beast, AVR, UAT text, GDL 90) to one JSON object per message.
     Decode(commands::decode::Args),
+    /// Evaluate an int8 model on TrajAir scene files with the paper's protocol.
+    Eval(commands::eval::Args),
+    /// Parse one METAR report and print its wind in the runway frame as JSON.
+    Metar(commands::metar::Args),
+    /// Export recorded data to the TrajAir dataset layout.
+    Export(commands::export::Args),
+    /// Synthesise a dongle byte stream (capture) from a TrajAir scene.
+    Synth(commands::synth::Args),
+    /// Write a capture to a serial device or pseudo-terminal at its own timing.
+    Replay(commands::replay::Args),
+    /// Run the appliance: record, predict, serve.
+    Run(commands::run::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -30,5 +42,11 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Decode(args) => commands::decode::run(args),
+        Command::Eval(args) => commands::eval::run(args),
+        Command::Metar(args) => commands::metar::run(args),
+        Command::Export(args) => commands::export::run(args),
+        Command::Synth(args) => commands::synth::run(args),
+        Command::Replay(args) => commands::replay::run(args),
+        Command::Run(args) => commands::run::run(args),
     }
 }

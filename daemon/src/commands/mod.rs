@@ -1,2 +1,8 @@
 //! One module per `trajaird` subcommand.
 pub mod decode;
+pub mod eval;
+pub mod metar;
+pub mod export;
+pub mod synth;
+pub mod replay;
+pub mod run;
