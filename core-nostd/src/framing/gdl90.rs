@@ -4,8 +4,10 @@
 //! `0x7D, byte ^ 0x20`. The FCS is the ICD's CRC-CCITT (§2.2.3): table from polynomial 0x1021,
 //! initial value 0, no final XOR, and the ICD's own update
 //! `crc = table[crc >> 8] ^ (crc << 8) ^ byte` (NOT the XMODEM update), sent least significant
-//! byte first. Frames with a bad FCS are counted and dropped, as are message IDs with the MSB
-//! set (§2.2.1). Back-to-back frames may share or double their flags.
+//! byte first. Frames with a bad FCS are counted and dropped. Frames whose message ID has the
+//! MSB set are passed on although §2.2.1 reserves that bit: Stratux sends its heartbeat as
+//! 0xCC, and the message decoder counts such IDs as unknown. Back-to-back frames may share or
+//! double their flags.
 
 use super::{bump, Frame, FrameKind, FramerStats, GDL90_MAX_LEN};
 
@@ -171,13 +173,8 @@ impl Gdl90Framer {
                     let len = self.len.min(self.buf.len());
                     let (message, fcs) = self.buf[..len].split_at(len - 2);
                     let sent = u16::from_le_bytes([fcs[0], fcs[1]]);
-                    let id_ok = message.first().is_some_and(|&id| id & 0x80 == 0);
                     if gdl90_fcs(message) != sent {
                         bump(&mut self.stats.bad_fcs);
-                        self.stats.garbage(self.wire);
-                        self.stats.accepted(1);
-                    } else if !id_ok {
-                        bump(&mut self.stats.malformed);
                         self.stats.garbage(self.wire);
                         self.stats.accepted(1);
                     } else {

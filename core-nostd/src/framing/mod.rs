@@ -147,8 +147,8 @@ pub struct FramerStats {
     pub bad_fcs: u64,
     /// Lines or frames longer than the largest valid one (discarded up to the next delimiter).
     pub too_long: u64,
-    /// Text lines (or GDL 90 frames) that were complete but malformed: bad hex, wrong payload
-    /// length, unknown prefix, GDL 90 message ID with the MSB set.
+    /// Text lines that were complete but malformed: bad hex, wrong payload
+    /// length, unknown prefix.
     pub malformed: u64,
 }
 
