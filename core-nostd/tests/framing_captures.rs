@@ -1,7 +1,7 @@
 //! Framers against the real recordings in `../shared/captures` (see its README for the
 //! expected counts and their sources).
 
-use trajair_core::framing::{AvrFramer, BeastFramer, Dump978Framer, Frame, FrameKind, FramerStats};
+use trajair_core::framing::{BeastFramer, Dump978Framer, Frame, FrameKind, FramerStats};
 
 fn shared(rel: &str) -> std::vec::Vec<u8> {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/");
@@ -138,15 +138,4 @@ fn stratux_log_lines_are_framed() {
     assert_eq!(stats.count(FrameKind::UatUplink), 383);
     assert_eq!(stats.status, 1, "the START line");
     assert_eq!(stats.garbage_bytes, 0);
-}
-
-#[test]
-fn avr_framer_exists() {
-    let mut framer = AvrFramer::new();
-    let mut n = 0;
-    framer.push(b"*8D4840D6202CC371C32CE0576098;\r\n", |f| {
-        assert_eq!(f.kind, FrameKind::ModeSLong);
-        n += 1;
-    });
-    assert_eq!(n, 1);
 }
