@@ -137,6 +137,32 @@ impl BeastFramer {
             match self.state {
                 State::Seek => {
                     if b == ESC {
+                        // Fast path: a whole Mode S / A/C frame with no escape in its body,
+                        // already in the input, goes out straight from the input.
+                        let body = match input.get(i) {
+                            Some(b'1') => Some(Body::ModeAc),
+                            Some(b'2') => Some(Body::ModeSShort),
+                            Some(b'3') => Some(Body::ModeSLong),
+                            _ => None,
+                        };
+                        if let Some(body) = body {
+                            let need = body.len();
+                            if let Some(whole) = input.get(i + 1..i + 1 + need) {
+                                if !whole.contains(&ESC) {
+                                    i += 1 + need;
+                                    self.in_garbage = false;
+                                    emit(
+                                        &mut self.stats,
+                                        &mut self.uplink,
+                                        body,
+                                        whole,
+                                        need + 2,
+                                        &mut sink,
+                                    );
+                                    continue;
+                                }
+                            }
+                        }
                         self.state = State::Type;
                         self.wire = 1;
                     } else {
