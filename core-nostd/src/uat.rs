@@ -204,7 +204,7 @@ pub struct StateVector {
 /// Identity from the MS call sign / flight plan ID field.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Identity {
-    /// CSID = 1: call sign, trailing spaces trimmed.
+    /// CSID = 1: call sign, trailing spaces and `*` (code 37) trimmed.
     Callsign(String<8>),
     /// CSID = 0 and four octal digits: the Mode 3/A code, as the digits read (e.g. 0o1200).
     Squawk(u16),
@@ -217,7 +217,8 @@ pub enum Identity {
 pub struct ModeStatus {
     /// Emitter category 0–39 (DO-282B table 2-21).
     pub emitter_category: u8,
-    pub identity: Identity,
+    /// None when the field is blank (all spaces / code 37 after trimming).
+    pub identity: Option<Identity>,
     /// Emergency/priority status 0–7 (24.1–24.3).
     pub emergency: u8,
     /// UAT MOPS version (24.4–24.6).
@@ -478,13 +479,15 @@ fn decode_mode_status(data: &[u8]) -> ModeStatus {
         // Capacity is exactly the eight characters.
         let _ = text.push(char::from(c));
     }
-    let trimmed_len = text.trim_end().len();
+    let trimmed_len = text.trim_end_matches([' ', '*']).len();
     text.truncate(trimmed_len);
-    let identity = if flag(data, 27, 7) {
-        Identity::Callsign(text)
+    let identity = if text.is_empty() {
+        None
+    } else if flag(data, 27, 7) {
+        Some(Identity::Callsign(text))
     } else {
         let b = text.as_bytes();
-        match b.get(..4) {
+        Some(match b.get(..4) {
             Some(code) if b.len() == 4 && code.iter().all(|c| (b'0'..=b'7').contains(c)) => {
                 Identity::Squawk(
                     code.iter()
@@ -492,7 +495,7 @@ fn decode_mode_status(data: &[u8]) -> ModeStatus {
                 )
             }
             _ => Identity::FlightPlanId(text),
-        }
+        })
     };
     ModeStatus {
         emitter_category: ((w1 / 1600) % 40) as u8,
@@ -529,6 +532,9 @@ fn decode_target_state(data: &[u8], byte: usize) -> TargetState {
         selected_altitude_fms: flag(data, byte, 1),
         selected_altitude_ft: (sel_alt != 0).then(|| (sel_alt as i32 - 1) * 32),
         baro_setting_hpa: (baro != 0).then(|| 800.0 + (baro - 1) as f32 * 0.8),
+        // Sign bit + 8 bits read as one 9-bit angle on [0, 360), the 1090 ES target-state
+        // convention. dump978-fa reads them sign-magnitude (-x for sign set), which differs
+        // whenever the sign bit is set; no reference vector settles it (see the report).
         selected_heading_deg: heading_valid.then(|| heading_raw as f32 * (180.0 / 256.0)),
         autopilot: mode(1),
         vnav: mode(2),
@@ -564,28 +570,46 @@ pub const fn emitter_category_description(category: u8) -> &'static str {
     }
 }
 
-/// An uplink is only recognised: this checks its length and returns the ground station's
-/// position from the UAT-specific header (bytes 1–6: 23-bit latitude, 24-bit longitude, same
-/// scaling as the SV) when its position-valid bit (6.8) is set.
-pub fn recognise_uplink(data: &[u8]) -> Result<Option<(f64, f64)>, UatError> {
+/// The UAT-specific header of a ground uplink (DO-282B §2.2.3.2.2, bytes 1–8); the 424
+/// bytes of FIS-B information frames after it are not decoded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UplinkHeader {
+    /// Ground station (latitude, longitude), degrees, same scaling as the SV.
+    pub station: (f64, f64),
+    /// 6.8: the station position is valid.
+    pub position_valid: bool,
+    /// 7.1
+    pub utc_coupled: bool,
+    /// 7.3: application data valid.
+    pub app_data_valid: bool,
+    /// 7.4–7.8: the uplink slot the station transmits in.
+    pub slot_id: u8,
+    /// 8.1–8.4
+    pub tisb_site_id: u8,
+}
+
+/// Recognises an uplink: checks its length and reads its UAT-specific header.
+pub fn recognise_uplink(data: &[u8]) -> Result<UplinkHeader, UatError> {
     if data.len() != UAT_UPLINK_LEN {
         return Err(UatError::WrongLength(data.len()));
     }
-    let raw_lat = bits(data, 1, 1, 23);
-    let raw_lon = bits(data, 3, 8, 24);
-    if !flag(data, 6, 8) {
-        return Ok(None);
-    }
     let scale = 360.0 / 16_777_216.0;
-    let mut lat = f64::from(raw_lat) * scale;
+    let mut lat = f64::from(bits(data, 1, 1, 23)) * scale;
     if lat > 90.0 {
         lat -= 180.0;
     }
-    let mut lon = f64::from(raw_lon) * scale;
+    let mut lon = f64::from(bits(data, 3, 8, 24)) * scale;
     if lon > 180.0 {
         lon -= 360.0;
     }
-    Ok(Some((lat, lon)))
+    Ok(UplinkHeader {
+        station: (lat, lon),
+        position_valid: flag(data, 6, 8),
+        utc_coupled: flag(data, 7, 1),
+        app_data_valid: flag(data, 7, 3),
+        slot_id: bits(data, 7, 4, 5) as u8,
+        tisb_site_id: bits(data, 8, 1, 4) as u8,
+    })
 }
 
 /// Counts what a stream of UAT frames held, for decode summaries.
@@ -614,7 +638,7 @@ impl UatCounts {
         }
     }
 
-    pub fn record_uplink(&mut self, result: &Result<Option<(f64, f64)>, UatError>) {
+    pub fn record_uplink(&mut self, result: &Result<UplinkHeader, UatError>) {
         match result {
             Ok(_) => self.uplinks = self.uplinks.saturating_add(1),
             Err(_) => self.errors = self.errors.saturating_add(1),

@@ -61,7 +61,7 @@ fn long_reference_decode_matches_uat2text() {
     let ms = d.mode_status.clone().unwrap();
     assert_eq!(
         ms.identity,
-        Identity::Callsign("N116FE".try_into().unwrap())
+        Some(Identity::Callsign("N116FE".try_into().unwrap()))
     );
     assert_eq!(ms.emitter_category, 2);
     assert_eq!(
@@ -137,4 +137,183 @@ fn dump978_sample_decodes_every_downlink_and_counts_uplinks() {
     assert_eq!(n(AddressQualifier::AdsbIcao), 8);
     assert_eq!(n(AddressQualifier::TisbIcao), 1);
     assert_eq!(n(AddressQualifier::TisbTrackFile), 14);
+}
+
+/// Every downlink of the dump978 sample against legacy dump978 `uat2text` (built from
+/// flightaware/dump978 `legacy/`, commit 41516d8), whose output is turned into
+/// `tests/fixtures/framing/dump978-sample.uat2text.tsv` (one row per downlink, capture order).
+#[test]
+#[ignore = "needs ../shared"]
+fn dump978_sample_matches_uat2text_field_by_field() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/captures/uat/dump978-sample.txt"
+    );
+    let bytes = std::fs::read(path).unwrap();
+    let golden = include_str!("fixtures/framing/dump978-sample.uat2text.tsv");
+    let mut rows = golden.lines();
+    let header: std::vec::Vec<&str> = rows.next().unwrap().split('\t').collect();
+    let rows: std::vec::Vec<std::collections::HashMap<&str, &str>> = rows
+        .map(|l| header.iter().copied().zip(l.split('\t')).collect())
+        .collect();
+    assert_eq!(rows.len(), 439);
+
+    let mut framer = Dump978Framer::new();
+    let mut downlinks = std::vec::Vec::new();
+    framer.push(&bytes, |f| {
+        if f.kind == FrameKind::UatDownlink {
+            downlinks.push(decode_downlink(f.data).unwrap());
+        }
+    });
+    assert_eq!(downlinks.len(), 439);
+    let mut compared = 0usize;
+    for (i, (d, row)) in downlinks.iter().zip(&rows).enumerate() {
+        let num = |k: &str| row[k].parse::<f64>().ok();
+        let mut check = |what: &str, ok: bool| {
+            assert!(
+                ok,
+                "downlink {i}: {what} differs: ours {d:?} vs uat2text {row:?}"
+            );
+            compared += 1;
+        };
+        check(
+            "type",
+            num("mdb_type") == Some(f64::from(d.header.payload_type)),
+        );
+        check(
+            "address",
+            row["address"] == std::format!("{:06X}", d.header.address),
+        );
+        let kind = match d.header.address_qualifier {
+            AddressQualifier::AdsbIcao => "ICAO_address_via_ADS-B",
+            AddressQualifier::TisbIcao => "ICAO_address_via_TIS-B",
+            AddressQualifier::TisbTrackFile => "TIS-B_track_file_address",
+            _ => "other",
+        };
+        check("qualifier", row["addr_kind"] == kind);
+        let sv = d.state_vector.unwrap();
+        check("nic", num("nic") == Some(f64::from(sv.nic)));
+        match sv.position {
+            Some((lat, lon)) => {
+                check("lat", (num("lat").unwrap() - lat).abs() <= 0.00005 + 1e-9);
+                check("lon", (num("lon").unwrap() - lon).abs() <= 0.00005 + 1e-9);
+            }
+            None => check("no position", row["lat"] == "-"),
+        }
+        check("alt", num("alt") == sv.altitude_ft.map(f64::from));
+        let alt_type = match sv.altitude_type {
+            AltitudeType::Baro => "barometric",
+            AltitudeType::Geometric => "geometric",
+        };
+        check("alt type", row["alt_type"] == alt_type || row["alt"] == "-");
+        if let Velocity::Airborne {
+            north_kt,
+            east_kt,
+            vertical_rate_source,
+            vertical_rate_fpm,
+        } = sv.velocity
+        {
+            check("ns", num("ns") == north_kt.map(f64::from));
+            check("ew", num("ew") == east_kt.map(f64::from));
+            check("vr", num("vr") == vertical_rate_fpm.map(f64::from));
+            if vertical_rate_fpm.is_some() {
+                let src = match vertical_rate_source {
+                    VerticalRateSource::Baro => "barometric",
+                    VerticalRateSource::Geometric => "geometric",
+                };
+                check("vr source", row["vr_src"] == src);
+            }
+            // uat2text prints whole knots and degrees.
+            if let (Some(t), Some(ours)) = (num("track"), sv.velocity.track_deg()) {
+                let diff = (t - ours).abs();
+                check("track", diff <= 1.0 || diff >= 359.0);
+            }
+            if let (Some(s), Some(ours)) = (num("speed"), sv.velocity.ground_speed_kt()) {
+                check("speed", (s - ours).abs() <= 1.0);
+            }
+        } else {
+            panic!("downlink {i}: the sample has airborne targets only");
+        }
+        if d.header.address_qualifier.is_rebroadcast() {
+            check("site", num("site") == sv.tisb_site_id.map(f64::from));
+        } else {
+            check("utc", (row["utc"] == "yes") == sv.utc_coupled.unwrap());
+        }
+        match &d.mode_status {
+            None => check("no MS", row["callsign"] == "-"),
+            Some(ms) => {
+                let ours = match &ms.identity {
+                    None => std::string::String::from("unavailable"),
+                    Some(Identity::Callsign(c)) => c.as_str().into(),
+                    Some(Identity::Squawk(s)) => std::format!("squawk_{s:04o}"),
+                    Some(Identity::FlightPlanId(c)) => std::format!("squawk_{c}"),
+                };
+                check("callsign", row["callsign"] == ours);
+                let strip = |s: &str| s.replace(['_', ' '], "");
+                check(
+                    "emitter",
+                    strip(row["emitter"])
+                        == strip(emitter_category_description(ms.emitter_category)),
+                );
+                check(
+                    "emergency",
+                    row["emergency"] == "No_emergency" && ms.emergency == 0,
+                );
+                check("version", num("version") == Some(f64::from(ms.uat_version)));
+                check("sil", num("sil") == Some(f64::from(ms.sil)));
+                check("mso", num("mso") == Some(f64::from(ms.transmit_mso)));
+                check("nacp", num("nacp") == Some(f64::from(ms.nac_p)));
+                check("nacv", num("nacv") == Some(f64::from(ms.nac_v)));
+                check(
+                    "nicbaro",
+                    num("nicbaro") == Some(f64::from(u8::from(ms.nic_baro))),
+                );
+                // uat2text names bits 27.1 / 27.2 by their DO-282A names (CDTI, ACAS);
+                // DO-282B calls them UAT IN and 1090ES IN.
+                let caps = row["capabilities"];
+                check("27.1", caps.contains("CDTI") == ms.uat_in);
+                check("27.2", caps.contains("ACAS") == ms.es_in);
+            }
+        }
+        match d.aux_state_vector {
+            None => check("no AUXSV", row["sec_alt"] == "-"),
+            Some(aux) => match aux.altitude_ft {
+                None => check("AUXSV n/a", row["sec_alt"] == "unavailable"),
+                Some(ft) => {
+                    check("sec alt", num("sec_alt") == Some(f64::from(ft)));
+                    let t = match aux.altitude_type {
+                        AltitudeType::Baro => "barometric",
+                        AltitudeType::Geometric => "geometric",
+                    };
+                    check("sec alt type", row["sec_alt_type"] == t);
+                }
+            },
+        }
+    }
+    assert!(compared > 439 * 15, "{compared} fields compared");
+    std::println!("{compared} fields of 439 downlinks match uat2text");
+}
+
+#[test]
+#[ignore = "needs ../shared"]
+fn first_uplink_header_matches_uat2text() {
+    // uat2text on the first uplink of the sample: site +37.3227 / -121.7550 "(possibly
+    // invalid)", UTC coupled, slot ID 7, TIS-B site ID 11.
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/captures/uat/dump978-sample.txt"
+    );
+    let bytes = std::fs::read(path).unwrap();
+    let mut framer = Dump978Framer::new();
+    let mut first = None;
+    framer.push(&bytes, |f| {
+        if f.kind == FrameKind::UatUplink && first.is_none() {
+            first = Some(recognise_uplink(f.data).unwrap());
+        }
+    });
+    let h = first.unwrap();
+    assert!((h.station.0 - 37.3227).abs() < 5e-5 && (h.station.1 - -121.7550).abs() < 5e-5);
+    assert!(!h.position_valid);
+    assert!(h.utc_coupled);
+    assert_eq!((h.slot_id, h.tisb_site_id), (7, 11));
 }
