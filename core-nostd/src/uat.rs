@@ -206,7 +206,8 @@ pub struct StateVector {
 pub enum Identity {
     /// CSID = 1: call sign, trailing spaces and `*` (code 37) trimmed.
     Callsign(String<8>),
-    /// CSID = 0 and four octal digits: the Mode 3/A code, as the digits read (e.g. 0o1200).
+    /// CSID = 0 and four octal digits: the Mode 3/A code, one octal digit per nibble like
+    /// [`crate::modes::Squawk`] (so `{:04x}` prints "1200").
     Squawk(u16),
     /// CSID = 0 but not four octal digits: kept as text.
     FlightPlanId(String<8>),
@@ -491,7 +492,7 @@ fn decode_mode_status(data: &[u8]) -> ModeStatus {
             Some(code) if b.len() == 4 && code.iter().all(|c| (b'0'..=b'7').contains(c)) => {
                 Identity::Squawk(
                     code.iter()
-                        .fold(0u16, |a, &c| (a << 3) | u16::from(c - b'0')),
+                        .fold(0u16, |a, &c| (a << 4) | u16::from(c - b'0')),
                 )
             }
             _ => Identity::FlightPlanId(text),

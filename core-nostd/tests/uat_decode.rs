@@ -245,7 +245,7 @@ fn dump978_sample_matches_uat2text_field_by_field() {
                 let ours = match &ms.identity {
                     None => std::string::String::from("unavailable"),
                     Some(Identity::Callsign(c)) => c.as_str().into(),
-                    Some(Identity::Squawk(s)) => std::format!("squawk_{s:04o}"),
+                    Some(Identity::Squawk(s)) => std::format!("squawk_{s:04x}"),
                     Some(Identity::FlightPlanId(c)) => std::format!("squawk_{c}"),
                 };
                 check("callsign", row["callsign"] == ours);
