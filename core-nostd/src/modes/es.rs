@@ -227,6 +227,23 @@ pub enum Me {
     Other { tc: u8, raw: u64 },
 }
 
+impl Me {
+    /// The format type code (TC, ME bits 1-5) this ME was decoded from.
+    pub fn type_code(&self) -> u8 {
+        match *self {
+            Me::NoPosition { .. } => 0,
+            Me::Identification { tc, .. }
+            | Me::SurfacePosition { tc, .. }
+            | Me::AirbornePosition { tc, .. }
+            | Me::Other { tc, .. } => tc,
+            Me::Velocity { .. } => 19,
+            Me::AircraftStatus { .. } | Me::AcasRaBroadcast { .. } => 28,
+            Me::TargetState { .. } | Me::TargetStateV1 { .. } => 29,
+            Me::OperationalStatus { .. } => 31,
+        }
+    }
+}
+
 /// The 5-bit type code of an ME field.
 #[inline]
 pub fn type_code(me: &[u8; 7]) -> u8 {
