@@ -58,19 +58,41 @@ pub fn bds20_identification(mb: &[u8; 7]) -> Option<Callsign> {
     callsign.is_valid().then_some(callsign)
 }
 
-/// BDS 1,0 data link capability (the fields the appliance can use).
+/// BDS 1,0 data link capability report (Doc 9871 Table A-2-16).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Bds10 {
-    /// Mode S subnetwork version number (MB bits 17-23).
+    /// Configuration (continuation) flag, MB bit 9.
+    pub configuration: bool,
+    /// Overlay command capability, bit 15.
+    pub overlay_command_capability: bool,
+    /// ACAS operational, bit 16.
+    pub acas_operational: bool,
+    /// Mode S subnetwork version number, bits 17-23.
     pub subnetwork_version: u8,
-    /// Transponder level 5 (MB bit 24).
+    /// Transponder enhanced protocol indicator (level 5), bit 24.
     pub level5: bool,
-    /// Mode S specific services capability (MB bit 25).
+    /// Mode S specific services capability, bit 25.
     pub specific_services: bool,
-    /// Squitter capability subfield (MB bit 35).
-    pub squitter_capability: bool,
-    /// Aircraft identification capability (MB bit 33).
+    /// Uplink ELM average throughput, bits 26-28.
+    pub uplink_elm_throughput: u8,
+    /// Downlink ELM throughput, bits 29-32.
+    pub downlink_elm_throughput: u8,
+    /// Aircraft identification capability, bit 33.
     pub identification_capability: bool,
+    /// Squitter capability subfield, bit 34.
+    pub squitter_capability: bool,
+    /// Surveillance identifier code capability, bit 35.
+    pub surveillance_identifier_code: bool,
+    /// Common usage GICB capability report changed, bit 36.
+    pub common_usage_gicb_capability: bool,
+    /// ACAS hybrid surveillance capability, bit 37.
+    pub acas_hybrid_surveillance: bool,
+    /// ACAS generates resolution advisories, bit 38.
+    pub acas_resolution_advisory: bool,
+    /// ACAS RTCA DO-185 version, bits 39-40.
+    pub acas_rtca_version: u8,
+    /// Data terminal equipment subaddress status, bits 41-56.
+    pub dte_status: u16,
 }
 
 /// BDS 1,0: `Some` when the first byte is 0x10.
@@ -80,12 +102,37 @@ pub fn bds10_capability(mb: &[u8; 7]) -> Option<Bds10> {
     }
     let w = word(mb);
     Some(Bds10 {
+        configuration: flag(w, 9),
+        overlay_command_capability: flag(w, 15),
+        acas_operational: flag(w, 16),
         subnetwork_version: bits(w, 17, 7) as u8,
         level5: flag(w, 24),
         specific_services: flag(w, 25),
+        uplink_elm_throughput: bits(w, 26, 3) as u8,
+        downlink_elm_throughput: bits(w, 29, 4) as u8,
         identification_capability: flag(w, 33),
-        squitter_capability: flag(w, 35),
+        squitter_capability: flag(w, 34),
+        surveillance_identifier_code: flag(w, 35),
+        common_usage_gicb_capability: flag(w, 36),
+        acas_hybrid_surveillance: flag(w, 37),
+        acas_resolution_advisory: flag(w, 38),
+        acas_rtca_version: bits(w, 39, 2) as u8,
+        dte_status: bits(w, 41, 16) as u16,
     })
+}
+
+/// The registers BDS 1,7 (common usage GICB capability, Doc 9871 Table A-2-23) reports,
+/// in the order of its MB bits 1-24, as `(x, y)` for BDS x,y.
+pub const BDS17_REGISTERS: [(u8, u8); 24] = [
+    (0, 5), (0, 6), (0, 7), (0, 8), (0, 9), (0, 0xA), (2, 0), (2, 1),
+    (4, 0), (4, 1), (4, 2), (4, 3), (4, 4), (4, 5), (4, 8), (5, 0),
+    (5, 1), (5, 2), (5, 3), (5, 4), (5, 5), (5, 6), (5, 0xF), (6, 0),
+];
+
+/// Reads an MB as BDS 1,7: bit `i` of the result (i = 0 for MB bit 1) set when
+/// `BDS17_REGISTERS[i]` is supported.
+pub fn bds17_supported(mb: &[u8; 7]) -> u32 {
+    bits(word(mb), 1, 24)
 }
 
 /// BDS 4,0 selected vertical intention.

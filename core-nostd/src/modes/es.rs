@@ -244,6 +244,53 @@ impl Me {
     }
 }
 
+/// The Comm-B register an ES type code corresponds to (Doc 9871: BDS 0,5 airborne
+/// position, 0,6 surface, 0,8 identification, 0,9 velocity, 6,1 status, 6,2 target
+/// state, 6,5 operational status).
+pub fn register_of_type_code(tc: u8) -> Option<(u8, u8)> {
+    match tc {
+        1..=4 => Some((0, 8)),
+        5..=8 => Some((0, 6)),
+        9..=18 | 20..=22 => Some((0, 5)),
+        19 => Some((0, 9)),
+        28 => Some((6, 1)),
+        29 => Some((6, 2)),
+        31 => Some((6, 5)),
+        _ => None,
+    }
+}
+
+/// Version 0 navigation uncertainty category (NUCp) implied by a position type code
+/// (DO-260 Table 2-14; later versions derive NIC from the TC plus supplements).
+pub fn nuc_p(tc: u8) -> Option<u8> {
+    match tc {
+        5..=8 => Some(14 - tc),
+        9..=18 => Some(18 - tc),
+        20 => Some(9),
+        21 => Some(8),
+        22 => Some(0),
+        _ => None,
+    }
+}
+
+/// Ground speed, kt, of a surface movement code (DO-260B Table 2-73: the lower bound of
+/// each quantisation step, as readsb and pyModeS report it). `None`: 0 (no information)
+/// and the reserved codes 125-127; 124 means ">= 175 kt" and gives 175.
+pub fn movement_speed_kt(movement: u8) -> Option<f32> {
+    let m = f32::from(movement);
+    Some(match movement {
+        1 => 0.0,
+        2..=8 => 0.125 + (m - 2.0) * 0.125,
+        9..=12 => 1.0 + (m - 9.0) * 0.25,
+        13..=38 => 2.0 + (m - 13.0) * 0.5,
+        39..=93 => 15.0 + (m - 39.0),
+        94..=108 => 70.0 + (m - 94.0) * 2.0,
+        109..=123 => 100.0 + (m - 109.0) * 5.0,
+        124 => 175.0,
+        _ => return None,
+    })
+}
+
 /// The 5-bit type code of an ME field.
 #[inline]
 pub fn type_code(me: &[u8; 7]) -> u8 {
