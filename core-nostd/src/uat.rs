@@ -5,6 +5,15 @@
 //! Layout: RTCA DO-282B §2.2.4.5 (payload type table 2-10), as summarised in
 //! `docs/reference/adsb.md` §5.3. Field positions below are written `byte.bit`, 1-based with
 //! bit 1 the most significant, as in DO-282B and dump978-fa `uat_message.cc`.
+//!
+//! Checked against legacy dump978 `uat2text` on all 439 downlinks of the dump978 sample
+//! (`tests/uat_decode.rs`). Conventions worth knowing:
+//! - altitudes are `raw * 25 - 1025` ft (0 = not available), latitude is 23 bits on the
+//!   24-bit angular scale;
+//! - a blank call sign field (spaces or `*`) gives no identity; CSID 0 with four octal digits
+//!   is a squawk, nibble-coded like [`crate::modes::Squawk`];
+//! - the target-state selected heading (sign bit + 8 bits) is read as one 9-bit angle on
+//!   [0, 360), the 1090 ES convention; dump978-fa reads it sign-magnitude.
 
 use heapless::String;
 

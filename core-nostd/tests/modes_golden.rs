@@ -16,7 +16,9 @@ const NOT_PRODUCED: &[(&str, &str)] = &[(
 )];
 
 fn hex_bytes(hex: &str) -> Vec<u8> {
-    (0..hex.len() / 2).map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap()).collect()
+    (0..hex.len() / 2)
+        .map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap())
+        .collect()
 }
 
 fn close(got: f64, want: f64) -> bool {
@@ -26,7 +28,13 @@ fn close(got: f64, want: f64) -> bool {
 /// What the decoder says about one golden field; `None` = it does not produce it.
 fn produced(msg: &modes::Message, bds: Option<&str>, key: &str, want: &str) -> Option<bool> {
     let int = |v: Option<i32>| v.map(|v| want.parse::<i64>().ok() == Some(i64::from(v)));
-    let float = |v: Option<f32>| v.map(|v| want.parse::<f64>().map(|w| close(f64::from(v), w)).unwrap_or(false));
+    let float = |v: Option<f32>| {
+        v.map(|v| {
+            want.parse::<f64>()
+                .map(|w| close(f64::from(v), w))
+                .unwrap_or(false)
+        })
+    };
     let name = |s: &str| s.replace(' ', "_") == want;
     match key {
         "df" => return Some(want.parse::<u8>().ok() == Some(msg.df)),
@@ -37,15 +45,26 @@ fn produced(msg: &modes::Message, bds: Option<&str>, key: &str, want: &str) -> O
         Body::ExtendedSquitter { me, .. } => match (key, me) {
             ("typecode", me) => Some(want.parse::<u8>().ok() == Some(me.type_code())),
             ("altitude", Me::AirbornePosition { altitude_ft, .. }) => int(*altitude_ft),
-            ("cpr_format", Me::AirbornePosition { odd, .. }) => Some(want == if *odd { "1" } else { "0" }),
-            ("callsign", Me::Identification { callsign, .. }) => Some(name(core::str::from_utf8(&callsign.0).unwrap())),
-            ("category", Me::Identification { category, .. }) => Some(want.parse::<u8>().ok() == Some(*category)),
-            // pyModeS 2 truncates the ground speed to an integer.
-            ("groundspeed", Me::Velocity { speed, .. }) => {
-                speed.ground_speed_kt().map(|v| want.parse::<f64>().ok() == Some(f64::from(v).floor()))
+            ("cpr_format", Me::AirbornePosition { odd, .. }) => {
+                Some(want == if *odd { "1" } else { "0" })
             }
+            ("callsign", Me::Identification { callsign, .. }) => {
+                Some(name(core::str::from_utf8(&callsign.0).unwrap()))
+            }
+            ("category", Me::Identification { category, .. }) => {
+                Some(want.parse::<u8>().ok() == Some(*category))
+            }
+            // pyModeS 2 truncates the ground speed to an integer.
+            ("groundspeed", Me::Velocity { speed, .. }) => speed
+                .ground_speed_kt()
+                .map(|v| want.parse::<f64>().ok() == Some(f64::from(v).floor())),
             ("track", Me::Velocity { speed, .. }) => float(speed.track_deg()),
-            ("vertical_rate", Me::Velocity { vertical_rate_fpm, .. }) => int(*vertical_rate_fpm),
+            (
+                "vertical_rate",
+                Me::Velocity {
+                    vertical_rate_fpm, ..
+                },
+            ) => int(*vertical_rate_fpm),
             _ => None,
         },
         Body::CommBAltitude(b) | Body::CommBIdentity(b) => {
@@ -57,19 +76,33 @@ fn produced(msg: &modes::Message, bds: Option<&str>, key: &str, want: &str) -> O
                     commb::bds20_identification(&b.mb)
                         .is_some_and(|c| name(core::str::from_utf8(&c.0).unwrap())),
                 ),
-                ("selected_altitude_mcp", Some("BDS40")) => int(commb::bds40(&b.mb).selected_altitude_mcp_ft),
-                ("selected_altitude_fms", Some("BDS40")) => int(commb::bds40(&b.mb).selected_altitude_fms_ft),
-                ("baro_pressure_setting", Some("BDS40")) => float(commb::bds40(&b.mb).baro_setting_hpa),
+                ("selected_altitude_mcp", Some("BDS40")) => {
+                    int(commb::bds40(&b.mb).selected_altitude_mcp_ft)
+                }
+                ("selected_altitude_fms", Some("BDS40")) => {
+                    int(commb::bds40(&b.mb).selected_altitude_fms_ft)
+                }
+                ("baro_pressure_setting", Some("BDS40")) => {
+                    float(commb::bds40(&b.mb).baro_setting_hpa)
+                }
                 ("roll", Some("BDS50")) => float(commb::bds50(&b.mb).roll_deg),
                 ("true_track", Some("BDS50")) => float(commb::bds50(&b.mb).true_track_deg),
                 ("groundspeed", Some("BDS50")) => int(commb::bds50(&b.mb).ground_speed_kt),
                 ("track_rate", Some("BDS50")) => float(commb::bds50(&b.mb).track_rate_deg_s),
                 ("true_airspeed", Some("BDS50")) => int(commb::bds50(&b.mb).true_airspeed_kt),
-                ("magnetic_heading", Some("BDS60")) => float(commb::bds60(&b.mb).magnetic_heading_deg),
-                ("indicated_airspeed", Some("BDS60")) => int(commb::bds60(&b.mb).indicated_airspeed_kt),
+                ("magnetic_heading", Some("BDS60")) => {
+                    float(commb::bds60(&b.mb).magnetic_heading_deg)
+                }
+                ("indicated_airspeed", Some("BDS60")) => {
+                    int(commb::bds60(&b.mb).indicated_airspeed_kt)
+                }
                 ("mach", Some("BDS60")) => float(commb::bds60(&b.mb).mach),
-                ("baro_vertical_rate", Some("BDS60")) => int(commb::bds60(&b.mb).baro_vertical_rate_fpm),
-                ("inertial_vertical_rate", Some("BDS60")) => int(commb::bds60(&b.mb).inertial_vertical_rate_fpm),
+                ("baro_vertical_rate", Some("BDS60")) => {
+                    int(commb::bds60(&b.mb).baro_vertical_rate_fpm)
+                }
+                ("inertial_vertical_rate", Some("BDS60")) => {
+                    int(commb::bds60(&b.mb).inertial_vertical_rate_fpm)
+                }
                 _ => None,
             }
         }
@@ -82,7 +115,10 @@ fn every_golden_field_matches() {
     let opts = DecodeOptions::default();
     let (mut messages, mut compared, mut skipped) = (0, 0, 0);
     let mut failures = Vec::new();
-    for line in GOLDEN.lines().filter(|l| !l.starts_with('#') && !l.is_empty()) {
+    for line in GOLDEN
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.is_empty())
+    {
         let mut cols = line.split('\t');
         let hex = cols.next().unwrap();
         let fields: Vec<(&str, &str)> = cols.map(|c| c.split_once('=').unwrap()).collect();
@@ -95,7 +131,10 @@ fn every_golden_field_matches() {
                 continue;
             }
         };
-        assert_eq!(msg.crc_fixed_bits, 0, "{hex}: golden messages are error-free");
+        assert_eq!(
+            msg.crc_fixed_bits, 0,
+            "{hex}: golden messages are error-free"
+        );
         for (key, want) in fields {
             if NOT_PRODUCED.iter().any(|(k, _)| *k == key) {
                 skipped += 1;
@@ -109,7 +148,14 @@ fn every_golden_field_matches() {
         }
     }
     assert_eq!(messages, 600);
-    assert!(failures.is_empty(), "{} mismatches:\n{}", failures.len(), failures.join("\n"));
-    println!("{messages} messages, {compared} fields matched, {skipped} not produced ({NOT_PRODUCED:?})");
+    assert!(
+        failures.is_empty(),
+        "{} mismatches:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+    println!(
+        "{messages} messages, {compared} fields matched, {skipped} not produced ({NOT_PRODUCED:?})"
+    );
     assert!(compared > 3000, "only {compared} fields compared");
 }

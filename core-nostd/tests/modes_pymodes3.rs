@@ -19,7 +19,9 @@ const NOT_PRODUCED: &[(&str, &str)] = &[(
 )];
 
 fn hex_bytes(hex: &str) -> Vec<u8> {
-    (0..hex.len() / 2).map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap()).collect()
+    (0..hex.len() / 2)
+        .map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap())
+        .collect()
 }
 
 fn reg(r: (u8, u8)) -> String {
@@ -32,7 +34,13 @@ fn value(msg: &modes::Message, bds: Option<&str>, key: &str) -> Option<String> {
         v.map_or("None".to_string(), |v| v.to_string())
     }
     let b = |v: bool| u8::from(v).to_string();
-    let py_bool = |v: bool| if v { "True".to_string() } else { "False".to_string() };
+    let py_bool = |v: bool| {
+        if v {
+            "True".to_string()
+        } else {
+            "False".to_string()
+        }
+    };
     match key {
         "df" => return Some(msg.df.to_string()),
         "icao" => return Some(format!("{:06X}", msg.address)),
@@ -89,7 +97,9 @@ fn value(msg: &modes::Message, bds: Option<&str>, key: &str) -> Option<String> {
                         "mode_s_specific_services" => py_bool(r.specific_services),
                         "uplink_elm_throughput" => r.uplink_elm_throughput.to_string(),
                         "downlink_elm_throughput" => r.downlink_elm_throughput.to_string(),
-                        "aircraft_identification_capability" => py_bool(r.identification_capability),
+                        "aircraft_identification_capability" => {
+                            py_bool(r.identification_capability)
+                        }
                         "squitter_capability" => py_bool(r.squitter_capability),
                         "surveillance_identifier_code" => py_bool(r.surveillance_identifier_code),
                         "common_usage_gicb_capability" => py_bool(r.common_usage_gicb_capability),
@@ -110,7 +120,9 @@ fn value(msg: &modes::Message, bds: Option<&str>, key: &str) -> Option<String> {
                         .collect();
                     Some(list.join(","))
                 }
-                ("2,0", "callsign") => commb::bds20_identification(mb).map(|c| c.trimmed().to_string()),
+                ("2,0", "callsign") => {
+                    commb::bds20_identification(mb).map(|c| c.trimmed().to_string())
+                }
                 ("4,0", k) => {
                     let r = commb::bds40(mb);
                     match k {
@@ -156,7 +168,13 @@ fn es_value(me: &Me, key: &str) -> Option<String> {
         v.map_or("None".to_string(), |v| v.to_string())
     }
     let b = |v: bool| u8::from(v).to_string();
-    let py_bool = |v: bool| if v { "True".to_string() } else { "False".to_string() };
+    let py_bool = |v: bool| {
+        if v {
+            "True".to_string()
+        } else {
+            "False".to_string()
+        }
+    };
     let tc = me.type_code();
     match key {
         "typecode" => return Some(tc.to_string()),
@@ -167,39 +185,107 @@ fn es_value(me: &Me, key: &str) -> Option<String> {
         (Me::Identification { category, .. }, "category") => category.to_string(),
         (Me::Identification { callsign, .. }, "callsign") => callsign.trimmed().to_string(),
         (Me::AirbornePosition { altitude_ft, .. }, "altitude") => opt(*altitude_ft),
-        (Me::AirbornePosition { surveillance_status, .. }, "surveillance_status") => surveillance_status.to_string(),
+        (
+            Me::AirbornePosition {
+                surveillance_status,
+                ..
+            },
+            "surveillance_status",
+        ) => surveillance_status.to_string(),
         (Me::AirbornePosition { nic_b, .. }, "nic_b") => b(*nic_b),
-        (Me::AirbornePosition { odd, .. } | Me::SurfacePosition { odd, .. }, "cpr_format") => b(*odd),
-        (Me::AirbornePosition { lat_cpr, .. } | Me::SurfacePosition { lat_cpr, .. }, "cpr_lat") => lat_cpr.to_string(),
-        (Me::AirbornePosition { lon_cpr, .. } | Me::SurfacePosition { lon_cpr, .. }, "cpr_lon") => lon_cpr.to_string(),
+        (Me::AirbornePosition { odd, .. } | Me::SurfacePosition { odd, .. }, "cpr_format") => {
+            b(*odd)
+        }
+        (Me::AirbornePosition { lat_cpr, .. } | Me::SurfacePosition { lat_cpr, .. }, "cpr_lat") => {
+            lat_cpr.to_string()
+        }
+        (Me::AirbornePosition { lon_cpr, .. } | Me::SurfacePosition { lon_cpr, .. }, "cpr_lon") => {
+            lon_cpr.to_string()
+        }
         (Me::AirbornePosition { .. } | Me::SurfacePosition { .. }, "nuc_p") => opt(es::nuc_p(tc)),
         (Me::Velocity { subtype, .. }, "subtype") => subtype.to_string(),
         (Me::Velocity { nac_v, .. }, "nac_v") => nac_v.to_string(),
         // pyModeS prints the ground speed truncated to whole knots.
         (Me::Velocity { speed, .. }, "groundspeed") => opt(speed.ground_speed_kt().map(truncate)),
         (Me::Velocity { speed, .. }, "track") => opt(speed.track_deg()),
-        (Me::Velocity { speed: VelocityKind::Air { heading_deg, .. }, .. }, "heading") => opt(*heading_deg),
-        (Me::Velocity { speed: VelocityKind::Air { airspeed_kt, .. }, .. }, "airspeed") => opt(*airspeed_kt),
-        (Me::Velocity { speed: VelocityKind::Air { airspeed_type, .. }, .. }, "airspeed_type") => match airspeed_type {
+        (
+            Me::Velocity {
+                speed: VelocityKind::Air { heading_deg, .. },
+                ..
+            },
+            "heading",
+        ) => opt(*heading_deg),
+        (
+            Me::Velocity {
+                speed: VelocityKind::Air { airspeed_kt, .. },
+                ..
+            },
+            "airspeed",
+        ) => opt(*airspeed_kt),
+        (
+            Me::Velocity {
+                speed: VelocityKind::Air { airspeed_type, .. },
+                ..
+            },
+            "airspeed_type",
+        ) => match airspeed_type {
             AirspeedType::Indicated => "IAS".into(),
             AirspeedType::True => "TAS".into(),
         },
-        (Me::Velocity { vertical_rate_source, .. }, "vr_source") => match vertical_rate_source {
+        (
+            Me::Velocity {
+                vertical_rate_source,
+                ..
+            },
+            "vr_source",
+        ) => match vertical_rate_source {
             AltitudeSource::Baro => "BARO".into(),
             AltitudeSource::Gnss => "GNSS".into(),
         },
-        (Me::Velocity { vertical_rate_fpm, .. }, "vertical_rate") => opt(*vertical_rate_fpm),
-        (Me::Velocity { gnss_baro_diff_ft, .. }, "geo_minus_baro") => opt(*gnss_baro_diff_ft),
+        (
+            Me::Velocity {
+                vertical_rate_fpm, ..
+            },
+            "vertical_rate",
+        ) => opt(*vertical_rate_fpm),
+        (
+            Me::Velocity {
+                gnss_baro_diff_ft, ..
+            },
+            "geo_minus_baro",
+        ) => opt(*gnss_baro_diff_ft),
         (Me::AircraftStatus { .. }, "subtype") => "1".into(),
         (Me::AircraftStatus { emergency, .. }, "emergency_state") => emergency.to_string(),
         (Me::AircraftStatus { squawk, .. }, "squawk") => squawk.to_string(),
         (Me::TargetState { .. }, "subtype") => "1".into(),
-        (Me::TargetState { selected_altitude_ft, .. }, "selected_altitude") => opt(*selected_altitude_ft),
-        (Me::TargetState { selected_altitude_fms, .. }, "selected_altitude_source") => {
-            if *selected_altitude_fms { "FMS".into() } else { "MCP/FCU".into() }
+        (
+            Me::TargetState {
+                selected_altitude_ft,
+                ..
+            },
+            "selected_altitude",
+        ) => opt(*selected_altitude_ft),
+        (
+            Me::TargetState {
+                selected_altitude_fms,
+                ..
+            },
+            "selected_altitude_source",
+        ) => {
+            if *selected_altitude_fms {
+                "FMS".into()
+            } else {
+                "MCP/FCU".into()
+            }
         }
         (Me::TargetState { qnh_hpa, .. }, "baro_pressure_setting") => opt(*qnh_hpa),
-        (Me::TargetState { selected_heading_deg, .. }, "selected_heading") => opt(*selected_heading_deg),
+        (
+            Me::TargetState {
+                selected_heading_deg,
+                ..
+            },
+            "selected_heading",
+        ) => opt(*selected_heading_deg),
         (Me::TargetState { nac_p, .. }, "nac_p") => nac_p.to_string(),
         (Me::TargetState { nic_baro, .. }, "nic_baro") => b(*nic_baro),
         (Me::TargetState { sil, .. }, "sil") => sil.to_string(),
@@ -220,14 +306,31 @@ fn es_value(me: &Me, key: &str) -> Option<String> {
             es::OperationalKind::Surface { .. } => "1".into(),
         },
         (Me::OperationalStatus { version, .. }, "version") => version.to_string(),
-        (Me::OperationalStatus { nic_supplement_a, .. }, "nic_supplement_a") => opt(nic_supplement_a.map(b)),
+        (
+            Me::OperationalStatus {
+                nic_supplement_a, ..
+            },
+            "nic_supplement_a",
+        ) => opt(nic_supplement_a.map(b)),
         (Me::OperationalStatus { nac_p, .. }, "nac_p") => opt(*nac_p),
         (Me::OperationalStatus { sil, .. }, "sil") => opt(*sil),
         (Me::OperationalStatus { hrd, .. }, "hrd") => opt(hrd.map(b)),
-        (Me::OperationalStatus { capability_class, .. }, "capability_class") => capability_class.to_string(),
-        (Me::OperationalStatus { operational_mode, .. }, "operational_mode") => operational_mode.to_string(),
+        (
+            Me::OperationalStatus {
+                capability_class, ..
+            },
+            "capability_class",
+        ) => capability_class.to_string(),
+        (
+            Me::OperationalStatus {
+                operational_mode, ..
+            },
+            "operational_mode",
+        ) => operational_mode.to_string(),
         (Me::OperationalStatus { nic_baro, .. }, "nic_baro") => opt(nic_baro.map(b)),
-        (Me::OperationalStatus { sil_supplement, .. }, "sil_supplement") => opt(sil_supplement.map(b)),
+        (Me::OperationalStatus { sil_supplement, .. }, "sil_supplement") => {
+            opt(sil_supplement.map(b))
+        }
         _ => return None,
     })
 }
@@ -250,7 +353,10 @@ fn every_pymodes3_field_matches() {
     let opts = DecodeOptions::default();
     let (mut messages, mut compared, mut skipped) = (0usize, 0usize, 0usize);
     let mut failures = Vec::new();
-    for line in FIXTURE.lines().filter(|l| !l.starts_with('#') && !l.is_empty()) {
+    for line in FIXTURE
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.is_empty())
+    {
         let mut cols = line.split('\t');
         let hex = cols.next().unwrap();
         let fields: Vec<(&str, &str)> = cols.map(|c| c.split_once('=').unwrap()).collect();
@@ -276,7 +382,12 @@ fn every_pymodes3_field_matches() {
         }
     }
     assert_eq!(messages, 887);
-    assert!(failures.is_empty(), "{} mismatches:\n{}", failures.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} mismatches:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
     println!("{messages} messages, {compared} fields match, {skipped} skipped: {NOT_PRODUCED:?}");
     assert!(compared >= 7900, "only {compared} fields compared");
 }

@@ -105,7 +105,12 @@ impl Squawk {
 
     /// The digits A, B, C, D (each 0-7).
     pub fn digits(self) -> [u8; 4] {
-        [(self.0 >> 12) as u8 & 7, (self.0 >> 8) as u8 & 7, (self.0 >> 4) as u8 & 7, self.0 as u8 & 7]
+        [
+            (self.0 >> 12) as u8 & 7,
+            (self.0 >> 8) as u8 & 7,
+            (self.0 >> 4) as u8 & 7,
+            self.0 as u8 & 7,
+        ]
     }
 }
 
@@ -150,7 +155,11 @@ mod tests {
     fn gillham_round_trips_over_its_range() {
         for feet in (-1200..=126_700).step_by(100) {
             let code = encode_gillham(feet);
-            assert_eq!(gillham_to_feet(code), Some(feet), "{feet} ft code {code:013b}");
+            assert_eq!(
+                gillham_to_feet(code),
+                Some(feet),
+                "{feet} ft code {code:013b}"
+            );
             assert_eq!(decode_ac13(code), Some(feet));
         }
     }

@@ -30,7 +30,11 @@ fn signed_with_status(mb: u64, status_at: u32, len: u32) -> Option<i32> {
         return None;
     }
     let raw = bits(mb, status_at + 1, len + 1) as i32;
-    Some(if raw >= 1 << len { raw - (1 << (len + 1)) } else { raw })
+    Some(if raw >= 1 << len {
+        raw - (1 << (len + 1))
+    } else {
+        raw
+    })
 }
 
 #[inline]
@@ -124,9 +128,30 @@ pub fn bds10_capability(mb: &[u8; 7]) -> Option<Bds10> {
 /// The registers BDS 1,7 (common usage GICB capability, Doc 9871 Table A-2-23) reports,
 /// in the order of its MB bits 1-24, as `(x, y)` for BDS x,y.
 pub const BDS17_REGISTERS: [(u8, u8); 24] = [
-    (0, 5), (0, 6), (0, 7), (0, 8), (0, 9), (0, 0xA), (2, 0), (2, 1),
-    (4, 0), (4, 1), (4, 2), (4, 3), (4, 4), (4, 5), (4, 8), (5, 0),
-    (5, 1), (5, 2), (5, 3), (5, 4), (5, 5), (5, 6), (5, 0xF), (6, 0),
+    (0, 5),
+    (0, 6),
+    (0, 7),
+    (0, 8),
+    (0, 9),
+    (0, 0xA),
+    (2, 0),
+    (2, 1),
+    (4, 0),
+    (4, 1),
+    (4, 2),
+    (4, 3),
+    (4, 4),
+    (4, 5),
+    (4, 8),
+    (5, 0),
+    (5, 1),
+    (5, 2),
+    (5, 3),
+    (5, 4),
+    (5, 5),
+    (5, 6),
+    (5, 0xF),
+    (6, 0),
 ];
 
 /// Reads an MB as BDS 1,7: bit `i` of the result (i = 0 for MB bit 1) set when
@@ -187,7 +212,8 @@ pub fn bds50(mb: &[u8; 7]) -> Bds50 {
     let w = word(mb);
     Bds50 {
         roll_deg: signed_with_status(w, 1, 9).map(|v| v as f32 * (45.0 / 256.0)),
-        true_track_deg: signed_with_status(w, 12, 10).map(|v| wrap_degrees(v as f32 * (90.0 / 512.0))),
+        true_track_deg: signed_with_status(w, 12, 10)
+            .map(|v| wrap_degrees(v as f32 * (90.0 / 512.0))),
         ground_speed_kt: unsigned_with_status(w, 24, 10).map(|v| v as i32 * 2),
         track_rate_deg_s: signed_with_status(w, 35, 9).map(|v| v as f32 * (8.0 / 256.0)),
         true_airspeed_kt: unsigned_with_status(w, 46, 10).map(|v| v as i32 * 2),
@@ -213,7 +239,8 @@ pub struct Bds60 {
 pub fn bds60(mb: &[u8; 7]) -> Bds60 {
     let w = word(mb);
     Bds60 {
-        magnetic_heading_deg: signed_with_status(w, 1, 10).map(|v| wrap_degrees(v as f32 * (90.0 / 512.0))),
+        magnetic_heading_deg: signed_with_status(w, 1, 10)
+            .map(|v| wrap_degrees(v as f32 * (90.0 / 512.0))),
         indicated_airspeed_kt: unsigned_with_status(w, 13, 10).map(|v| v as i32),
         mach: unsigned_with_status(w, 24, 10).map(|v| v as f32 * (2.048 / 512.0)),
         baro_vertical_rate_fpm: signed_with_status(w, 35, 9).map(|v| v * 32),

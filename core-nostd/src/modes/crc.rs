@@ -21,7 +21,11 @@ const fn build_table() -> [u32; 256] {
         let mut c = (i as u32) << 16;
         let mut k = 0;
         while k < 8 {
-            c = if c & 0x80_0000 != 0 { (c << 1) ^ POLY } else { c << 1 };
+            c = if c & 0x80_0000 != 0 {
+                (c << 1) ^ POLY
+            } else {
+                c << 1
+            };
             k += 1;
         }
         table[i] = c & 0xFF_FFFF;
@@ -60,7 +64,9 @@ pub fn checksum(data: &[u8]) -> u32 {
 pub fn syndrome(frame: &[u8]) -> u32 {
     let split = frame.len().saturating_sub(3);
     let (data, parity) = frame.split_at(split);
-    let parity = parity.iter().fold(0u32, |acc, &b| (acc << 8) | u32::from(b));
+    let parity = parity
+        .iter()
+        .fold(0u32, |acc, &b| (acc << 8) | u32::from(b));
     checksum(data) ^ parity
 }
 
@@ -196,16 +202,24 @@ mod tests {
                 x ^= x << 5;
                 *b = x as u8;
             }
-            assert_eq!(checksum(&buf[..len]), checksum_bitwise(&buf[..len]), "len {len}");
+            assert_eq!(
+                checksum(&buf[..len]),
+                checksum_bitwise(&buf[..len]),
+                "len {len}"
+            );
         }
     }
 
     #[test]
     fn known_remainders() {
         // the-1090mhz-riddle: remainder 0 and 0x10 (a corrupted frame).
-        let good = [0x8D, 0x40, 0x6B, 0x90, 0x20, 0x15, 0xA6, 0x78, 0xD4, 0xD2, 0x20, 0xAA, 0x4B, 0xDA];
+        let good = [
+            0x8D, 0x40, 0x6B, 0x90, 0x20, 0x15, 0xA6, 0x78, 0xD4, 0xD2, 0x20, 0xAA, 0x4B, 0xDA,
+        ];
         assert_eq!(syndrome(&good), 0);
-        let bad = [0x8D, 0x4C, 0xA2, 0x51, 0x20, 0x49, 0x94, 0xB1, 0xC3, 0x6E, 0x60, 0xA5, 0x34, 0x3D];
+        let bad = [
+            0x8D, 0x4C, 0xA2, 0x51, 0x20, 0x49, 0x94, 0xB1, 0xC3, 0x6E, 0x60, 0xA5, 0x34, 0x3D,
+        ];
         assert_eq!(syndrome(&bad), 0x10);
         // DF11 5D484FDEA248F5: remainder = IID 22.
         assert_eq!(syndrome(&[0x5D, 0x48, 0x4F, 0xDE, 0xA2, 0x48, 0xF5]), 22);
@@ -213,7 +227,9 @@ mod tests {
 
     #[test]
     fn every_single_bit_flip_is_located() {
-        let good = [0x8D, 0x40, 0x6B, 0x90, 0x20, 0x15, 0xA6, 0x78, 0xD4, 0xD2, 0x20, 0xAA, 0x4B, 0xDA];
+        let good = [
+            0x8D, 0x40, 0x6B, 0x90, 0x20, 0x15, 0xA6, 0x78, 0xD4, 0xD2, 0x20, 0xAA, 0x4B, 0xDA,
+        ];
         for bit in 0..112 {
             let mut f = good;
             f[bit / 8] ^= 0x80 >> (bit % 8);

@@ -88,7 +88,11 @@ pub(super) fn acas(frame: &[u8; 7]) -> AcasBody {
     let w = head(frame);
     let ac13 = field(w, 20, 13) as u16;
     AcasBody {
-        vs: if field(w, 6, 1) == 1 { VerticalStatus::Ground } else { VerticalStatus::Airborne },
+        vs: if field(w, 6, 1) == 1 {
+            VerticalStatus::Ground
+        } else {
+            VerticalStatus::Airborne
+        },
         cc: field(w, 7, 1) == 1,
         sl: field(w, 9, 3) as u8,
         ri: field(w, 14, 4) as u8,
@@ -106,10 +110,17 @@ pub(super) fn surveillance(frame: &[u8; 7], altitude: bool) -> SurveillanceBody 
         um: field(w, 14, 6) as u8,
         code13,
         altitude_ft: if altitude { decode_ac13(code13) } else { None },
-        squawk: if altitude { None } else { Some(Squawk::from_id13(code13)) },
+        squawk: if altitude {
+            None
+        } else {
+            Some(Squawk::from_id13(code13))
+        },
     }
 }
 
 pub(super) fn comm_b(head_bytes: &[u8; 7], mb: [u8; 7], altitude: bool) -> CommBBody {
-    CommBBody { surveillance: surveillance(head_bytes, altitude), mb }
+    CommBBody {
+        surveillance: surveillance(head_bytes, altitude),
+        mb,
+    }
 }

@@ -58,7 +58,10 @@ impl VelocityKind {
     /// Ground speed, kt (subtypes 1/2 with both components).
     pub fn ground_speed_kt(&self) -> Option<f32> {
         match *self {
-            Self::Ground { east_kt: Some(e), north_kt: Some(n) } => {
+            Self::Ground {
+                east_kt: Some(e),
+                north_kt: Some(n),
+            } => {
                 let (e, n) = (e as f32, n as f32);
                 Some(libm::sqrtf(e * e + n * n))
             }
@@ -69,7 +72,10 @@ impl VelocityKind {
     /// Track over ground, degrees clockwise from true north in [0, 360).
     pub fn track_deg(&self) -> Option<f32> {
         match *self {
-            Self::Ground { east_kt: Some(e), north_kt: Some(n) } => {
+            Self::Ground {
+                east_kt: Some(e),
+                north_kt: Some(n),
+            } => {
                 let t = libm::atan2f(e as f32, n as f32).to_degrees();
                 Some(if t < 0.0 { t + 360.0 } else { t })
             }
@@ -307,7 +313,9 @@ pub fn decode_me(me_bytes: &[u8; 7]) -> Me {
     let me = me_word(me_bytes);
     let tc = bits(me, 1, 5) as u8;
     match tc {
-        0 => Me::NoPosition { altitude_ft: decode_ac12(bits(me, 9, 12) as u16) },
+        0 => Me::NoPosition {
+            altitude_ft: decode_ac12(bits(me, 9, 12) as u16),
+        },
         1..=4 => Me::Identification {
             tc,
             category: bits(me, 6, 3) as u8,
@@ -328,7 +336,11 @@ pub fn decode_me(me_bytes: &[u8; 7]) -> Me {
             nic_b: flag(me, 8),
             // GNSS height uses the same AC12 coding as dump1090-fa / readsb decode it.
             altitude_ft: decode_ac12(bits(me, 9, 12) as u16),
-            altitude_source: if tc >= 20 { AltitudeSource::Gnss } else { AltitudeSource::Baro },
+            altitude_source: if tc >= 20 {
+                AltitudeSource::Gnss
+            } else {
+                AltitudeSource::Baro
+            },
             time_sync: flag(me, 21),
             odd: flag(me, 22),
             lat_cpr: bits(me, 23, 17),
@@ -369,12 +381,19 @@ fn decode_velocity(me: u64) -> Me {
         1 | 2 => {
             let east = magnitude(bits(me, 15, 10)).map(|v| if flag(me, 14) { -v } else { v });
             let north = magnitude(bits(me, 26, 10)).map(|v| if flag(me, 25) { -v } else { v });
-            VelocityKind::Ground { east_kt: east, north_kt: north }
+            VelocityKind::Ground {
+                east_kt: east,
+                north_kt: north,
+            }
         }
         3 | 4 => VelocityKind::Air {
             heading_deg: flag(me, 14).then(|| bits(me, 15, 10) as f32 * (360.0 / 1024.0)),
             airspeed_kt: magnitude(bits(me, 26, 10)),
-            airspeed_type: if flag(me, 25) { AirspeedType::True } else { AirspeedType::Indicated },
+            airspeed_type: if flag(me, 25) {
+                AirspeedType::True
+            } else {
+                AirspeedType::Indicated
+            },
         },
         _ => return Me::Other { tc: 19, raw: me },
     };
@@ -391,7 +410,11 @@ fn decode_velocity(me: u64) -> Me {
         nac_v: bits(me, 11, 3) as u8,
         speed,
         vertical_rate_fpm,
-        vertical_rate_source: if flag(me, 36) { AltitudeSource::Baro } else { AltitudeSource::Gnss },
+        vertical_rate_source: if flag(me, 36) {
+            AltitudeSource::Baro
+        } else {
+            AltitudeSource::Gnss
+        },
         gnss_baro_diff_ft,
     }
 }
@@ -546,7 +569,11 @@ impl AddressType {
     pub fn is_icao(self) -> bool {
         matches!(
             self,
-            Self::AdsbIcao | Self::AdsbIcaoNonTransponder | Self::AdsrIcao | Self::TisbIcao | Self::ModeS
+            Self::AdsbIcao
+                | Self::AdsbIcaoNonTransponder
+                | Self::AdsrIcao
+                | Self::TisbIcao
+                | Self::ModeS
         )
     }
 }

@@ -47,7 +47,10 @@ pub struct DecodeOptions {
 
 impl Default for DecodeOptions {
     fn default() -> Self {
-        Self { fix_one_bit: true, fix_two_bits: false }
+        Self {
+            fix_one_bit: true,
+            fix_two_bits: false,
+        }
     }
 }
 
@@ -170,7 +173,10 @@ pub fn decode(data: &[u8], opts: &DecodeOptions) -> Result<Message, ModeSError> 
     let df = downlink_format(first);
     let want = frame_bytes(df);
     if data.len() != want {
-        return Err(ModeSError::WrongLength { df, len: data.len() });
+        return Err(ModeSError::WrongLength {
+            df,
+            len: data.len(),
+        });
     }
     match df {
         0 | 4 | 5 | 11 | 16 | 17 | 18 | 20 | 21 => {}
@@ -211,7 +217,10 @@ fn decode_short(df: u8, mut frame: [u8; 7], opts: &DecodeOptions) -> Result<Mess
                 address: address_field(&frame),
                 address_source: AddressSource::Announced,
                 crc_fixed_bits: fixed,
-                body: Body::AllCall { ca: frame[0] & 7, iid },
+                body: Body::AllCall {
+                    ca: frame[0] & 7,
+                    iid,
+                },
             })
         }
         _ => {
@@ -239,13 +248,17 @@ fn decode_long(df: u8, mut frame: [u8; 14], opts: &DecodeOptions) -> Result<Mess
             let fixed = if syndrome == 0 {
                 0
             } else {
-                repair_long(&mut frame, syndrome, opts).ok_or(ModeSError::BadCrc { df, syndrome })?
+                repair_long(&mut frame, syndrome, opts)
+                    .ok_or(ModeSError::BadCrc { df, syndrome })?
             };
             mb.copy_from_slice(&frame[4..11]);
             let address = address_field(&frame);
             let ca_or_cf = frame[0] & 7;
             let body = if df == 17 {
-                Body::ExtendedSquitter { ca: ca_or_cf, me: es::decode_me(&mb) }
+                Body::ExtendedSquitter {
+                    ca: ca_or_cf,
+                    me: es::decode_me(&mb),
+                }
             } else {
                 let cf = ControlField::from_bits(ca_or_cf);
                 let me = cf.uses_es_formats().then(|| es::decode_me(&mb));
@@ -269,7 +282,10 @@ fn decode_long(df: u8, mut frame: [u8; 14], opts: &DecodeOptions) -> Result<Mess
             let mut short = [0u8; 7];
             short[..4].copy_from_slice(&frame[..4]);
             let body = match df {
-                16 => Body::LongAcas { acas: df::acas(&short), mv: mb },
+                16 => Body::LongAcas {
+                    acas: df::acas(&short),
+                    mv: mb,
+                },
                 20 => Body::CommBAltitude(df::comm_b(&short, mb, true)),
                 _ => Body::CommBIdentity(df::comm_b(&short, mb, false)),
             };
