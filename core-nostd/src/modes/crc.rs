@@ -32,6 +32,29 @@ const fn build_table() -> [u32; 256] {
 
 static TABLE: [u32; 256] = build_table();
 
+/// Slicing-by-4 tables: `SLICES[k][v]` is the remainder of byte `v` followed by `k` zero
+/// bytes, so four input bytes fold into the register with four independent lookups
+/// (4 KiB of tables; the dependency chain per frame drops from 11 lookups to 5).
+const fn build_slices() -> [[u32; 256]; 4] {
+    let t0 = build_table();
+    let mut out = [[0u32; 256]; 4];
+    out[0] = t0;
+    let mut k = 1;
+    while k < 4 {
+        let mut v = 0;
+        while v < 256 {
+            let prev = out[k - 1][v];
+            // Append one zero byte to the remainder `prev`.
+            out[k][v] = ((prev << 8) & 0xFF_FFFF) ^ t0[(prev >> 16) as usize];
+            v += 1;
+        }
+        k += 1;
+    }
+    out
+}
+
+static SLICES: [[u32; 256]; 4] = build_slices();
+
 const fn checksum_const(data: &[u8], table: &[u32; 256]) -> u32 {
     let mut crc = 0u32;
     let mut i = 0;
@@ -46,7 +69,16 @@ const fn checksum_const(data: &[u8], table: &[u32; 256]) -> u32 {
 #[inline]
 pub fn checksum(data: &[u8]) -> u32 {
     let mut crc = 0u32;
-    for &byte in data {
+    let mut chunks = data.chunks_exact(4);
+    for c in &mut chunks {
+        // The 24-bit register lines up with the first three of the four new bytes.
+        let v = (crc << 8) ^ u32::from_be_bytes([c[0], c[1], c[2], c[3]]);
+        crc = SLICES[3][(v >> 24) as usize]
+            ^ SLICES[2][((v >> 16) & 0xFF) as usize]
+            ^ SLICES[1][((v >> 8) & 0xFF) as usize]
+            ^ SLICES[0][(v & 0xFF) as usize];
+    }
+    for &byte in chunks.remainder() {
         // `crc >> 16` is < 256 by construction, so the index is always in range.
         crc = ((crc << 8) & 0xFF_FFFF) ^ TABLE[usize::from(((crc >> 16) as u8) ^ byte)];
     }
