@@ -55,6 +55,9 @@ fn identification() {
     assert_eq!(ca, 5);
     let Me::Identification { tc, category, callsign } = me else { panic!("{me:?}") };
     assert_eq!((tc, category, callsign.trimmed()), (4, 0, "KLM1023"));
+    assert_eq!(es::emitter_category_code(4, 3), Some(0xA3));
+    assert_eq!(es::emitter_category_code(1, 2), Some(0xD2));
+    assert_eq!(es::emitter_category_code(5, 2), None);
 }
 
 #[test]

@@ -244,6 +244,12 @@ impl Me {
     }
 }
 
+/// readsb's emitter category code (`category` "A3" is 0xA3): set A for TC 4, B for 3,
+/// C for 2, D for 1, then the 3-bit category. `None` outside TC 1-4.
+pub fn emitter_category_code(tc: u8, category: u8) -> Option<u8> {
+    (1..=4).contains(&tc).then(|| ((0x0E - tc) << 4) | (category & 7))
+}
+
 /// The Comm-B register an ES type code corresponds to (Doc 9871: BDS 0,5 airborne
 /// position, 0,6 surface, 0,8 identification, 0,9 velocity, 6,1 status, 6,2 target
 /// state, 6,5 operational status).
@@ -326,7 +332,9 @@ pub fn decode_me(me_bytes: &[u8; 7]) -> Me {
             tc,
             surveillance_status: bits(me, 6, 2) as u8,
             nic_b: flag(me, 8),
-            // GNSS height uses the same AC12 coding as dump1090-fa / readsb decode it.
+            // GNSS height: DO-260 defines it in the same paragraph and coding as the
+            // barometric AC12 field, and dump1090-fa / readsb decode it so. pyModeS and
+            // the-1090mhz-riddle read the 12 bits as binary metres instead.
             altitude_ft: decode_ac12(bits(me, 9, 12) as u16),
             altitude_source: if tc >= 20 { AltitudeSource::Gnss } else { AltitudeSource::Baro },
             time_sync: flag(me, 21),

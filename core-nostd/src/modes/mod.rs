@@ -10,7 +10,7 @@
 //! - [`callsign`]: the 6-bit character set of identification messages.
 //! - [`df`]: surveillance, ACAS, all-call and Comm-B bodies (DF0/4/5/11/16/20/21).
 //! - [`es`]: the extended squitter ME field by type code (DF17/18).
-//! - [`commb`]: Comm-B registers (BDS 1,0 2,0 4,0 5,0 6,0) read from a DF20/21 MB field.
+//! - [`commb`]: Comm-B registers (BDS 1,0 1,7 2,0 4,0 5,0 6,0) read from a DF20/21 MB field.
 //!
 //! Address/parity: DF17/18 carry the address in clear and the CRC remainder must be zero
 //! (1-bit repair by default, 2-bit behind [`DecodeOptions::fix_two_bits`]). DF11 leaves
