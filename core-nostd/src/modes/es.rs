@@ -573,8 +573,10 @@ pub fn address_type(cf: ControlField, me_bytes: &[u8; 7]) -> AddressType {
     match cf {
         ControlField::AdsbNonTransponder => AddressType::AdsbIcaoNonTransponder,
         ControlField::AdsbOtherAddress => AddressType::AdsbOther,
-        ControlField::TisbFine | ControlField::TisbCoarse if imf => AddressType::TisbOther,
-        ControlField::TisbFine | ControlField::TisbCoarse => AddressType::TisbIcao,
+        ControlField::TisbFine if imf => AddressType::TisbOther,
+        ControlField::TisbFine => AddressType::TisbIcao,
+        // The coarse format is not decoded, so neither is its IMF: assume ICAO.
+        ControlField::TisbCoarse => AddressType::TisbIcao,
         ControlField::TisbFineOtherAddress => AddressType::TisbOther,
         ControlField::AdsRebroadcast if imf => AddressType::AdsrOther,
         ControlField::AdsRebroadcast => AddressType::AdsrIcao,
