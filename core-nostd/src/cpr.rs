@@ -232,6 +232,25 @@ pub fn local(coord: &CprCoordinate, surface: bool, reference: &LatLon) -> Result
     Ok(LatLon { lat: rlat, lon: wrap_lon(rlon) })
 }
 
+/// CPR encoding of a position (DO-260B §A.1.7.3), for encoders such as the capture
+/// synthesiser and for tests: `surface` selects the 90-degree surface encoding. Returns
+/// `None` for a non-finite or out-of-range latitude/longitude.
+pub fn encode(position: &LatLon, odd: bool, surface: bool) -> Option<CprCoordinate> {
+    if !(position.lat.is_finite() && position.lon.is_finite()) || libm::fabs(position.lat) > 90.0 {
+        return None;
+    }
+    let span = if surface { 90.0 } else { 360.0 };
+    let i = if odd { 1.0 } else { 0.0 };
+    let dlat = span / (60.0 - i);
+    let yz = libm::floor(CPR_SCALE * modulo(position.lat, dlat) / dlat + 0.5);
+    let rlat = dlat * (yz / CPR_SCALE + libm::floor(position.lat / dlat));
+    let ni = (nl(rlat) as i64 - i as i64).max(1);
+    let dlon = span / ni as f64;
+    let xz = libm::floor(CPR_SCALE * modulo(position.lon, dlon) / dlon + 0.5);
+    // 17-bit fields: an encoding that rounds up to 2^17 wraps to 0 (the next zone's origin).
+    Some(CprCoordinate { odd, lat_cpr: (yz as u32) & CPR_MAX, lon_cpr: (xz as u32) & CPR_MAX })
+}
+
 /// Mean Earth radius (IUGG) used for plausibility distances.
 pub const EARTH_RADIUS_M: f64 = 6_371_008.8;
 
@@ -293,6 +312,17 @@ mod tests {
         let q = local(&even, false, &LatLon { lat: 52.258 + 3.1, lon: 3.918 }).unwrap();
         assert!((q.lat - (52.2572021484375 + 6.0)).abs() < 1e-9, "{q:?}");
         assert_eq!(local(&even, false, &LatLon { lat: f64::NAN, lon: 3.918 }), Err(CprError::BadReference));
+    }
+
+    #[test]
+    fn encode_round_trips_book_values() {
+        // The book's even/odd frames of 52.2572, 3.9194 re-encode to their raw fields.
+        let p = LatLon { lat: 52.2572021484375, lon: 3.91937255859375 };
+        assert_eq!(encode(&p, false, false), Some(c(false, 93000, 51372)));
+        let odd = encode(&p, true, false).unwrap();
+        let q = local(&odd, false, &p).unwrap();
+        assert!((q.lat - p.lat).abs() < 1e-4 && (q.lon - p.lon).abs() < 1e-4, "{q:?}");
+        assert_eq!(encode(&LatLon { lat: f64::NAN, lon: 0.0 }, true, false), None);
     }
 
     #[test]
