@@ -28,6 +28,8 @@
 //!   dump1090-fa and readsb) is removed; when the table is full, the longest-silent aircraft
 //!   makes room for a new address. Both are counted in [`TrackStats`].
 use crate::cpr::{self, CprCoordinate, LatLon};
+use crate::modes::es::{AltitudeSource, Me};
+use crate::modes::{AddressSource, Body, Message};
 use heapless::index_map::{Entry, FnvIndexMap};
 
 /// Set on addresses that are not 24-bit ICAO addresses (TIS-B track files, anonymous UAT,
@@ -91,8 +93,8 @@ pub enum Observation {
     Identification { callsign: [u8; 8], category: Option<u8> },
     /// Barometric altitude from a surveillance reply (DF0/4/16/20) or ES.
     AltitudeBaro { alt_ft: i32 },
-    /// Mode A identity code from DF5/21 or ES aircraft status, as 4 octal digits in a u16
-    /// (e.g. 7700 stored as 0o7700).
+    /// Mode A identity code from DF5/21 or ES aircraft status, one octal digit per nibble as
+    /// [`crate::modes::Squawk`] (so `{:04x}` prints "7700").
     Squawk { squawk: u16 },
     /// Any other message: counts as activity (keeps the aircraft alive) only.
     Seen,
@@ -202,6 +204,9 @@ pub struct TrackStats {
     pub out_of_range: u64,
     /// CPR frames that could not be resolved yet (no pair, no usable reference).
     pub unresolved: u64,
+    /// Address/parity replies (DF0/4/5/16/20/21) for an address not yet heard in a
+    /// DF11/17/18: probably a corrupted frame, so not tracked (readsb's rule).
+    pub unknown_parity_address: u64,
     /// Tracks restarted after two consecutive implausible global decodes.
     pub track_resets: u64,
     pub evicted_silent: u64,
@@ -250,6 +255,19 @@ impl<const N: usize> AircraftTable<N> {
 
     pub fn iter(&self) -> impl Iterator<Item = &Aircraft> {
         self.aircraft.values()
+    }
+
+    /// Feeds one decoded Mode S message (see [`observation_from_modes`]). Replies whose
+    /// address comes from the parity overlay are taken only for an address already in the
+    /// table; DF18 non-ICAO addresses get [`NON_ICAO_FLAG`].
+    pub fn update_modes(&mut self, msg: &Message, time_s: f64) -> Option<Fix> {
+        let address = modes_address(msg);
+        if msg.address_source == AddressSource::Parity && !self.aircraft.contains_key(&address) {
+            self.stats.unknown_parity_address += 1;
+            return None;
+        }
+        let observation = observation_from_modes(msg);
+        self.update(address, time_s, &observation)
     }
 
     /// Removes aircraft silent for longer than the eviction timeout; returns how many.
@@ -548,4 +566,92 @@ fn accept(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft, t: f
         track_deg: a.track_deg,
         source,
     })
+}
+
+/// The table key of a Mode S message: the 24-bit address, flagged when a DF18 says it is not
+/// an ICAO address (TIS-B track files, anonymous ADS-B).
+pub fn modes_address(msg: &Message) -> u32 {
+    match msg.body {
+        Body::ExtendedSquitterNonTransponder { cf, me_raw, .. } if !crate::modes::es::address_type(cf, &me_raw).is_icao() => {
+            msg.address | NON_ICAO_FLAG
+        }
+        _ => msg.address,
+    }
+}
+
+/// Ground speed of an ES surface movement code (DO-260B §2.2.3.2.4.2, Table 2-13: quantised
+/// steps from 0.125 kt to 175 kt). `None` for 0 (no information) and 125-127 (reserved).
+pub fn surface_movement_kt(movement: u8) -> Option<f32> {
+    let m = movement as f32;
+    match movement {
+        1 => Some(0.0),
+        2..=8 => Some(0.125 * (m - 1.0)),
+        9..=12 => Some(1.0 + 0.25 * (m - 9.0)),
+        13..=38 => Some(2.0 + 0.5 * (m - 13.0)),
+        39..=93 => Some(15.0 + (m - 39.0)),
+        94..=108 => Some(70.0 + 2.0 * (m - 94.0)),
+        109..=123 => Some(100.0 + 5.0 * (m - 109.0)),
+        124 => Some(175.0),
+        _ => None,
+    }
+}
+
+/// What a decoded Mode S message tells the tracker.
+pub fn observation_from_modes(msg: &Message) -> Observation {
+    let me = match msg.body {
+        Body::ExtendedSquitter { me, .. } => me,
+        Body::ExtendedSquitterNonTransponder { me: Some(me), .. } => me,
+        Body::AltitudeReply(s) | Body::CommBAltitude(crate::modes::CommBBody { surveillance: s, .. }) => {
+            return match s.altitude_ft {
+                Some(alt_ft) => Observation::AltitudeBaro { alt_ft },
+                None => Observation::Seen,
+            };
+        }
+        Body::IdentityReply(s) | Body::CommBIdentity(crate::modes::CommBBody { surveillance: s, .. }) => {
+            return match s.squawk {
+                Some(sq) => Observation::Squawk { squawk: sq.0 },
+                None => Observation::Seen,
+            };
+        }
+        Body::ShortAcas(a) | Body::LongAcas { acas: a, .. } => {
+            return match a.altitude_ft {
+                Some(alt_ft) => Observation::AltitudeBaro { alt_ft },
+                None => Observation::Seen,
+            };
+        }
+        _ => return Observation::Seen,
+    };
+    match me {
+        Me::AirbornePosition { altitude_ft, altitude_source, odd, lat_cpr, lon_cpr, .. } => {
+            let cpr = CprCoordinate { odd, lat_cpr, lon_cpr };
+            let (alt_baro_ft, alt_geom_ft) = match altitude_source {
+                AltitudeSource::Baro => (altitude_ft, None),
+                AltitudeSource::Gnss => (None, altitude_ft),
+            };
+            Observation::AirbornePosition { cpr, alt_baro_ft, alt_geom_ft }
+        }
+        Me::SurfacePosition { movement, track_deg, odd, lat_cpr, lon_cpr, .. } => Observation::SurfacePosition {
+            cpr: CprCoordinate { odd, lat_cpr, lon_cpr },
+            gs_kt: surface_movement_kt(movement),
+            track_deg,
+        },
+        Me::Velocity { speed, vertical_rate_fpm, vertical_rate_source, .. } => {
+            let (baro_rate_fpm, geom_rate_fpm) = match vertical_rate_source {
+                AltitudeSource::Baro => (vertical_rate_fpm, None),
+                AltitudeSource::Gnss => (None, vertical_rate_fpm),
+            };
+            Observation::Velocity { gs_kt: speed.ground_speed_kt(), track_deg: speed.track_deg(), baro_rate_fpm, geom_rate_fpm }
+        }
+        Me::Identification { tc, category, callsign } => Observation::Identification {
+            callsign: callsign.0,
+            // readsb's category byte: set A-D for TC 4-1 as 0xA0.. 0xD0 plus CA.
+            category: match tc {
+                1..=4 => Some(((0x0E - tc) << 4) | (category & 7)),
+                _ => None,
+            },
+        },
+        Me::AircraftStatus { squawk, .. } => Observation::Squawk { squawk: squawk.0 },
+        Me::NoPosition { altitude_ft: Some(alt_ft) } => Observation::AltitudeBaro { alt_ft },
+        _ => Observation::Seen,
+    }
 }
