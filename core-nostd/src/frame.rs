@@ -249,7 +249,7 @@ impl RunwayFrame {
         let far = east_north_km(site.receiver, site.threshold_far)?;
         let along = far - origin;
         let length = along.norm();
-        if !(length > 1e-9) {
+        if length.is_nan() || length <= 1e-9 {
             return Err(FrameError::DegenerateRunway);
         }
         let u = along / length;
