@@ -1,0 +1,68 @@
+"""Command line: `python -m trajair_train fit|eval|export ...` (see docs/training.md)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="trajair_train", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    fit = sub.add_parser("fit", help="train a model")
+    fit.add_argument("--config", default="m4", help="named configuration (paper, m4, tiny) or a JSON object")
+    fit.add_argument("--train", nargs="+", required=True, help="train scene directories or files")
+    fit.add_argument("--out", required=True, help="run directory: log.txt, checkpoint.pt, best.pt")
+    fit.add_argument("--stride", type=int, default=1, help="training window stride in frames")
+    fit.add_argument("--val-fraction", type=float, default=0.15, help="share of train scenes held out")
+    fit.add_argument("--val-stride", type=int, default=5, help="keep every n-th validation window")
+    fit.add_argument("--epochs", type=int, default=10)
+    fit.add_argument("--batch", type=int, default=64, help="windows per step")
+    fit.add_argument("--lr", type=float, default=1e-3)
+    fit.add_argument("--clip", type=float, default=1.0, help="gradient norm clip (0 = off)")
+    fit.add_argument("--wta-relax", type=float, default=0.05)
+    fit.add_argument("--seed", type=int, default=0)
+    fit.add_argument("--threads", type=int, default=1)
+    fit.add_argument("--time-budget", type=float, default=0, help="stop after the epoch that passes N minutes")
+    fit.add_argument("--resume", action="store_true", help="continue from <out>/checkpoint.pt")
+
+    ev = sub.add_parser("eval", help="paper protocol + ASCENT reading + baselines")
+    ev.add_argument("--test", nargs="+", required=True)
+    ev.add_argument("--model", nargs="*", help="checkpoints (.pt) to evaluate")
+    ev.add_argument("--nn-train", nargs="*", help="train scenes for the nearest-neighbour baseline")
+    ev.add_argument("--nn-stride", type=int, default=1)
+    ev.add_argument("--stride", type=int, default=1)
+    ev.add_argument("--every", type=int, default=1, help="keep every n-th test window")
+    ev.add_argument("--k", type=int, default=5)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--threads", type=int, default=1)
+    ev.add_argument("--json", help="also write the figures here")
+
+    ex = sub.add_parser("export", help="int8 model file + golden vectors")
+    ex.add_argument("--model", required=True, help="checkpoint (.pt)")
+    ex.add_argument("--out", required=True, help="model file to write")
+    ex.add_argument("--calib", nargs="+", required=True, help="train scenes for activation calibration")
+    ex.add_argument("--calib-windows", type=int, default=2000)
+    ex.add_argument("--golden", help="golden vector file to write")
+    ex.add_argument("--golden-windows", type=int, default=8)
+    ex.add_argument("--seed", type=int, default=0)
+
+    args = parser.parse_args(argv)
+    if args.command == "fit":
+        from .fit import run_fit
+
+        run_fit(args)
+    elif args.command == "eval":
+        from .evaluate import run_eval
+
+        run_eval(args)
+    else:
+        from .export import run_export
+
+        run_export(args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,77 @@
+"""Evaluation with the paper's protocol (best of N, window-joint) and ASCENT's reading, for a
+model and for the constant-velocity and nearest-neighbour baselines on the same windows."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import torch
+
+from .baselines import NearestNeighbour, constant_velocity
+from .data import load_windows
+from .metrics import MetricAccumulator, Scores, pad_windows
+
+
+@torch.no_grad()
+def model_samples(model, windows, index, k: int, generator) -> tuple:
+    max_agents = max(model.cfg.max_agents, int(windows.n_agents[index].max()))
+    obs, pred, wind, mask = pad_windows(windows, index, max_agents)
+    t = lambda a: torch.from_numpy(a).float()  # noqa: E731
+    out = model.samples(t(obs), t(wind), torch.from_numpy(mask), k, generator=generator)
+    return out.double().numpy(), pred, mask
+
+
+@torch.no_grad()
+def evaluate_model(model, windows, k: int = 5, seed: int = 0, batch: int = 512) -> Scores:
+    """Best-of-k; for latent=cvae one z ~ N(0, I) per sample shared by the window's agents,
+    drawn from a generator seeded with `seed` (deterministic); for latent=modes sample i is mode i."""
+    was_training = model.training
+    model.eval()
+    gen = torch.Generator().manual_seed(seed)
+    acc = MetricAccumulator()
+    for lo in range(0, len(windows), batch):
+        index = np.arange(lo, min(lo + batch, len(windows)))
+        samples, pred, mask = model_samples(model, windows, index, k, gen)
+        acc.add_batch(samples, pred, mask)
+    model.train(was_training)
+    return acc.scores()
+
+
+def evaluate_baseline(windows, predict, batch: int = 4096) -> Scores:
+    """predict(obs (n, 11, 3)) -> (K, n, 12, 3) per agent."""
+    acc = MetricAccumulator()
+    max_agents = int(windows.n_agents.max())
+    for lo in range(0, len(windows), batch):
+        index = np.arange(lo, min(lo + batch, len(windows)))
+        obs, pred, _, mask = pad_windows(windows, index, max_agents)
+        b, a = mask.shape
+        samples = predict(obs.reshape(b * a, 11, 3))
+        acc.add_batch(samples.reshape(samples.shape[0], b, a, 12, 3), pred, mask)
+    return acc.scores()
+
+
+def run_eval(args) -> None:
+    from .fit import load_model
+
+    torch.set_num_threads(args.threads)
+    windows = load_windows(args.test, stride=args.stride)
+    if args.every > 1:
+        windows = windows.subset(np.arange(0, len(windows), args.every))
+    rows = {"windows": len(windows), "agent_windows": int(windows.start[-1])}
+    rows["constant_velocity"] = evaluate_baseline(windows, lambda o: constant_velocity(o)[None]).as_dict()
+    if args.nn_train:
+        train = load_windows(args.nn_train, stride=args.nn_stride)
+        nn_search = NearestNeighbour(train.obs, train.pred)
+        rows["nearest_neighbour_k1"] = evaluate_baseline(windows, lambda o: nn_search.predict(o, 1)).as_dict()
+        rows[f"nearest_neighbour_k{args.k}"] = evaluate_baseline(
+            windows, lambda o: nn_search.predict(o, args.k)
+        ).as_dict()
+    for path in args.model or []:
+        model = load_model(path)
+        rows[path] = evaluate_model(model, windows, k=args.k, seed=args.seed).as_dict()
+    text = json.dumps(rows, indent=2)
+    print(text)
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(text + "\n")

@@ -1,0 +1,395 @@
+"""The TrajAirNet model family, batched over windows with padded, masked agents.
+
+The `paper` configuration is the reference TrajAirNet (castacks/trajairnet, semantics in
+docs/reference/trajairnet.md 1.3) with the same module names, so a state_dict of the
+original code loads strictly and gives the same outputs. The family (prompts/interfaces.md):
+
+* TCN encoder over the 11 observed points (weight-normed causal dilated convs, ReLU inside,
+  tanh(out + res) per block, 1x1 downsample where channels change), flattened channel-major;
+* wind: Conv1d(2->1, k=2) -> Linear(10->W) -> ReLU;
+* GAT over agents: H heads of F with ELU, concatenated, output layer to gat_in, tanh;
+  `softmax = dim0` (the reference quirk: normalised over the source i for every j) or `row`
+  (a per-row softmax over neighbours j); padded agents masked in both;
+* decoder: cat(z, c) -> MLP (tanh) -> 3 x P -> Linear(P->12) -> Verlet from obs[0], obs[10];
+  `latent = cvae` (z ~ N(0, I), CVAE encoder for training) or `modes` (K learned z vectors);
+* `frame = absolute` (raw runway-frame km) or `agent` (per-agent translation to the last
+  observed point and rotation of x10 - x0 onto +x, the absolute last position appended as 3
+  constant input channels, predictions mapped back).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+OBS_LEN = 11
+N_PRED = 12
+
+
+@dataclass
+class ModelConfig:
+    tcn_channels: list = field(default_factory=lambda: [256, 256, 12])
+    tcn_kernel: int = 4
+    dropout: float = 0.05
+    wind_out: int = 7
+    gat_heads: int = 16
+    gat_hidden: int = 256
+    gat_alpha: float = 0.2
+    softmax: str = "dim0"  # dim0 | row
+    latent: str = "cvae"  # cvae | modes
+    z_dim: int = 128
+    n_modes: int = 5
+    decoder_hidden: list = field(default_factory=lambda: [128, 128])
+    mlp_p: int = 32
+    cvae_encoder_hidden: list = field(default_factory=lambda: [128, 128])
+    frame: str = "absolute"  # absolute | agent
+    max_agents: int = 5
+    # Modules of the reference that the forward pass never uses (gat.bn1, cvae.linear):
+    # kept only so that a reference state_dict loads strictly.
+    reference_extras: bool = False
+
+    def __post_init__(self) -> None:
+        if self.softmax not in ("dim0", "row"):
+            raise ValueError(f"softmax must be dim0 or row, not {self.softmax!r}")
+        if self.latent not in ("cvae", "modes"):
+            raise ValueError(f"latent must be cvae or modes, not {self.latent!r}")
+        if self.frame not in ("absolute", "agent"):
+            raise ValueError(f"frame must be absolute or agent, not {self.frame!r}")
+        if self.tcn_channels[-1] < 1 or self.n_modes < 1 or self.max_agents < 1:
+            raise ValueError("dims must be positive")
+
+    @property
+    def input_channels(self) -> int:
+        return 3 if self.frame == "absolute" else 6
+
+    @property
+    def gat_in(self) -> int:
+        return self.tcn_channels[-1] * OBS_LEN + self.wind_out
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    @staticmethod
+    def from_dict(d: dict) -> "ModelConfig":
+        return ModelConfig(**d)
+
+
+CONFIGS = {
+    # The reference TrajAirNet (train.py defaults).
+    "paper": ModelConfig(reference_extras=True),
+    # Cortex-M4 sized: learned modes, row softmax, agent frame.
+    "m4": ModelConfig(
+        tcn_channels=[96, 96, 12],
+        gat_heads=4,
+        gat_hidden=64,
+        softmax="row",
+        latent="modes",
+        z_dim=16,
+        n_modes=5,
+        decoder_hidden=[192, 192],
+        mlp_p=32,
+        frame="agent",
+    ),
+    # Tiny configuration for tests, golden vectors and the CI smoke run.
+    "tiny": ModelConfig(
+        tcn_channels=[8, 8, 4],
+        gat_heads=2,
+        gat_hidden=8,
+        softmax="row",
+        latent="modes",
+        z_dim=4,
+        n_modes=3,
+        decoder_hidden=[16],
+        mlp_p=8,
+        frame="agent",
+        wind_out=3,
+    ),
+}
+
+
+class WeightNormConv1d(nn.Module):
+    """Conv1d with the reference's weight norm: w = g * v / ||v|| per output channel (dim 0).
+
+    Parameters are named weight_g / weight_v / bias as `torch.nn.utils.weight_norm` names them
+    in the reference's PyTorch 1.9 checkpoints."""
+
+    def __init__(self, c_in: int, c_out: int, kernel: int, dilation: int) -> None:
+        super().__init__()
+        conv = nn.Conv1d(c_in, c_out, kernel, dilation=dilation)
+        self.dilation = dilation
+        self.padding = (kernel - 1) * dilation
+        v = conv.weight.data.normal_(0, 0.1)
+        self.weight_v = nn.Parameter(v.clone())
+        self.weight_g = nn.Parameter(v.flatten(1).norm(dim=1).reshape(-1, 1, 1).clone())
+        self.bias = nn.Parameter(conv.bias.data.clone())
+
+    def folded_weight(self) -> torch.Tensor:
+        v = self.weight_v
+        return self.weight_g * v / v.flatten(1).norm(dim=1).reshape(-1, 1, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        # Causal: left padding of (k-1)*d equals the reference's symmetric padding + chomp.
+        return F.conv1d(F.pad(x, (self.padding, 0)), self.folded_weight(), self.bias, dilation=self.dilation)
+
+
+class Identity(nn.Module):
+    def forward(self, x):
+        return x
+
+
+class TemporalBlock(nn.Module):
+    def __init__(self, c_in: int, c_out: int, kernel: int, dilation: int, dropout: float) -> None:
+        super().__init__()
+        self.conv1 = WeightNormConv1d(c_in, c_out, kernel, dilation)
+        self.chomp1 = Identity()
+        self.relu1 = nn.ReLU()
+        self.dropout1 = nn.Dropout(dropout)
+        self.conv2 = WeightNormConv1d(c_out, c_out, kernel, dilation)
+        self.chomp2 = Identity()
+        self.relu2 = nn.ReLU()
+        self.dropout2 = nn.Dropout(dropout)
+        # Same layout as the reference, whose state_dict therefore holds every conv twice
+        # (conv1.* and net.0.*, conv2.* and net.4.*).
+        self.net = nn.Sequential(
+            self.conv1, self.chomp1, self.relu1, self.dropout1, self.conv2, self.chomp2, self.relu2, self.dropout2
+        )
+        self.downsample = nn.Conv1d(c_in, c_out, 1) if c_in != c_out else None
+        if self.downsample is not None:
+            self.downsample.weight.data.normal_(0, 0.01)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        res = x if self.downsample is None else self.downsample(x)
+        return torch.tanh(self.net(x) + res)
+
+
+class TemporalConvNet(nn.Module):
+    def __init__(self, c_in: int, channels: list, kernel: int, dropout: float) -> None:
+        super().__init__()
+        blocks = []
+        for i, c_out in enumerate(channels):
+            blocks.append(TemporalBlock(c_in if i == 0 else channels[i - 1], c_out, kernel, 2**i, dropout))
+        self.network = nn.Sequential(*blocks)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.network(x)
+
+
+class GraphAttentionLayer(nn.Module):
+    """h = X W (W stored (in, out)); e_ij = LeakyReLU(a[:F].h_i + a[F:].h_j)."""
+
+    def __init__(self, f_in: int, f_out: int, alpha: float) -> None:
+        super().__init__()
+        self.W = nn.Parameter(torch.empty(f_in, f_out))
+        nn.init.xavier_uniform_(self.W, gain=1.414)
+        self.a = nn.Parameter(torch.empty(2 * f_out, 1))
+        nn.init.xavier_uniform_(self.a, gain=1.414)
+        self.alpha = alpha
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor, softmax: str) -> torch.Tensor:
+        """x (B, A, f_in), mask (B, A) bool -> (B, A, f_out)."""
+        h = x @ self.W
+        f = h.shape[-1]
+        src = h @ self.a[:f, 0]  # (B, A): term of row i
+        dst = h @ self.a[f:, 0]  # (B, A): term of column j
+        e = F.leaky_relu(src[:, :, None] + dst[:, None, :], self.alpha)  # (B, i, j)
+        neg = torch.finfo(e.dtype).min
+        if softmax == "dim0":
+            # Reference quirk: normalised over i for every column j.
+            att = torch.softmax(e.masked_fill(~mask[:, :, None], neg), dim=1)
+        else:
+            att = torch.softmax(e.masked_fill(~mask[:, None, :], neg), dim=2)
+        att = att * mask[:, None, :]  # padded sources j contribute nothing
+        return att @ h
+
+
+class GAT(nn.Module):
+    def __init__(self, f_in: int, hidden: int, f_out: int, alpha: float, heads: int, extras: bool) -> None:
+        super().__init__()
+        self.heads = heads
+        for i in range(heads):
+            self.add_module(f"attention_{i}", GraphAttentionLayer(f_in, hidden, alpha))
+        self.out_att = GraphAttentionLayer(hidden * heads, f_out, alpha)
+        if extras:
+            self.bn1 = nn.BatchNorm1d(f_out)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor, softmax: str) -> torch.Tensor:
+        x = torch.cat([F.elu(getattr(self, f"attention_{i}")(x, mask, softmax)) for i in range(self.heads)], dim=-1)
+        return torch.tanh(self.out_att(x, mask, softmax))
+
+
+class MLP(nn.Module):
+    """Linear layers named MLP.L0, MLP.L1, ... as the reference CVAE."""
+
+    def __init__(self, sizes: list, act: str) -> None:
+        super().__init__()
+        self.MLP = nn.Sequential()
+        for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+            self.MLP.add_module(f"L{i}", nn.Linear(a, b))
+            self.MLP.add_module(f"A{i}", nn.ReLU() if act == "relu" else nn.Tanh())
+
+    def forward(self, x):
+        return self.MLP(x)
+
+
+class Encoder(nn.Module):
+    def __init__(self, sizes: list, latent: int) -> None:
+        super().__init__()
+        self.MLP = MLP(sizes, "relu").MLP
+        self.linear_means = nn.Linear(sizes[-1], latent)
+        self.linear_log_var = nn.Linear(sizes[-1], latent)
+
+    def forward(self, x):
+        x = self.MLP(x)
+        return self.linear_means(x), self.linear_log_var(x)
+
+
+class LatentHead(nn.Module):
+    """The reference `cvae` module: decoder (and encoder when latent = cvae)."""
+
+    def __init__(self, cfg: ModelConfig, y_features: int) -> None:
+        super().__init__()
+        cond = 2 * cfg.gat_in
+        if cfg.latent == "cvae":
+            self.encoder = Encoder([y_features + cond] + list(cfg.cvae_encoder_hidden), cfg.z_dim)
+        self.decoder = MLP([cfg.z_dim + cond] + list(cfg.decoder_hidden) + [3 * cfg.mlp_p], "tanh")
+        if cfg.reference_extras:
+            self.linear = nn.Linear(cfg.z_dim, cond)
+
+
+def verlet(acc: torch.Tensor, x0: torch.Tensor, x10: torch.Tensor) -> torch.Tensor:
+    """acc (..., 12, 3) on the 10 s grid -> positions (..., 12, 3) (reference acc_to_abs)."""
+    out = []
+    prev2, prev1 = x0, x10
+    for k in range(acc.shape[-2]):
+        p = 2 * prev1 - prev2 + acc[..., k, :]
+        out.append(p)
+        prev2, prev1 = prev1, p
+    return torch.stack(out, dim=-2)
+
+
+def agent_frame(obs: torch.Tensor):
+    """Per-agent translation + rotation about z. obs (..., 11, 3) -> (origin (..., 3), cos, sin).
+
+    Rotation R maps x10 - x0 (horizontal part) onto +x; an agent with no horizontal
+    displacement keeps the identity rotation."""
+    d = obs[..., 10, :2] - obs[..., 0, :2]
+    n = d.norm(dim=-1)
+    safe = n > 1e-9
+    c = torch.where(safe, d[..., 0] / n.clamp_min(1e-9), torch.ones_like(n))
+    s = torch.where(safe, d[..., 1] / n.clamp_min(1e-9), torch.zeros_like(n))
+    return obs[..., 10, :], c, s
+
+
+def rotate_xy(v: torch.Tensor, c: torch.Tensor, s: torch.Tensor, inverse: bool = False) -> torch.Tensor:
+    """Rotate the first two components of v (..., T, C>=2) by -angle (to agent frame) or +angle."""
+    c, s = c[..., None], s[..., None]
+    if inverse:
+        s = -s
+    x, y = v[..., 0], v[..., 1]
+    xr = c * x + s * y
+    yr = -s * x + c * y
+    return torch.cat([xr[..., None], yr[..., None], v[..., 2:]], dim=-1)
+
+
+class TrajAirNet(nn.Module):
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        k = cfg.tcn_kernel
+        self.tcn_encoder_x = TemporalConvNet(cfg.input_channels, cfg.tcn_channels, k, cfg.dropout)
+        if cfg.latent == "cvae":
+            self.tcn_encoder_y = TemporalConvNet(cfg.input_channels, cfg.tcn_channels, k, cfg.dropout)
+        self.cvae = LatentHead(cfg, cfg.tcn_channels[-1] * N_PRED)
+        self.gat = GAT(cfg.gat_in, cfg.gat_hidden, cfg.gat_in, cfg.gat_alpha, cfg.gat_heads, cfg.reference_extras)
+        self.linear_decoder = nn.Linear(cfg.mlp_p, N_PRED)
+        self.context_conv = nn.Conv1d(2, 1, 2)
+        self.context_linear = nn.Linear(OBS_LEN - 1, cfg.wind_out)
+        self.linear_decoder.weight.data.normal_(0, 0.05)
+        self.context_linear.weight.data.normal_(0, 0.05)
+        self.context_conv.weight.data.normal_(0, 0.1)
+        if cfg.latent == "modes":
+            # Spread-out initial modes so they start as distinct hypotheses.
+            self.modes = nn.Parameter(torch.randn(cfg.n_modes, cfg.z_dim))
+
+    # -- encoder -----------------------------------------------------------------------
+    def _inputs(self, obs: torch.Tensor, wind: torch.Tensor):
+        """Model-frame TCN input (B, A, C, 11) and wind (B, A, 2, 11), plus the frame."""
+        if self.cfg.frame == "absolute":
+            return obs.transpose(-1, -2), wind.transpose(-1, -2), None
+        origin, c, s = agent_frame(obs)
+        local = rotate_xy(obs - origin[..., None, :], c, s)
+        wind_local = rotate_xy(wind, c, s)
+        absolute = origin[..., None, :].expand_as(obs)
+        x = torch.cat([local, absolute], dim=-1)
+        return x.transpose(-1, -2), wind_local.transpose(-1, -2), (origin, c, s, local)
+
+    def encode(self, obs: torch.Tensor, wind: torch.Tensor, mask: torch.Tensor):
+        """obs (B, A, 11, 3), wind (B, A, 11, 2), mask (B, A) -> condition c (B, A, 2*gat_in)."""
+        b, a = obs.shape[:2]
+        x, w, frame = self._inputs(obs, wind)
+        tcn = self.tcn_encoder_x(x.reshape(b * a, x.shape[-2], OBS_LEN)).reshape(b, a, -1)
+        ctx = F.relu(self.context_linear(self.context_conv(w.reshape(b * a, 2, OBS_LEN)))).reshape(b, a, -1)
+        enc = torch.cat([tcn, ctx], dim=-1)
+        gat = self.gat(enc, mask, self.cfg.softmax)
+        return torch.cat([enc, gat], dim=-1), frame
+
+    # -- decoder -----------------------------------------------------------------------
+    def decode(self, z: torch.Tensor, c: torch.Tensor, obs: torch.Tensor, frame) -> torch.Tensor:
+        """z broadcastable to (..., B, A, Z), c (B, A, 2*gat_in) -> positions (..., B, A, 12, 3)."""
+        shape = torch.broadcast_shapes(z.shape[:-1], c.shape[:-1])
+        h = self.cvae.decoder(torch.cat([z.expand(*shape, z.shape[-1]), c.expand(*shape, c.shape[-1])], dim=-1))
+        acc = self.linear_decoder(h.reshape(*shape, 3, self.cfg.mlp_p)).transpose(-1, -2)  # (..., 12, 3)
+        if frame is None:
+            return verlet(acc, obs[..., 0, :], obs[..., 10, :])
+        origin, cos, sin, local = frame
+        pred_local = verlet(acc, local[..., 0, :], local[..., 10, :])
+        return rotate_xy(pred_local, cos, sin, inverse=True) + origin[..., None, :]
+
+    def predict(self, obs, wind, mask, z: torch.Tensor) -> torch.Tensor:
+        """z (K, Z): one z per sample shared by every agent -> (K, B, A, 12, 3)."""
+        c, frame = self.encode(obs, wind, mask)
+        return self.decode(z[:, None, None, :], c, obs, frame)
+
+    def samples(self, obs, wind, mask, k: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        if self.cfg.latent == "modes":
+            return self.predict(obs, wind, mask, self.modes[:k])
+        z = torch.randn(k, self.cfg.z_dim, generator=generator, dtype=obs.dtype)
+        return self.predict(obs, wind, mask, z)
+
+    def cvae_forward(self, obs, wind, pred, mask):
+        """Training pass of the CVAE: z from the encoder's posterior, per agent."""
+        c, frame = self.encode(obs, wind, mask)
+        b, a = obs.shape[:2]
+        if frame is None:
+            y = pred.transpose(-1, -2)
+        else:
+            origin, cos, sin, _ = frame
+            y_local = rotate_xy(pred - origin[..., None, :], cos, sin)
+            y = torch.cat([y_local, origin[..., None, :].expand_as(pred)], dim=-1).transpose(-1, -2)
+        hy = self.tcn_encoder_y(y.reshape(b * a, y.shape[-2], N_PRED)).reshape(b, a, -1)
+        mu, logvar = self.cvae.encoder(torch.cat([hy, c], dim=-1))
+        z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
+        return self.decode(z, c, obs, frame), mu, logvar
+
+
+def parameter_count(model: nn.Module, inference_only: bool = True) -> int:
+    """Parameters on the inference path (no TCN_y, CVAE encoder or unused reference modules)."""
+    total = 0
+    for name, p in model.named_parameters():
+        if inference_only and (
+            name.startswith("tcn_encoder_y.") or name.startswith("cvae.encoder.") or name.startswith("cvae.linear.")
+        ):
+            continue
+        total += p.numel()
+    return total
+
+
+def build(cfg: ModelConfig, seed: int = 0) -> TrajAirNet:
+    torch.manual_seed(seed)
+    return TrajAirNet(cfg)
+
