@@ -30,6 +30,7 @@ def main(argv=None) -> int:
     ev = sub.add_parser("eval", help="paper protocol + ASCENT reading + baselines")
     ev.add_argument("--test", nargs="+", required=True)
     ev.add_argument("--model", nargs="*", help="checkpoints (.pt) to evaluate")
+    ev.add_argument("--int8", nargs="*", help="exported .tjq8 files, run through the integer simulation")
     ev.add_argument("--nn-train", nargs="*", help="train scenes for the nearest-neighbour baseline")
     ev.add_argument("--nn-stride", type=int, default=1)
     ev.add_argument("--stride", type=int, default=1)

@@ -67,6 +67,16 @@ def run_eval(args) -> None:
         rows[f"nearest_neighbour_k{args.k}"] = evaluate_baseline(
             windows, lambda o: nn_search.predict(o, args.k)
         ).as_dict()
+    for path in args.int8 or []:
+        from .export import LoadedModel, int8_samples
+
+        qm = LoadedModel(open(path, "rb").read())
+        acc = MetricAccumulator()
+        for lo in range(0, len(windows), 256):
+            index = np.arange(lo, min(lo + 256, len(windows)))
+            obs, pred, wind, mask = pad_windows(windows, index, int(windows.n_agents[index].max()))
+            acc.add_batch(int8_samples(qm, obs, wind, mask, args.k, args.seed), pred, mask)
+        rows[path] = acc.scores().as_dict()
     for path in args.model or []:
         model = load_model(path)
         rows[path] = evaluate_model(model, windows, k=args.k, seed=args.seed).as_dict()

@@ -115,9 +115,20 @@ def run_fit(args) -> None:
     steps_per_epoch = math.ceil(len(train_w) / args.batch)
     total_steps = steps_per_epoch * args.epochs
 
+    budget_s = args.time_budget * 60 if args.time_budget else None
+    clock = {"elapsed": 0.0, "since": time.time()}
+
+    def progress(step: int) -> float:
+        """Share of the run done: by steps, or by the time budget when that is further."""
+        done = step / total_steps
+        if budget_s:
+            done = max(done, (clock["elapsed"] + time.time() - clock["since"]) / budget_s)
+        return min(done, 1.0)
+
     def lr_at(step: int) -> float:
+        # Warm-up, then cosine to 5 % of lr; it anneals fully by the end of the time budget.
         warm = min(1.0, (step + 1) / 200)
-        return args.lr * warm * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(step, total_steps) / total_steps)))
+        return args.lr * warm * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * progress(step))))
 
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
     best_path = os.path.join(args.out, "best.pt")
@@ -127,10 +138,10 @@ def run_fit(args) -> None:
         model.load_state_dict(ckpt["model_state_dict"])
         optimizer.load_state_dict(ckpt["optimizer_state_dict"])
         start_epoch, best = ckpt["epoch"] + 1, ckpt["best"]
+        clock["elapsed"] = ckpt["meta"].get("elapsed_s", 0.0)
         say(f"resumed after epoch {ckpt['epoch']} (best so far {best})")
 
     meta = {"command": " ".join(sys.argv), "train": args.train, "stride": args.stride, "seed": args.seed}
-    deadline = time.time() + args.time_budget * 60 if args.time_budget else None
     for epoch in range(start_epoch, args.epochs):
         model.train()
         gen = torch.Generator().manual_seed(args.seed * 1000 + epoch)
@@ -140,6 +151,8 @@ def run_fit(args) -> None:
             step = epoch * steps_per_epoch + i
             for group in optimizer.param_groups:
                 group["lr"] = lr_at(step)
+            if budget_s and progress(step) >= 1.0:
+                break
             idx = perm[i * args.batch : (i + 1) * args.batch]
             o, p, w, m = obs[idx], pred[idx], wind[idx], mask[idx]
             if cfg.latent == "modes":
@@ -174,10 +187,11 @@ def run_fit(args) -> None:
             f"ascent {val.ascent_ade:.4f}/{val.ascent_fde:.4f} lr {lr_at(step):.2e} "
             f"{time.time() - t0:.0f}s{' *best*' if is_best else ''}"
         )
+        meta["elapsed_s"] = clock["elapsed"] + time.time() - clock["since"]
         if is_best:
             save_checkpoint(best_path, model, None, epoch, best, meta)
         save_checkpoint(ckpt_path, model, optimizer, epoch, best, meta)
-        if deadline and time.time() > deadline:
-            say(f"time budget of {args.time_budget} min reached after epoch {epoch}")
+        if progress(step + 1) >= 1.0 and epoch + 1 < args.epochs:
+            say(f"time budget of {args.time_budget} min used up after epoch {epoch}")
             break
     say(f"done; best {best}")

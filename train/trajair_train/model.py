@@ -109,6 +109,20 @@ CONFIGS = {
         frame="agent",
         wind_out=3,
     ),
+    # Tiny, with the paper's flags (cvae, dim0 softmax, absolute frame), for format tests.
+    "tiny_cvae": ModelConfig(
+        tcn_channels=[8, 8, 4],
+        gat_heads=2,
+        gat_hidden=8,
+        softmax="dim0",
+        latent="cvae",
+        z_dim=6,
+        decoder_hidden=[16],
+        cvae_encoder_hidden=[16],
+        mlp_p=8,
+        frame="absolute",
+        wind_out=3,
+    ),
 }
 
 
@@ -279,7 +293,7 @@ def agent_frame(obs: torch.Tensor):
     displacement keeps the identity rotation."""
     d = obs[..., 10, :2] - obs[..., 0, :2]
     n = d.norm(dim=-1)
-    safe = n > 1e-9
+    safe = n >= 1e-6  # docs/model-format.md 4.8: r < 1e-6 keeps the identity
     c = torch.where(safe, d[..., 0] / n.clamp_min(1e-9), torch.ones_like(n))
     s = torch.where(safe, d[..., 1] / n.clamp_min(1e-9), torch.zeros_like(n))
     return obs[..., 10, :], c, s

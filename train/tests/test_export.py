@@ -1,0 +1,140 @@
+"""Export round trip (docs/model-format.md): write, re-read, check header / CRC / tensors,
+and the integer simulation against the float model."""
+
+import json
+import os
+import struct
+import zlib
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import SAMPLE
+from trajair_train.data import load_windows
+from trajair_train.export import (
+    FloatGraph, IntegerGraph, LoadedModel, ModelFileError, QuantizedModel, calibration_ranges,
+    int8_samples, quantize_multiplier, read_model_file, requant, write_model_file,
+)
+from trajair_train.metrics import MetricAccumulator, pad_windows
+from trajair_train.model import CONFIGS, build
+
+REPO = os.path.normpath(os.path.join(os.path.dirname(__file__), "..", ".."))
+
+
+@pytest.fixture(scope="module")
+def sample_windows():
+    return load_windows(SAMPLE)
+
+
+def _export(name, windows):
+    model = build(CONFIGS[name], seed=3).double().eval()
+    qm = QuantizedModel(model, calibration_ranges(model, windows, 200, seed=0))
+    return model, qm, write_model_file(qm, None)
+
+
+def test_quantize_multiplier_and_rounding():
+    m, s = quantize_multiplier(0.2)
+    assert 2**30 <= m < 2**31 and m * 2.0 ** (s - 31) == pytest.approx(0.2, rel=1e-9)
+    assert quantize_multiplier(0.0) == (0, 0)
+    m, s = quantize_multiplier(1.0)
+    # R(x, M, shift) with real multiplier 1.0 is the identity; 0.5 rounds half up.
+    assert list(requant(np.array([5, -5, 1 << 20]), m, s)) == [5, -5, 1 << 20]
+    m, s = quantize_multiplier(0.5)
+    assert list(requant(np.array([3, -3, 1]), m, s)) == [2, -1, 1]
+
+
+@pytest.mark.parametrize("name", ["tiny", "tiny_cvae"])
+def test_round_trip(name, sample_windows):
+    model, qm, blob = _export(name, sample_windows)
+    assert len(blob) % 4 == 0
+    assert blob[:8] == b"TRJAIRQ8"
+    version, hsize, fsize, n = struct.unpack("<HHII", blob[8:20])
+    assert (version, hsize, fsize, n) == (1, 128, len(blob), len(qm.tensors))
+    assert struct.unpack("<I", blob[-4:])[0] == zlib.crc32(blob[:-4]) & 0xFFFFFFFF
+    header, tensors = read_model_file(blob)
+    cfg = model.cfg
+    assert header["channels"][: len(cfg.tcn_channels)] == cfg.tcn_channels
+    assert header["mid"][5] == cfg.gat_in == cfg.tcn_channels[-1] * 11 + cfg.wind_out
+    assert set(tensors) == set(qm.tensors)
+    for key, (arr, scale, zp) in qm.tensors.items():
+        got, gscale, gzp = tensors[key]
+        np.testing.assert_array_equal(got, arr)
+        assert got.dtype == arr.dtype and gzp == zp and gscale == pytest.approx(scale, rel=1e-6)
+    w = tensors["tcn_encoder_x.network.0.conv1.weight"][0]
+    assert w.dtype == np.int8 and w.min() >= -127 and np.abs(w.astype(int)).max() == 127
+    # Rebuilt configuration equals the model's.
+    loaded = LoadedModel(blob)
+    for field in ("tcn_channels", "gat_heads", "gat_hidden", "softmax", "latent", "frame", "z_dim", "mlp_p"):
+        assert getattr(loaded.cfg, field) == getattr(cfg, field)
+
+
+def test_corruption_is_rejected(sample_windows):
+    _, _, blob = _export("tiny", sample_windows)
+    bad = bytearray(blob)
+    bad[200] ^= 0x40
+    with pytest.raises(ModelFileError, match="checksum"):
+        read_model_file(bytes(bad))
+    with pytest.raises(ModelFileError, match="magic"):
+        read_model_file(b"XRJAIRQ8" + blob[8:])
+    with pytest.raises(ModelFileError):
+        read_model_file(blob[:-8])
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        m = bytearray(blob)
+        m[rng.integers(len(m) - 4)] = rng.integers(256)
+        body = bytes(m[:-4])
+        m[-4:] = struct.pack("<I", zlib.crc32(body) & 0xFFFFFFFF)  # valid CRC: the parser must check fields
+        try:
+            LoadedModel(bytes(m))
+        except (ModelFileError, ValueError):
+            pass
+
+
+@pytest.mark.parametrize("name", ["tiny", "tiny_cvae"])
+def test_float_graph_is_the_torch_model_and_int8_is_close(name, sample_windows):
+    model, qm, blob = _export(name, sample_windows)
+    w = sample_windows
+    obs, pred, wind, mask = pad_windows(w, np.arange(0, len(w), 7), int(w.n_agents.max()))
+    z = torch.randn(3, model.cfg.z_dim, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    if model.cfg.latent == "modes":
+        z = model.modes.detach()[:3]
+    with torch.no_grad():
+        ref = model.predict(torch.from_numpy(obs), torch.from_numpy(wind), torch.from_numpy(mask), z).numpy()
+    fg = FloatGraph(model).predict(obs, wind, mask, z.numpy())
+    assert np.abs(fg - ref)[:, mask].max() < 1e-9
+    # Integer simulation from the file as written: close to float on the ADE.
+    loaded = LoadedModel(blob)
+    ig = IntegerGraph(loaded)
+    zq = ig.z_codes(z.numpy()) if model.cfg.latent == "cvae" else loaded.t("latent.modes")[:3].astype(np.int64)
+    q = ig.predict(obs, wind, mask, zq)
+    err = np.sqrt(((q - ref) ** 2).sum(-1))[:, mask]
+    truth_err = np.sqrt(((ref - pred[None]) ** 2).sum(-1))[:, mask]
+    assert err.mean() < 0.05 * truth_err.mean()
+    a, b = MetricAccumulator(), MetricAccumulator()
+    a.add_batch(ref, pred, mask)
+    b.add_batch(int8_samples(loaded, obs, wind, mask, 3, 0) if model.cfg.latent == "modes" else q, pred, mask)
+    assert abs(b.scores().paper_ade - a.scores().paper_ade) < 0.03 * a.scores().paper_ade
+
+
+@pytest.mark.parametrize("name", ["tiny", "tiny_cvae"])
+def test_committed_test_models_parse_and_match_their_golden_vectors(name):
+    path = os.path.join(REPO, "models", "test", f"{name}.tjq8")
+    loaded = LoadedModel(open(path, "rb").read())
+    golden = json.load(open(os.path.join(REPO, "models", "test", f"{name}.golden.json")))
+    assert golden["format"] == "trajair-golden" and golden["model"] == f"{name}.tjq8"
+    counts = [len(s["obs"]) for s in golden["scenes"]]
+    assert {1, 3, 5} <= set(counts)
+    ig = IntegerGraph(loaded)
+    for scene in golden["scenes"]:
+        obs = np.array(scene["obs"])[None]
+        wind = np.array(scene["wind"])[None]
+        mask = np.ones((1, obs.shape[1]), dtype=bool)
+        for s in scene["samples"]:
+            if s["mode"] is not None:
+                zq = loaded.t("latent.modes")[[s["mode"]]].astype(np.int64)
+            else:
+                zq = ig.z_codes(np.array(s["z"])[None])
+            got = ig.predict(obs, wind, mask, zq)[0, 0]
+            np.testing.assert_allclose(got, np.array(s["int8_pred"]), atol=1e-9)
+            assert np.abs(got - np.array(s["float_pred"])).max() < 0.25
