@@ -98,6 +98,10 @@ def run_fit(args) -> None:
     cfg = CONFIGS[args.config] if args.config in CONFIGS else ModelConfig.from_dict(json.loads(args.config))
     all_train = load_windows(args.train, stride=args.stride, progress=True)
     train_w, val_w = train_val_split(all_train, args.val_fraction, args.seed)
+    if len(val_w) == 0:
+        # A single scene file (e.g. the smoke run on the test fixture): nothing to hold out.
+        val_w = train_w
+        print("warning: no scene to hold out; validating on the training windows", file=sys.stderr)
     if args.val_stride > 1:
         val_w = val_w.subset(np.arange(0, len(val_w), args.val_stride))
     max_agents = max(cfg.max_agents, int(all_train.n_agents.max()))
