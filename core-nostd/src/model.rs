@@ -1,1 +1,1264 @@
-//! (module under construction: see the issue tracker)
+//! Int8 TrajAirNet: the model file read in place (`docs/model-format.md`, version 1) and
+//! the integer forward pass built from [`crate::kernels`].
+//!
+//! * [`Model::parse`] checks magic, version, header, CRC-32, every table entry, every
+//!   tensor's dtype / shape against the configuration and the compile-time capacities, and
+//!   every requantisation multiplier; a bad file is a [`ModelError`], never a panic.
+//! * Scratch memory is a [`Scratch<N>`] sized at compile time for `N` agents
+//!   (`N <= MAX_AGENTS = 8`); nothing is allocated.
+//! * Best-of-N as the paper does it: [`Model::encode`] runs the TCN, wind and GAT stages
+//!   once per scene; [`Model::decode`] runs the decoder and Verlet integration once per
+//!   latent sample (a z from [`ZGenerator`] / the caller, or learned mode k).
+use core::fmt::Write as _;
+
+use crate::kernels::activation::{leaky_relu_i32, QParams};
+use crate::kernels::conv1d::{conv_valid, CausalConv, ZeroPoints};
+use crate::kernels::gemm::{self, ShapeError};
+use crate::kernels::requant::{quantize_input, requant8, Multiplier};
+use crate::kernels::softmax::{attention_softmax, SoftmaxMode};
+use crate::kernels::verlet;
+
+/// Agents per scene the scratch memory can hold at most.
+pub const MAX_AGENTS: usize = 8;
+/// Observed points (paper 11).
+pub const MAX_T: usize = 16;
+/// Output points (paper 12).
+pub const MAX_Q: usize = 16;
+/// TCN channels of any block.
+pub const MAX_TCN_CHANNELS: usize = 256;
+/// TCN blocks.
+pub const MAX_TCN_BLOCKS: usize = 8;
+/// `input channels * kernel` of any TCN convolution (paper 256 * 4).
+pub const MAX_COL: usize = 1024;
+/// GAT heads.
+pub const MAX_HEADS: usize = 32;
+/// GAT hidden size per head.
+pub const MAX_GAT_HIDDEN: usize = 512;
+/// GAT width G (= TCN output * T + wind features; paper 139).
+pub const MAX_GAT_WIDTH: usize = 256;
+/// Latent size Z.
+pub const MAX_LATENT: usize = 256;
+/// Decoder layer width.
+pub const MAX_DECODER: usize = 512;
+/// Decoder layers.
+pub const MAX_DECODER_LAYERS: usize = 8;
+/// linear_decoder input P.
+pub const MAX_MLP: usize = 64;
+/// Learned modes K.
+pub const MAX_MODES: usize = 16;
+/// Wind features W.
+pub const MAX_WIND_OUT: usize = 32;
+/// Model input channels (6 in the `agent` frame).
+pub const MAX_TRAJ_CHANNELS: usize = 6;
+const MAX_DENSE_IN: usize = MAX_LATENT + 2 * MAX_GAT_WIDTH;
+const MAX_ROW: usize = if MAX_DENSE_IN > MAX_DECODER { MAX_DENSE_IN } else { MAX_DECODER };
+
+/// Format identification.
+pub const MAGIC: [u8; 8] = *b"TRJAIRQ8";
+pub const FORMAT_VERSION: u16 = 1;
+const HEADER_SIZE: usize = 128;
+const ENTRY_SIZE: usize = 100;
+/// Position unit of the Verlet integration: 1 mm in km.
+pub const POSITION_UNIT_KM: f64 = 1e-6;
+
+/// Why a model file was rejected (or a call's arguments were).
+#[derive(Clone, Debug, PartialEq)]
+pub enum ModelError {
+    TooShort,
+    BadMagic,
+    UnsupportedVersion(u16),
+    BadHeader(&'static str),
+    SizeMismatch { header: u32, actual: usize },
+    BadChecksum { stored: u32, computed: u32 },
+    BadConfig(&'static str),
+    BadTensorEntry { index: usize, what: &'static str },
+    DuplicateTensor { index: usize },
+    MissingTensor(heapless::String<64>),
+    TensorDtype(heapless::String<64>),
+    TensorShape(heapless::String<64>),
+    BadMultiplier(heapless::String<64>),
+    /// A call asked for more agents than the scratch holds, or none.
+    AgentCount(usize),
+    /// A latent vector of the wrong length, or a mode index out of range.
+    BadLatent,
+    /// Internal shape inconsistency (a bug, reported instead of panicking).
+    Shape,
+}
+
+impl From<ShapeError> for ModelError {
+    fn from(_: ShapeError) -> Self {
+        ModelError::Shape
+    }
+}
+
+impl core::fmt::Display for ModelError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ModelError::TooShort => write!(f, "model file too short"),
+            ModelError::BadMagic => write!(f, "not a trajair int8 model (bad magic)"),
+            ModelError::UnsupportedVersion(v) => write!(f, "unsupported model format version {v}"),
+            ModelError::BadHeader(w) => write!(f, "bad model header: {w}"),
+            ModelError::SizeMismatch { header, actual } => {
+                write!(f, "model file size {actual} differs from the header's {header}")
+            }
+            ModelError::BadChecksum { stored, computed } => {
+                write!(f, "model CRC-32 mismatch: stored {stored:08x}, computed {computed:08x}")
+            }
+            ModelError::BadConfig(w) => write!(f, "bad model configuration: {w}"),
+            ModelError::BadTensorEntry { index, what } => write!(f, "bad tensor table entry {index}: {what}"),
+            ModelError::DuplicateTensor { index } => write!(f, "duplicate tensor name at entry {index}"),
+            ModelError::MissingTensor(n) => write!(f, "missing tensor {n}"),
+            ModelError::TensorDtype(n) => write!(f, "tensor {n} has the wrong dtype"),
+            ModelError::TensorShape(n) => write!(f, "tensor {n} has the wrong shape"),
+            ModelError::BadMultiplier(n) => write!(f, "tensor {n} holds an invalid requantisation multiplier"),
+            ModelError::AgentCount(n) => write!(f, "{n} agents: must be 1..=scratch capacity"),
+            ModelError::BadLatent => write!(f, "latent vector or mode index does not fit the model"),
+            ModelError::Shape => write!(f, "internal shape error"),
+        }
+    }
+}
+
+/// Tensor element types of the file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dtype {
+    I8 = 1,
+    I32 = 2,
+    F32 = 3,
+    U8 = 4,
+}
+
+impl Dtype {
+    fn from_code(c: u8) -> Option<Self> {
+        Some(match c {
+            1 => Dtype::I8,
+            2 => Dtype::I32,
+            3 => Dtype::F32,
+            4 => Dtype::U8,
+            _ => return None,
+        })
+    }
+    fn size(self) -> usize {
+        match self {
+            Dtype::I8 | Dtype::U8 => 1,
+            Dtype::I32 | Dtype::F32 => 4,
+        }
+    }
+}
+
+/// How z is obtained (`latent` flag).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LatentKind {
+    Cvae,
+    Modes,
+}
+
+/// Input frame (`frame` flag).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InputFrame {
+    Absolute,
+    Agent,
+}
+
+/// The configuration of the header (section 2 of the format).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Config {
+    pub softmax: SoftmaxMode,
+    pub latent: LatentKind,
+    pub frame: InputFrame,
+    pub obs_len: usize,
+    pub pred_len: usize,
+    pub traj_channels: usize,
+    pub tcn_kernel: usize,
+    pub tcn_blocks: usize,
+    pub tcn_channels: [usize; MAX_TCN_BLOCKS],
+    pub wind_in: usize,
+    pub wind_kernel: usize,
+    pub wind_out: usize,
+    pub heads: usize,
+    pub hidden: usize,
+    pub gat_width: usize,
+    pub latent_size: usize,
+    pub modes: usize,
+    pub decoder_layers: usize,
+    pub decoder_sizes: [usize; MAX_DECODER_LAYERS],
+    pub mlp: usize,
+    pub leaky_slope: f32,
+}
+
+impl Config {
+    /// Output channels of the last TCN block.
+    pub fn tcn_out(&self) -> usize {
+        self.tcn_channels[self.tcn_blocks.saturating_sub(1).min(MAX_TCN_BLOCKS - 1)]
+    }
+    /// Input length of the decoder (z + c).
+    pub fn decoder_in(&self) -> usize {
+        self.latent_size + 2 * self.gat_width
+    }
+    /// Multiply-accumulates of one scene encode (TCN with padded taps, wind, GAT) for
+    /// `agents` agents, and of one decode: for benchmarks and the instruction counts.
+    pub fn macs(&self, agents: usize) -> (u64, u64) {
+        let t = self.obs_len as u64;
+        let a = agents as u64;
+        let k = self.tcn_kernel as u64;
+        let mut tcn = 0u64;
+        let mut c_in = self.traj_channels as u64;
+        for &c in &self.tcn_channels[..self.tcn_blocks] {
+            let c = c as u64;
+            tcn += t * c * c_in * k + t * c * c * k;
+            if c_in != c {
+                tcn += t * c * c_in;
+            }
+            c_in = c;
+        }
+        let g = self.gat_width as u64;
+        let f = self.hidden as u64;
+        let h = self.heads as u64;
+        let gat = h * (a * g * f + 2 * a * f + a * a * f) + a * h * f * g + 2 * a * g + a * a * g;
+        let mut dec = 0u64;
+        let mut d_in = self.decoder_in() as u64;
+        for &d in &self.decoder_sizes[..self.decoder_layers] {
+            dec += d_in * d as u64;
+            d_in = d as u64;
+        }
+        dec += 3 * (self.mlp as u64) * (self.pred_len as u64);
+        (a * tcn + gat, a * dec)
+    }
+}
+
+/// Little-endian i32 values viewed in place (any alignment).
+#[derive(Clone, Copy, Debug)]
+struct I32s<'a>(&'a [u8]);
+
+impl I32s<'_> {
+    #[inline(always)]
+    fn get(&self, i: usize) -> i32 {
+        match self.0.get(4 * i..4 * i + 4) {
+            Some(b) => i32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+            None => 0,
+        }
+    }
+}
+
+fn as_i8(b: &[u8]) -> &[i8] {
+    // SAFETY: i8 and u8 have the same size, alignment and validity (every bit pattern).
+    unsafe { core::slice::from_raw_parts(b.as_ptr() as *const i8, b.len()) }
+}
+
+fn lut_ref(b: &[u8]) -> Option<&[i8; 256]> {
+    as_i8(b).try_into().ok()
+}
+
+#[derive(Clone, Copy, Debug)]
+struct TensorRef<'a> {
+    dtype: Dtype,
+    rank: usize,
+    shape: [usize; 4],
+    data: &'a [u8],
+    qp: QParams,
+}
+
+/// One integer layer: int8 weights `[rows, row_len]`, int32 bias, per-row multiplier.
+#[derive(Clone, Copy, Debug)]
+struct Dense<'a> {
+    w: &'a [i8],
+    rows: usize,
+    row_len: usize,
+    bias: I32s<'a>,
+    requant: I32s<'a>,
+    out: QParams,
+}
+
+impl Dense<'_> {
+    #[inline(always)]
+    fn mult(&self, r: usize) -> Multiplier {
+        Multiplier::new(self.requant.get(2 * r), self.requant.get(2 * r + 1)).unwrap_or(Multiplier::ZERO)
+    }
+    fn init_acc(&self, cols: usize, acc: &mut [i32]) -> Result<(), ModelError> {
+        let n = cols * self.rows;
+        let acc = acc.get_mut(..n).ok_or(ModelError::Shape)?;
+        for (i, a) in acc.iter_mut().enumerate() {
+            *a = self.bias.get(i % self.rows);
+        }
+        Ok(())
+    }
+    /// `acc[c][r] = bias[r] + W[r] . x[c]`.
+    fn run(&self, x: &[i16], cols: usize, acc: &mut [i32]) -> Result<(), ModelError> {
+        self.init_acc(cols, acc)?;
+        gemm::gemm_acc(self.w, self.row_len, self.rows, self.row_len, x, cols, acc)?;
+        Ok(())
+    }
+    /// `acc[c][r] -> out[c][r]` int8 codes.
+    fn requant_to(&self, acc: &[i32], cols: usize, relu: bool, out: &mut [i8]) -> Result<(), ModelError> {
+        let n = cols * self.rows;
+        let (acc, out) = (acc.get(..n).ok_or(ModelError::Shape)?, out.get_mut(..n).ok_or(ModelError::Shape)?);
+        for (i, (a, o)) in acc.iter().zip(out.iter_mut()).enumerate() {
+            *o = requant8(*a, self.mult(i % self.rows), self.out.zero_point, relu);
+        }
+        Ok(())
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Residual<'a> {
+    Downsample(Dense<'a>),
+    Identity(I32s<'a>),
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Block<'a> {
+    conv: CausalConv,
+    conv1: Dense<'a>,
+    conv2: Dense<'a>,
+    residual: Residual<'a>,
+    lut: &'a [i8; 256],
+    out: QParams,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct GatLayer<'a> {
+    w: Dense<'a>,
+    a: &'a [i8],
+    softmax: Multiplier,
+    aggregate: Multiplier,
+    pre: QParams,
+    lut: &'a [i8; 256],
+    out: QParams,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct DecoderLayer<'a> {
+    dense: Dense<'a>,
+    lut: &'a [i8; 256],
+    out: QParams,
+}
+
+/// One agent's observed inputs in the TrajAir runway frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AgentInput {
+    /// (x, y, z) km, index 0 = t-10 s ... `obs_len-1` = t.
+    pub obs: [[f64; 3]; MAX_T],
+    /// (wx, wy) m/s at the same times.
+    pub wind: [[f64; 2]; MAX_T],
+}
+
+/// One agent's predicted points (x, y, z) km, +10 s ... (`pred_len` used).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AgentPrediction {
+    pub points: [[f64; 3]; MAX_Q],
+}
+
+/// Where a decoder pass takes its latent from.
+#[derive(Clone, Copy, Debug)]
+pub enum Latent<'z> {
+    /// int8 codes of z (`latent.z` quantisation), length Z.
+    Codes(&'z [i8]),
+    /// Learned mode k (latent=modes).
+    Mode(usize),
+}
+
+/// Per-agent frame transform (the `agent` frame's rotation; identity otherwise).
+#[derive(Clone, Copy, Debug, Default)]
+struct AgentFrame {
+    cos: f64,
+    sin: f64,
+    origin: [f64; 3],
+    first_mm: [i32; 3],
+    last_mm: [i32; 3],
+}
+
+/// All scratch memory of a scene with up to `N` agents, sized at compile time.
+pub struct Scratch<const N: usize> {
+    agents: usize,
+    col: [i16; MAX_T * MAX_COL],
+    acc: [i32; MAX_T * MAX_TCN_CHANNELS],
+    resid: [i32; MAX_T * MAX_TCN_CHANNELS],
+    act_x: [i8; MAX_T * MAX_TCN_CHANNELS],
+    act_h: [i8; MAX_T * MAX_TCN_CHANNELS],
+    gat_in: [[i8; MAX_GAT_WIDTH]; N],
+    gat_out: [[i8; MAX_GAT_WIDTH]; N],
+    wide: [[i16; MAX_ROW]; N],
+    wide2: [[i16; MAX_ROW]; N],
+    hh: [[i8; MAX_GAT_HIDDEN]; N],
+    dacc: [[i32; MAX_ROW]; N],
+    out_acc: [[i32; MAX_GAT_WIDTH]; N],
+    codes: [[i8; MAX_ROW]; N],
+    logits: [i32; MAX_AGENTS * MAX_AGENTS],
+    probs: [i32; MAX_AGENTS * MAX_AGENTS],
+    frames: [AgentFrame; N],
+}
+
+impl<const N: usize> Scratch<N> {
+    /// Zeroed scratch (a `const fn`, so it can be a `static`).
+    pub const fn new() -> Self {
+        Scratch {
+            agents: 0,
+            col: [0; MAX_T * MAX_COL],
+            acc: [0; MAX_T * MAX_TCN_CHANNELS],
+            resid: [0; MAX_T * MAX_TCN_CHANNELS],
+            act_x: [0; MAX_T * MAX_TCN_CHANNELS],
+            act_h: [0; MAX_T * MAX_TCN_CHANNELS],
+            gat_in: [[0; MAX_GAT_WIDTH]; N],
+            gat_out: [[0; MAX_GAT_WIDTH]; N],
+            wide: [[0; MAX_ROW]; N],
+            wide2: [[0; MAX_ROW]; N],
+            hh: [[0; MAX_GAT_HIDDEN]; N],
+            dacc: [[0; MAX_ROW]; N],
+            out_acc: [[0; MAX_GAT_WIDTH]; N],
+            codes: [[0; MAX_ROW]; N],
+            logits: [0; MAX_AGENTS * MAX_AGENTS],
+            probs: [0; MAX_AGENTS * MAX_AGENTS],
+            frames: [AgentFrame { cos: 1.0, sin: 0.0, origin: [0.0; 3], first_mm: [0; 3], last_mm: [0; 3] }; N],
+        }
+    }
+
+    /// Agents of the scene last encoded.
+    pub fn agents(&self) -> usize {
+        self.agents
+    }
+
+    /// The int8 GAT output of agent `a` (after [`Model::encode`]), for diagnostics.
+    pub fn gat_out(&self, a: usize) -> Option<&[i8]> {
+        self.gat_out.get(a).map(|r| &r[..])
+    }
+    /// The int8 GAT input (TCN features then wind features) of agent `a`.
+    pub fn gat_in(&self, a: usize) -> Option<&[i8]> {
+        self.gat_in.get(a).map(|r| &r[..])
+    }
+}
+
+impl<const N: usize> Default for Scratch<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// A parsed model, borrowing the file bytes.
+pub struct Model<'a> {
+    config: Config,
+    traj_q: [QParams; MAX_TRAJ_CHANNELS],
+    traj_zp: [i32; MAX_TRAJ_CHANNELS],
+    wind_q: [QParams; 2],
+    wind_zp: [i32; 2],
+    blocks: heapless::Vec<Block<'a>, MAX_TCN_BLOCKS>,
+    context_conv: Dense<'a>,
+    context_linear: Dense<'a>,
+    leaky: Multiplier,
+    heads: heapless::Vec<GatLayer<'a>, MAX_HEADS>,
+    out_att: GatLayer<'a>,
+    z: QParams,
+    modes: &'a [i8],
+    decoder: heapless::Vec<DecoderLayer<'a>, MAX_DECODER_LAYERS>,
+    linear_decoder: Dense<'a>,
+}
+
+/// CRC-32 (IEEE 802.3, reflected 0xEDB88320), bitwise with a 16-entry table.
+pub fn crc32(data: &[u8]) -> u32 {
+    const fn table() -> [u32; 16] {
+        let mut t = [0u32; 16];
+        let mut i = 0;
+        while i < 16 {
+            let mut c = i as u32;
+            let mut k = 0;
+            while k < 4 {
+                c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+                k += 1;
+            }
+            t[i] = c;
+            i += 1;
+        }
+        t
+    }
+    const T: [u32; 16] = table();
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in data {
+        crc = T[((crc ^ b as u32) & 15) as usize] ^ (crc >> 4);
+        crc = T[((crc ^ (b as u32 >> 4)) & 15) as usize] ^ (crc >> 4);
+    }
+    !crc
+}
+
+fn rd_u16(b: &[u8], off: usize) -> u16 {
+    b.get(off..off + 2).map(|s| u16::from_le_bytes([s[0], s[1]])).unwrap_or(0)
+}
+fn rd_u32(b: &[u8], off: usize) -> u32 {
+    b.get(off..off + 4).map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]])).unwrap_or(0)
+}
+
+fn name_of(args: core::fmt::Arguments<'_>) -> heapless::String<64> {
+    let mut s = heapless::String::new();
+    let _ = s.write_fmt(args);
+    s
+}
+
+struct Table<'a> {
+    bytes: &'a [u8],
+    count: usize,
+}
+
+impl<'a> Table<'a> {
+    fn entry_name(&self, i: usize) -> &'a [u8] {
+        let e = &self.bytes[HEADER_SIZE + i * ENTRY_SIZE..HEADER_SIZE + i * ENTRY_SIZE + 64];
+        let end = e.iter().position(|&c| c == 0).unwrap_or(64);
+        &e[..end]
+    }
+
+    fn entry(&self, i: usize) -> TensorRef<'a> {
+        let base = HEADER_SIZE + i * ENTRY_SIZE;
+        let b = self.bytes;
+        let dtype = Dtype::from_code(b[base + 64]).unwrap_or(Dtype::U8);
+        let rank = b[base + 65] as usize;
+        let mut shape = [0usize; 4];
+        for (d, s) in shape.iter_mut().enumerate() {
+            *s = rd_u32(b, base + 68 + 4 * d) as usize;
+        }
+        let off = rd_u32(b, base + 84) as usize;
+        let len = rd_u32(b, base + 88) as usize;
+        let scale = f32::from_bits(rd_u32(b, base + 92));
+        let zero_point = rd_u32(b, base + 96) as i32;
+        TensorRef { dtype, rank, shape, data: &b[off..off + len], qp: QParams { scale, zero_point } }
+    }
+
+    fn find(&self, name: &str) -> Option<TensorRef<'a>> {
+        (0..self.count).find(|&i| self.entry_name(i) == name.as_bytes()).map(|i| self.entry(i))
+    }
+
+    fn get(&self, name: &heapless::String<64>, dtype: Dtype, shape: &[usize]) -> Result<TensorRef<'a>, ModelError> {
+        let t = self.find(name).ok_or_else(|| ModelError::MissingTensor(name.clone()))?;
+        if t.dtype != dtype {
+            return Err(ModelError::TensorDtype(name.clone()));
+        }
+        if t.rank != shape.len() || t.shape[..t.rank] != *shape {
+            return Err(ModelError::TensorShape(name.clone()));
+        }
+        Ok(t)
+    }
+
+    fn requant(&self, name: &heapless::String<64>, rows: usize) -> Result<(I32s<'a>, QParams), ModelError> {
+        let t = self.get(name, Dtype::I32, &[rows, 2])?;
+        let v = I32s(t.data);
+        for r in 0..rows {
+            if Multiplier::new(v.get(2 * r), v.get(2 * r + 1)).is_err() {
+                return Err(ModelError::BadMultiplier(name.clone()));
+            }
+        }
+        check_qparams(name, t.qp)?;
+        Ok((v, t.qp))
+    }
+
+    fn multiplier(&self, name: &heapless::String<64>) -> Result<Multiplier, ModelError> {
+        let t = self.get(name, Dtype::I32, &[2])?;
+        let v = I32s(t.data);
+        Multiplier::new(v.get(0), v.get(1)).map_err(|_| ModelError::BadMultiplier(name.clone()))
+    }
+
+    fn lut(&self, name: &heapless::String<64>) -> Result<(&'a [i8; 256], QParams), ModelError> {
+        let t = self.get(name, Dtype::I8, &[256])?;
+        check_qparams(name, t.qp)?;
+        Ok((lut_ref(t.data).ok_or(ModelError::Shape)?, t.qp))
+    }
+
+    /// `{prefix}.weight` of `shape` (its product is rows x row_len), `.bias`, `.requant`.
+    fn dense(&self, prefix: core::fmt::Arguments<'_>, shape: &[usize]) -> Result<Dense<'a>, ModelError> {
+        let p = name_of(prefix);
+        let rows = shape[0];
+        let row_len: usize = shape[1..].iter().product();
+        let w = self.get(&name_of(format_args!("{p}.weight")), Dtype::I8, shape)?;
+        let bias = self.get(&name_of(format_args!("{p}.bias")), Dtype::I32, &[rows])?;
+        let (requant, out) = self.requant(&name_of(format_args!("{p}.requant")), rows)?;
+        Ok(Dense { w: as_i8(w.data), rows, row_len, bias: I32s(bias.data), requant, out })
+    }
+}
+
+fn check_qparams(name: &heapless::String<64>, qp: QParams) -> Result<(), ModelError> {
+    if !(qp.scale.is_finite() && qp.scale >= 0.0 && (-128..=127).contains(&qp.zero_point)) {
+        return Err(ModelError::TensorShape(name.clone()));
+    }
+    Ok(())
+}
+
+fn parse_config(b: &[u8]) -> Result<Config, ModelError> {
+    let flags = rd_u32(b, 28);
+    if flags & !0x3f != 0 {
+        return Err(ModelError::BadHeader("unknown flag bits"));
+    }
+    let softmax = match flags & 3 {
+        0 => SoftmaxMode::Dim0,
+        1 => SoftmaxMode::Row,
+        _ => return Err(ModelError::BadConfig("softmax flag")),
+    };
+    let latent = match (flags >> 2) & 3 {
+        0 => LatentKind::Cvae,
+        1 => LatentKind::Modes,
+        _ => return Err(ModelError::BadConfig("latent flag")),
+    };
+    let frame = match (flags >> 4) & 3 {
+        0 => InputFrame::Absolute,
+        1 => InputFrame::Agent,
+        _ => return Err(ModelError::BadConfig("frame flag")),
+    };
+    let u = |off| rd_u16(b, off) as usize;
+    let mut tcn_channels = [0usize; MAX_TCN_BLOCKS];
+    for (i, c) in tcn_channels.iter_mut().enumerate() {
+        *c = u(44 + 2 * i);
+    }
+    let mut decoder_sizes = [0usize; MAX_DECODER_LAYERS];
+    for (i, d) in decoder_sizes.iter_mut().enumerate() {
+        *d = u(80 + 2 * i);
+    }
+    let c = Config {
+        softmax,
+        latent,
+        frame,
+        obs_len: u(32),
+        pred_len: u(34),
+        traj_channels: u(36),
+        tcn_kernel: u(38),
+        tcn_blocks: u(40),
+        tcn_channels,
+        wind_in: u(60),
+        wind_kernel: u(62),
+        wind_out: u(64),
+        heads: u(66),
+        hidden: u(68),
+        gat_width: u(70),
+        latent_size: u(72),
+        modes: u(74),
+        decoder_layers: u(76),
+        decoder_sizes,
+        mlp: u(96),
+        leaky_slope: f32::from_bits(rd_u32(b, 100)),
+    };
+    let bad = |w| Err(ModelError::BadConfig(w));
+    if !(2..=MAX_T).contains(&c.obs_len) {
+        return bad("obs_len");
+    }
+    if !(1..=MAX_Q).contains(&c.pred_len) {
+        return bad("pred_len");
+    }
+    let want_channels = if frame == InputFrame::Agent { 6 } else { 3 };
+    if c.traj_channels != want_channels {
+        return bad("traj input channels do not match the frame flag");
+    }
+    if !(1..=8).contains(&c.tcn_kernel) || !(1..=MAX_TCN_BLOCKS).contains(&c.tcn_blocks) {
+        return bad("tcn kernel / blocks");
+    }
+    let mut c_in = c.traj_channels;
+    for (i, &ch) in c.tcn_channels.iter().enumerate() {
+        if i < c.tcn_blocks {
+            if !(1..=MAX_TCN_CHANNELS).contains(&ch) || c_in * c.tcn_kernel > MAX_COL || ch * c.tcn_kernel > MAX_COL {
+                return bad("tcn channels");
+            }
+            // dilation 2^i must keep the index arithmetic small
+            c_in = ch;
+        } else if ch != 0 {
+            return bad("unused tcn channel slots must be 0");
+        }
+    }
+    if c.wind_in != 2 || c.wind_kernel == 0 || c.wind_kernel > c.obs_len || !(1..=MAX_WIND_OUT).contains(&c.wind_out) {
+        return bad("wind dims");
+    }
+    if c.gat_width != c.tcn_out() * c.obs_len + c.wind_out || c.gat_width > MAX_GAT_WIDTH {
+        return bad("gat width must be tcn_out*obs_len + wind_out and fit");
+    }
+    if !(1..=MAX_HEADS).contains(&c.heads) || !(1..=MAX_GAT_HIDDEN).contains(&c.hidden) || c.heads * c.hidden > 4096 {
+        return bad("gat heads / hidden");
+    }
+    if !(1..=MAX_LATENT).contains(&c.latent_size) {
+        return bad("latent size");
+    }
+    match latent {
+        LatentKind::Cvae if c.modes != 0 => return bad("modes must be 0 for latent=cvae"),
+        LatentKind::Modes if !(1..=MAX_MODES).contains(&c.modes) => return bad("modes count"),
+        _ => {}
+    }
+    if !(1..=MAX_DECODER_LAYERS).contains(&c.decoder_layers) {
+        return bad("decoder layers");
+    }
+    for (i, &d) in c.decoder_sizes.iter().enumerate() {
+        if i < c.decoder_layers {
+            if !(1..=MAX_DECODER).contains(&d) {
+                return bad("decoder size");
+            }
+        } else if d != 0 {
+            return bad("unused decoder slots must be 0");
+        }
+    }
+    if !(1..=MAX_MLP).contains(&c.mlp) || c.decoder_sizes[c.decoder_layers - 1] != 3 * c.mlp {
+        return bad("last decoder size must be 3 * mlp");
+    }
+    if c.decoder_in() > MAX_DENSE_IN {
+        return bad("decoder input too large");
+    }
+    Ok(c)
+}
+
+fn validate_table(bytes: &[u8], count: usize, payload: usize, end: usize) -> Result<(), ModelError> {
+    for i in 0..count {
+        let base = HEADER_SIZE + i * ENTRY_SIZE;
+        let bad = |what| Err(ModelError::BadTensorEntry { index: i, what });
+        let name = &bytes[base..base + 64];
+        let len = name.iter().position(|&c| c == 0).unwrap_or(64);
+        if len == 0 || len > 63 || name[len..].iter().any(|&c| c != 0) || !name[..len].iter().all(|c| c.is_ascii_graphic()) {
+            return bad("name");
+        }
+        let Some(dtype) = Dtype::from_code(bytes[base + 64]) else { return bad("dtype") };
+        let rank = bytes[base + 65] as usize;
+        if !(1..=4).contains(&rank) || rd_u16(bytes, base + 66) != 0 {
+            return bad("rank");
+        }
+        let mut count_elems: u64 = 1;
+        for d in 0..4 {
+            let s = rd_u32(bytes, base + 68 + 4 * d) as u64;
+            if d < rank {
+                count_elems = count_elems.saturating_mul(s);
+            } else if s != 0 {
+                return bad("shape beyond rank");
+            }
+        }
+        let off = rd_u32(bytes, base + 84) as usize;
+        let length = rd_u32(bytes, base + 88) as usize;
+        if count_elems.saturating_mul(dtype.size() as u64) != length as u64 {
+            return bad("length != shape product * dtype size");
+        }
+        if !off.is_multiple_of(4) || off < payload || off.checked_add(length).is_none_or(|e| e > end) {
+            return bad("data offset");
+        }
+        for j in 0..i {
+            let bj = HEADER_SIZE + j * ENTRY_SIZE;
+            if bytes[bj..bj + 64] == bytes[base..base + 64] {
+                return Err(ModelError::DuplicateTensor { index: i });
+            }
+            let oj = rd_u32(bytes, bj + 84) as usize;
+            let lj = rd_u32(bytes, bj + 88) as usize;
+            if length > 0 && lj > 0 && off < oj + lj && oj < off + length {
+                return bad("overlaps another tensor");
+            }
+        }
+    }
+    Ok(())
+}
+
+impl<'a> Model<'a> {
+    /// Reads and checks a model file in place.
+    pub fn parse(bytes: &'a [u8]) -> Result<Self, ModelError> {
+        if bytes.len() < HEADER_SIZE + 4 {
+            return Err(ModelError::TooShort);
+        }
+        if bytes[..8] != MAGIC {
+            return Err(ModelError::BadMagic);
+        }
+        let version = rd_u16(bytes, 8);
+        if version != FORMAT_VERSION {
+            return Err(ModelError::UnsupportedVersion(version));
+        }
+        if rd_u16(bytes, 10) as usize != HEADER_SIZE {
+            return Err(ModelError::BadHeader("header size"));
+        }
+        let size = rd_u32(bytes, 12);
+        if size as usize != bytes.len() {
+            return Err(ModelError::SizeMismatch { header: size, actual: bytes.len() });
+        }
+        if !bytes.len().is_multiple_of(4) {
+            return Err(ModelError::BadHeader("file size not a multiple of 4"));
+        }
+        let end = bytes.len() - 4;
+        let stored = rd_u32(bytes, end);
+        let computed = crc32(&bytes[..end]);
+        if stored != computed {
+            return Err(ModelError::BadChecksum { stored, computed });
+        }
+        let count = rd_u32(bytes, 16) as usize;
+        if rd_u32(bytes, 20) as usize != HEADER_SIZE {
+            return Err(ModelError::BadHeader("table offset"));
+        }
+        let payload = count.checked_mul(ENTRY_SIZE).and_then(|v| v.checked_add(HEADER_SIZE)).ok_or(ModelError::BadHeader("tensor count"))?;
+        if payload > end || rd_u32(bytes, 24) as usize != payload {
+            return Err(ModelError::BadHeader("payload offset / tensor count"));
+        }
+        if bytes[78..80] != [0, 0] || bytes[98..100] != [0, 0] || bytes[42..44] != [0, 0] || bytes[104..128].iter().any(|&b| b != 0) {
+            return Err(ModelError::BadHeader("reserved bytes must be zero"));
+        }
+        let config = parse_config(bytes)?;
+        validate_table(bytes, count, payload, end)?;
+        let table = Table { bytes, count };
+        Self::bind(config, &table)
+    }
+
+    fn bind(c: Config, t: &Table<'a>) -> Result<Self, ModelError> {
+        let n = |a: core::fmt::Arguments<'_>| name_of(a);
+        // inputs
+        let ts = t.get(&n(format_args!("input.traj.scale")), Dtype::F32, &[c.traj_channels])?;
+        let tz = t.get(&n(format_args!("input.traj.zero_point")), Dtype::I32, &[c.traj_channels])?;
+        let ws = t.get(&n(format_args!("input.wind.scale")), Dtype::F32, &[2])?;
+        let wz = t.get(&n(format_args!("input.wind.zero_point")), Dtype::I32, &[2])?;
+        let mut traj_q = [QParams { scale: 1.0, zero_point: 0 }; MAX_TRAJ_CHANNELS];
+        let mut traj_zp = [0i32; MAX_TRAJ_CHANNELS];
+        for ch in 0..c.traj_channels {
+            let q = QParams { scale: f32::from_bits(I32s(ts.data).get(ch) as u32), zero_point: I32s(tz.data).get(ch) };
+            if !(q.scale.is_finite() && q.scale > 0.0 && (-128..=127).contains(&q.zero_point)) {
+                return Err(ModelError::TensorShape(n(format_args!("input.traj"))));
+            }
+            traj_q[ch] = q;
+            traj_zp[ch] = q.zero_point;
+        }
+        let mut wind_q = [QParams { scale: 1.0, zero_point: 0 }; 2];
+        let mut wind_zp = [0i32; 2];
+        for ch in 0..2 {
+            let q = QParams { scale: f32::from_bits(I32s(ws.data).get(ch) as u32), zero_point: I32s(wz.data).get(ch) };
+            if !(q.scale.is_finite() && q.scale > 0.0 && (-128..=127).contains(&q.zero_point)) {
+                return Err(ModelError::TensorShape(n(format_args!("input.wind"))));
+            }
+            wind_q[ch] = q;
+            wind_zp[ch] = q.zero_point;
+        }
+        // TCN
+        let k = c.tcn_kernel;
+        let mut blocks = heapless::Vec::new();
+        let mut c_in = c.traj_channels;
+        for i in 0..c.tcn_blocks {
+            let co = c.tcn_channels[i];
+            let p = n(format_args!("tcn_encoder_x.network.{i}"));
+            let conv1 = t.dense(format_args!("{p}.conv1"), &[co, c_in, k])?;
+            let conv2 = t.dense(format_args!("{p}.conv2"), &[co, co, k])?;
+            let residual = if c_in != co {
+                let d = t.dense(format_args!("{p}.downsample"), &[co, c_in, 1])?;
+                if d.out != conv2.out {
+                    return Err(ModelError::TensorShape(n(format_args!("{p}.downsample.requant"))));
+                }
+                Residual::Downsample(d)
+            } else {
+                let (r, qp) = t.requant(&n(format_args!("{p}.residual.requant")), co)?;
+                if qp != conv2.out {
+                    return Err(ModelError::TensorShape(n(format_args!("{p}.residual.requant"))));
+                }
+                Residual::Identity(r)
+            };
+            let (lut, out) = t.lut(&n(format_args!("{p}.tanh_lut")))?;
+            let conv = CausalConv { c_in, c_out: co, kernel: k, dilation: 1 << i, t_len: c.obs_len };
+            blocks.push(Block { conv, conv1, conv2, residual, lut, out }).map_err(|_| ModelError::Shape)?;
+            c_in = co;
+        }
+        // wind
+        let t_wind = c.obs_len - c.wind_kernel + 1;
+        let context_conv = t.dense(format_args!("context_conv"), &[1, 2, c.wind_kernel])?;
+        let context_linear = t.dense(format_args!("context_linear"), &[c.wind_out, t_wind])?;
+        // GAT
+        let leaky = t.multiplier(&n(format_args!("gat.leaky_relu")))?;
+        let g = c.gat_width;
+        let f = c.hidden;
+        let gat_layer = |p: &heapless::String<64>, width: usize, in_len: usize, lut_name: heapless::String<64>| -> Result<GatLayer<'a>, ModelError> {
+            let w = t.dense(format_args!("{p}.W"), &[width, in_len])?;
+            let a = t.get(&n(format_args!("{p}.a")), Dtype::I8, &[2, width])?;
+            let softmax = t.multiplier(&n(format_args!("{p}.softmax")))?;
+            let (agg, pre) = t.requant(&n(format_args!("{p}.aggregate")), 1)?;
+            let aggregate = Multiplier::new(agg.get(0), agg.get(1)).map_err(|_| ModelError::BadMultiplier(p.clone()))?;
+            let (lut, out) = t.lut(&lut_name)?;
+            Ok(GatLayer { w, a: as_i8(a.data), softmax, aggregate, pre, lut, out })
+        };
+        let mut heads = heapless::Vec::new();
+        for h in 0..c.heads {
+            let p = n(format_args!("gat.attention_{h}"));
+            let layer = gat_layer(&p, f, g, n(format_args!("{p}.elu_lut")))?;
+            heads.push(layer).map_err(|_| ModelError::Shape)?;
+        }
+        let out_att = gat_layer(&n(format_args!("gat.out_att")), g, c.heads * f, n(format_args!("gat.tanh_lut")))?;
+        // latent
+        let zt = t.get(&n(format_args!("latent.z")), Dtype::I8, &[c.latent_size])?;
+        check_qparams(&n(format_args!("latent.z")), zt.qp)?;
+        let modes = if c.latent == LatentKind::Modes {
+            as_i8(t.get(&n(format_args!("latent.modes")), Dtype::I8, &[c.modes, c.latent_size])?.data)
+        } else {
+            &[]
+        };
+        // decoder
+        let mut decoder = heapless::Vec::new();
+        let mut d_in = c.decoder_in();
+        for i in 0..c.decoder_layers {
+            let d = c.decoder_sizes[i];
+            let dense = t.dense(format_args!("cvae.decoder.MLP.L{i}"), &[d, d_in])?;
+            let (lut, out) = t.lut(&n(format_args!("cvae.decoder.MLP.L{i}.tanh_lut")))?;
+            decoder.push(DecoderLayer { dense, lut, out }).map_err(|_| ModelError::Shape)?;
+            d_in = d;
+        }
+        let linear_decoder = t.dense(format_args!("linear_decoder"), &[c.pred_len, c.mlp])?;
+        Ok(Model {
+            config: c,
+            traj_q,
+            traj_zp,
+            wind_q,
+            wind_zp,
+            blocks,
+            context_conv,
+            context_linear,
+            leaky,
+            heads,
+            out_att,
+            z: zt.qp,
+            modes,
+            decoder,
+            linear_decoder,
+        })
+    }
+
+    /// The header's configuration.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// Quantisation of z (`latent.z`).
+    pub fn latent_qparams(&self) -> QParams {
+        self.z
+    }
+
+    /// Quantises a float z (e.g. from golden vectors) into `out[..Z]`.
+    pub fn quantize_latent(&self, z: &[f32], out: &mut [i8]) -> Result<(), ModelError> {
+        let zl = self.config.latent_size;
+        if z.len() != zl || out.len() < zl {
+            return Err(ModelError::BadLatent);
+        }
+        for (o, v) in out.iter_mut().zip(z) {
+            *o = quantize_input(*v as f64, self.z.scale, self.z.zero_point);
+        }
+        Ok(())
+    }
+
+    /// Runs the per-scene stages (TCN, wind, GAT) for `agents` (1..=N) into `s`.
+    pub fn encode<const N: usize>(&self, agents: &[AgentInput], s: &mut Scratch<N>) -> Result<(), ModelError> {
+        let na = agents.len();
+        if na == 0 || na > N || na > MAX_AGENTS {
+            return Err(ModelError::AgentCount(na));
+        }
+        let c = &self.config;
+        let t_len = c.obs_len;
+        for (a, agent) in agents.iter().enumerate() {
+            let frame = agent_frame(c, agent);
+            s.frames[a] = frame;
+            // model inputs, channel-major [channel][t]
+            for t in 0..t_len {
+                let p = agent.obs[t];
+                let (x, y, z) = to_frame(&frame, p);
+                let vals = [x, y, z, frame.origin[0], frame.origin[1], frame.origin[2]];
+                for (ch, (v, q)) in vals.iter().zip(&self.traj_q).take(c.traj_channels).enumerate() {
+                    s.act_x[ch * t_len + t] = quantize_input(*v, q.scale, q.zero_point);
+                }
+            }
+            self.tcn(s)?;
+            let last = self.blocks.last().ok_or(ModelError::Shape)?;
+            let flat = c.tcn_out() * t_len;
+            s.gat_in[a][..flat].copy_from_slice(&s.act_x[..flat]);
+            let _ = last;
+            // wind
+            let mut wind = [0i8; 2 * MAX_T];
+            for t in 0..t_len {
+                let [wx, wy] = agent.wind[t];
+                let (wx, wy) = (frame.cos * wx + frame.sin * wy, -frame.sin * wx + frame.cos * wy);
+                wind[t] = quantize_input(wx, self.wind_q[0].scale, self.wind_q[0].zero_point);
+                wind[t_len + t] = quantize_input(wy, self.wind_q[1].scale, self.wind_q[1].zero_point);
+            }
+            let cc = &self.context_conv;
+            let t_out = conv_valid(cc.w, |o| cc.bias.get(o), &wind, 2, 1, c.wind_kernel, t_len, ZeroPoints::PerChannel(&self.wind_zp), &mut s.acc)?;
+            let mut conv_codes = [0i8; MAX_T];
+            cc.requant_to(&s.acc[..t_out], t_out, false, &mut conv_codes)?;
+            for (i, v) in conv_codes[..t_out].iter().enumerate() {
+                s.wide.as_flattened_mut()[i] = (*v as i32 - cc.out.zero_point) as i16;
+            }
+            let cl = &self.context_linear;
+            cl.run(&s.wide.as_flattened()[..t_out], 1, &mut s.acc)?;
+            cl.requant_to(&s.acc, 1, true, &mut s.gat_in[a][flat..flat + c.wind_out])?;
+        }
+        s.agents = na;
+        self.gat(s)
+    }
+
+    /// TCN over `s.act_x` (input codes) leaving the last block's output in `s.act_x`.
+    fn tcn<const N: usize>(&self, s: &mut Scratch<N>) -> Result<(), ModelError> {
+        let t_len = self.config.obs_len;
+        let mut in_zp_uniform = None;
+        for b in &self.blocks {
+            let zp = match in_zp_uniform {
+                None => ZeroPoints::PerChannel(&self.traj_zp[..self.config.traj_channels]),
+                Some(z) => ZeroPoints::Uniform(z),
+            };
+            let conv = b.conv;
+            let co = conv.c_out;
+            // residual into `resid` (already mapped to the sum domain)
+            let n_out = co * t_len;
+            match &b.residual {
+                Residual::Downsample(d) => {
+                    let one = CausalConv { kernel: 1, dilation: 1, ..conv };
+                    one.im2col(&s.act_x, zp, &mut s.col)?;
+                    one.accumulate(d.w, |o| d.bias.get(o), &s.col, &mut s.resid)?;
+                    for i in 0..n_out {
+                        s.resid[i] = d.mult(i % co).apply(s.resid[i]);
+                    }
+                }
+                Residual::Identity(r) => {
+                    for t in 0..t_len {
+                        for o in 0..co {
+                            let m = Multiplier::new(r.get(2 * o), r.get(2 * o + 1)).unwrap_or(Multiplier::ZERO);
+                            s.resid[t * co + o] = m.apply(s.act_x[o * t_len + t] as i32 - zp.get(o));
+                        }
+                    }
+                }
+            }
+            // conv1 + fused ReLU -> act_h (channel-major)
+            conv.im2col(&s.act_x, zp, &mut s.col)?;
+            conv.accumulate(b.conv1.w, |o| b.conv1.bias.get(o), &s.col, &mut s.acc)?;
+            let z1 = b.conv1.out.zero_point;
+            for t in 0..t_len {
+                for o in 0..co {
+                    s.act_h[o * t_len + t] = requant8(s.acc[t * co + o], b.conv1.mult(o), z1, true);
+                }
+            }
+            // conv2, ReLU on int32, + residual, tanh table -> act_x
+            let conv2 = CausalConv { c_in: co, ..conv };
+            conv2.im2col(&s.act_h, ZeroPoints::Uniform(z1), &mut s.col)?;
+            conv2.accumulate(b.conv2.w, |o| b.conv2.bias.get(o), &s.col, &mut s.acc)?;
+            let zu = b.conv2.out.zero_point;
+            for t in 0..t_len {
+                for o in 0..co {
+                    let i = t * co + o;
+                    let v = b.conv2.mult(o).apply(s.acc[i].max(0));
+                    let u = zu.saturating_add(v).saturating_add(s.resid[i]).clamp(-128, 127);
+                    s.act_x[o * t_len + t] = b.lut[u as i8 as u8 as usize];
+                }
+            }
+            in_zp_uniform = Some(b.out.zero_point);
+        }
+        Ok(())
+    }
+
+    fn gat<const N: usize>(&self, s: &mut Scratch<N>) -> Result<(), ModelError> {
+        let c = &self.config;
+        let na = s.agents;
+        let g = c.gat_width;
+        let f = c.hidden;
+        let flat = c.tcn_out() * c.obs_len;
+        let z_tcn = self.blocks.last().map(|b| b.out.zero_point).unwrap_or(0);
+        let z_ctx = self.context_linear.out.zero_point;
+        for a in 0..na {
+            for i in 0..g {
+                let z = if i < flat { z_tcn } else { z_ctx };
+                s.wide.as_flattened_mut()[a * g + i] = (s.gat_in[a][i] as i32 - z) as i16;
+            }
+        }
+        // out_att accumulators start at its bias; heads are streamed into them
+        let ow = &self.out_att.w;
+        ow.init_acc(na, s.out_acc.as_flattened_mut())?;
+        for (h, head) in self.heads.iter().enumerate() {
+            // head features
+            head.w.run(&s.wide.as_flattened()[..na * g], na, s.dacc.as_flattened_mut())?;
+            head.w.requant_to(s.dacc.as_flattened(), na, false, s.hh.as_flattened_mut())?;
+            self.attend(head, na, f, s)?;
+            // head output codes are in codes[a*f + i]; widen and stream into out_att
+            for i in 0..na * f {
+                s.wide2.as_flattened_mut()[i] = (s.codes.as_flattened()[i] as i32 - head.out.zero_point) as i16;
+            }
+            let wseg = ow.w.get(h * f..).ok_or(ModelError::Shape)?;
+            gemm::gemm_acc(wseg, ow.row_len, ow.rows, f, &s.wide2.as_flattened()[..na * f], na, s.out_acc.as_flattened_mut())?;
+        }
+        ow.requant_to(s.out_acc.as_flattened(), na, false, s.hh.as_flattened_mut())?;
+        self.attend(&self.out_att, na, g, s)?;
+        for a in 0..na {
+            s.gat_out[a][..g].copy_from_slice(&s.codes.as_flattened()[a * g..a * g + g]);
+        }
+        Ok(())
+    }
+
+    /// Attention of one GAT layer over `hh` (`[agent][width]` codes) into `codes`
+    /// (layer output codes, after its table).
+    fn attend<const N: usize>(&self, layer: &GatLayer<'_>, na: usize, width: usize, s: &mut Scratch<N>) -> Result<(), ModelError> {
+        let zh = layer.w.out.zero_point;
+        for i in 0..na * width {
+            s.wide2.as_flattened_mut()[i] = (s.hh.as_flattened()[i] as i32 - zh) as i16;
+        }
+        // src / dst projections: rows of `a` times each agent's features
+        let mut sd = [0i32; 2 * MAX_AGENTS];
+        gemm::gemm_acc(layer.a, width, 2, width, &s.wide2.as_flattened()[..na * width], na, &mut sd[..2 * na])?;
+        for i in 0..na {
+            for j in 0..na {
+                let l = sd[2 * i].saturating_add(sd[2 * j + 1]);
+                s.logits[i * MAX_AGENTS + j] = leaky_relu_i32(l, self.leaky);
+            }
+        }
+        attention_softmax(&s.logits, na, MAX_AGENTS, layer.softmax, self.config.softmax, &mut s.probs);
+        for i in 0..na {
+            for fi in 0..width {
+                let mut acc = 0i32;
+                for j in 0..na {
+                    acc += s.probs[i * MAX_AGENTS + j] * s.wide2.as_flattened()[j * width + fi] as i32;
+                }
+                let q = requant8(acc, layer.aggregate, layer.pre.zero_point, false);
+                s.codes.as_flattened_mut()[i * width + fi] = layer.lut[q as u8 as usize];
+            }
+        }
+        Ok(())
+    }
+
+    /// One decoder pass for the scene in `s` with one latent shared by all agents: writes
+    /// one prediction per agent into `out[..agents]`.
+    pub fn decode<const N: usize>(&self, latent: Latent<'_>, s: &mut Scratch<N>, out: &mut [AgentPrediction]) -> Result<(), ModelError> {
+        let c = &self.config;
+        let na = s.agents;
+        if na == 0 || out.len() < na {
+            return Err(ModelError::AgentCount(na));
+        }
+        let zl = c.latent_size;
+        let z: &[i8] = match latent {
+            Latent::Codes(z) if z.len() == zl => z,
+            Latent::Mode(k) if c.latent == LatentKind::Modes && k < c.modes => &self.modes[k * zl..(k + 1) * zl],
+            _ => return Err(ModelError::BadLatent),
+        };
+        let g = c.gat_width;
+        let d_in = c.decoder_in();
+        let flat = c.tcn_out() * c.obs_len;
+        let z_tcn = self.blocks.last().map(|b| b.out.zero_point).unwrap_or(0);
+        let z_ctx = self.context_linear.out.zero_point;
+        let z_go = self.out_att.out.zero_point;
+        for a in 0..na {
+            let row = &mut s.wide.as_flattened_mut()[a * d_in..(a + 1) * d_in];
+            for (i, v) in z.iter().enumerate() {
+                row[i] = (*v as i32 - self.z.zero_point) as i16;
+            }
+            for i in 0..g {
+                let zp = if i < flat { z_tcn } else { z_ctx };
+                row[zl + i] = (s.gat_in[a][i] as i32 - zp) as i16;
+                row[zl + g + i] = (s.gat_out[a][i] as i32 - z_go) as i16;
+            }
+        }
+        let mut width = d_in;
+        for layer in &self.decoder {
+            layer.dense.run(&s.wide.as_flattened()[..na * width], na, s.dacc.as_flattened_mut())?;
+            let d = layer.dense.rows;
+            layer.dense.requant_to(s.dacc.as_flattened(), na, false, s.codes.as_flattened_mut())?;
+            for i in 0..na * d {
+                let q = layer.lut[s.codes.as_flattened()[i] as u8 as usize];
+                s.wide.as_flattened_mut()[i] = (q as i32 - layer.out.zero_point) as i16;
+            }
+            width = d;
+        }
+        // (3, P) per agent -> 3 columns of P; linear_decoder's int32 straight to mm
+        let ld = &self.linear_decoder;
+        let q = c.pred_len;
+        ld.run(&s.wide.as_flattened()[..na * width], na * 3, s.dacc.as_flattened_mut())?;
+        for (a, pred) in out.iter_mut().enumerate().take(na) {
+            let fr = s.frames[a];
+            let mut pos = [[0i32; MAX_Q]; 3];
+            for (axis, p) in pos.iter_mut().enumerate() {
+                let mut acc_mm = [0i32; MAX_Q];
+                let accs = &s.dacc.as_flattened()[(a * 3 + axis) * q..(a * 3 + axis + 1) * q];
+                for (k, (mm, acc)) in acc_mm.iter_mut().zip(accs).enumerate() {
+                    *mm = ld.mult(k).apply(*acc);
+                }
+                verlet::integrate(fr.first_mm[axis], fr.last_mm[axis], &acc_mm[..q], &mut p[..q]);
+            }
+            for (k, point) in pred.points.iter_mut().enumerate().take(q) {
+                let local = [pos[0][k] as f64 * POSITION_UNIT_KM, pos[1][k] as f64 * POSITION_UNIT_KM, pos[2][k] as f64 * POSITION_UNIT_KM];
+                *point = from_frame(&fr, local);
+            }
+        }
+        Ok(())
+    }
+}
+
+fn round_mm(km: f64) -> i32 {
+    let v = km / POSITION_UNIT_KM;
+    if v.is_finite() {
+        libm::round(v).clamp(i32::MIN as f64, i32::MAX as f64) as i32
+    } else {
+        0
+    }
+}
+
+fn agent_frame(c: &Config, agent: &AgentInput) -> AgentFrame {
+    let last = agent.obs[c.obs_len - 1];
+    let first = agent.obs[0];
+    let mut f = AgentFrame { cos: 1.0, sin: 0.0, origin: [0.0; 3], first_mm: [0; 3], last_mm: [0; 3] };
+    if c.frame == InputFrame::Agent {
+        let (dx, dy) = (last[0] - first[0], last[1] - first[1]);
+        let r = libm::sqrt(dx * dx + dy * dy);
+        if r >= 1e-6 {
+            f.cos = dx / r;
+            f.sin = dy / r;
+        }
+        f.origin = last;
+    }
+    let (x0, y0, z0) = to_frame(&f, first);
+    let (x1, y1, z1) = to_frame(&f, last);
+    f.first_mm = [round_mm(x0), round_mm(y0), round_mm(z0)];
+    f.last_mm = [round_mm(x1), round_mm(y1), round_mm(z1)];
+    f
+}
+
+fn to_frame(f: &AgentFrame, p: [f64; 3]) -> (f64, f64, f64) {
+    let (dx, dy) = (p[0] - f.origin[0], p[1] - f.origin[1]);
+    (f.cos * dx + f.sin * dy, -f.sin * dx + f.cos * dy, p[2] - f.origin[2])
+}
+
+fn from_frame(f: &AgentFrame, p: [f64; 3]) -> [f64; 3] {
+    [f.cos * p[0] - f.sin * p[1] + f.origin[0], f.sin * p[0] + f.cos * p[1] + f.origin[1], p[2] + f.origin[2]]
+}
+
+/// Deterministic latent generator (`docs/model-format.md` section 7): xoshiro128** seeded
+/// by SplitMix64; each z element is an Irwin-Hall sum of 12 uniform u16 (mean 0,
+/// variance 1, |z| <= 6) quantised with `latent.z`. Integer-only, so host and MCU agree.
+#[derive(Clone, Debug)]
+pub struct ZGenerator {
+    s: [u32; 4],
+}
+
+impl ZGenerator {
+    pub fn new(seed: u64) -> Self {
+        fn splitmix(x: &mut u64) -> u64 {
+            *x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = *x;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }
+        let mut st = seed;
+        let (a, b) = (splitmix(&mut st), splitmix(&mut st));
+        let mut s = [a as u32, (a >> 32) as u32, b as u32, (b >> 32) as u32];
+        if s == [0; 4] {
+            let mut st = seed.wrapping_add(1);
+            let a = splitmix(&mut st);
+            s = [a as u32, (a >> 32) as u32, 1, 0];
+        }
+        ZGenerator { s }
+    }
+
+    /// xoshiro128** step.
+    pub fn next_u32(&mut self) -> u32 {
+        let s = &mut self.s;
+        let result = s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
+        let t = s[1] << 9;
+        s[2] ^= s[0];
+        s[3] ^= s[1];
+        s[1] ^= s[2];
+        s[0] ^= s[3];
+        s[2] ^= t;
+        s[3] = s[3].rotate_left(11);
+        result
+    }
+
+    /// One standard-normal-like value in units of 2^-16.
+    pub fn next_q16(&mut self) -> i32 {
+        let mut sum: i32 = 0;
+        for _ in 0..12 {
+            sum += (self.next_u32() >> 16) as i32;
+        }
+        sum - 393_210
+    }
+
+    /// Fills `out[..Z]` with the int8 codes of one z for `model`.
+    pub fn fill(&mut self, model: &Model<'_>, out: &mut [i8]) -> Result<(), ModelError> {
+        let zl = model.config.latent_size;
+        let out = out.get_mut(..zl).ok_or(ModelError::BadLatent)?;
+        let q = model.z;
+        let m = Multiplier::from_real(1.0 / (65536.0 * q.scale as f64)).unwrap_or(Multiplier::ZERO);
+        for o in out.iter_mut() {
+            *o = (q.zero_point + m.apply(self.next_q16())).clamp(-128, 127) as i8;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,116 @@
+//! Dilated causal 1-D convolution (PyTorch `Conv1d` with left padding `(k-1)*d` of real
+//! zeros followed by a chomp, as in TrajAirNet's TCN; `docs/model-format.md` 4.3):
+//!
+//! `acc[o, t] = bias[o] + Σ_c Σ_{j<k} w[o, c, j] * (x[c, t - (k-1-j)*d] - zp[c])`
+//!
+//! where a tap with a negative time index contributes 0. Weights are PyTorch's
+//! `[C_out, C_in, k]`; activations are channel-major `x[c * t_len + t]`. The input is first
+//! unfolded ("im2col") into int16 columns `col[t][c*k + j]` with the zero point removed, so
+//! each output is one row of the weight matrix times one column ([`super::gemm`]).
+use super::gemm::{self, ShapeError};
+
+/// Zero points of an input: one for the whole tensor or one per channel.
+#[derive(Clone, Copy, Debug)]
+pub enum ZeroPoints<'a> {
+    Uniform(i32),
+    PerChannel(&'a [i32]),
+}
+
+impl ZeroPoints<'_> {
+    #[inline(always)]
+    pub fn get(&self, c: usize) -> i32 {
+        match self {
+            ZeroPoints::Uniform(z) => *z,
+            ZeroPoints::PerChannel(z) => z.get(c).copied().unwrap_or(0),
+        }
+    }
+}
+
+/// Shape of one causal convolution.
+#[derive(Clone, Copy, Debug)]
+pub struct CausalConv {
+    pub c_in: usize,
+    pub c_out: usize,
+    pub kernel: usize,
+    pub dilation: usize,
+    pub t_len: usize,
+}
+
+impl CausalConv {
+    /// Length of one unfolded column.
+    pub const fn col_len(&self) -> usize {
+        self.c_in * self.kernel
+    }
+
+    /// Unfolds `x` (`[c_in][t_len]` codes) into `col` (`[t_len][c_in*kernel]`, int16).
+    pub fn im2col(&self, x: &[i8], zp: ZeroPoints<'_>, col: &mut [i16]) -> Result<(), ShapeError> {
+        let kl = self.col_len();
+        if x.len() < self.c_in * self.t_len || col.len() < kl * self.t_len {
+            return Err(ShapeError);
+        }
+        for t in 0..self.t_len {
+            let dst = &mut col[t * kl..(t + 1) * kl];
+            for c in 0..self.c_in {
+                let z = zp.get(c);
+                let xc = &x[c * self.t_len..(c + 1) * self.t_len];
+                for j in 0..self.kernel {
+                    let back = (self.kernel - 1 - j) * self.dilation;
+                    dst[c * self.kernel + j] = if back <= t { (xc[t - back] as i32 - z) as i16 } else { 0 };
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The int32 accumulators `acc[t * c_out + o]` (bias included) from unfolded columns.
+    pub fn accumulate(&self, w: &[i8], bias: impl Fn(usize) -> i32, col: &[i16], acc: &mut [i32]) -> Result<(), ShapeError> {
+        let n = self.c_out * self.t_len;
+        if acc.len() < n {
+            return Err(ShapeError);
+        }
+        for t in 0..self.t_len {
+            for o in 0..self.c_out {
+                acc[t * self.c_out + o] = bias(o);
+            }
+        }
+        let kl = self.col_len();
+        gemm::gemm_acc(w, kl, self.c_out, kl, col, self.t_len, &mut acc[..n])
+    }
+}
+
+/// A plain "valid" convolution with one output row per `t` in `0..=t_len-kernel`
+/// (`context_conv`): `acc[o, t] = bias[o] + Σ_c Σ_j w[o,c,j] * (x[c, t+j] - zp[c])`.
+/// Tiny (2 -> 1 channels), so scalar. Returns the output length.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_valid(
+    w: &[i8],
+    bias: impl Fn(usize) -> i32,
+    x: &[i8],
+    c_in: usize,
+    c_out: usize,
+    kernel: usize,
+    t_len: usize,
+    zp: ZeroPoints<'_>,
+    acc: &mut [i32],
+) -> Result<usize, ShapeError> {
+    if kernel == 0 || kernel > t_len {
+        return Err(ShapeError);
+    }
+    let t_out = t_len - kernel + 1;
+    if w.len() < c_out * c_in * kernel || x.len() < c_in * t_len || acc.len() < c_out * t_out {
+        return Err(ShapeError);
+    }
+    for o in 0..c_out {
+        for t in 0..t_out {
+            let mut s = bias(o);
+            for c in 0..c_in {
+                let z = zp.get(c);
+                for j in 0..kernel {
+                    s += w[(o * c_in + c) * kernel + j] as i32 * (x[c * t_len + t + j] as i32 - z);
+                }
+            }
+            acc[o * t_out + t] = s;
+        }
+    }
+    Ok(t_out)
+}
