@@ -5,6 +5,7 @@
 //! Bounds (km, over every predicted point of every agent and sample; random weights make
 //! wild trajectories, so these are looser than a trained model needs): the int8 predictions
 //! stay within `MEAN_BOUND_KM` on average and `MAX_BOUND_KM` at worst of the float model's.
+#![allow(clippy::needless_range_loop)]
 mod common;
 
 use common::*;

@@ -2,7 +2,7 @@
 //! weights, and an exporter writing `docs/model-format.md` from it (calibrated on the
 //! test inputs). The exporter is an independent re-statement of the format, so the round
 //! trip tests both the parser and the integer forward pass against the float model.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::needless_range_loop, clippy::type_complexity)]
 
 use trajair_core::kernels::requant::Multiplier;
 use trajair_core::model::{crc32, AgentInput, MAX_T};
@@ -462,7 +462,7 @@ impl Writer {
             for (d, s) in shape.iter().enumerate() {
                 put32(&mut out, base + 68 + 4 * d, *s as u32);
             }
-            while out.len() % 4 != 0 {
+            while !out.len().is_multiple_of(4) {
                 out.push(0);
             }
             let off = out.len();
@@ -472,7 +472,7 @@ impl Writer {
             put32(&mut out, base + 96, *zp as u32);
             out.extend_from_slice(data);
         }
-        while out.len() % 4 != 0 {
+        while !out.len().is_multiple_of(4) {
             out.push(0);
         }
         let size = out.len() + 4;

@@ -1,0 +1,81 @@
+//! Dilated causal Conv1d against a float (f64) PyTorch-semantics reference (left padding
+//! of real zeros + chomp). Tolerance: the int8 output is within 1 LSB of the float result
+//! requantised (weights and inputs are exactly representable, so the only error is the
+//! output rounding of R plus the multiplier's representation: TFLM's conv tolerance).
+#![allow(clippy::needless_range_loop)]
+mod common;
+use common::Rng;
+use trajair_core::kernels::conv1d::{conv_valid, CausalConv, ZeroPoints};
+use trajair_core::kernels::requant::{requant8, Multiplier};
+
+#[test]
+fn causal_dilated_conv_matches_float_reference() {
+    let mut rng = Rng::new(4);
+    for _ in 0..200 {
+        let c_in = 1 + rng.below(20);
+        let c_out = 1 + rng.below(20);
+        let kernel = 1 + rng.below(5);
+        let dilation = 1 << rng.below(3);
+        let t_len = 2 + rng.below(14);
+        let conv = CausalConv { c_in, c_out, kernel, dilation, t_len };
+        let s_in = rng.range(0.005, 0.05);
+        let zp: Vec<i32> = (0..c_in).map(|_| rng.below(200) as i32 - 100).collect();
+        let x: Vec<i8> = (0..c_in * t_len).map(|_| (rng.below(256) as i32 - 128) as i8).collect();
+        let w: Vec<i8> = (0..c_out * c_in * kernel).map(|_| (rng.below(255) as i32 - 127) as i8).collect();
+        let s_w: Vec<f64> = (0..c_out).map(|_| rng.range(0.001, 0.01)).collect();
+        let bias: Vec<i32> = (0..c_out).map(|_| rng.below(4000) as i32 - 2000).collect();
+        let s_out = rng.range(0.01, 0.1);
+        let zp_out = rng.below(100) as i32 - 50;
+        let mut col = vec![0i16; t_len * c_in * kernel];
+        conv.im2col(&x, ZeroPoints::PerChannel(&zp), &mut col).unwrap();
+        let mut acc = vec![0i32; t_len * c_out];
+        conv.accumulate(&w, |o| bias[o], &col, &mut acc).unwrap();
+        for o in 0..c_out {
+            let m = Multiplier::from_real(s_in * s_w[o] / s_out).unwrap();
+            for t in 0..t_len {
+                // float reference on the real values
+                let mut real = bias[o] as f64 * s_in * s_w[o];
+                for c in 0..c_in {
+                    for j in 0..kernel {
+                        let back = (kernel - 1 - j) * dilation;
+                        if back <= t {
+                            let xv = (x[c * t_len + t - back] as i32 - zp[c]) as f64 * s_in;
+                            real += w[(o * c_in + c) * kernel + j] as f64 * s_w[o] * xv;
+                        }
+                    }
+                }
+                let want = ((real / s_out).round() as i32 + zp_out).clamp(-128, 127);
+                let got = requant8(acc[t * c_out + o], m, zp_out, false) as i32;
+                assert!((got - want).abs() <= 1, "o {o} t {t}: {got} vs {want}");
+            }
+        }
+    }
+}
+
+#[test]
+fn early_outputs_see_only_the_past() {
+    // A kernel that only looks back (j = 0 with k = 2, d = 3): outputs t < 3 are the bias.
+    let conv = CausalConv { c_in: 1, c_out: 1, kernel: 2, dilation: 3, t_len: 6 };
+    let x = [10i8, 20, 30, 40, 50, 60];
+    let mut col = [0i16; 12];
+    conv.im2col(&x, ZeroPoints::Uniform(0), &mut col).unwrap();
+    let mut acc = [0i32; 6];
+    conv.accumulate(&[1, 0], |_| 7, &col, &mut acc).unwrap();
+    assert_eq!(acc, [7, 7, 7, 17, 27, 37]);
+    conv.accumulate(&[0, 1], |_| 0, &col, &mut acc).unwrap();
+    assert_eq!(acc, [10, 20, 30, 40, 50, 60]);
+    assert!(conv.im2col(&x[..5], ZeroPoints::Uniform(0), &mut col).is_err());
+}
+
+#[test]
+fn valid_conv_matches_definition() {
+    // context_conv: 2 channels, k = 2, T = 4 -> 3 outputs
+    let w = [1i8, 2, -1, 3];
+    let x = [1i8, 2, 3, 4, 5, 6, 7, 8];
+    let mut acc = [0i32; 3];
+    let n = conv_valid(&w, |_| 100, &x, 2, 1, 2, 4, ZeroPoints::PerChannel(&[1, 5]), &mut acc).unwrap();
+    assert_eq!(n, 3);
+    // t=0: 1*(1-1) + 2*(2-1) + -1*(5-5) + 3*(6-5) = 5
+    assert_eq!(acc, [105, 110, 115]);
+    assert!(conv_valid(&w, |_| 0, &x, 2, 1, 5, 4, ZeroPoints::Uniform(0), &mut acc).is_err());
+}
