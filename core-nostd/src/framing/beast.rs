@@ -26,7 +26,8 @@ pub const BEAST_TYPE_UAT: u8 = 0xEC;
 const HEADER_LEN: usize = 7;
 const UAT_UPLINK_WIRE_LEN: usize = 552;
 const UAT_UPLINK_BLOCKS: usize = 6;
-const UAT_UPLINK_BLOCK_WIRE: usize = 92;
+/// 72 data + 20 parity bytes per block: 6 x 92 = 552 on air.
+const _: () = assert!(UAT_UPLINK_BLOCKS * 92 == UAT_UPLINK_WIRE_LEN);
 const UAT_UPLINK_BLOCK_DATA: usize = 72;
 /// Largest unescaped body: header + an on-air uplink.
 const MAX_BODY: usize = HEADER_LEN + UAT_UPLINK_WIRE_LEN;
@@ -318,54 +319,52 @@ fn emit<F: FnMut(Frame<'_>)>(
     wire: usize,
     sink: &mut F,
 ) {
-    {
-        let (header, payload) = body.split_at(HEADER_LEN.min(body.len()));
-        let timestamp = header
-            .iter()
-            .take(6)
-            .fold(0u64, |acc, &x| (acc << 8) | u64::from(x));
-        let signal = header.get(6).copied();
-        let (kind, data): (FrameKind, &[u8]) = match kind {
-            Body::Status => {
-                bump(&mut stats.status);
-                stats.accepted(wire);
-                return;
-            }
-            Body::ModeAc => (FrameKind::ModeAc, payload),
-            Body::ModeSShort => (FrameKind::ModeSShort, payload),
-            Body::ModeSLong => (FrameKind::ModeSLong, payload),
-            Body::UatShort => (
-                FrameKind::UatDownlink,
-                payload.get(..UAT_SHORT_LEN).unwrap_or(payload),
-            ),
-            Body::UatLong => (
-                FrameKind::UatDownlink,
-                payload.get(..UAT_LONG_LEN).unwrap_or(payload),
-            ),
-            Body::UatUplink => {
-                deinterleave_uplink(payload, uplink);
-                stats.emitted(FrameKind::UatUplink, wire);
-                sink(Frame {
-                    kind: FrameKind::UatUplink,
-                    timestamp: Some(timestamp),
-                    signal,
-                    rssi: None,
-                    errors: None,
-                    data: uplink,
-                });
-                return;
-            }
-        };
-        stats.emitted(kind, wire);
-        sink(Frame {
-            kind,
-            timestamp: Some(timestamp),
-            signal,
-            rssi: None,
-            errors: None,
-            data,
-        });
-    }
+    let (header, payload) = body.split_at(HEADER_LEN.min(body.len()));
+    let timestamp = header
+        .iter()
+        .take(6)
+        .fold(0u64, |acc, &x| (acc << 8) | u64::from(x));
+    let signal = header.get(6).copied();
+    let (kind, data): (FrameKind, &[u8]) = match kind {
+        Body::Status => {
+            bump(&mut stats.status);
+            stats.accepted(wire);
+            return;
+        }
+        Body::ModeAc => (FrameKind::ModeAc, payload),
+        Body::ModeSShort => (FrameKind::ModeSShort, payload),
+        Body::ModeSLong => (FrameKind::ModeSLong, payload),
+        Body::UatShort => (
+            FrameKind::UatDownlink,
+            payload.get(..UAT_SHORT_LEN).unwrap_or(payload),
+        ),
+        Body::UatLong => (
+            FrameKind::UatDownlink,
+            payload.get(..UAT_LONG_LEN).unwrap_or(payload),
+        ),
+        Body::UatUplink => {
+            deinterleave_uplink(payload, uplink);
+            stats.emitted(FrameKind::UatUplink, wire);
+            sink(Frame {
+                kind: FrameKind::UatUplink,
+                timestamp: Some(timestamp),
+                signal,
+                rssi: None,
+                errors: None,
+                data: uplink,
+            });
+            return;
+        }
+    };
+    stats.emitted(kind, wire);
+    sink(Frame {
+        kind,
+        timestamp: Some(timestamp),
+        signal,
+        rssi: None,
+        errors: None,
+        data,
+    });
 }
 
 /// On air, uplink byte `j` of block `b` is sent at position `j * 6 + b`; each 92-byte block
@@ -382,10 +381,6 @@ fn deinterleave_uplink(wire: &[u8], out: &mut [u8; UAT_UPLINK_LEN]) {
             }
         }
     }
-    debug_assert_eq!(
-        UAT_UPLINK_BLOCKS * UAT_UPLINK_BLOCK_WIRE,
-        UAT_UPLINK_WIRE_LEN
-    );
 }
 
 super::impl_framer_trait!(BeastFramer);
