@@ -298,3 +298,19 @@ fn uat_and_gdl90_decoders_survive_arbitrary_payloads() {
         "random 18/34-byte payloads mostly decode: {decoded}"
     );
 }
+
+#[test]
+fn framer_state_is_bounded() {
+    // Everything a framer holds is inline and fixed: these are its whole memory.
+    std::println!(
+        "sizes: beast {} avr {} dump978 {} gdl90 {}",
+        core::mem::size_of::<BeastFramer>(),
+        core::mem::size_of::<AvrFramer>(),
+        core::mem::size_of::<Dump978Framer>(),
+        core::mem::size_of::<Gdl90Framer>()
+    );
+    assert!(core::mem::size_of::<BeastFramer>() <= 1_200);
+    assert!(core::mem::size_of::<AvrFramer>() <= 300);
+    assert!(core::mem::size_of::<Dump978Framer>() <= 1_700);
+    assert!(core::mem::size_of::<Gdl90Framer>() <= 700);
+}

@@ -294,3 +294,45 @@ fn overlong_frames_are_dropped_and_counted() {
     assert_eq!(framer.stats().too_long, 1);
     assert_eq!(framer.stats().garbage_bytes, 2000);
 }
+
+#[test]
+fn uat_pass_through_reports_feed_the_uat_decoder() {
+    // ID 30 = Basic UAT Report: ID, 3-byte TOR (LSB first, 80 ns units), 18-byte payload.
+    let payload = hex("00 A0 42 FF 27 EE AD 8B F5 20 59 C9 07 9A 0C 40 EF 00");
+    let mut msg = std::vec![30, 0x10, 0x27, 0x00];
+    msg.extend(&payload);
+    let mut framer = Gdl90Framer::new();
+    let mut seen = 0;
+    framer.push(&frame(&msg), |f| {
+        let Ok(Message::UatReport {
+            time_of_reception,
+            payload: p,
+        }) = decode(f.data)
+        else {
+            panic!("{:?}", decode(f.data))
+        };
+        assert_eq!(time_of_reception, Some(0x2710));
+        let d = trajair_core::uat::decode_downlink(p).unwrap();
+        assert_eq!(d.header.address, 0xA042FF);
+        assert_eq!(d.altitude_baro_ft(), Some(34_875));
+        seen += 1;
+    });
+    assert_eq!(seen, 1);
+    // TOR 0xFFFFFF = invalid.
+    msg[1..4].copy_from_slice(&[0xFF, 0xFF, 0xFF]);
+    assert!(matches!(
+        decode(&msg),
+        Ok(Message::UatReport {
+            time_of_reception: None,
+            ..
+        })
+    ));
+    // A 436-byte Uplink Data message hands over its 432-byte payload.
+    let mut up = std::vec![7, 0, 0, 0];
+    up.extend(std::iter::repeat_n(0u8, 432));
+    let Ok(Message::UplinkData { payload, .. }) = decode(&up) else {
+        panic!()
+    };
+    assert_eq!(payload.len(), 432);
+    assert!(trajair_core::uat::recognise_uplink(payload).is_ok());
+}
