@@ -336,3 +336,69 @@ fn uat_pass_through_reports_feed_the_uat_decoder() {
     assert_eq!(payload.len(), 432);
     assert!(trajair_core::uat::recognise_uplink(payload).is_ok());
 }
+
+/// Every message of the dump978 sample, re-sent the way a Stratux-like box forwards UAT over
+/// GDL 90 (ID 30 / 31 pass-through reports, ID 7 uplinks, heartbeats between), fed byte by
+/// byte in odd chunks: all come back bit-exact, with real-size stuffing.
+#[test]
+#[ignore = "needs ../shared"]
+fn dump978_sample_round_trips_through_gdl90_pass_through() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/captures/uat/dump978-sample.txt"
+    );
+    let bytes = std::fs::read(path).unwrap();
+    let mut originals = std::vec::Vec::new();
+    let mut text = trajair_core::framing::Dump978Framer::new();
+    text.push(&bytes, |f| originals.push((f.kind, f.data.to_vec())));
+    assert_eq!(originals.len(), 1_143);
+
+    let mut wire = std::vec::Vec::new();
+    for (i, (kind, data)) in originals.iter().enumerate() {
+        if i % 50 == 0 {
+            wire.extend(frame(&hex(VECTORS[0].1)));
+        }
+        let id = match (kind, data.len()) {
+            (FrameKind::UatUplink, _) => 7,
+            (_, 18) => 30,
+            _ => 31,
+        };
+        let tor = (i as u32 * 997).to_le_bytes();
+        let mut msg = std::vec![id, tor[0], tor[1], tor[2]];
+        msg.extend(data);
+        wire.extend(frame(&msg));
+    }
+    let mut framer = Gdl90Framer::new();
+    let mut counts = Gdl90Counts::default();
+    let mut back = std::vec::Vec::new();
+    for piece in wire.chunks(61) {
+        framer.push(piece, |f| {
+            let r = decode(f.data);
+            counts.record(f.data, &r);
+            match r.unwrap() {
+                Message::UatReport { payload, .. } => {
+                    back.push((FrameKind::UatDownlink, payload.to_vec()))
+                }
+                Message::UplinkData { payload, .. } => {
+                    back.push((FrameKind::UatUplink, payload.to_vec()))
+                }
+                Message::Heartbeat(_) => {}
+                other => panic!("unexpected {other:?}"),
+            }
+        });
+    }
+    assert_eq!(back, originals);
+    assert_eq!(counts.decoded[7], 704);
+    assert_eq!(counts.decoded[30] + counts.decoded[31], 439);
+    assert_eq!(counts.decoded[0], 23);
+    let s = framer.stats();
+    assert!(
+        s.unstuffed > 100,
+        "uplinks carry 0x7D / 0x7E bytes: {}",
+        s.unstuffed
+    );
+    assert_eq!(
+        (s.bad_fcs, s.garbage_bytes, s.frame_bytes),
+        (0, 0, wire.len() as u64)
+    );
+}
