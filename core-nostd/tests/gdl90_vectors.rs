@@ -339,7 +339,7 @@ fn uat_pass_through_reports_feed_the_uat_decoder() {
 
 /// Every message of the dump978 sample, re-sent the way a Stratux-like box forwards UAT over
 /// GDL 90 (ID 30 / 31 pass-through reports, ID 7 uplinks, heartbeats between), fed byte by
-/// byte in odd chunks: all come back bit-exact, with real-size stuffing.
+/// in 61-byte chunks: all come back bit-exact, with real-size stuffing.
 #[test]
 #[ignore = "needs ../shared"]
 fn dump978_sample_round_trips_through_gdl90_pass_through() {
