@@ -170,10 +170,13 @@ impl Gdl90Framer {
                     self.stats.garbage(self.wire);
                     self.stats.accepted(1);
                 } else {
-                    let len = self.len.min(self.buf.len());
-                    let (message, fcs) = self.buf[..len].split_at(len - 2);
-                    let sent = u16::from_le_bytes([fcs[0], fcs[1]]);
-                    if gdl90_fcs(message) != sent {
+                    let frame = self.buf.get(..self.len).unwrap_or(&[]);
+                    let (message, fcs) = frame.split_at(frame.len().saturating_sub(2));
+                    let fcs_ok = match *fcs {
+                        [lo, hi] => gdl90_fcs(message) == u16::from_le_bytes([lo, hi]),
+                        _ => false,
+                    };
+                    if !fcs_ok {
                         bump(&mut self.stats.bad_fcs);
                         self.stats.garbage(self.wire);
                         self.stats.accepted(1);
