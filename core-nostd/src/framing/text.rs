@@ -60,7 +60,7 @@ impl<const N: usize> LineSplitter<N> {
                     } else if self.append(head, stats) {
                         let len = self.len;
                         self.len = 0;
-                        Self::finish_line(&self.buf[..len], 1, stats, on_line);
+                        Self::finish_line(self.buf.get(..len).unwrap_or(&[]), 1, stats, on_line);
                     } else {
                         stats.garbage(self.len + 1);
                         self.len = 0;
@@ -91,7 +91,7 @@ impl<const N: usize> LineSplitter<N> {
             self.overflow = false;
             stats.garbage(len);
         } else if len > 0 {
-            Self::finish_line(&self.buf[..len.min(N)], 0, stats, on_line);
+            Self::finish_line(self.buf.get(..len).unwrap_or(&[]), 0, stats, on_line);
         }
     }
 
