@@ -139,3 +139,70 @@ fn stratux_log_lines_are_framed() {
     assert_eq!(stats.status, 1, "the START line");
     assert_eq!(stats.garbage_bytes, 0);
 }
+
+/// The framer's Mode S frames, timestamps and signal bytes against dump1090's own dump of
+/// the same stream (`ulss7-2018-04-03.dump1090.txt`: `*hex;`, `RSSI: x dBFS`, `Time: t us`
+/// with t = 12 MHz ticks / 12, RSSI = 20 log10(signal / 255)). dump1090 leaves out a few
+/// frames it cannot use, so the sidecar must be an in-order subsequence of ours.
+#[test]
+#[ignore = "needs ../shared"]
+fn beast_ulss7_matches_dump1090_frames_times_and_signal() {
+    let bytes = shared("captures/beast/ulss7-2018-04-03.beast");
+    let sidecar =
+        std::string::String::from_utf8(shared("captures/beast/ulss7-2018-04-03.dump1090.txt"))
+            .unwrap();
+    let mut expected = std::vec::Vec::new();
+    let mut lines = sidecar.lines();
+    while let Some(line) = lines.next() {
+        let Some(hex) = line.strip_prefix('*').and_then(|l| l.strip_suffix(';')) else {
+            continue;
+        };
+        let mut rssi = None;
+        let mut time_us = None;
+        for l in lines.by_ref() {
+            if let Some(v) = l.strip_prefix("RSSI: ") {
+                rssi = v.trim_end_matches(" dBFS").parse::<f64>().ok();
+            } else if let Some(v) = l.strip_prefix("Time: ") {
+                time_us = v.split("us").next().and_then(|t| t.parse::<f64>().ok());
+                break;
+            }
+        }
+        expected.push((hex.to_ascii_lowercase(), rssi.unwrap(), time_us.unwrap()));
+    }
+    assert_eq!(expected.len(), 8_922);
+
+    let mut ours = std::vec::Vec::new();
+    let mut framer = BeastFramer::new();
+    framer.push(&bytes, |f| {
+        if matches!(f.kind, FrameKind::ModeSShort | FrameKind::ModeSLong) {
+            let hex: std::string::String = f.data.iter().map(|b| std::format!("{b:02x}")).collect();
+            ours.push((hex, f.signal.unwrap(), f.timestamp.unwrap()));
+        }
+    });
+    assert_eq!(ours.len(), 4_942 + 3_986);
+
+    let mut k = 0;
+    let mut skipped = 0;
+    for (hex, rssi, time_us) in &expected {
+        while k < ours.len() && ours[k].0 != *hex {
+            k += 1;
+            skipped += 1;
+        }
+        assert!(k < ours.len(), "sidecar frame {hex} not found in order");
+        let (_, signal, ticks) = &ours[k];
+        assert!(
+            (*ticks as f64 / 12.0 - time_us).abs() < 0.006,
+            "{hex}: {ticks} vs {time_us} us"
+        );
+        let ours_rssi = 20.0 * (f64::from(*signal) / 255.0).log10();
+        assert!(
+            (ours_rssi - rssi).abs() < 0.051,
+            "{hex}: {ours_rssi} vs {rssi} dBFS"
+        );
+        k += 1;
+    }
+    assert!(
+        skipped + (ours.len() - k) <= 6,
+        "{skipped} frames of ours are not in the sidecar"
+    );
+}
