@@ -176,15 +176,14 @@ pub fn decode(data: &[u8], opts: &DecodeOptions) -> Result<Message, ModeSError> 
         0 | 4 | 5 | 11 | 16 | 17 | 18 | 20 | 21 => {}
         other => return Err(ModeSError::UnsupportedDf(other)),
     }
-    if want == 7 {
-        let mut frame = [0u8; 7];
-        frame.copy_from_slice(data);
-        decode_short(df, frame, opts)
-    } else {
-        let mut frame = [0u8; 14];
-        frame.copy_from_slice(data);
-        decode_long(df, frame, opts)
+    // Conversions, not slice copies: no length-mismatch panic path exists in the binary.
+    if let Ok(frame) = <[u8; 14]>::try_from(data) {
+        return decode_long(df, frame, opts);
     }
+    if let Ok(frame) = <[u8; 7]>::try_from(data) {
+        return decode_short(df, frame, opts);
+    }
+    Err(ModeSError::WrongLength { df, len: data.len() })
 }
 
 fn decode_short(df: u8, mut frame: [u8; 7], opts: &DecodeOptions) -> Result<Message, ModeSError> {
