@@ -58,7 +58,10 @@ impl VelocityKind {
     /// Ground speed, kt (subtypes 1/2 with both components).
     pub fn ground_speed_kt(&self) -> Option<f32> {
         match *self {
-            Self::Ground { east_kt: Some(e), north_kt: Some(n) } => {
+            Self::Ground {
+                east_kt: Some(e),
+                north_kt: Some(n),
+            } => {
                 let (e, n) = (e as f32, n as f32);
                 Some(libm::sqrtf(e * e + n * n))
             }
@@ -69,7 +72,10 @@ impl VelocityKind {
     /// Track over ground, degrees clockwise from true north in [0, 360).
     pub fn track_deg(&self) -> Option<f32> {
         match *self {
-            Self::Ground { east_kt: Some(e), north_kt: Some(n) } => {
+            Self::Ground {
+                east_kt: Some(e),
+                north_kt: Some(n),
+            } => {
                 let t = libm::atan2f(e as f32, n as f32).to_degrees();
                 Some(if t < 0.0 { t + 360.0 } else { t })
             }
@@ -227,6 +233,70 @@ pub enum Me {
     Other { tc: u8, raw: u64 },
 }
 
+impl Me {
+    /// The format type code (TC, ME bits 1-5) this ME was decoded from.
+    pub fn type_code(&self) -> u8 {
+        match *self {
+            Me::NoPosition { .. } => 0,
+            Me::Identification { tc, .. }
+            | Me::SurfacePosition { tc, .. }
+            | Me::AirbornePosition { tc, .. }
+            | Me::Other { tc, .. } => tc,
+            Me::Velocity { .. } => 19,
+            Me::AircraftStatus { .. } | Me::AcasRaBroadcast { .. } => 28,
+            Me::TargetState { .. } | Me::TargetStateV1 { .. } => 29,
+            Me::OperationalStatus { .. } => 31,
+        }
+    }
+}
+
+/// The Comm-B register an ES type code corresponds to (Doc 9871: BDS 0,5 airborne
+/// position, 0,6 surface, 0,8 identification, 0,9 velocity, 6,1 status, 6,2 target
+/// state, 6,5 operational status).
+pub fn register_of_type_code(tc: u8) -> Option<(u8, u8)> {
+    match tc {
+        1..=4 => Some((0, 8)),
+        5..=8 => Some((0, 6)),
+        9..=18 | 20..=22 => Some((0, 5)),
+        19 => Some((0, 9)),
+        28 => Some((6, 1)),
+        29 => Some((6, 2)),
+        31 => Some((6, 5)),
+        _ => None,
+    }
+}
+
+/// Version 0 navigation uncertainty category (NUCp) implied by a position type code
+/// (DO-260 Table 2-14; later versions derive NIC from the TC plus supplements).
+pub fn nuc_p(tc: u8) -> Option<u8> {
+    match tc {
+        5..=8 => Some(14 - tc),
+        9..=18 => Some(18 - tc),
+        20 => Some(9),
+        21 => Some(8),
+        22 => Some(0),
+        _ => None,
+    }
+}
+
+/// Ground speed, kt, of a surface movement code (DO-260B Table 2-73: the lower bound of
+/// each quantisation step, as readsb and pyModeS report it). `None`: 0 (no information)
+/// and the reserved codes 125-127; 124 means ">= 175 kt" and gives 175.
+pub fn movement_speed_kt(movement: u8) -> Option<f32> {
+    let m = f32::from(movement);
+    Some(match movement {
+        1 => 0.0,
+        2..=8 => 0.125 + (m - 2.0) * 0.125,
+        9..=12 => 1.0 + (m - 9.0) * 0.25,
+        13..=38 => 2.0 + (m - 13.0) * 0.5,
+        39..=93 => 15.0 + (m - 39.0),
+        94..=108 => 70.0 + (m - 94.0) * 2.0,
+        109..=123 => 100.0 + (m - 109.0) * 5.0,
+        124 => 175.0,
+        _ => return None,
+    })
+}
+
 /// The 5-bit type code of an ME field.
 #[inline]
 pub fn type_code(me: &[u8; 7]) -> u8 {
@@ -243,7 +313,9 @@ pub fn decode_me(me_bytes: &[u8; 7]) -> Me {
     let me = me_word(me_bytes);
     let tc = bits(me, 1, 5) as u8;
     match tc {
-        0 => Me::NoPosition { altitude_ft: decode_ac12(bits(me, 9, 12) as u16) },
+        0 => Me::NoPosition {
+            altitude_ft: decode_ac12(bits(me, 9, 12) as u16),
+        },
         1..=4 => Me::Identification {
             tc,
             category: bits(me, 6, 3) as u8,
@@ -264,7 +336,11 @@ pub fn decode_me(me_bytes: &[u8; 7]) -> Me {
             nic_b: flag(me, 8),
             // GNSS height uses the same AC12 coding as dump1090-fa / readsb decode it.
             altitude_ft: decode_ac12(bits(me, 9, 12) as u16),
-            altitude_source: if tc >= 20 { AltitudeSource::Gnss } else { AltitudeSource::Baro },
+            altitude_source: if tc >= 20 {
+                AltitudeSource::Gnss
+            } else {
+                AltitudeSource::Baro
+            },
             time_sync: flag(me, 21),
             odd: flag(me, 22),
             lat_cpr: bits(me, 23, 17),
@@ -305,12 +381,19 @@ fn decode_velocity(me: u64) -> Me {
         1 | 2 => {
             let east = magnitude(bits(me, 15, 10)).map(|v| if flag(me, 14) { -v } else { v });
             let north = magnitude(bits(me, 26, 10)).map(|v| if flag(me, 25) { -v } else { v });
-            VelocityKind::Ground { east_kt: east, north_kt: north }
+            VelocityKind::Ground {
+                east_kt: east,
+                north_kt: north,
+            }
         }
         3 | 4 => VelocityKind::Air {
             heading_deg: flag(me, 14).then(|| bits(me, 15, 10) as f32 * (360.0 / 1024.0)),
             airspeed_kt: magnitude(bits(me, 26, 10)),
-            airspeed_type: if flag(me, 25) { AirspeedType::True } else { AirspeedType::Indicated },
+            airspeed_type: if flag(me, 25) {
+                AirspeedType::True
+            } else {
+                AirspeedType::Indicated
+            },
         },
         _ => return Me::Other { tc: 19, raw: me },
     };
@@ -327,7 +410,11 @@ fn decode_velocity(me: u64) -> Me {
         nac_v: bits(me, 11, 3) as u8,
         speed,
         vertical_rate_fpm,
-        vertical_rate_source: if flag(me, 36) { AltitudeSource::Baro } else { AltitudeSource::Gnss },
+        vertical_rate_source: if flag(me, 36) {
+            AltitudeSource::Baro
+        } else {
+            AltitudeSource::Gnss
+        },
         gnss_baro_diff_ft,
     }
 }
@@ -482,7 +569,11 @@ impl AddressType {
     pub fn is_icao(self) -> bool {
         matches!(
             self,
-            Self::AdsbIcao | Self::AdsbIcaoNonTransponder | Self::AdsrIcao | Self::TisbIcao | Self::ModeS
+            Self::AdsbIcao
+                | Self::AdsbIcaoNonTransponder
+                | Self::AdsrIcao
+                | Self::TisbIcao
+                | Self::ModeS
         )
     }
 }
