@@ -30,6 +30,8 @@
 use crate::cpr::{self, CprCoordinate, LatLon};
 use crate::modes::es::{AltitudeSource, Me};
 use crate::modes::{AddressSource, Body, Message};
+use crate::{gdl90, uat};
+use heapless::Vec;
 use heapless::index_map::{Entry, FnvIndexMap};
 
 /// Set on addresses that are not 24-bit ICAO addresses (TIS-B track files, anonymous UAT,
@@ -281,6 +283,12 @@ impl<const N: usize> AircraftTable<N> {
     /// Feeds one observation about `address` received at `time_s`; returns the fix if it
     /// produced an accepted position.
     pub fn update(&mut self, address: u32, time_s: f64, observation: &Observation) -> Option<Fix> {
+        self.update_many(address, time_s, core::slice::from_ref(observation))
+    }
+
+    /// Feeds several observations from one message (e.g. a UAT downlink with identity,
+    /// velocity and position): counted as one message, applied in order; returns the last fix.
+    pub fn update_many(&mut self, address: u32, time_s: f64, observations: &[Observation]) -> Option<Fix> {
         self.stats.messages += 1;
         if time_s - self.last_sweep_s >= 10.0 {
             self.evict_silent(time_s);
@@ -296,7 +304,25 @@ impl<const N: usize> AircraftTable<N> {
         if time_s > aircraft.last_seen_s {
             aircraft.last_seen_s = time_s;
         }
-        apply(&config, stats, aircraft, time_s, observation)
+        let mut fix = None;
+        for observation in observations {
+            if let Some(f) = apply(&config, stats, aircraft, time_s, observation) {
+                fix = Some(f);
+            }
+        }
+        fix
+    }
+
+    /// Feeds one decoded UAT ADS-B downlink (see [`observations_from_uat`]).
+    pub fn update_uat(&mut self, downlink: &uat::Downlink, time_s: f64) -> Option<Fix> {
+        let (address, observations) = observations_from_uat(downlink);
+        self.update_many(address, time_s, &observations)
+    }
+
+    /// Feeds one GDL 90 traffic or ownship report (see [`observations_from_gdl90`]).
+    pub fn update_gdl90(&mut self, report: &gdl90::TrafficReport, time_s: f64) -> Option<Fix> {
+        let (address, observations) = observations_from_gdl90(report);
+        self.update_many(address, time_s, &observations)
     }
 }
 
@@ -654,4 +680,101 @@ pub fn observation_from_modes(msg: &Message) -> Observation {
         Me::NoPosition { altitude_ft: Some(alt_ft) } => Observation::AltitudeBaro { alt_ft },
         _ => Observation::Seen,
     }
+}
+
+/// Space-padded 8-byte callsign from trimmed text.
+fn padded_callsign(text: &str) -> [u8; 8] {
+    let mut out = [b' '; 8];
+    for (o, b) in out.iter_mut().zip(text.bytes()) {
+        *o = b;
+    }
+    out
+}
+
+/// Table key and observations of a UAT downlink: ICAO qualifiers (ADS-B, TIS-B ICAO) keep the
+/// plain address, every other qualifier gets [`NON_ICAO_FLAG`]. Emitter categories 0-39 map
+/// to readsb-style bytes `0xA0 + set * 0x10 + n` (set = category / 8, n = category % 8).
+pub fn observations_from_uat(d: &uat::Downlink) -> (u32, Vec<Observation, 3>) {
+    let icao = matches!(d.header.address_qualifier, uat::AddressQualifier::AdsbIcao | uat::AddressQualifier::TisbIcao);
+    let address = (d.header.address & 0xff_ffff) | if icao { 0 } else { NON_ICAO_FLAG };
+    let mut out: Vec<Observation, 3> = Vec::new();
+    if let Some(ms) = &d.mode_status {
+        let category = (ms.emitter_category < 40).then(|| 0xA0 + (ms.emitter_category / 8) * 0x10 + ms.emitter_category % 8);
+        match &ms.identity {
+            Some(uat::Identity::Callsign(cs)) | Some(uat::Identity::FlightPlanId(cs)) => {
+                let _ = out.push(Observation::Identification { callsign: padded_callsign(cs), category });
+            }
+            Some(uat::Identity::Squawk(sq)) => {
+                let _ = out.push(Observation::Squawk { squawk: *sq });
+            }
+            None => {}
+        }
+    }
+    if let Some(sv) = &d.state_vector {
+        let (baro_rate_fpm, geom_rate_fpm) = match sv.velocity {
+            uat::Velocity::Airborne { vertical_rate_source: uat::VerticalRateSource::Baro, vertical_rate_fpm, .. } => (vertical_rate_fpm, None),
+            uat::Velocity::Airborne { vertical_rate_source: uat::VerticalRateSource::Geometric, vertical_rate_fpm, .. } => (None, vertical_rate_fpm),
+            _ => (None, None),
+        };
+        let gs_kt = sv.velocity.ground_speed_kt().map(|v| v as f32);
+        let track_deg = sv.velocity.track_deg().map(|v| v as f32);
+        let _ = out.push(Observation::Velocity { gs_kt, track_deg, baro_rate_fpm, geom_rate_fpm });
+        match sv.position {
+            Some((lat, lon)) => {
+                let _ = out.push(Observation::Position {
+                    lat,
+                    lon,
+                    alt_baro_ft: d.altitude_baro_ft(),
+                    alt_geom_ft: d.altitude_geom_ft(),
+                    on_ground: sv.air_ground == uat::AirGround::OnGround,
+                    gs_kt,
+                    track_deg,
+                });
+            }
+            None => {
+                if let Some(alt_ft) = d.altitude_baro_ft() {
+                    let _ = out.push(Observation::AltitudeBaro { alt_ft });
+                }
+            }
+        }
+    }
+    if out.is_empty() {
+        let _ = out.push(Observation::Seen);
+    }
+    (address, out)
+}
+
+/// Table key and observations of a GDL 90 traffic / ownship report (ICD §3.5.1): ADS-B and
+/// TIS-B ICAO address types keep the plain address, others get [`NON_ICAO_FLAG`]. The
+/// report's vertical velocity does not say its source; it is taken as barometric.
+pub fn observations_from_gdl90(r: &gdl90::TrafficReport) -> (u32, Vec<Observation, 3>) {
+    let icao = matches!(r.address_type, gdl90::AddressType::AdsbIcao | gdl90::AddressType::TisbIcao);
+    let address = (r.address & 0xff_ffff) | if icao { 0 } else { NON_ICAO_FLAG };
+    let mut out: Vec<Observation, 3> = Vec::new();
+    let callsign = r.callsign.as_str().trim_end();
+    let category = (r.emitter_category < 40).then(|| 0xA0 + (r.emitter_category / 8) * 0x10 + r.emitter_category % 8);
+    if !callsign.is_empty() {
+        let _ = out.push(Observation::Identification { callsign: padded_callsign(callsign), category });
+    }
+    let gs_kt = r.horizontal_velocity_kt.map(f32::from);
+    let _ = out.push(Observation::Velocity { gs_kt, track_deg: r.track_deg, baro_rate_fpm: r.vertical_velocity_fpm, geom_rate_fpm: None });
+    match r.position {
+        Some((lat, lon)) => {
+            let _ = out.push(Observation::Position {
+                lat,
+                lon,
+                alt_baro_ft: r.pressure_altitude_ft,
+                alt_geom_ft: None,
+                on_ground: !r.airborne,
+                gs_kt,
+                track_deg: r.track_deg,
+            });
+        }
+        None => {
+            if let Some(alt_ft) = r.pressure_altitude_ft {
+                let _ = out.push(Observation::AltitudeBaro { alt_ft });
+            }
+        }
+    }
+    (address, out)
 }

@@ -2,7 +2,8 @@
 //!
 //! `trajaird decode --format beast|avr|uat|gdl90 [--ref LAT,LON] FILE` (FILE `-` = stdin).
 //! Bytes go through the core's push framers in 64 KiB chunks, Mode S frames through
-//! `modes::decode`, UAT downlinks through `uat`, GDL 90 messages through `gdl90`, and every
+//! `modes::decode`, UAT downlinks through `uat` (uplinks recognised and counted, not
+//! decoded), GDL 90 messages through `gdl90`, and every
 //! message through one `tracks::AircraftTable` so that `lat`/`lon` appear on each message
 //! whose position the tracker resolved. Field names follow readsb / dump1090-fa's JSON
 //! (`hex`, `type`, `df`, `tc`, `flight`, `category`, `squawk`, `alt_baro`, `alt_geom`, `gs`,
@@ -197,7 +198,10 @@ impl<W: Write> Decoder<W> {
             FrameKind::ModeAc => {}
             FrameKind::ModeSShort | FrameKind::ModeSLong => self.mode_s(&frame),
             FrameKind::UatDownlink => other_links::uat_downlink(self, &frame),
-            FrameKind::UatUplink => self.counts.uat_uplinks += 1,
+            FrameKind::UatUplink => match trajair_core::uat::recognise_uplink(frame.data) {
+                Ok(_) => self.counts.uat_uplinks += 1,
+                Err(_) => self.counts.uat_errors += 1,
+            },
             FrameKind::Gdl90 => other_links::gdl90(self, &frame),
         }
     }
