@@ -160,3 +160,15 @@ pub fn parse_row(line: &str) -> Result<SceneRow, RowError> {
         wind_y: float(6)?,
     })
 }
+
+impl core::fmt::Display for SceneRow {
+    /// `Frame ID x y z wind_x wind_y` (no line end: TrajAir files use CRLF, the writer adds
+    /// it). Floats print in shortest round-trip form, like Python's `repr`.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "{} {} {:?} {:?} {:?} {:?} {:?}",
+            self.frame, self.id, self.x_km, self.y_km, self.z_km, self.wind_x, self.wind_y
+        )
+    }
+}

@@ -73,3 +73,13 @@ fn the_break_threshold_is_configurable() {
     assert_eq!(s.place(3611), Placement::Scene(1));
     assert_eq!(s.place(5191), Placement::DroppedAtBreak);
 }
+
+#[test]
+fn rows_print_and_parse_back_exactly() {
+    let line = "31463 10561439 0.8047071209920755 0.23950608471487106 0.3048 -0.7988559315902777 -2.445003484775232";
+    let row = parse_row(line).unwrap();
+    assert_eq!(row.to_string(), line);
+    let calm = trajair_core::scene::SceneRow { wind_x: 0.0, wind_y: -0.0, ..row };
+    assert_eq!(parse_row(&calm.to_string()).unwrap(), calm);
+    assert!(calm.to_string().ends_with(" 0.0 -0.0"));
+}

@@ -19,7 +19,9 @@
 //! Impairments (all seeded): dropped frames, repairable errors (1 bit flipped for Mode S,
 //! `rs=` corrections for UAT), unrepairable errors (2 bits for Mode S, so the default 1-bit
 //! repair rejects them; UAT frames dump978 could not correct are never printed; a flipped
-//! bit under the GDL 90 FCS), timing jitter, and garbage between frames.
+//! bit under the GDL 90 FCS), timing jitter, and garbage between frames. DF11 squitters are
+//! only ever dropped, never damaged: their parity field carries the interrogator code, so a
+//! damaged DF11 can decode as a valid reply with another code and no decoder can tell.
 pub mod bits;
 pub mod capture;
 pub mod cpr;
@@ -383,9 +385,9 @@ pub fn synthesise(rows: &[SceneRow], format: Format, imp: &Impairments, epoch_s:
         let u = rng.unit();
         let fate = if u < imp.drop {
             Fate::Dropped
-        } else if u < imp.drop + imp.unrepairable {
+        } else if u < imp.drop + imp.unrepairable && p.kind != Kind::Df11 {
             Fate::Unrepairable
-        } else if u < imp.drop + imp.unrepairable + imp.repairable && format != Format::Gdl90 {
+        } else if u < imp.drop + imp.unrepairable + imp.repairable && format != Format::Gdl90 && p.kind != Kind::Df11 {
             Fate::Repairable
         } else {
             Fate::Sent
