@@ -164,7 +164,12 @@ fn beast_round_trip_gives_every_row_back() {
     let lines = assert_rows_back(&rows, &points, &BTreeSet::new());
     // The written rows parse back with the TrajAir row parser, in CRLF form.
     let text: String = lines.concat();
-    assert_eq!(text.lines().map(|l| parse_row(l).unwrap()).count(), rows.len());
+    let reread: Vec<SceneRow> = text.lines().map(|l| parse_row(l).unwrap()).collect();
+    assert_eq!(reread.len(), rows.len());
+    for (back, row) in reread.iter().zip(&rows) {
+        assert_eq!((back.frame, back.id, back.wind_x, back.wind_y), (row.frame, row.id, row.wind_x, row.wind_y));
+        assert!((back.x_km - row.x_km).abs() < 0.01 && (back.z_km - row.z_km).abs() < 0.01);
+    }
     assert!(text.ends_with("\r\n"));
     // Every non-scene point is a gap fill: no invented measurements.
     let keys: BTreeSet<(u32, i64)> = rows.iter().map(|r| (r.id, r.frame)).collect();
