@@ -256,14 +256,7 @@ fn assert_rows_back_interpolated(rows: &[SceneRow], points: &[TrackPoint], lost:
     let _ = assert_rows_back(rows, points, lost);
 }
 
-/// UAT: positions are sent in clear, so each second's single downlink gives the row.
-#[test]
-#[ignore = "needs ../shared"]
-fn uat_round_trip_gives_every_row_back() {
-    let rows = scene_rows(SCENE);
-    let out = tmp("40.uat");
-    let manifest = synth(SCENE, "uat", &out, &["--repairable", "0.1"]);
-    let bytes = std::fs::read(&out).unwrap();
+fn decode_uat(bytes: &[u8]) -> (u64, u64, Vec<Fix>) {
     let mut table = tracker();
     let mut fixes = Vec::new();
     let mut frames = 0u64;
@@ -283,21 +276,12 @@ fn uat_round_trip_gives_every_row_back() {
             fixes.push(fix);
         }
     };
-    framer.push(&bytes, &mut handle);
+    framer.push(bytes, &mut handle);
     framer.finish(&mut handle);
-    assert_eq!(frames, manifest["counts"]["generated"].as_u64().unwrap());
-    assert_eq!(corrected, manifest["counts"]["repairable"].as_u64().unwrap());
-    assert_rows_back(&rows, &resample_with(&fixes, false), &BTreeSet::new());
+    (frames, corrected, fixes)
 }
 
-/// GDL 90 in the TRJCAP1 container: records give the time, the framer the messages.
-#[test]
-#[ignore = "needs ../shared"]
-fn gdl90_round_trip_gives_every_row_back() {
-    let rows = scene_rows(SCENE);
-    let out = tmp("40.gdl90");
-    let manifest = synth(SCENE, "gdl90", &out, &["--unrepairable", "0.0"]);
-    let bytes = std::fs::read(&out).unwrap();
+fn decode_gdl90_container(bytes: &[u8]) -> (u64, Vec<Fix>) {
     assert_eq!(&bytes[..8], b"TRJCAP1\n");
     let mut table = tracker();
     let mut fixes = Vec::new();
@@ -319,6 +303,84 @@ fn gdl90_round_trip_gives_every_row_back() {
             }
         });
     }
+    (messages, fixes)
+}
+
+const CAPTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/captures");
+
+/// The committed captures (tests/captures, see its README) decode back to their scenes.
+#[test]
+fn committed_captures_decode_to_their_scenes() {
+    for (scene, capture) in [
+        ("7days1-test-40.txt", "7days1-test-40.beast"),
+        ("7days1-test-139.txt", "7days1-test-139.beast"),
+        ("7days1-test-147.txt", "7days1-test-147.beast"),
+        ("7days1-test-139.txt", "7days1-test-139.uat"),
+        ("7days1-test-147.txt", "7days1-test-147.gdl90"),
+    ] {
+        let rows = scene_rows(&format!("{CAPTURES}/{scene}"));
+        let bytes = std::fs::read(format!("{CAPTURES}/{capture}")).unwrap();
+        let (fixes, dedup) = match capture.rsplit('.').next().unwrap() {
+            "beast" => (decode_modes(&bytes, true).1, true),
+            "uat" => (decode_uat(&bytes).2, false),
+            _ => (decode_gdl90_container(&bytes).1, false),
+        };
+        println!("{capture}:");
+        assert_rows_back(&rows, &resample_with(&fixes, dedup), &BTreeSet::new());
+    }
+    // The impaired capture: exactly the frames its manifest says were lost are missing.
+    let bytes = std::fs::read(format!("{CAPTURES}/7days1-test-147-impaired.beast")).unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{CAPTURES}/7days1-test-147-impaired.beast.json")).unwrap()).unwrap();
+    let c = &manifest["counts"];
+    let n = |k: &str| c[k].as_u64().unwrap();
+    let (counts, _) = decode_modes(&bytes, true);
+    assert_eq!(counts.frames, n("generated") - n("dropped"));
+    assert_eq!(counts.decoded, n("generated") - n("dropped") - n("unrepairable"));
+    assert_eq!(counts.repaired, n("repairable"));
+}
+
+/// Re-running the README's commands gives the committed bytes (the encoders have not drifted).
+#[test]
+fn committed_captures_are_reproducible() {
+    for (scene, format, capture, extra) in [
+        ("7days1-test-40.txt", "beast", "7days1-test-40.beast", &[][..]),
+        ("7days1-test-139.txt", "uat", "7days1-test-139.uat", &[][..]),
+        ("7days1-test-147.txt", "gdl90", "7days1-test-147.gdl90", &[][..]),
+        (
+            "7days1-test-147.txt",
+            "beast",
+            "7days1-test-147-impaired.beast",
+            &["--seed", "5", "--drop", "0.05", "--repairable", "0.02", "--unrepairable", "0.02", "--jitter-ms", "20", "--garbage", "0.01"][..],
+        ),
+    ] {
+        let out = tmp(capture);
+        synth(&format!("{CAPTURES}/{scene}"), format, &out, extra);
+        assert!(std::fs::read(&out).unwrap() == std::fs::read(format!("{CAPTURES}/{capture}")).unwrap(), "{capture} differs");
+    }
+}
+
+/// UAT: positions are sent in clear, so each second's single downlink gives the row.
+#[test]
+#[ignore = "needs ../shared"]
+fn uat_round_trip_gives_every_row_back() {
+    let rows = scene_rows(SCENE);
+    let out = tmp("40.uat");
+    let manifest = synth(SCENE, "uat", &out, &["--repairable", "0.1"]);
+    let (frames, corrected, fixes) = decode_uat(&std::fs::read(&out).unwrap());
+    assert_eq!(frames, manifest["counts"]["generated"].as_u64().unwrap());
+    assert_eq!(corrected, manifest["counts"]["repairable"].as_u64().unwrap());
+    assert_rows_back(&rows, &resample_with(&fixes, false), &BTreeSet::new());
+}
+
+/// GDL 90 in the TRJCAP1 container: records give the time, the framer the messages.
+#[test]
+#[ignore = "needs ../shared"]
+fn gdl90_round_trip_gives_every_row_back() {
+    let rows = scene_rows(SCENE);
+    let out = tmp("40.gdl90");
+    let manifest = synth(SCENE, "gdl90", &out, &[]);
+    let (messages, fixes) = decode_gdl90_container(&std::fs::read(&out).unwrap());
     assert_eq!(messages, manifest["counts"]["generated"].as_u64().unwrap());
     // GDL 90 positions are 24-bit semicircles (2.1e-5 deg, about 2 m): within 10 m too.
     assert_rows_back(&rows, &resample_with(&fixes, false), &BTreeSet::new());
