@@ -83,3 +83,41 @@ fn rows_print_and_parse_back_exactly() {
     assert_eq!(parse_row(&calm.to_string()).unwrap(), calm);
     assert!(calm.to_string().ends_with(" 0.0 -0.0"));
 }
+
+/// Bounded seeded mutation fuzz of the row parser: never panics, and what it accepts is
+/// finite and prints back to something it accepts again.
+#[test]
+fn fuzz_row_parser() {
+    let seed_line = b"31463 10561439 0.8047071209920755 0.23950608471487106 0.3048 -0.7988559315902777 -2.445003484775232\r";
+    let alphabet = b"0123456789.-+eE \t\rNaInf,x";
+    let mut s = 0x00C0_FFEE_u64;
+    let mut next = || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        s
+    };
+    let mut accepted = 0;
+    for _ in 0..100_000 {
+        let mut b = seed_line.to_vec();
+        for _ in 0..1 + next() % 4 {
+            let i = (next() as usize) % (b.len() + 1);
+            let c = alphabet[(next() as usize) % alphabet.len()];
+            match next() % 3 {
+                0 if i < b.len() => b[i] = c,
+                1 => b.insert(i, c),
+                _ if i < b.len() => {
+                    b.remove(i);
+                }
+                _ => {}
+            }
+        }
+        let Ok(text) = std::str::from_utf8(&b) else { continue };
+        if let Ok(row) = parse_row(text) {
+            accepted += 1;
+            assert!(row.x_km.is_finite() && row.wind_y.is_finite());
+            assert_eq!(parse_row(&row.to_string()), Ok(row));
+        }
+    }
+    assert!(accepted > 10_000, "{accepted}");
+}

@@ -1,7 +1,321 @@
-//! `trajaird export`: export recorded data to the TrajAir dataset layout. (under construction).
-#[derive(clap::Args)]
-pub struct Args {}
+//! `trajaird export`: recorded fixes and METARs -> the TrajAir dataset layout.
+//!
+//! Reads the recorder's SQLite database (schema: `daemon/src/store/schema.rs` on branch
+//! `recorder`, migration 1: tables `fixes`, `identities`, `metar`; times are UTC Unix
+//! seconds) read-only, and writes under `--out`:
+//! - `raw_data/<MM-DD-YY>_adsb/<n>.csv`: one row per airborne fix, with the columns of
+//!   TrajAir's recorder (`ID, Time, Date, Altitude, Speed, Heading, Lat, Lon, Age, Range,
+//!   Bearing, Tail, AltisGNSS`; docs/reference/trajairnet.md 2.3). Date/Time are written as
+//!   `%m/%d/%Y` / `%H:%M:%S.%f`, the format `adsb_preprocess/process.py` parses. ID is the
+//!   address in decimal, Range/Bearing the WGS84 geodesic from the receiver (km, degrees),
+//!   Age 0 (each row is a fresh fix, not a re-sent stale one).
+//! - `processed_data/<scene>.txt`: the processed rows (`Frame ID x y z wind_x wind_y`, space
+//!   separated, CRLF), built exactly as TrajAir builds them from that raw file: the filters
+//!   and 1 Hz resampling of `trajair_core::resample`, Frame from the first second, wind from
+//!   the nearest METAR by minute with the previous wind reused for variable/missing wind, and
+//!   `trajair_core::scene` segmentation. The train/test split is left to the user (TrajAir's
+//!   code has none either).
+use anyhow::{bail, Context};
+use rusqlite::{Connection, OpenFlags};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use trajair_core::frame::{LatLon, RunwayFrame};
+use trajair_core::metar::{self, civil_from_days, days_from_civil, WindHistory, WindObservation};
+use trajair_core::resample::{FilterConfig, GapFill, Resampler, Sample, TrackPoint};
+use trajair_core::scene::{FrameClock, Placement, SceneRow, SceneSegmenter};
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`trajaird export` is not implemented yet")
+#[derive(clap::Args)]
+pub struct Args {
+    /// The recorder's SQLite database.
+    #[arg(long)]
+    pub db: PathBuf,
+    /// Start (inclusive): Unix seconds or UTC `YYYY-MM-DDTHH:MM:SS[Z]`.
+    #[arg(long)]
+    pub from: String,
+    /// End (exclusive), same forms.
+    #[arg(long)]
+    pub to: String,
+    /// Output folder (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of the first processed scene file.
+    #[arg(long, default_value_t = 1)]
+    pub first_scene: u32,
+    /// Number of the raw CSV file inside its `MM-DD-YY_adsb` folder.
+    #[arg(long, default_value_t = 1)]
+    pub raw_file_number: u32,
+}
+
+/// Unix seconds from `1600000000`, `1600000000.5` or `2020-09-13T12:26:40Z`.
+pub fn parse_time(s: &str) -> anyhow::Result<f64> {
+    if let Ok(v) = s.parse::<f64>() {
+        if v.is_finite() {
+            return Ok(v);
+        }
+    }
+    let t = s.trim_end_matches('Z');
+    let (date, time) = t.split_once(['T', ' ']).unwrap_or((t, "00:00:00"));
+    let d: Vec<&str> = date.split('-').collect();
+    let h: Vec<&str> = time.split(':').collect();
+    if d.len() != 3 || h.is_empty() || h.len() > 3 {
+        bail!("time {s:?}: expected Unix seconds or YYYY-MM-DDTHH:MM:SSZ");
+    }
+    let num = |x: &str| x.parse::<u32>().with_context(|| format!("time {s:?}: {x:?} is not a number"));
+    let (y, m, day) = (d[0].parse::<i64>().with_context(|| format!("time {s:?}"))?, num(d[1])?, num(d[2])?);
+    if !(1..=12).contains(&m) || !(1..=31).contains(&day) {
+        bail!("time {s:?}: month or day out of range");
+    }
+    let hh = num(h[0])?;
+    let mm = h.get(1).map(|x| num(x)).transpose()?.unwrap_or(0);
+    let ss: f64 = h.get(2).map(|x| x.parse::<f64>()).transpose().with_context(|| format!("time {s:?}"))?.unwrap_or(0.0);
+    if hh > 23 || mm > 59 || !(0.0..61.0).contains(&ss) {
+        bail!("time {s:?}: clock out of range");
+    }
+    Ok((days_from_civil(y, m, day) * 86_400) as f64 + f64::from(hh * 3600 + mm * 60) + ss)
+}
+
+/// (`MM/DD/YYYY`, `HH:MM:SS.ffffff`) of a Unix time, UTC.
+fn date_time_strings(t: f64) -> (String, String) {
+    let micros = (t * 1e6).round() as i64;
+    let (secs, frac) = (micros.div_euclid(1_000_000), micros.rem_euclid(1_000_000));
+    let (y, m, d) = civil_from_days(secs.div_euclid(86_400));
+    let tod = secs.rem_euclid(86_400);
+    (format!("{m:02}/{d:02}/{y:04}"), format!("{:02}:{:02}:{:02}.{frac:06}", tod / 3600, tod / 60 % 60, tod % 60))
+}
+
+struct FixRecord {
+    time: f64,
+    address: u32,
+    lat: f64,
+    lon: f64,
+    alt_baro_ft: Option<i32>,
+    alt_geom_ft: Option<i32>,
+    gs_kt: Option<f64>,
+    track_deg: Option<f64>,
+    on_ground: bool,
+}
+
+fn open(db: &Path) -> anyhow::Result<Connection> {
+    let conn = Connection::open_with_flags(db, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
+        .with_context(|| format!("opening {} read-only", db.display()))?;
+    let version: u32 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
+    if version < 1 {
+        bail!("{}: not a trajaird recorder database (schema version {version})", db.display());
+    }
+    Ok(conn)
+}
+
+fn read_fixes(conn: &Connection, from: f64, to: f64) -> anyhow::Result<Vec<FixRecord>> {
+    let mut st = conn.prepare(
+        "SELECT time, address, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, on_ground
+         FROM fixes WHERE time >= ?1 AND time < ?2 ORDER BY time, id",
+    )?;
+    let rows = st.query_map([from, to], |r| {
+        Ok(FixRecord {
+            time: r.get(0)?,
+            address: r.get::<_, i64>(1)? as u32 & 0xFF_FFFF,
+            lat: r.get(2)?,
+            lon: r.get(3)?,
+            alt_baro_ft: r.get(4)?,
+            alt_geom_ft: r.get(5)?,
+            gs_kt: r.get(6)?,
+            track_deg: r.get(7)?,
+            on_ground: r.get::<_, i64>(8)? != 0,
+        })
+    })?;
+    rows.collect::<Result<Vec<_>, _>>().context("reading fixes")
+}
+
+/// Callsigns by address, in time order, for the raw `Tail` column.
+fn read_identities(conn: &Connection, to: f64) -> anyhow::Result<BTreeMap<u32, Vec<(f64, String)>>> {
+    let mut st = conn.prepare("SELECT time, address, callsign FROM identities WHERE time < ?1 AND callsign IS NOT NULL ORDER BY time")?;
+    let mut out: BTreeMap<u32, Vec<(f64, String)>> = BTreeMap::new();
+    let rows = st.query_map([to], |r| Ok((r.get::<_, f64>(0)?, r.get::<_, i64>(1)? as u32 & 0xFF_FFFF, r.get::<_, String>(2)?)))?;
+    for row in rows {
+        let (t, a, cs) = row?;
+        out.entry(a).or_default().push((t, cs.trim().to_string()));
+    }
+    Ok(out)
+}
+
+/// Wind observations from every stored METAR (re-parsed from `raw` with trajair_core).
+fn read_winds(conn: &Connection, frame: &RunwayFrame) -> anyhow::Result<Vec<WindObservation>> {
+    let mut st = conn.prepare("SELECT fetch_time, obs_time, raw FROM metar ORDER BY fetch_time")?;
+    let rows = st.query_map([], |r| Ok((r.get::<_, f64>(0)?, r.get::<_, Option<f64>>(1)?, r.get::<_, String>(2)?)))?;
+    let mut out = Vec::new();
+    for row in rows {
+        let (fetch, obs, raw) = row?;
+        let report = metar::parse(raw.as_bytes());
+        if report.nil {
+            continue;
+        }
+        let time = obs
+            .or_else(|| report.time.and_then(|t| t.resolve_unix(fetch as i64)).map(|t| t as f64))
+            .unwrap_or(fetch);
+        out.push(WindObservation::from_report(time, &report, frame.x_bearing_deg()));
+    }
+    out.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+    Ok(out)
+}
+
+/// TrajAir's nearest-METAR wind over all reports, with `get_wind`'s minute flooring and
+/// reuse of the previous wind.
+struct WindLookup {
+    reports: Vec<WindObservation>,
+    previous: (f64, f64),
+}
+
+impl WindLookup {
+    fn at(&mut self, t: f64) -> (f64, f64) {
+        let minute = (t / 60.0).floor() * 60.0;
+        // First of equally near, like pandas idxmin; a small history handles the lookup.
+        let idx = self.reports.partition_point(|r| r.time_s < minute);
+        let mut history: WindHistory<2> = WindHistory::new();
+        for r in [idx.checked_sub(1).and_then(|i| self.reports.get(i)), self.reports.get(idx)].into_iter().flatten() {
+            history.push(*r);
+        }
+        if let Some(w) = history.nearest(minute).and_then(|r| r.wind) {
+            self.previous = w;
+        }
+        self.previous
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let (from, to) = (parse_time(&args.from)?, parse_time(&args.to)?);
+    if to <= from {
+        bail!("--to ({}) must be after --from ({})", args.to, args.from);
+    }
+    let conn = open(&args.db)?;
+    let frame = RunwayFrame::kbtp();
+    let fixes = read_fixes(&conn, from, to)?;
+    let identities = read_identities(&conn, to)?;
+    let mut winds = WindLookup { reports: read_winds(&conn, &frame)?, previous: (0.0, 0.0) };
+    tracing::info!(fixes = fixes.len(), metars = winds.reports.len(), "exporting {} .. {}", args.from, args.to);
+
+    // Raw CSV.
+    let (date, _) = date_time_strings(from);
+    let folder = format!("{}-{}-{}_adsb", &date[0..2], &date[3..5], &date[8..10]);
+    let raw_dir = args.out.join("raw_data").join(folder);
+    std::fs::create_dir_all(&raw_dir).with_context(|| format!("creating {}", raw_dir.display()))?;
+    let mut csv = String::from("ID,Time,Date,Altitude,Speed,Heading,Lat,Lon,Age,Range,Bearing,Tail,AltisGNSS\n");
+    let mut skipped = 0u64;
+    for f in &fixes {
+        if f.on_ground {
+            continue; // TrajAir's recorder wrote airborne traffic only
+        }
+        let (altitude, gnss) = match (f.alt_baro_ft, f.alt_geom_ft) {
+            (Some(a), _) => (a, false),
+            (None, Some(g)) => (g, true),
+            (None, None) => {
+                skipped += 1;
+                continue;
+            }
+        };
+        let Ok((range, bearing)) = frame.range_bearing(LatLon::new(f.lat, f.lon)) else {
+            skipped += 1;
+            continue;
+        };
+        let tail = identities
+            .get(&f.address)
+            .and_then(|v| v.iter().rev().find(|(t, _)| *t <= f.time))
+            .map_or("", |(_, cs)| cs.as_str());
+        let (d, t) = date_time_strings(f.time);
+        let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
+        writeln!(
+            csv,
+            "{},{t},{d},{altitude},{},{},{},{},0.0,{range},{bearing},{tail},{}",
+            f.address,
+            opt(f.gs_kt),
+            opt(f.track_deg),
+            f.lat,
+            f.lon,
+            if gnss { "True" } else { "False" }
+        )?;
+    }
+    let raw_path = raw_dir.join(format!("{}.csv", args.raw_file_number));
+    std::fs::write(&raw_path, csv)?;
+
+    // Processed scenes, from the same fixes TrajAir would have read from that CSV.
+    let mut resampler: Resampler<256> = Resampler::new(frame, FilterConfig::default(), GapFill::default());
+    let mut points: Vec<TrackPoint> = Vec::new();
+    for f in &fixes {
+        let altitude = f.alt_baro_ft.or(f.alt_geom_ft).map_or(f64::NAN, f64::from);
+        let sample = Sample { address: f.address, time_s: f.time, position: LatLon::new(f.lat, f.lon), altitude_ft: altitude, airborne: !f.on_ground };
+        let _ = resampler.push(&sample, |p| points.push(p));
+    }
+    resampler.flush(|p| points.push(p));
+    points.sort_by_key(|p| (p.second, p.address));
+    let processed = args.out.join("processed_data");
+    std::fs::create_dir_all(&processed)?;
+    let clock = FrameClock { first_second: points.first().map_or(0, |p| p.second) };
+    let mut segmenter = SceneSegmenter::new(args.first_scene);
+    let mut scenes: BTreeMap<u32, String> = BTreeMap::new();
+    let mut dropped_at_breaks = 0u64;
+    for p in &points {
+        let (wind_x, wind_y) = winds.at(p.second as f64);
+        let row = SceneRow { frame: clock.frame(p.second), id: p.address, x_km: p.point.x_km, y_km: p.point.y_km, z_km: p.point.z_km, wind_x, wind_y };
+        match segmenter.place(row.frame) {
+            Placement::Scene(n) => {
+                let text = scenes.entry(n).or_default();
+                text.push_str(&row.to_string());
+                text.push_str("\r\n");
+            }
+            Placement::DroppedAtBreak => dropped_at_breaks += 1,
+        }
+    }
+    for (n, text) in &scenes {
+        std::fs::write(processed.join(format!("{n}.txt")), text)?;
+    }
+    let s = resampler.stats();
+    tracing::info!(
+        raw = %raw_path.display(),
+        scenes = scenes.len(),
+        rows = points.len() as u64 - dropped_at_breaks,
+        dropped_at_breaks,
+        skipped_without_altitude = skipped,
+        too_high = s.too_high,
+        too_far = s.too_far,
+        on_ground = s.on_ground,
+        repeated = s.repeated,
+        "export done"
+    );
+    println!(
+        "{}",
+        serde_json::json!({
+            "raw_csv": raw_path.display().to_string(),
+            "scenes": scenes.keys().collect::<Vec<_>>(),
+            "rows": points.len() as u64 - dropped_at_breaks,
+            "dropped_at_breaks": dropped_at_breaks,
+            "discarded": { "too_high": s.too_high, "too_far": s.too_far, "on_ground": s.on_ground, "repeated": s.repeated, "invalid": s.invalid, "out_of_order": s.out_of_order },
+        })
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn times_parse_and_print() {
+        assert_eq!(parse_time("1600000000").unwrap(), 1_600_000_000.0);
+        assert_eq!(parse_time("2020-09-13T12:26:40Z").unwrap(), 1_600_000_000.0);
+        assert_eq!(parse_time("2020-09-13 12:26:40.5").unwrap(), 1_600_000_000.5);
+        assert!(parse_time("2020-13-01T00:00:00Z").is_err());
+        assert!(parse_time("yesterday").is_err());
+        assert_eq!(date_time_strings(1_600_000_000.51), ("09/13/2020".to_string(), "12:26:40.510000".to_string()));
+    }
+
+    #[test]
+    fn wind_lookup_is_nearest_by_minute_with_reuse() {
+        let mk = |t: f64, w: Option<(f64, f64)>| WindObservation { time_s: t, wind: w };
+        let mut l = WindLookup { reports: vec![mk(0.0, Some((1.0, 0.0))), mk(3600.0, None), mk(7200.0, Some((2.0, 0.0)))], previous: (0.0, 0.0) };
+        assert_eq!(l.at(1799.0), (1.0, 0.0));
+        // 1859 s floors to minute 1800: equally near 0 and 3600, the first (0) wins.
+        assert_eq!(l.at(1859.0), (1.0, 0.0));
+        assert_eq!(l.at(3000.0), (1.0, 0.0), "variable: previous wind reused");
+        assert_eq!(l.at(6000.0), (2.0, 0.0));
+    }
 }

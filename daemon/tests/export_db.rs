@@ -1,0 +1,130 @@
+//! `trajaird export` end to end: a committed KBTP capture is decoded into a recorder-style
+//! database (the tables of the recorder's migration 1 that export reads, as defined on
+//! branch `recorder` in daemon/src/store/schema.rs), exported, and the processed scene file
+//! must hold every row of the original TrajAir scene (x/y within 10 m, z within 25 ft) with
+//! the METAR wind; the raw CSV must carry TrajAir's recorder columns.
+use rusqlite::{params, Connection};
+use std::collections::BTreeMap;
+use std::process::Command;
+use trajair_core::cpr::LatLon as CprLatLon;
+use trajair_core::frame::{SiteGeometry, KM_PER_FT};
+use trajair_core::framing::{BeastFramer, TICKS_PER_SECOND};
+use trajair_core::metar::wind_runway_frame;
+use trajair_core::modes::{self, DecodeOptions};
+use trajair_core::scene::parse_row;
+use trajair_core::tracks::{AircraftTable, TrackerConfig};
+
+const CAPTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/captures");
+/// 2020-09-13T12:26:40Z: scene seconds are shifted onto a real date.
+const EPOCH: f64 = 1_600_000_000.0;
+
+const SCHEMA: &str = "
+CREATE TABLE fixes (
+    id INTEGER PRIMARY KEY, time REAL NOT NULL, address INTEGER NOT NULL,
+    address_type INTEGER NOT NULL DEFAULT 0, lat REAL NOT NULL, lon REAL NOT NULL,
+    alt_baro_ft INTEGER, alt_geom_ft INTEGER, gs_kt REAL, track_deg REAL,
+    vert_rate_fpm INTEGER, on_ground INTEGER NOT NULL DEFAULT 0, source_kind INTEGER);
+CREATE TABLE identities (
+    id INTEGER PRIMARY KEY, time REAL NOT NULL, address INTEGER NOT NULL,
+    callsign TEXT, category TEXT, squawk TEXT);
+CREATE TABLE metar (
+    id INTEGER PRIMARY KEY, fetch_time REAL NOT NULL, station TEXT NOT NULL, raw TEXT NOT NULL,
+    parse_ok INTEGER NOT NULL, parse_error TEXT, obs_time REAL, wind_dir_deg INTEGER,
+    wind_speed_kt INTEGER, wind_gust_kt INTEGER, wind_variable INTEGER);
+PRAGMA user_version = 1;
+";
+
+fn build_db(path: &std::path::Path) -> usize {
+    let mut conn = Connection::open(path).unwrap();
+    conn.execute_batch(SCHEMA).unwrap();
+    let conn = conn.transaction().unwrap();
+    let r = SiteGeometry::KBTP.receiver;
+    let mut table: AircraftTable<64> =
+        AircraftTable::new(TrackerConfig { receiver: Some(CprLatLon { lat: r.lat_deg, lon: r.lon_deg }), ..TrackerConfig::default() });
+    let bytes = std::fs::read(format!("{CAPTURES}/7days1-test-40.beast")).unwrap();
+    let mut fixes = Vec::new();
+    BeastFramer::new().push(&bytes, |f| {
+        let t = f.timestamp.unwrap() as f64 / TICKS_PER_SECOND as f64 + EPOCH;
+        if let Ok(m) = modes::decode(f.data, &DecodeOptions::default()) {
+            if let Some(fix) = table.update_modes(&m, t) {
+                fixes.push(fix);
+            }
+        }
+    });
+    let mut st = conn
+        .prepare("INSERT INTO fixes (time, address, lat, lon, alt_baro_ft, gs_kt, track_deg, on_ground) VALUES (?1,?2,?3,?4,?5,?6,?7,?8)")
+        .unwrap();
+    for f in &fixes {
+        st.execute(params![f.time_s, f.address, f.lat, f.lon, f.alt_baro_ft, f.gs_kt.map(f64::from), f.track_deg.map(f64::from), f.on_ground as i64])
+            .unwrap();
+    }
+    conn.execute("INSERT INTO identities (time, address, callsign) VALUES (?1, 10561439, 'N12345')", params![EPOCH]).unwrap();
+    for (t, raw) in [(EPOCH + 40_000.0, "KBTP 132353Z AUTO 26012KT 10SM CLR 04/M03 A3012"), (EPOCH + 43_600.0, "KBTP 140053Z AUTO VRB03KT 10SM CLR")] {
+        conn.execute("INSERT INTO metar (fetch_time, station, raw, parse_ok) VALUES (?1, 'KBTP', ?2, 1)", params![t, raw]).unwrap();
+    }
+    drop(st);
+    conn.commit().unwrap();
+    fixes.len()
+}
+
+#[test]
+fn exported_scene_holds_every_original_row_with_the_metar_wind() {
+    let dir = std::env::temp_dir().join(format!("trajair-export-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let db = dir.join("rec.sqlite");
+    let n_fixes = build_db(&db);
+    let out = dir.join("dataset");
+    let o = Command::new(env!("CARGO_BIN_EXE_trajaird"))
+        .args(["export", "--db", db.to_str().unwrap(), "--from", "2020-09-13T00:00:00Z", "--to", "2020-09-15T00:00:00Z", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(summary["scenes"], serde_json::json!([1]));
+
+    // Raw CSV: the recorder's header, one row per airborne fix, decimal IDs, the tail.
+    let raw = std::fs::read_to_string(out.join("raw_data/09-13-20_adsb/1.csv")).unwrap();
+    let mut lines = raw.lines();
+    assert_eq!(lines.next(), Some("ID,Time,Date,Altitude,Speed,Heading,Lat,Lon,Age,Range,Bearing,Tail,AltisGNSS"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), n_fixes);
+    assert!(rows.iter().all(|r| r.len() == 13 && r[12] == "False"));
+    assert!(rows.iter().all(|r| r[3].parse::<i32>().is_ok()), "Altitude must be an integer for int()");
+    assert!(rows.iter().all(|r| r[9].parse::<f64>().unwrap() < 5.01));
+    let first = &rows[0];
+    assert_eq!(first[2], "09/13/2020", "EPOCH + 40240 s is 23:37:20 on 13 September");
+    assert!(first[1].starts_with("23:37:20."), "{}", first[1]);
+    assert!(rows.iter().any(|r| r[0] == "10561439" && r[11] == "N12345"));
+
+    // Processed: every original row, shifted to frames counted from the file's first second.
+    let scene: Vec<_> = std::fs::read_to_string(format!("{CAPTURES}/7days1-test-40.txt")).unwrap().lines().map(|l| parse_row(l).unwrap()).collect();
+    let text = std::fs::read_to_string(out.join("processed_data/1.txt")).unwrap();
+    assert!(text.ends_with("\r\n") && text.lines().all(|l| !l.contains(',')));
+    let exported: BTreeMap<(u32, i64), _> = text.lines().map(|l| parse_row(l).unwrap()).map(|r| ((r.id, r.frame), r)).collect();
+    let first_frame = scene.iter().map(|r| r.frame).min().unwrap();
+    let (wx, wy) = wind_runway_frame(260.0, 12.0 * 0.51444, 71.906);
+    for row in &scene {
+        let e = exported.get(&(row.id, row.frame - first_frame)).unwrap_or_else(|| panic!("{row:?} missing"));
+        assert!((e.x_km - row.x_km).hypot(e.y_km - row.y_km) * 1000.0 <= 10.0, "{row:?} vs {e:?}");
+        assert!((e.z_km - row.z_km).abs() / KM_PER_FT <= 25.0);
+        assert!((e.wind_x - wx).abs() < 1e-3 && (e.wind_y - wy).abs() < 1e-3, "{e:?}");
+    }
+    assert_eq!(exported.len(), scene.len(), "no extra rows: the scene's tracks have no gaps");
+}
+
+#[test]
+fn bad_arguments_and_databases_are_clear_errors() {
+    let dir = std::env::temp_dir().join(format!("trajair-export-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let empty = dir.join("empty.sqlite");
+    Connection::open(&empty).unwrap().execute_batch("CREATE TABLE x (a);").unwrap();
+    let run = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_trajaird")).args(args).output().unwrap();
+    let o = run(&["export", "--db", empty.to_str().unwrap(), "--from", "0", "--to", "10", "--out", dir.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not a trajaird recorder database"));
+    let o = run(&["export", "--db", empty.to_str().unwrap(), "--from", "10", "--to", "5", "--out", dir.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("must be after"));
+    let o = run(&["export", "--db", "/nonexistent/x.sqlite", "--from", "0", "--to", "5", "--out", dir.to_str().unwrap()]);
+    assert!(!o.status.success());
+}
