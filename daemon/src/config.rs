@@ -1,0 +1,361 @@
+//! `trajaird run` configuration: one TOML file (`/etc/trajaird/trajaird.toml` by
+//! convention, see `deploy/trajaird.toml`) plus command-line overrides, KBTP defaults for
+//! everything, validated into typed errors before anything is opened.
+//!
+//! Unknown keys are errors (a typo must not silently fall back to a default).
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::schedule::{Window, WindowError};
+
+/// Stream format of the input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FormatChoice {
+    /// Decide from the first bytes (Beast 0x1a, AVR `*`/`@`, dump978 `-`/`+`, GDL 90 0x7e).
+    Auto,
+    Beast,
+    Avr,
+    Uat,
+    Gdl90,
+}
+
+/// Serial flow control.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FlowChoice {
+    None,
+    /// RTS/CTS, as readsb opens a Mode-S Beast (`CRTSCTS`, option `H`).
+    Hardware,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SiteConfig {
+    /// ICAO code of the airport.
+    pub airport: String,
+    /// IANA time zone of the site.
+    pub time_zone: String,
+}
+
+impl Default for SiteConfig {
+    fn default() -> Self {
+        Self {
+            airport: "KBTP".into(),
+            time_zone: "America/New_York".into(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WindowConfig {
+    /// Record only inside the window (false: record around the clock).
+    pub enabled: bool,
+    /// Local start, `HH:MM`.
+    pub start: String,
+    /// Local end, `HH:MM` (exclusive).
+    pub end: String,
+    /// Do not open the first window until the kernel says the clock is NTP-synchronised.
+    pub wait_for_clock_sync: bool,
+}
+
+impl Default for WindowConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            start: "01:00".into(),
+            end: "23:00".into(),
+            wait_for_clock_sync: true,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InputConfig {
+    /// Serial device (a stable name: the udev symlink `/dev/adsb` or `/dev/serial/by-id/...`).
+    pub device: Option<PathBuf>,
+    /// A Beast TCP source instead of a serial device, `host:port` (readsb/dump1090 30005).
+    pub tcp: Option<String>,
+    pub baud: u32,
+    pub format: FormatChoice,
+    pub flow_control: FlowChoice,
+    /// Beast option letters sent as `0x1a '1' <c>` on open (adsb.md 4; upper case = on).
+    /// Empty: send nothing. Only sent to a serial Beast.
+    pub beast_options: String,
+    /// First reopen delay after an unplug, milliseconds; doubles up to `reopen_max_ms`.
+    pub reopen_min_ms: u64,
+    pub reopen_max_ms: u64,
+}
+
+impl Default for InputConfig {
+    fn default() -> Self {
+        Self {
+            device: None,
+            tcp: None,
+            baud: 3_000_000,
+            format: FormatChoice::Auto,
+            flow_control: FlowChoice::None,
+            // Binary format, DF filter off, MLAT timestamps on, CRC check on, no DF0/4/5
+            // filter, RTS handshake off, FEC on, Mode A/C on: everything, timestamped.
+            beast_options: "CdEfghiJ".into(),
+            reopen_min_ms: 250,
+            reopen_max_ms: 30_000,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MetarConfig {
+    pub enabled: bool,
+    /// Returns the raw report(s), newest first (aviationweather.gov data API, `format=raw`).
+    pub url: String,
+    pub interval_s: u64,
+    pub timeout_s: u64,
+    /// A report older than this is stale (the status says so; issue 7 marks its wind stale).
+    pub stale_after_s: u64,
+    pub user_agent: String,
+}
+
+impl Default for MetarConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            url: "https://aviationweather.gov/api/data/metar?ids=KBTP&format=raw".into(),
+            // aviationweather.gov asks for at most one request a minute per endpoint.
+            interval_s: 300,
+            timeout_s: 20,
+            stale_after_s: 5400,
+            user_agent: concat!("trajaird/", env!("CARGO_PKG_VERSION"), " (trajair-edge)").into(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StoreConfig {
+    /// SQLite database (systemd `StateDirectory=trajaird` -> /var/lib/trajaird).
+    pub path: PathBuf,
+    pub batch_ms: u64,
+    /// 0 keeps everything.
+    pub retention_days: u32,
+    /// 0: no cap. Otherwise the database stops growing here (SQLite `max_page_count`).
+    pub max_bytes: u64,
+}
+
+impl Default for StoreConfig {
+    fn default() -> Self {
+        Self {
+            path: "/var/lib/trajaird/trajaird.sqlite".into(),
+            batch_ms: 1000,
+            retention_days: 0,
+            max_bytes: 0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StatusConfig {
+    /// Counters as JSON, replaced atomically every second (`RuntimeDirectory=trajaird`).
+    pub file: Option<PathBuf>,
+}
+
+impl Default for StatusConfig {
+    fn default() -> Self {
+        Self {
+            file: Some("/run/trajaird/status.json".into()),
+        }
+    }
+}
+
+/// The whole file.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub site: SiteConfig,
+    pub window: WindowConfig,
+    pub input: InputConfig,
+    pub metar: MetarConfig,
+    pub store: StoreConfig,
+    pub status: StatusConfig,
+}
+
+/// Why a configuration was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read the configuration file {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("configuration file {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("input: give exactly one of `device` (serial) or `tcp` (Beast over TCP); got {0}")]
+    Input(&'static str),
+    #[error("input.baud {0} is out of range (50..=3000000)")]
+    Baud(u32),
+    #[error("input.tcp {0:?} is not host:port")]
+    TcpAddress(String),
+    #[error("input.beast_options: {0:?} is not a Beast option letter (one of B C D E F G H I J, either case)")]
+    BeastOption(char),
+    #[error("input.reopen_min_ms must be >= 10 and <= reopen_max_ms")]
+    Backoff,
+    #[error("input.format: a TCP source carries Beast; use format = \"beast\" or \"auto\"")]
+    TcpFormat,
+    #[error("metar.url {0:?} must start with http:// or https://")]
+    MetarUrl(String),
+    #[error("metar.interval_s must be at least 60 for aviationweather.gov (got {0})")]
+    MetarInterval(u64),
+    #[error("metar.timeout_s must be between 1 and interval_s")]
+    MetarTimeout,
+    #[error("store.batch_ms must be between 50 and 10000 (got {0})")]
+    BatchMs(u64),
+    #[error("window: {0}")]
+    Window(#[from] WindowError),
+}
+
+impl Config {
+    /// Reads and validates a file.
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Parses TOML text (`origin` names it in errors). Does not validate: call
+    /// [`Config::validate`] after the command-line overrides are applied.
+    pub fn from_toml(text: &str, origin: &Path) -> Result<Self, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })
+    }
+
+    /// Checks everything that can be checked before opening devices; returns the window.
+    pub fn validate(&self) -> Result<Window, ConfigError> {
+        let input = &self.input;
+        match (&input.device, &input.tcp) {
+            (Some(_), Some(_)) => return Err(ConfigError::Input("both")),
+            (None, None) => return Err(ConfigError::Input("neither")),
+            (None, Some(addr)) => {
+                let ok = addr
+                    .rsplit_once(':')
+                    .is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok());
+                if !ok {
+                    return Err(ConfigError::TcpAddress(addr.clone()));
+                }
+                if !matches!(input.format, FormatChoice::Beast | FormatChoice::Auto) {
+                    return Err(ConfigError::TcpFormat);
+                }
+            }
+            (Some(_), None) => {}
+        }
+        if !(50..=3_000_000).contains(&input.baud) {
+            return Err(ConfigError::Baud(input.baud));
+        }
+        if let Some(c) = input
+            .beast_options
+            .chars()
+            .find(|c| !matches!(c.to_ascii_uppercase(), 'B'..='J'))
+        {
+            return Err(ConfigError::BeastOption(c));
+        }
+        if input.reopen_min_ms < 10 || input.reopen_min_ms > input.reopen_max_ms {
+            return Err(ConfigError::Backoff);
+        }
+        let m = &self.metar;
+        if m.enabled {
+            if !(m.url.starts_with("http://") || m.url.starts_with("https://")) {
+                return Err(ConfigError::MetarUrl(m.url.clone()));
+            }
+            if m.url.contains("aviationweather.gov") && m.interval_s < 60 {
+                return Err(ConfigError::MetarInterval(m.interval_s));
+            }
+            if m.timeout_s == 0 || m.timeout_s > m.interval_s.max(1) {
+                return Err(ConfigError::MetarTimeout);
+            }
+        }
+        if !(50..=10_000).contains(&self.store.batch_ms) {
+            return Err(ConfigError::BatchMs(self.store.batch_ms));
+        }
+        Ok(Window::new(
+            &self.site.time_zone,
+            &self.window.start,
+            &self.window.end,
+        )?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Config, ConfigError> {
+        Config::from_toml(text, Path::new("test.toml"))
+    }
+
+    #[test]
+    fn defaults_are_kbtp_and_need_only_a_device() {
+        let c = parse("[input]\ndevice = \"/dev/adsb\"\n").unwrap();
+        assert_eq!(c.site.airport, "KBTP");
+        assert_eq!(c.site.time_zone, "America/New_York");
+        assert_eq!((c.window.start.as_str(), c.window.end.as_str()), ("01:00", "23:00"));
+        assert_eq!(c.input.baud, 3_000_000);
+        assert!(c.metar.url.contains("ids=KBTP"));
+        assert!(c.validate().is_ok());
+    }
+
+    #[test]
+    fn the_shipped_example_config_is_valid() {
+        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/trajaird.toml"));
+        let c = Config::from_file(path).unwrap();
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn unknown_keys_and_wrong_types_are_errors_naming_the_key() {
+        let e = parse("[input]\ndevise = \"/dev/adsb\"\n").unwrap_err();
+        assert!(e.to_string().contains("devise"), "{e}");
+        let e = parse("[input]\nbaud = \"fast\"\n").unwrap_err();
+        assert!(e.to_string().contains("baud"), "{e}");
+        let e = parse("[input]\nformat = \"sbs\"\n").unwrap_err();
+        assert!(e.to_string().contains("sbs"), "{e}");
+    }
+
+    #[test]
+    fn validation_errors() {
+        let base = "[input]\ndevice = \"/dev/adsb\"\n";
+        let check = |extra: &str| parse(&format!("{base}{extra}")).unwrap().validate();
+        assert!(matches!(check("baud = 4000000\n"), Err(ConfigError::Baud(4_000_000))));
+        assert!(matches!(check("tcp = \"h:1\"\n"), Err(ConfigError::Input("both"))));
+        assert!(matches!(
+            check("beast_options = \"CZ\"\n"),
+            Err(ConfigError::BeastOption('Z'))
+        ));
+        assert!(matches!(
+            check("[metar]\ninterval_s = 10\n"),
+            Err(ConfigError::MetarInterval(10))
+        ));
+        assert!(matches!(
+            check("[metar]\nurl = \"ftp://x\"\n"),
+            Err(ConfigError::MetarUrl(_))
+        ));
+        assert!(matches!(
+            check("[site]\ntime_zone = \"Mars/Olympus\"\n"),
+            Err(ConfigError::Window(WindowError::UnknownTimeZone { .. }))
+        ));
+        assert!(matches!(
+            check("[window]\nstart = \"23:00\"\nend = \"01:00\"\n"),
+            Err(ConfigError::Window(WindowError::EmptyWindow { .. }))
+        ));
+        assert!(matches!(check("[store]\nbatch_ms = 1\n"), Err(ConfigError::BatchMs(1))));
+        let tcp = parse("[input]\ntcp = \"localhost:30005\"\nformat = \"avr\"\n").unwrap();
+        assert!(matches!(tcp.validate(), Err(ConfigError::TcpFormat)));
+        let tcp = parse("[input]\ntcp = \"localhost\"\n").unwrap();
+        assert!(matches!(tcp.validate(), Err(ConfigError::TcpAddress(_))));
+        assert!(matches!(parse("").unwrap().validate(), Err(ConfigError::Input("neither"))));
+    }
+}
