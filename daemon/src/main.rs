@@ -12,6 +12,8 @@ mod schedule;
 mod store;
 #[allow(dead_code)]
 mod config;
+#[allow(dead_code)]
+mod metar;
 
 #[derive(Parser)]
 #[command(name = "trajaird", version, about = "trajair-edge: ADS-B recorder and TrajAirNet predictor")]
