@@ -5,15 +5,13 @@
 use clap::{Parser, Subcommand};
 
 mod commands;
-// Recorder (issue 6) modules.
-#[allow(dead_code)] // wired into `run` in the next commits
-mod schedule;
-#[allow(dead_code)]
-mod store;
-#[allow(dead_code)]
+// Recorder (issue 6) modules: `run` is built from these.
 mod config;
-#[allow(dead_code)]
 mod metar;
+mod pipeline;
+mod schedule;
+mod serial;
+mod store;
 
 #[derive(Parser)]
 #[command(name = "trajaird", version, about = "trajair-edge: ADS-B recorder and TrajAirNet predictor")]

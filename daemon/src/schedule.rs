@@ -112,7 +112,8 @@ impl Window {
             .unwrap_or_else(|| instant + SignedDuration::from_secs(60))
     }
 
-    /// The window's start and end instants on a local date (for logs and tests).
+    /// The window's start and end instants on a local date.
+    #[cfg(test)]
     pub fn bounds_on(&self, date: jiff::civil::Date) -> Option<(Timestamp, Timestamp)> {
         let start = date.to_datetime(self.start).to_zoned_datetime(self.tz.clone()).ok()?;
         let end = date.to_datetime(self.end).to_zoned_datetime(self.tz.clone()).ok()?;

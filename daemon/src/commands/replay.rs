@@ -1,7 +1,330 @@
-//! `trajaird replay`: write a capture to a serial device or pseudo-terminal at its own timing. (under construction).
-#[derive(clap::Args)]
-pub struct Args {}
+//! `trajaird replay`: write a capture to a serial device or pseudo-terminal at its own
+//! timing (or faster, or at a fixed line rate), for bench tests on site and in CI.
+//!
+//! The bytes written are the capture's own bytes, unchanged (Beast escapes and noise
+//! included), except that a Stratux log's `<monotonic ns>,` prefixes and `START,` header
+//! are removed, since a dongle never sends them. Timing comes from the capture itself:
+//! - Beast binary: each frame's 12 MHz counter (a backwards step or a gap over 60 s is
+//!   taken as a counter reset and replayed without delay);
+//! - AVR text: `@`/`<` 12 MHz counters;
+//! - dump978 text: `t=` Unix times; Stratux logs: the monotonic ns prefix;
+//! - frames without a time follow the previous one at once.
+//!
+//! `--speed X` divides every delay (0: as fast as the device takes it); `--line-rate BAUD`
+//! instead paces the bytes at BAUD/10 bytes per second (8N1), which is how the 3 Mbaud
+//! benchmark runs; `--loop-for S` repeats the capture until S seconds have passed.
+//! Writes block when the pty or tty buffer is full, so nothing is ever dropped here.
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`trajaird replay` is not implemented yet")
+use anyhow::Context;
+use trajair_core::framing::{
+    AvrFramer, BeastFramer, Dump978Framer, Frame, Framer, Gdl90Framer, TICKS_PER_SECOND,
+};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Capture file: Beast binary, AVR text, dump978 text, Stratux log or GDL 90 binary.
+    #[arg(long)]
+    capture: PathBuf,
+    /// Serial device or pseudo-terminal to write to ("-" for standard output).
+    #[arg(long)]
+    to: PathBuf,
+    /// Speed-up factor for the capture's own timing; 0 writes as fast as possible.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Pace at this line rate (bits/s, 10 bits per byte) instead of the capture's timing.
+    #[arg(long)]
+    line_rate: Option<u32>,
+    /// Repeat the capture until this many seconds have passed.
+    #[arg(long)]
+    loop_for: Option<f64>,
+    /// Baud rate to open a serial device at.
+    #[arg(long, default_value_t = 3_000_000)]
+    baud: u32,
+    /// Capture format; by default from the first bytes.
+    #[arg(long, value_parser = ["beast", "avr", "uat", "gdl90"])]
+    format: Option<String>,
+    /// Wait this long after opening the device before the first byte (seconds).
+    #[arg(long, default_value_t = 0.0)]
+    start_delay: f64,
+}
+
+/// One piece of the capture to write: its bytes and, when the capture says, its time.
+struct Unit {
+    bytes: Vec<u8>,
+    time_s: Option<f64>,
+}
+
+/// Splits a binary capture into one unit per frame, each unit carrying the exact bytes up
+/// to and including the frame's last byte (noise before a frame goes with that frame).
+fn binary_units(data: &[u8], framer: &mut dyn Framer) -> Vec<Unit> {
+    let mut units = Vec::new();
+    let mut start = 0;
+    for i in 0..data.len() {
+        let mut time = None;
+        let mut emitted = false;
+        framer.push_bytes(&data[i..=i], &mut |f: Frame<'_>| {
+            emitted = true;
+            time = f.timestamp.map(|t| t as f64 / TICKS_PER_SECOND as f64);
+        });
+        if emitted {
+            units.push(Unit {
+                bytes: data[start..=i].to_vec(),
+                time_s: time,
+            });
+            start = i + 1;
+        }
+    }
+    if start < data.len() {
+        units.push(Unit {
+            bytes: data[start..].to_vec(),
+            time_s: None,
+        });
+    }
+    units
+}
+
+/// Splits a text capture into lines, each with the time its framer reads from it.
+fn text_units(data: &[u8], framer: &mut dyn Framer, stratux: bool) -> Vec<Unit> {
+    let mut units = Vec::new();
+    for line in data.split_inclusive(|&b| b == b'\n') {
+        let mut line = line;
+        let mut time_s = None;
+        if stratux {
+            if line.starts_with(b"START,") {
+                continue;
+            }
+            if let Some(comma) = line.iter().position(|&b| b == b',') {
+                let ns = std::str::from_utf8(&line[..comma]).ok().and_then(|s| s.parse::<u64>().ok());
+                if let Some(ns) = ns {
+                    time_s = Some(ns as f64 / 1e9);
+                    line = &line[comma + 1..];
+                }
+            }
+        }
+        if time_s.is_none() {
+            framer.push_bytes(line, &mut |f: Frame<'_>| {
+                time_s = f.timestamp.map(|t| t as f64 / TICKS_PER_SECOND as f64);
+            });
+        }
+        units.push(Unit {
+            bytes: line.to_vec(),
+            time_s,
+        });
+    }
+    units
+}
+
+fn detect(data: &[u8]) -> &'static str {
+    let first = data.iter().copied().find(|b| !b.is_ascii_whitespace());
+    match first {
+        Some(0x1a) => "beast",
+        Some(0x7e) => "gdl90",
+        Some(b'*' | b'@' | b'<' | b':' | b'%') => "avr",
+        _ => "uat",
+    }
+}
+
+fn load(path: &Path, format: Option<&str>) -> anyhow::Result<(Vec<Unit>, &'static str)> {
+    let data = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let format = match format {
+        Some("beast") => "beast",
+        Some("avr") => "avr",
+        Some("gdl90") => "gdl90",
+        Some(_) => "uat",
+        None => detect(&data),
+    };
+    let units = match format {
+        "beast" => binary_units(&data, &mut BeastFramer::new()),
+        "gdl90" => binary_units(&data, &mut Gdl90Framer::new()),
+        "avr" => text_units(&data, &mut AvrFramer::new(), false),
+        _ => {
+            let stratux = data.starts_with(b"START,");
+            text_units(&data, &mut Dump978Framer::new(), stratux)
+        }
+    };
+    Ok((units, format))
+}
+
+fn open_output(path: &Path, baud: u32) -> anyhow::Result<Box<dyn Write>> {
+    if path == Path::new("-") {
+        return Ok(Box::new(std::io::stdout()));
+    }
+    let port = tokio_serial::new(path.to_string_lossy(), baud)
+        .timeout(Duration::from_secs(3600))
+        .open()
+        .with_context(|| format!("cannot open {} as a serial device", path.display()))?;
+    Ok(Box::new(port))
+}
+
+/// Computes when each unit is due (seconds after the start of its pass).
+struct Pacer {
+    speed: f64,
+    bytes_per_s: Option<f64>,
+    first_time: Option<f64>,
+    last_time: Option<f64>,
+    offset_s: f64,
+    bytes: u64,
+}
+
+impl Pacer {
+    fn due(&mut self, unit: &Unit) -> f64 {
+        if let Some(rate) = self.bytes_per_s {
+            self.bytes += unit.bytes.len() as u64;
+            return self.bytes as f64 / rate;
+        }
+        if self.speed <= 0.0 {
+            return 0.0;
+        }
+        if let Some(t) = unit.time_s {
+            match (self.first_time, self.last_time) {
+                (Some(first), Some(last)) if t >= last && t - last <= 60.0 => {
+                    self.last_time = Some(t);
+                    return (self.offset_s + t - first) / self.speed;
+                }
+                (Some(first), Some(last)) => {
+                    // Counter reset or long gap: continue from where we are.
+                    self.offset_s += last - first;
+                    self.first_time = Some(t);
+                    self.last_time = Some(t);
+                }
+                _ => {
+                    self.first_time = Some(t);
+                    self.last_time = Some(t);
+                }
+            }
+        }
+        match (self.first_time, self.last_time) {
+            (Some(first), Some(last)) => (self.offset_s + last - first) / self.speed,
+            _ => 0.0,
+        }
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(args.speed >= 0.0 && args.speed.is_finite(), "--speed must be >= 0");
+    if let Some(rate) = args.line_rate {
+        anyhow::ensure!(rate >= 10, "--line-rate must be at least 10 bit/s");
+    }
+    let (units, format) = load(&args.capture, args.format.as_deref())?;
+    anyhow::ensure!(!units.is_empty(), "{} is empty", args.capture.display());
+    let mut out = open_output(&args.to, args.baud)?;
+    if args.start_delay > 0.0 {
+        std::thread::sleep(Duration::from_secs_f64(args.start_delay));
+    }
+    tracing::info!(capture = %args.capture.display(), format, units = units.len(),
+        to = %args.to.display(), "replaying");
+    let started = Instant::now();
+    let mut buffer = Vec::with_capacity(64 * 1024);
+    let (mut passes, mut written, mut frames) = (0u64, 0u64, 0u64);
+    loop {
+        let pass_start = started.elapsed().as_secs_f64();
+        let mut pacer = Pacer {
+            speed: args.speed,
+            bytes_per_s: args.line_rate.map(|r| f64::from(r) / 10.0),
+            first_time: None,
+            last_time: None,
+            offset_s: 0.0,
+            bytes: 0,
+        };
+        for unit in &units {
+            let due = pass_start + pacer.due(unit);
+            let now = started.elapsed().as_secs_f64();
+            if due > now {
+                // Flush what is due before sleeping; short waits are coalesced.
+                if !buffer.is_empty() {
+                    out.write_all(&buffer).context("write to the device failed")?;
+                    written += buffer.len() as u64;
+                    buffer.clear();
+                }
+                if due - now > 0.000_5 {
+                    std::thread::sleep(Duration::from_secs_f64(due - now));
+                }
+            }
+            buffer.extend_from_slice(&unit.bytes);
+            frames += 1;
+            if buffer.len() >= 32 * 1024 {
+                out.write_all(&buffer).context("write to the device failed")?;
+                written += buffer.len() as u64;
+                buffer.clear();
+            }
+        }
+        passes += 1;
+        let elapsed = started.elapsed().as_secs_f64();
+        if args.loop_for.is_none_or(|limit| elapsed >= limit) {
+            break;
+        }
+    }
+    out.write_all(&buffer).context("write to the device failed")?;
+    written += buffer.len() as u64;
+    out.flush().context("flush to the device failed")?;
+    let elapsed = started.elapsed().as_secs_f64();
+    tracing::info!(passes, units = frames, bytes = written, seconds = format!("{elapsed:.3}"),
+        bytes_per_s = format!("{:.0}", written as f64 / elapsed.max(1e-9)), "replay done");
+    eprintln!(
+        "replayed {passes} pass(es), {written} bytes in {elapsed:.3} s ({:.0} B/s)",
+        written as f64 / elapsed.max(1e-9)
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn beast_units_keep_every_byte_and_read_the_counter() {
+        let mut data = vec![0x00, 0x1a, b'2', 0, 0, 0, 0, 0, 12, 0x40];
+        data.extend_from_slice(&[0x5d, 0x1a, 0x1a, 0xa2, 0x15, 0x2b, 0x3f, 0x7e]);
+        data.extend_from_slice(&[0x1a, b'1', 0, 0, 0, 0, 0, 24, 0x10, 0x12, 0x34]);
+        let units = binary_units(&data, &mut BeastFramer::new());
+        assert_eq!(units.len(), 2);
+        let joined: Vec<u8> = units.iter().flat_map(|u| u.bytes.clone()).collect();
+        assert_eq!(joined, data);
+        assert_eq!(units[0].time_s, Some(1e-6));
+        assert_eq!(units[1].time_s, Some(2e-6));
+    }
+
+    #[test]
+    fn stratux_prefixes_are_stripped_and_become_times() {
+        let data = b"START,Mon Sep 7\n1000000000,-00a66ef135445d525a0c0519119021204800;\n2500000000,-00a66ef135445d525a0c0519119021204800;\n";
+        let units = text_units(data, &mut Dump978Framer::new(), true);
+        assert_eq!(units.len(), 2);
+        assert!(units[0].bytes.starts_with(b"-00a6"));
+        assert_eq!(units[0].time_s, Some(1.0));
+        assert_eq!(units[1].time_s, Some(2.5));
+    }
+
+    #[test]
+    fn pacer_follows_time_speed_and_line_rate() {
+        let unit = |t: Option<f64>| Unit {
+            bytes: vec![0; 100],
+            time_s: t,
+        };
+        let mut p = Pacer {
+            speed: 2.0,
+            bytes_per_s: None,
+            first_time: None,
+            last_time: None,
+            offset_s: 0.0,
+            bytes: 0,
+        };
+        assert_eq!(p.due(&unit(Some(10.0))), 0.0);
+        assert_eq!(p.due(&unit(Some(12.0))), 1.0);
+        assert_eq!(p.due(&unit(None)), 1.0);
+        // Counter reset: no delay, continues from 1.0.
+        assert_eq!(p.due(&unit(Some(3.0))), 1.0);
+        assert_eq!(p.due(&unit(Some(5.0))), 2.0);
+        let mut p = Pacer {
+            speed: 1.0,
+            bytes_per_s: Some(300_000.0),
+            first_time: None,
+            last_time: None,
+            offset_s: 0.0,
+            bytes: 0,
+        };
+        assert!((p.due(&unit(None)) - 100.0 / 300_000.0).abs() < 1e-12);
+    }
 }

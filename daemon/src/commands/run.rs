@@ -1,7 +1,173 @@
-//! `trajaird run`: run the appliance: record, predict, serve. (under construction).
-#[derive(clap::Args)]
-pub struct Args {}
+//! `trajaird run`: the appliance. Part 1 (issue 6) records: serial/TCP input framed and
+//! stored with its bytes, METAR polled and stored, inside the 01:00-23:00 local window,
+//! under systemd (`Type=notify`, watchdog). See `pipeline` for the task layout and where
+//! issue 7's predictor and HTTP server plug in.
+//!
+//! Configuration: `--config FILE` (TOML, see `deploy/trajaird.toml`) then these flags on
+//! top; everything is validated before any device or database is opened.
+use std::path::PathBuf;
+use std::sync::Arc;
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`trajaird run` is not implemented yet")
+use anyhow::Context;
+
+use crate::config::{Config, FormatChoice};
+use crate::pipeline;
+use crate::schedule::{Clock, ScaledClock, SystemClock};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// TOML configuration file (KBTP defaults for everything it leaves out).
+    #[arg(long, short)]
+    config: Option<PathBuf>,
+    /// Serial device of the dongle (overrides input.device; clears input.tcp).
+    #[arg(long)]
+    device: Option<PathBuf>,
+    /// Beast TCP source host:port, e.g. readsb's 127.0.0.1:30005 (instead of a device).
+    #[arg(long, conflicts_with = "device")]
+    tcp: Option<String>,
+    /// Serial baud rate (up to 3000000).
+    #[arg(long)]
+    baud: Option<u32>,
+    /// Input format: auto, beast, avr, uat or gdl90.
+    #[arg(long, value_parser = parse_format)]
+    format: Option<FormatChoice>,
+    /// SQLite database path (overrides store.path).
+    #[arg(long)]
+    db: Option<PathBuf>,
+    /// Cap on the database size in bytes (store.max_bytes).
+    #[arg(long)]
+    max_db_bytes: Option<u64>,
+    /// METAR URL (overrides metar.url).
+    #[arg(long)]
+    metar_url: Option<String>,
+    /// METAR poll interval in seconds.
+    #[arg(long)]
+    metar_interval: Option<u64>,
+    /// METAR request timeout in seconds.
+    #[arg(long)]
+    metar_timeout: Option<u64>,
+    /// Do not poll METAR.
+    #[arg(long)]
+    no_metar: bool,
+    /// Record around the clock (ignore the collection window).
+    #[arg(long)]
+    no_window: bool,
+    /// Do not wait for the kernel to report a synchronised clock.
+    #[arg(long)]
+    no_clock_sync_wait: bool,
+    /// Status JSON file, replaced every half second ("" for none).
+    #[arg(long)]
+    status_file: Option<PathBuf>,
+    /// Batch period of the database writer, milliseconds.
+    #[arg(long)]
+    batch_ms: Option<u64>,
+    /// Test clock: start at this UTC instant (RFC 3339) and run at RATE x real time,
+    /// e.g. `2026-11-01T04:59:58Z@1`. Only for tests of the collection window.
+    #[arg(long, hide = true)]
+    debug_clock: Option<String>,
+    /// Check the configuration, print it as the daemon sees it, and exit.
+    #[arg(long)]
+    check_config: bool,
+}
+
+fn parse_format(s: &str) -> Result<FormatChoice, String> {
+    match s {
+        "auto" => Ok(FormatChoice::Auto),
+        "beast" => Ok(FormatChoice::Beast),
+        "avr" => Ok(FormatChoice::Avr),
+        "uat" => Ok(FormatChoice::Uat),
+        "gdl90" => Ok(FormatChoice::Gdl90),
+        _ => Err(format!("unknown format {s:?} (auto, beast, avr, uat, gdl90)")),
+    }
+}
+
+fn parse_debug_clock(s: &str) -> anyhow::Result<ScaledClock> {
+    let (start, rate) = s.split_once('@').unwrap_or((s, "1"));
+    let start: jiff::Timestamp = start
+        .parse()
+        .with_context(|| format!("--debug-clock start {start:?} is not an RFC 3339 instant"))?;
+    let rate: f64 = rate
+        .parse()
+        .with_context(|| format!("--debug-clock rate {rate:?} is not a number"))?;
+    anyhow::ensure!(rate.is_finite() && rate > 0.0, "--debug-clock rate must be > 0");
+    Ok(ScaledClock::new(start, rate))
+}
+
+/// The file's configuration with the flags applied on top.
+fn effective_config(args: &Args) -> anyhow::Result<Config> {
+    let mut config = match &args.config {
+        Some(path) => Config::from_file(path)?,
+        None => Config::default(),
+    };
+    if let Some(device) = &args.device {
+        config.input.device = Some(device.clone());
+        config.input.tcp = None;
+    }
+    if let Some(tcp) = &args.tcp {
+        config.input.tcp = Some(tcp.clone());
+        config.input.device = None;
+    }
+    if let Some(baud) = args.baud {
+        config.input.baud = baud;
+    }
+    if let Some(format) = args.format {
+        config.input.format = format;
+    }
+    if let Some(db) = &args.db {
+        config.store.path = db.clone();
+    }
+    if let Some(max) = args.max_db_bytes {
+        config.store.max_bytes = max;
+    }
+    if let Some(url) = &args.metar_url {
+        config.metar.url = url.clone();
+    }
+    if let Some(interval) = args.metar_interval {
+        config.metar.interval_s = interval;
+    }
+    if let Some(timeout) = args.metar_timeout {
+        config.metar.timeout_s = timeout;
+    }
+    if args.no_metar {
+        config.metar.enabled = false;
+    }
+    if args.no_window {
+        config.window.enabled = false;
+    }
+    if args.no_clock_sync_wait {
+        config.window.wait_for_clock_sync = false;
+    }
+    if let Some(status) = &args.status_file {
+        config.status.file = (!status.as_os_str().is_empty()).then(|| status.clone());
+    }
+    if let Some(batch) = args.batch_ms {
+        config.store.batch_ms = batch;
+    }
+    Ok(config)
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = effective_config(&args)?;
+    let window = config.validate()?;
+    if args.check_config {
+        println!("{config:#?}");
+        return Ok(());
+    }
+    let clock: Arc<dyn Clock> = match &args.debug_clock {
+        Some(spec) => {
+            tracing::warn!(spec, "using a test clock");
+            Arc::new(parse_debug_clock(spec)?)
+        }
+        None => Arc::new(SystemClock),
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")?;
+    runtime.block_on(pipeline::run(pipeline::Settings {
+        config,
+        window,
+        clock,
+    }))
 }

@@ -13,7 +13,7 @@
 //! Retention: rows older than `retention_days` are deleted once an hour.
 pub mod schema;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -101,7 +101,10 @@ pub struct MetarRow {
 #[derive(Debug)]
 pub enum StoreCommand {
     Frames(Vec<RawFrameRow>),
+    // Sent by the tracker stage once `trajair_core::tracks` is wired into the ingest task.
+    #[allow(dead_code)]
     Fix(FixRow),
+    #[allow(dead_code)]
     Identity(IdentityRow),
     Metar(MetarRow),
     Event { time: f64, kind: String, detail: String },
@@ -127,6 +130,8 @@ pub struct StoreStats {
     pub last_commit_micros: AtomicU64,
     pub max_commit_micros: AtomicU64,
     pub rows_deleted_retention: AtomicU64,
+    /// Ticks taken: proves the writer thread is alive (the watchdog watches it).
+    pub ticks: AtomicU64,
 }
 
 /// Writer settings.
@@ -277,6 +282,7 @@ impl Writer {
                     self.pending.events.push((time, kind, detail))
                 }
                 StoreCommand::Tick => {
+                    self.stats.ticks.fetch_add(1, Ordering::Relaxed);
                     self.commit();
                     self.retention();
                 }
@@ -489,14 +495,16 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
     tx.commit()
 }
 
-/// Opens a database read-only (status queries, tests, export).
-pub fn open_read_only(path: &Path) -> rusqlite::Result<Connection> {
+/// Opens a database read-only.
+#[cfg(test)]
+pub fn open_read_only(path: &std::path::Path) -> rusqlite::Result<Connection> {
     Connection::open_with_flags(path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::Path;
 
     fn frame(i: u32) -> RawFrameRow {
         RawFrameRow {

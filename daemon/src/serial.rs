@@ -1,0 +1,228 @@
+//! Byte sources: a serial dongle (tokio-serial) or a Beast TCP feed, reopened forever.
+//!
+//! Reference `daemon.md` 5.1-5.2: an unplugged USB adapter and a closed pty both read
+//! `Ok(0)` (or EIO); that is a disconnect: close the port (so the device node can come
+//! back under the same stable name), back off (doubling from `reopen_min_ms` to
+//! `reopen_max_ms`), reopen, count and log each step. Never spin on `Ok(0)`.
+//! Beast option commands (`0x1a '1' <c>`, adsb.md 4) are written after each open of a
+//! serial Beast. Reads use a 64 KiB buffer, so a 3 Mbaud line (300 kB/s) needs only a
+//! few reads per second to keep the kernel's tty buffer from overflowing.
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWriteExt};
+use tokio::sync::mpsc;
+
+use crate::schedule::Clock;
+
+/// Where the bytes come from.
+#[derive(Clone, Debug)]
+pub enum SourceSpec {
+    Serial {
+        path: PathBuf,
+        baud: u32,
+        hardware_flow: bool,
+        /// Bytes written after each open (Beast option commands), empty for none.
+        init: Vec<u8>,
+    },
+    Tcp {
+        address: String,
+    },
+}
+
+impl SourceSpec {
+    pub fn describe(&self) -> String {
+        match self {
+            SourceSpec::Serial { path, baud, .. } => format!("{} @ {baud} baud", path.display()),
+            SourceSpec::Tcp { address } => format!("tcp://{address}"),
+        }
+    }
+}
+
+/// Beast option commands for a string of option letters: `0x1a '1' <c>` each.
+pub fn beast_option_bytes(letters: &str) -> Vec<u8> {
+    letters
+        .bytes()
+        .flat_map(|c| [0x1a, b'1', c])
+        .collect()
+}
+
+/// What the source tells the pipeline.
+#[derive(Debug)]
+pub enum InputEvent {
+    /// A new connection: framer state starts afresh.
+    Connected {
+        connection: u64,
+        rx_time: f64,
+        source: String,
+    },
+    /// Bytes read, stamped with the read time (UTC Unix seconds).
+    Data { rx_time: f64, bytes: Vec<u8> },
+    /// The connection ended (unplug, EOF, I/O error).
+    Disconnected {
+        connection: u64,
+        rx_time: f64,
+        reason: String,
+    },
+}
+
+/// Source counters.
+#[derive(Debug, Default)]
+pub struct InputStats {
+    pub connected: AtomicBool,
+    pub connects: AtomicU64,
+    pub disconnects: AtomicU64,
+    pub open_failures: AtomicU64,
+    pub read_errors: AtomicU64,
+    pub bytes: AtomicU64,
+    pub reads: AtomicU64,
+    pub init_bytes_sent: AtomicU64,
+}
+
+const READ_BUFFER: usize = 64 * 1024;
+
+trait ByteStream: AsyncRead + Unpin + Send {}
+impl<T: AsyncRead + Unpin + Send> ByteStream for T {}
+
+async fn open(spec: &SourceSpec, stats: &InputStats) -> std::io::Result<Box<dyn ByteStream>> {
+    match spec {
+        SourceSpec::Serial {
+            path,
+            baud,
+            hardware_flow,
+            init,
+        } => {
+            let flow = if *hardware_flow {
+                tokio_serial::FlowControl::Hardware
+            } else {
+                tokio_serial::FlowControl::None
+            };
+            let builder = tokio_serial::new(path.to_string_lossy(), *baud)
+                .data_bits(tokio_serial::DataBits::Eight)
+                .parity(tokio_serial::Parity::None)
+                .stop_bits(tokio_serial::StopBits::One)
+                .flow_control(flow);
+            let mut port = tokio_serial::SerialStream::open(&builder).map_err(std::io::Error::from)?;
+            if !init.is_empty() {
+                port.write_all(init).await?;
+                port.flush().await?;
+                stats
+                    .init_bytes_sent
+                    .fetch_add(init.len() as u64, Ordering::Relaxed);
+            }
+            Ok(Box::new(port))
+        }
+        SourceSpec::Tcp { address } => {
+            let stream = tokio::net::TcpStream::connect(address).await?;
+            stream.set_nodelay(true)?;
+            Ok(Box::new(stream))
+        }
+    }
+}
+
+/// Reads `spec` until `events` closes, reconnecting with backoff.
+pub async fn run_source(
+    spec: SourceSpec,
+    backoff_min: Duration,
+    backoff_max: Duration,
+    clock: Arc<dyn Clock>,
+    events: mpsc::Sender<InputEvent>,
+    stats: Arc<InputStats>,
+) {
+    let mut backoff = backoff_min;
+    let mut connection = 0u64;
+    let mut buffer = vec![0u8; READ_BUFFER];
+    let mut failures_logged = 0u64;
+    loop {
+        let mut stream = match open(&spec, &stats).await {
+            Ok(s) => s,
+            Err(error) => {
+                let n = stats.open_failures.fetch_add(1, Ordering::Relaxed) + 1;
+                // One line per doubling of the failure count: visible, not a flood.
+                if n.is_power_of_two() || n > failures_logged + 100 {
+                    failures_logged = n;
+                    tracing::warn!(source = %spec.describe(), %error, failures = n,
+                        retry_ms = backoff.as_millis() as u64, "cannot open input");
+                }
+                tokio::time::sleep(backoff).await;
+                backoff = (backoff * 2).min(backoff_max);
+                if events.is_closed() {
+                    return;
+                }
+                continue;
+            }
+        };
+        connection += 1;
+        stats.connects.fetch_add(1, Ordering::Relaxed);
+        stats.connected.store(true, Ordering::Relaxed);
+        tracing::info!(source = %spec.describe(), connection, "input connected");
+        let connected = InputEvent::Connected {
+            connection,
+            rx_time: clock.now_unix(),
+            source: spec.describe(),
+        };
+        if events.send(connected).await.is_err() {
+            return;
+        }
+        let opened = Instant::now();
+        let reason = loop {
+            match stream.read(&mut buffer).await {
+                Ok(0) => break "end of stream (unplugged or closed)".to_string(),
+                Ok(n) => {
+                    stats.bytes.fetch_add(n as u64, Ordering::Relaxed);
+                    stats.reads.fetch_add(1, Ordering::Relaxed);
+                    let event = InputEvent::Data {
+                        rx_time: clock.now_unix(),
+                        bytes: buffer[..n].to_vec(),
+                    };
+                    if events.send(event).await.is_err() {
+                        return;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => {
+                    stats.read_errors.fetch_add(1, Ordering::Relaxed);
+                    break format!("read error: {e}");
+                }
+            }
+        };
+        drop(stream);
+        stats.connected.store(false, Ordering::Relaxed);
+        let n = stats.disconnects.fetch_add(1, Ordering::Relaxed) + 1;
+        tracing::warn!(source = %spec.describe(), connection, disconnects = n, %reason,
+            "input lost; reopening with backoff");
+        if events
+            .send(InputEvent::Disconnected {
+                connection,
+                rx_time: clock.now_unix(),
+                reason,
+            })
+            .await
+            .is_err()
+        {
+            return;
+        }
+        // A connection that lived a while resets the backoff; a flapping one keeps growing.
+        if opened.elapsed() > Duration::from_secs(10) {
+            backoff = backoff_min;
+        }
+        tokio::time::sleep(backoff).await;
+        backoff = (backoff * 2).min(backoff_max);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn beast_options_are_escape_one_letter() {
+        assert_eq!(
+            beast_option_bytes("Cd"),
+            vec![0x1a, b'1', b'C', 0x1a, b'1', b'd']
+        );
+        assert!(beast_option_bytes("").is_empty());
+    }
+}

@@ -1,0 +1,75 @@
+//! Hardware-in-the-loop: real captures through `trajaird replay` -> pty -> `trajaird run`;
+//! every frame of each capture must be in the database, with its bytes, in order.
+mod hil_support;
+
+use std::time::Duration;
+
+use hil_support::*;
+use trajair_core::framing::{BeastFramer, Dump978Framer, Framer};
+
+fn record_capture(name: &str, capture: &std::path::Path, framer: &mut dyn Framer, run_flags: &[&str]) {
+    let data = std::fs::read(capture).unwrap();
+    let expected = expected_frames(&data, framer);
+    assert!(!expected.is_empty());
+    let dir = scratch(name);
+    let cable = Cable::new(&dir);
+    let daemon = Daemon::start(&dir, &cable.dongle, run_flags);
+    daemon.wait_for("the input to connect", Duration::from_secs(20), |s| {
+        s["input"]["connected"] == true
+    });
+    replay(capture, &cable.replay_tty, &["--speed", "0"]);
+    let want = expected.len() as u64;
+    daemon.wait_for("every frame committed", Duration::from_secs(60), |s| {
+        n(s, "store.frames_committed") >= want
+    });
+    let status = daemon.stop();
+    assert!(status.success(), "daemon exit {status:?}");
+    let stored = stored_frames(&dir.join("trajaird.sqlite"));
+    assert_eq!(stored.len(), expected.len(), "frame count");
+    for (i, (got, want)) in stored.iter().zip(&expected).enumerate() {
+        assert_eq!(got, want, "frame {i} differs");
+    }
+    assert!(integrity_ok(&dir.join("trajaird.sqlite")));
+}
+
+#[test]
+#[ignore = "needs ../shared"]
+fn beast_capture_every_frame_in_the_database_with_its_bytes() {
+    let capture = shared_dir().join("captures/beast/ulss7-2018-04-03.beast");
+    // 13,954 frames (captures/README.md); the framer must agree before the daemon is judged.
+    let data = std::fs::read(&capture).unwrap();
+    assert_eq!(expected_frames(&data, &mut BeastFramer::new()).len(), 13_954);
+    record_capture("beast-ulss7", &capture, &mut BeastFramer::new(), &["--format", "beast"]);
+}
+
+#[test]
+#[ignore = "needs ../shared"]
+fn uat_dump978_capture_every_frame_in_the_database() {
+    let capture = shared_dir().join("captures/uat/dump978-sample.txt");
+    record_capture("uat-dump978", &capture, &mut Dump978Framer::new(), &[]);
+}
+
+#[test]
+#[ignore = "needs ../shared"]
+fn uat_stratux_log_every_frame_in_the_database() {
+    let capture = shared_dir().join("captures/uat/stratux-uat-2015-09-07.log");
+    record_capture("uat-stratux", &capture, &mut Dump978Framer::new(), &["--format", "uat"]);
+}
+
+/// Needs no shared data: a synthetic Beast stream full of escapes, auto-detected, plus
+/// the Beast option commands the daemon must send to a Beast at open.
+#[test]
+fn synthetic_beast_auto_detected_and_options_sent() {
+    let dir = scratch("synthetic-beast");
+    let capture = dir.join("synthetic.beast");
+    std::fs::write(&capture, synthetic_beast(3000, 7)).unwrap();
+    record_capture("synthetic-beast-run", &capture, &mut BeastFramer::new(), &[]);
+
+    // Options: only when the format is known to be Beast.
+    let cable = Cable::new(&dir);
+    let daemon = Daemon::start(&dir, &cable.dongle, &["--format", "beast"]);
+    daemon.wait_for("connect", Duration::from_secs(20), |s| s["input"]["connected"] == true);
+    let want: Vec<u8> = "CdEfghiJ".bytes().flat_map(|c| [0x1a, b'1', c]).collect();
+    assert_eq!(cable.read_from_daemon(want.len(), Duration::from_secs(10)), want);
+    assert!(daemon.stop().success());
+}
