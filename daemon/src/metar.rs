@@ -337,7 +337,9 @@ pub async fn poll(
             interval
         } else {
             failures = failures.saturating_add(1);
-            (Duration::from_secs(10) * 2u32.saturating_pow(failures.min(16) - 1)).min(interval)
+            // 10 s doubling, never longer than the interval (or shorter, in tests).
+            let base = Duration::from_secs(10).min(interval);
+            (base * 2u32.saturating_pow(failures.min(16) - 1)).min(interval)
         };
         tokio::time::sleep(delay).await;
     }

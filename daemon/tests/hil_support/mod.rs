@@ -45,6 +45,12 @@ struct Pty {
 
 fn open_pty() -> Pty {
     let pair = nix::pty::openpty(None, None).expect("openpty");
+    // openpty(3) does not set close-on-exec: without it every daemon and replay child
+    // would inherit B's master and an unplug could never be seen.
+    for fd in [pair.master.as_raw_fd(), pair.slave.as_raw_fd()] {
+        // SAFETY: fcntl on fds we own.
+        assert!(unsafe { libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC) } == 0);
+    }
     let mut t = tcgetattr(&pair.slave).expect("tcgetattr");
     cfmakeraw(&mut t);
     tcsetattr(&pair.slave, SetArg::TCSANOW, &t).expect("tcsetattr");
