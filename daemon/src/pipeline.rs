@@ -24,13 +24,16 @@ use tokio::sync::{broadcast, mpsc, watch};
 use trajair_core::framing::{
     AvrFramer, BeastFramer, Dump978Framer, Frame, FrameKind, Framer, FramerStats, Gdl90Framer,
 };
+use trajair_core::modes::{self, DecodeOptions};
+use trajair_core::tracks::{self, AircraftTable, TrackerConfig, NON_ICAO_FLAG};
 
 use crate::config::{Config, FormatChoice};
 use crate::metar::{self, MetarStats};
 use crate::schedule::{self, Clock, Window};
 use crate::serial::{self, InputEvent, InputStats, SourceSpec};
 use crate::store::{
-    self, InputFormat, MetarRow, RawFrameRow, StoreCommand, StoreSettings, StoreStats, StoredKind,
+    self, FixRow, IdentityRow, InputFormat, MetarRow, RawFrameRow, StoreCommand, StoreSettings,
+    StoreStats, StoredKind,
 };
 
 /// Frames one read turned into, as broadcast to in-process consumers.
@@ -49,6 +52,18 @@ pub struct IngestStats {
     pub framer: Mutex<FramerStats>,
     /// The format in use (auto-detected or configured), None before the first bytes.
     pub format: Mutex<Option<InputFormat>>,
+    /// Mode S frames that passed the CRC (as sent, or repaired).
+    pub modes_decoded: AtomicU64,
+    /// Of those, frames repaired by flipping bits back.
+    pub modes_crc_repaired: AtomicU64,
+    /// Mode S frames rejected (CRC, unknown DF, bad length).
+    pub modes_rejected: AtomicU64,
+    /// Position fixes the tracker produced (stored only inside the window).
+    pub fixes: AtomicU64,
+    /// Identity changes (callsign, category, squawk) seen.
+    pub identities: AtomicU64,
+    /// Aircraft in the table now.
+    pub aircraft: AtomicU64,
 }
 
 /// The read-only view of the running daemon.
@@ -131,6 +146,104 @@ fn add_stats(total: &mut FramerStats, s: &FramerStats) {
     total.malformed = total.malformed.saturating_add(s.malformed);
 }
 
+/// Aircraft the tracker holds at once (a GA field sees tens; 256 leaves room for TIS-B).
+const TRACKED_AIRCRAFT: usize = 256;
+
+/// Decodes Mode S frames and runs them through `trajair_core::tracks` for fixes and
+/// identity changes. UAT / GDL 90 frames are stored raw only until the tracker has
+/// adapters for them.
+struct TrackStage {
+    table: Box<AircraftTable<TRACKED_AIRCRAFT>>,
+    options: DecodeOptions,
+    last_eviction: f64,
+}
+
+type Identity = (Option<[u8; 8]>, Option<u8>, Option<u16>);
+
+impl TrackStage {
+    fn new() -> Self {
+        Self {
+            table: Box::new(AircraftTable::new(TrackerConfig::default())),
+            options: DecodeOptions::default(),
+            last_eviction: 0.0,
+        }
+    }
+
+    fn identity(&self, address: u32) -> Option<Identity> {
+        self.table
+            .get(address)
+            .map(|a| (a.callsign, a.category, a.squawk))
+    }
+
+    fn process(
+        &mut self,
+        rows: &[RawFrameRow],
+        stats: &IngestStats,
+        fixes: &mut Vec<FixRow>,
+        identities: &mut Vec<IdentityRow>,
+    ) {
+        for row in rows {
+            if !matches!(row.kind, StoredKind::ModeSShort | StoredKind::ModeSLong) {
+                continue;
+            }
+            let msg = match modes::decode(&row.bytes, &self.options) {
+                Ok(m) => m,
+                Err(_) => {
+                    stats.modes_rejected.fetch_add(1, Ordering::Relaxed);
+                    continue;
+                }
+            };
+            stats.modes_decoded.fetch_add(1, Ordering::Relaxed);
+            if msg.crc_fixed_bits > 0 {
+                stats.modes_crc_repaired.fetch_add(1, Ordering::Relaxed);
+            }
+            let address = tracks::modes_address(&msg);
+            let before = self.identity(address);
+            let fix = self.table.update_modes(&msg, row.rx_time);
+            let after = self.identity(address);
+            let (non_icao, icao) = (address & NON_ICAO_FLAG != 0, address & 0xff_ffff);
+            if let Some(fix) = fix {
+                let aircraft = self.table.get(address);
+                fixes.push(FixRow {
+                    time: fix.time_s,
+                    address: icao,
+                    non_icao,
+                    lat: fix.lat,
+                    lon: fix.lon,
+                    alt_baro_ft: fix.alt_baro_ft,
+                    alt_geom_ft: fix.alt_geom_ft,
+                    gs_kt: fix.gs_kt.map(f64::from),
+                    track_deg: fix.track_deg.map(f64::from),
+                    vert_rate_fpm: aircraft.and_then(|a| a.baro_rate_fpm.or(a.geom_rate_fpm)),
+                    on_ground: fix.on_ground,
+                    source_kind: Some(row.kind),
+                });
+            }
+            if let Some((callsign, category, squawk)) = after.filter(|a| Some(*a) != before) {
+                identities.push(IdentityRow {
+                    time: row.rx_time,
+                    address: icao,
+                    callsign: callsign
+                        .map(|c| String::from_utf8_lossy(&c).trim_end().to_string()),
+                    category: category.map(|c| format!("{c:02X}")),
+                    squawk: squawk.map(|q| format!("{q:04x}")),
+                });
+            }
+            if row.rx_time - self.last_eviction > 10.0 {
+                self.table.evict_silent(row.rx_time);
+                self.last_eviction = row.rx_time;
+            }
+        }
+        stats.fixes.fetch_add(fixes.len() as u64, Ordering::Relaxed);
+        stats
+            .identities
+            .fetch_add(identities.len() as u64, Ordering::Relaxed);
+        stats
+            .aircraft
+            .store(self.table.len() as u64, Ordering::Relaxed);
+    }
+}
+
 /// Framing state of one connection.
 struct Connection {
     format: Option<InputFormat>,
@@ -147,6 +260,7 @@ struct Ingest {
     recording: Arc<AtomicBool>,
     store: mpsc::Sender<StoreCommand>,
     frames: broadcast::Sender<FrameBatch>,
+    tracker: TrackStage,
 }
 
 impl Ingest {
@@ -238,6 +352,9 @@ impl Ingest {
             return true;
         }
         let n = rows.len() as u64;
+        let (mut fixes, mut identities) = (Vec::new(), Vec::new());
+        self.tracker
+            .process(&rows, &self.stats, &mut fixes, &mut identities);
         let rows = Arc::new(rows);
         if self.frames.receiver_count() > 0 {
             let _ = self.frames.send(rows.clone());
@@ -246,6 +363,16 @@ impl Ingest {
             let rows = Arc::try_unwrap(rows).unwrap_or_else(|shared| (*shared).clone());
             if self.store.send(StoreCommand::Frames(rows)).await.is_err() {
                 return false;
+            }
+            for fix in fixes {
+                if self.store.send(StoreCommand::Fix(fix)).await.is_err() {
+                    return false;
+                }
+            }
+            for identity in identities {
+                if self.store.send(StoreCommand::Identity(identity)).await.is_err() {
+                    return false;
+                }
             }
             self.stats.frames_recorded.fetch_add(n, Ordering::Relaxed);
         } else {
@@ -353,6 +480,14 @@ pub fn status_json(shared: &Shared) -> serde_json::Value {
             "next_change": next_change,
             "frames_recorded": r(&shared.ingest.frames_recorded),
             "frames_outside_window": r(&shared.ingest.frames_outside_window),
+        },
+        "decode": {
+            "modes_decoded": r(&shared.ingest.modes_decoded),
+            "modes_crc_repaired": r(&shared.ingest.modes_crc_repaired),
+            "modes_rejected": r(&shared.ingest.modes_rejected),
+            "fixes": r(&shared.ingest.fixes),
+            "identities": r(&shared.ingest.identities),
+            "aircraft": r(&shared.ingest.aircraft),
         },
         "store": {
             "frames_committed": r(&s.frames_committed),
@@ -545,6 +680,7 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
             recording: shared.recording.clone(),
             store: store.sender.clone(),
             frames: shared.frames.clone(),
+            tracker: TrackStage::new(),
         }
         .run(events_rx),
     );

@@ -7,6 +7,10 @@ use std::time::Duration;
 use hil_support::*;
 use trajair_core::framing::{BeastFramer, Dump978Framer, Framer};
 
+fn scratch_path(name: &str) -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("hil-{name}"))
+}
+
 fn record_capture(name: &str, capture: &std::path::Path, framer: &mut dyn Framer, run_flags: &[&str]) {
     let data = std::fs::read(capture).unwrap();
     let expected = expected_frames(&data, framer);
@@ -40,6 +44,25 @@ fn beast_capture_every_frame_in_the_database_with_its_bytes() {
     let data = std::fs::read(&capture).unwrap();
     assert_eq!(expected_frames(&data, &mut BeastFramer::new()).len(), 13_954);
     record_capture("beast-ulss7", &capture, &mut BeastFramer::new(), &["--format", "beast"]);
+
+    // Decoded on the way in: positions near St Petersburg (59.8 N 30.3 E) for the 11
+    // aircraft (pyModeS 3.6.1 resolves 1,497 airborne positions, captures/README.md).
+    let conn = rusqlite::Connection::open(scratch_path("beast-ulss7").join("trajaird.sqlite")).unwrap();
+    let (fixes, aircraft, min_lat, max_lat, min_lon, max_lon): (i64, i64, f64, f64, f64, f64) = conn
+        .query_row(
+            "SELECT count(*), count(DISTINCT address), min(lat), max(lat), min(lon), max(lon) FROM fixes",
+            [],
+            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?, r.get(5)?)),
+        )
+        .unwrap();
+    eprintln!("fixes {fixes}, aircraft {aircraft}, lat {min_lat}..{max_lat}, lon {min_lon}..{max_lon}");
+    assert!(fixes >= 1400, "{fixes} fixes");
+    assert!(aircraft >= 10, "{aircraft} aircraft");
+    assert!(min_lat > 57.0 && max_lat < 63.0 && min_lon > 25.0 && max_lon < 40.0);
+    let callsigns: i64 = conn
+        .query_row("SELECT count(DISTINCT address) FROM identities WHERE callsign <> ''", [], |r| r.get(0))
+        .unwrap();
+    assert!(callsigns >= 5, "{callsigns} aircraft with a callsign");
 }
 
 #[test]

@@ -101,10 +101,7 @@ pub struct MetarRow {
 #[derive(Debug)]
 pub enum StoreCommand {
     Frames(Vec<RawFrameRow>),
-    // Sent by the tracker stage once `trajair_core::tracks` is wired into the ingest task.
-    #[allow(dead_code)]
     Fix(FixRow),
-    #[allow(dead_code)]
     Identity(IdentityRow),
     Metar(MetarRow),
     Event { time: f64, kind: String, detail: String },
