@@ -5,6 +5,13 @@
 use clap::{Parser, Subcommand};
 
 mod commands;
+// Recorder (issue 6) modules: `run` is built from these.
+mod config;
+mod metar;
+mod pipeline;
+mod schedule;
+mod serial;
+mod store;
 mod synth;
 
 #[derive(Parser)]
