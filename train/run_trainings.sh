@@ -16,3 +16,8 @@ B)
     fit --train "$D/7days3/train" --out runs/m4-7days3 --stride 2 --epochs 8 --time-budget 14 --val-stride 4 --resume
     ;;
 esac
+# Queue C: the paper configuration (reference TrajAirNet, CVAE), as far as time allows.
+if [ "$1" = C ]; then
+    nice .venv/bin/python -m trajair_train fit --config paper --threads 1 --seed 0 --train "$D/7days1/train" \
+        --out runs/paper-7days1 --stride 10 --epochs 4 --batch 16 --time-budget 55 --val-stride 2 --resume
+fi

@@ -85,3 +85,12 @@ def test_zero_acceleration_is_constant_velocity():
     k = torch.arange(1.0, 13.0)[None, :, None]
     cv = obs[:, 10:11] + k * (obs[:, 10:11] - obs[:, 0:1])
     assert torch.allclose(out, cv, atol=1e-5)
+
+
+def test_paper_parameter_counts():
+    """trajairnet.md 1.4: 2,985,592 trainable in all, 2,037,200 on the inference path (g kept)."""
+    from trajair_train.model import parameter_count
+
+    model = TrajAirNet(CONFIGS["paper"])
+    assert sum(p.numel() for p in model.parameters()) == 2_985_592
+    assert parameter_count(model) == 2_037_200

@@ -168,17 +168,18 @@ def frame_back(pred_local, frame):
 
 def causal_conv(x, w, bias, dilation):
     """x (N, C, T), w (O, C, k) -> (N, O, T); terms before t = 0 are 0."""
-    n, _, t = x.shape
+    n, c, t = x.shape
     k = w.shape[2]
-    out = np.broadcast_to(bias[None, :, None], (n, w.shape[0], t)).astype(np.float64).copy()
+    # One GEMM per tap over all sequences and time steps: (O, C) @ (C, N*T).
+    xt = np.ascontiguousarray(x.transpose(1, 0, 2))  # (C, N, T)
+    out = np.broadcast_to(bias[:, None, None], (w.shape[0], n, t)).astype(np.float64).copy()
     for j in range(k):
         sh = (k - 1 - j) * dilation
         if sh >= t:
             continue
-        xs = np.zeros_like(x)
-        xs[:, :, sh:] = x[:, :, : t - sh]
-        out += np.einsum("oc,nct->not", w[:, :, j], xs)
-    return out
+        prod = (w[:, :, j] @ xt.reshape(c, -1)).reshape(w.shape[0], n, t)
+        out[:, :, sh:] += prod[:, :, : t - sh]
+    return out.transpose(1, 0, 2)
 
 
 def valid_conv(x, w, bias):
@@ -186,7 +187,7 @@ def valid_conv(x, w, bias):
     t = x.shape[2] - k + 1
     out = np.broadcast_to(bias[None, :, None], (x.shape[0], w.shape[0], t)).astype(np.float64).copy()
     for j in range(k):
-        out += np.einsum("oc,nct->not", w[:, :, j], x[:, :, j : j + t])
+        out += np.matmul(w[None, :, :, j], x[:, :, j : j + t])
     return out
 
 

@@ -396,7 +396,7 @@ def parameter_count(model: nn.Module, inference_only: bool = True) -> int:
     total = 0
     for name, p in model.named_parameters():
         if inference_only and (
-            name.startswith("tcn_encoder_y.") or name.startswith("cvae.encoder.") or name.startswith("cvae.linear.")
+            name.startswith(("tcn_encoder_y.", "cvae.encoder.", "cvae.linear.", "gat.bn1."))
         ):
             continue
         total += p.numel()
