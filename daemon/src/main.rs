@@ -5,6 +5,12 @@
 use clap::{Parser, Subcommand};
 
 mod commands;
+// Serving side (issue 7). Not yet called from `run` until the recorder's pipeline lands,
+// hence the allowance; each module is exercised by its own tests.
+#[allow(dead_code)]
+mod http;
+#[allow(dead_code)]
+mod live;
 
 #[derive(Parser)]
 #[command(name = "trajaird", version, about = "trajair-edge: ADS-B recorder and TrajAirNet predictor")]

@@ -1,0 +1,482 @@
+//! Tests of the HTTP server against a real listener on loopback.
+use super::*;
+use crate::live::*;
+use serde_json::Value;
+use std::time::Duration;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+/// A fixture picture: three aircraft (one stale beyond readsb's keep rules, one without
+/// position), one prediction with 2 samples, a stale wind.
+pub(crate) fn fixture_snapshot(now: f64) -> Snapshot {
+    let mut a = crate::live::tests::test_aircraft(0xA1279F);
+    a.flight = Some("N123AB".into());
+    a.squawk = Some("1200".into());
+    a.category = Some("A1".into());
+    a.alt_baro = Some(AltBaro::Feet(2200));
+    a.alt_geom = Some(2350);
+    a.gs = Some(92.04);
+    a.track = Some(251.9);
+    a.baro_rate = Some(-448);
+    a.lat = Some(40.7801234567);
+    a.lon = Some(-79.9512);
+    a.last_seen_unix = now - 0.4;
+    a.last_pos_unix = Some(now - 0.9);
+    a.messages = 811;
+    a.rssi = Some(-12.34);
+    a.runway_km = Some([0.9, 0.4, 0.67]);
+    let mut b = crate::live::tests::test_aircraft(0xABCDEF);
+    b.alt_baro = Some(AltBaro::Ground);
+    b.last_seen_unix = now - 3.0;
+    b.messages = 4;
+    let mut gone = crate::live::tests::test_aircraft(0x123456);
+    gone.last_seen_unix = now - 45.0;
+    gone.lat = Some(40.7);
+    gone.lon = Some(-79.9);
+    gone.last_pos_unix = Some(now - 61.0);
+    let point = |k: u32| PredictedPoint {
+        dt_s: 10 * k,
+        lat: 40.78 + 0.001 * k as f64,
+        lon: -79.95,
+        alt_ft: 2200.0,
+        x_km: 0.9 + 0.1 * k as f64,
+        y_km: 0.4,
+        z_km: 0.67,
+    };
+    let prediction = AircraftPrediction {
+        hex: "a1279f".into(),
+        t0: now - 1.0,
+        model_id: "fixture".into(),
+        seed: 7,
+        wind: WindState { status: WindStatus::Stale, x_mps: -3.0, y_mps: 1.0, from_deg: Some(250.0), speed_kt: Some(6.0), observed_unix: Some(now - 7200.0), age_s: Some(7200.0), raw: Some("KBTP 141953Z 25006KT 10SM CLR 05/M03 A3012".into()) },
+        samples: vec![(1..=12).map(point).collect(), (1..=12).map(point).collect()],
+    };
+    let mut s = Snapshot::empty(now);
+    s.seq = 3;
+    s.messages = 815;
+    s.model_id = "fixture".into();
+    s.samples_per_prediction = 2;
+    s.wind = prediction.wind.clone();
+    s.aircraft = vec![a, b, gone];
+    s.predictions = vec![prediction];
+    s.accuracy = AccuracyReport {
+        hourly: vec![AccuracyBucket { start: 1_765_756_800, windows: 5, ade_km: 0.5, fde_km: 1.25 }],
+        daily: vec![AccuracyBucket { start: 1_765_756_800, windows: 5, ade_km: 0.5, fde_km: 1.25 }],
+        total_windows: 5,
+        pending: 2,
+    };
+    s
+}
+
+struct Server {
+    addr: SocketAddr,
+    publisher: Publisher,
+    telemetry: Arc<Telemetry>,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+}
+
+async fn start(snapshot: Snapshot) -> Server {
+    let (publisher, rx) = channel(snapshot.now);
+    publisher.publish(snapshot);
+    let telemetry = Arc::new(Telemetry::default());
+    let state = AppState::new(rx, telemetry.clone(), SiteInfo::default());
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    tokio::spawn(serve_on(listener, state, async move {
+        let _ = stopped.await;
+    }));
+    Server { addr, publisher, telemetry, stop: Some(stop) }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+    }
+}
+
+/// A minimal HTTP/1.1 GET (Connection: close) so the tests need no client crate.
+pub(crate) async fn http_get(addr: SocketAddr, path: &str) -> (u16, String, String) {
+    let mut stream = tokio::net::TcpStream::connect(addr).await.unwrap();
+    let req = format!("GET {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n");
+    stream.write_all(req.as_bytes()).await.unwrap();
+    let mut raw = Vec::new();
+    tokio::time::timeout(Duration::from_secs(10), stream.read_to_end(&mut raw)).await.unwrap().unwrap();
+    let text = String::from_utf8(raw).unwrap();
+    let (head, body) = text.split_once("\r\n\r\n").unwrap();
+    let status: u16 = head.split_whitespace().nth(1).unwrap().parse().unwrap();
+    let body = if head.to_ascii_lowercase().contains("transfer-encoding: chunked") { dechunk(body) } else { body.to_string() };
+    (status, head.to_string(), body)
+}
+
+fn dechunk(mut body: &str) -> String {
+    let mut out = String::new();
+    loop {
+        let (size, rest) = body.split_once("\r\n").unwrap();
+        let n = usize::from_str_radix(size.trim(), 16).unwrap();
+        if n == 0 {
+            return out;
+        }
+        out.push_str(&rest[..n]);
+        body = &rest[n + 2..];
+    }
+}
+
+async fn get_json(addr: SocketAddr, path: &str) -> Value {
+    let (status, head, body) = http_get(addr, path).await;
+    assert_eq!(status, 200, "{path}: {head}");
+    assert!(head.to_ascii_lowercase().contains("content-type: application/json"), "{head}");
+    serde_json::from_str(&body).unwrap()
+}
+
+/// Per aircraft, the keys tar1090's history pruner keeps (daemon.md 1.2), with the types
+/// tar1090 reads them as.
+fn assert_tar1090_fields(a: &Value) {
+    let hex = a["hex"].as_str().expect("hex");
+    let digits = hex.trim_start_matches('~');
+    assert!(digits.len() == 6 && digits.chars().all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()), "{hex}");
+    assert!(a["seen"].as_f64().expect("seen") >= 0.0);
+    assert!(a["messages"].as_u64().is_some());
+    assert!(a["mlat"].is_array() && a["tisb"].is_array());
+    assert!(a["type"].is_string());
+    if let Some(alt) = a.get("alt_baro") {
+        assert!(alt.is_i64() || alt == "ground", "{alt}");
+    }
+    if a.get("lat").is_some() {
+        assert!(a["lat"].as_f64().unwrap().abs() <= 90.0);
+        assert!(a["lon"].as_f64().unwrap().abs() <= 180.0);
+        assert!(a["seen_pos"].as_f64().unwrap() >= 0.0);
+    }
+    if let Some(f) = a.get("flight") {
+        assert_eq!(f.as_str().unwrap().len(), 8, "readsb pads flight to 8");
+    }
+}
+
+#[tokio::test]
+async fn aircraft_json_holds_the_tar1090_contract_for_every_aircraft() {
+    let now = unix_now();
+    let server = start(fixture_snapshot(now)).await;
+    let v = get_json(server.addr, "/data/aircraft.json").await;
+    assert!((v["now"].as_f64().unwrap() - now).abs() < 0.1);
+    assert_eq!(v["messages"], 815);
+    let list = v["aircraft"].as_array().unwrap();
+    // The third aircraft is past both keep limits (30 s any message, 60 s position).
+    assert_eq!(list.len(), 2, "{v}");
+    for a in list {
+        assert_tar1090_fields(a);
+    }
+    let a = &list[0];
+    assert_eq!(a["hex"], "a1279f");
+    assert_eq!(a["flight"], "N123AB  ");
+    assert_eq!(a["alt_baro"], 2200);
+    assert_eq!(a["lat"], 40.780123);
+    assert_eq!(a["seen_pos"], 0.9);
+    assert_eq!(a["seen"], 0.4);
+    assert_eq!(a["gs"], 92.0);
+    assert_eq!(a["rssi"], -12.3);
+    assert_eq!(list[1]["alt_baro"], "ground");
+    assert!(list[1].get("lat").is_none() && list[1].get("seen_pos").is_none());
+    // tar1090 samples aircraft.json every 8 s and drops aircraft with seen >= 10.
+    assert!(list.iter().all(|a| a["seen"].as_f64().unwrap() < 10.0));
+}
+
+#[tokio::test]
+async fn receiver_json_makes_tar1090_poll_plain_json() {
+    let server = start(fixture_snapshot(unix_now())).await;
+    let v = get_json(server.addr, "/data/receiver.json").await;
+    assert_eq!(v["refresh"], 1000);
+    assert!(v["version"].as_str().unwrap().starts_with("trajaird"));
+    assert_eq!(v["lat"], KBTP_RECEIVER_LAT);
+    assert_eq!(v["lon"], KBTP_RECEIVER_LON);
+    assert_eq!(v["history"], 0);
+    for flag in ["binCraft", "zstd", "reapi", "globeIndexGrid", "readsb"] {
+        assert!(v.get(flag).is_none(), "{flag} must be absent");
+    }
+}
+
+/// What graphs1090's `dump1090.py` reads (daemon.md 1.3), done the way it does: direct
+/// indexing that fails on a missing key, then the arithmetic it graphs.
+#[tokio::test]
+async fn a_graphs1090_style_consumer_reads_stats_receiver_and_aircraft() {
+    let now = unix_now();
+    let server = start(fixture_snapshot(now)).await;
+    let t = &server.telemetry;
+    t.frames[FrameType::ModeSLong as usize].store(900, Ordering::Relaxed);
+    t.frames[FrameType::ModeSShort as usize].store(100, Ordering::Relaxed);
+    t.messages_accepted.store(950, Ordering::Relaxed);
+    t.crc_repaired.store(30, Ordering::Relaxed);
+    t.crc_rejected.store(50, Ordering::Relaxed);
+    t.cpr_global_ok.store(120, Ordering::Relaxed);
+    t.cpr_local_ok.store(80, Ordering::Relaxed);
+    t.tracks_all.store(3, Ordering::Relaxed);
+    t.tracks_single_message.store(1, Ordering::Relaxed);
+
+    let stats = get_json(server.addr, "/data/stats.json").await;
+    let receiver = get_json(server.addr, "/data/receiver.json").await;
+    let aircraft = get_json(server.addr, "/data/aircraft.json").await;
+    let need = |v: &Value, path: &[&str]| -> Value {
+        let mut cur = v;
+        for k in path {
+            cur = cur.get(*k).unwrap_or_else(|| panic!("missing key {path:?}"));
+        }
+        cur.clone()
+    };
+    for period in ["latest", "last1min", "last5min", "last15min", "total"] {
+        for group in ["local", "cpr", "tracks", "cpu"] {
+            assert!(need(&stats, &[period, group]).is_object(), "{period}.{group}");
+        }
+        assert!(need(&stats, &[period, "start"]).as_f64().unwrap() <= need(&stats, &[period, "end"]).as_f64().unwrap());
+    }
+    let accepted: u64 = need(&stats, &["total", "local", "accepted"]).as_array().unwrap().iter().map(|n| n.as_u64().unwrap()).sum();
+    assert_eq!(accepted, 950);
+    assert_eq!(need(&stats, &["total", "local", "accepted"])[1], 30);
+    let remote: u64 = need(&stats, &["total", "remote", "accepted"]).as_array().unwrap().iter().map(|n| n.as_u64().unwrap()).sum();
+    assert_eq!(remote, 0);
+    let positions = need(&stats, &["total", "cpr", "global_ok"]).as_u64().unwrap() + need(&stats, &["total", "cpr", "local_ok"]).as_u64().unwrap();
+    assert_eq!(positions, 200);
+    assert_eq!(need(&stats, &["total", "tracks", "all"]), 3);
+    assert_eq!(need(&stats, &["total", "tracks", "single_message"]), 1);
+    assert_eq!(need(&stats, &["total", "local", "bad"]), 50);
+    assert_eq!(need(&stats, &["total", "local", "modes"]), 1000);
+    for k in ["demod", "reader", "background"] {
+        assert!(need(&stats, &["total", "cpu", k]).as_u64().is_some());
+    }
+    assert!(need(&receiver, &["lat"]).as_f64().is_some() && need(&receiver, &["lon"]).as_f64().is_some());
+    // graphs1090 counts rssi of aircraft with messages > 4 and seen < 30, and positions.
+    let list = need(&aircraft, &["aircraft"]);
+    let strong: Vec<f64> = list.as_array().unwrap().iter()
+        .filter(|a| a["messages"].as_u64().unwrap() > 4 && a["seen"].as_f64().unwrap() < 30.0)
+        .filter_map(|a| a.get("rssi").and_then(Value::as_f64))
+        .collect();
+    assert_eq!(strong, vec![-12.3]);
+    let with_pos = list.as_array().unwrap().iter().filter(|a| a.get("lat").is_some() && a["seen_pos"].as_f64().unwrap() < 60.0).count();
+    assert_eq!(with_pos, 1);
+}
+
+#[test]
+fn stats_periods_are_differences_of_samples() {
+    let t = Telemetry::default();
+    let h = stats::StatsHistory::new(1000.0, &t);
+    t.messages_accepted.store(100, Ordering::Relaxed);
+    h.sample(1010.0, &t);
+    t.messages_accepted.store(130, Ordering::Relaxed);
+    h.sample(1020.0, &t);
+    t.messages_accepted.store(135, Ordering::Relaxed);
+    let v = h.stats_json(1025.0, &t, &Snapshot::empty(1025.0));
+    assert_eq!(v["latest"]["messages"], 5);
+    assert_eq!(v["latest"]["start"], 1020.0);
+    assert_eq!(v["last1min"]["messages"], 135);
+    assert_eq!(v["total"]["messages"], 135);
+    assert_eq!(v["total"]["start"], 1000.0);
+}
+
+/// A small parser of the text exposition format: every line is a comment, blank, or
+/// `name{labels} value` with a legal name and a float value; TYPE precedes samples.
+fn parse_exposition(text: &str) -> Vec<(String, String, f64)> {
+    let mut typed = std::collections::HashMap::new();
+    let mut samples = Vec::new();
+    for line in text.lines() {
+        if line.is_empty() || line.starts_with("# HELP ") {
+            continue;
+        }
+        if let Some(rest) = line.strip_prefix("# TYPE ") {
+            let (name, kind) = rest.split_once(' ').unwrap();
+            assert!(["counter", "gauge", "histogram"].contains(&kind), "{line}");
+            assert!(typed.insert(name.to_string(), kind.to_string()).is_none(), "TYPE twice: {line}");
+            continue;
+        }
+        assert!(!line.starts_with('#'), "{line}");
+        let (series, value) = line.rsplit_once(' ').unwrap();
+        let value: f64 = match value { "+Inf" => f64::INFINITY, "NaN" => f64::NAN, v => v.parse().unwrap_or_else(|_| panic!("{line}")) };
+        let (name, labels) = match series.split_once('{') {
+            Some((n, l)) => (n, l.strip_suffix('}').unwrap()),
+            None => (series, ""),
+        };
+        assert!(name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == ':'), "{line}");
+        let family = ["_bucket", "_sum", "_count"].iter().find_map(|s| name.strip_suffix(s).filter(|f| typed.get(*f).map(String::as_str) == Some("histogram"))).unwrap_or(name);
+        assert!(typed.contains_key(family), "sample before TYPE: {line}");
+        if typed[family] == "counter" {
+            assert!(name.ends_with("_total"), "{line}");
+        }
+        samples.push((name.to_string(), labels.to_string(), value));
+    }
+    samples
+}
+
+#[tokio::test]
+async fn metrics_are_valid_exposition_with_every_required_family() {
+    let now = unix_now();
+    let server = start(fixture_snapshot(now)).await;
+    let t = &server.telemetry;
+    t.frames[FrameType::ModeSLong as usize].store(12, Ordering::Relaxed);
+    t.crc_repaired.store(2, Ordering::Relaxed);
+    t.crc_rejected.store(5, Ordering::Relaxed);
+    t.resyncs.store(1, Ordering::Relaxed);
+    t.inference_latency.observe(0.004);
+    t.inference_latency.observe(0.020);
+    t.db_commit_latency.observe(0.0015);
+    t.queue_gauge("store").store(17, Ordering::Relaxed);
+    let (status, head, body) = http_get(server.addr, "/metrics").await;
+    assert_eq!(status, 200);
+    assert!(head.contains("text/plain; version=0.0.4"), "{head}");
+    let samples = parse_exposition(&body);
+    let get = |name: &str, labels: &str| samples.iter().find(|(n, l, _)| n == name && l == labels).map(|s| s.2).unwrap_or_else(|| panic!("{name}{{{labels}}} missing"));
+    assert_eq!(get("trajaird_frames_total", "type=\"mode_s_long\""), 12.0);
+    assert_eq!(get("trajaird_frames_total", "type=\"uat_downlink\""), 0.0);
+    assert_eq!(get("trajaird_crc_repaired_total", ""), 2.0);
+    assert_eq!(get("trajaird_crc_rejected_total", ""), 5.0);
+    assert_eq!(get("trajaird_resyncs_total", ""), 1.0);
+    assert_eq!(get("trajaird_queue_depth", "queue=\"store\""), 17.0);
+    assert!((get("trajaird_metar_age_seconds", "") - 7200.0).abs() < 2.0);
+    assert_eq!(get("trajaird_wind_status", "status=\"stale\""), 1.0);
+    assert_eq!(get("trajaird_inference_seconds_count", ""), 2.0);
+    assert_eq!(get("trajaird_inference_seconds_bucket", "le=\"0.005\""), 1.0);
+    assert_eq!(get("trajaird_inference_seconds_bucket", "le=\"0.025\""), 2.0);
+    assert_eq!(get("trajaird_inference_seconds_bucket", "le=\"+Inf\""), 2.0);
+    assert_eq!(get("trajaird_db_commit_seconds_count", ""), 1.0);
+    assert_eq!(get("trajaird_frame_to_prediction_seconds_count", ""), 0.0);
+    assert_eq!(get("trajaird_accuracy_ade_km", "window=\"hour\""), 0.5);
+    assert_eq!(get("trajaird_accuracy_fde_km", "window=\"day\""), 1.25);
+    assert_eq!(get("trajaird_aircraft_predicted", ""), 1.0);
+    // Buckets are cumulative.
+    let buckets: Vec<f64> = samples.iter().filter(|(n, _, _)| n == "trajaird_inference_seconds_bucket").map(|s| s.2).collect();
+    assert!(buckets.windows(2).all(|w| w[0] <= w[1]));
+}
+
+#[tokio::test]
+async fn predictions_give_n_samples_of_12_points_in_both_frames() {
+    let server = start(fixture_snapshot(unix_now())).await;
+    let v = get_json(server.addr, "/api/predictions").await;
+    assert_eq!(v["model_id"], "fixture");
+    assert_eq!(v["wind"]["status"], "stale");
+    let p = &v["predictions"][0];
+    assert_eq!(p["hex"], "a1279f");
+    assert_eq!(p["wind"]["status"], "stale");
+    let samples = p["samples"].as_array().unwrap();
+    assert_eq!(samples.len(), 2);
+    for s in samples {
+        let pts = s.as_array().unwrap();
+        assert_eq!(pts.len(), 12);
+        for (k, pt) in pts.iter().enumerate() {
+            assert_eq!(pt["dt_s"], 10 * (k as u64 + 1));
+            for key in ["lat", "lon", "alt_ft", "x_km", "y_km", "z_km"] {
+                assert!(pt[key].as_f64().is_some(), "{key}");
+            }
+        }
+    }
+    let a = get_json(server.addr, "/api/aircraft").await;
+    assert_eq!(a["aircraft"].as_array().unwrap().len(), 3);
+    let acc = get_json(server.addr, "/api/accuracy").await;
+    assert_eq!(acc["accuracy"]["hourly"][0]["windows"], 5);
+}
+
+#[tokio::test]
+async fn healthz_reports_a_stalled_pipeline() {
+    let server = start(fixture_snapshot(unix_now())).await;
+    let (status, _, body) = http_get(server.addr, "/healthz").await;
+    assert_eq!(status, 200, "{body}");
+    let mut old = fixture_snapshot(unix_now() - 30.0);
+    old.seq = 4;
+    server.publisher.publish(old);
+    let (status, _, body) = http_get(server.addr, "/healthz").await;
+    assert_eq!(status, 503, "{body}");
+    assert!(body.contains("stale"));
+}
+
+#[tokio::test]
+async fn unknown_paths_and_methods_are_refused() {
+    let server = start(fixture_snapshot(unix_now())).await;
+    let (status, _, _) = http_get(server.addr, "/data/../etc/passwd").await;
+    assert_eq!(status, 404);
+    let (status, _, _) = http_get(server.addr, "/nope").await;
+    assert_eq!(status, 404);
+    let mut stream = tokio::net::TcpStream::connect(server.addr).await.unwrap();
+    stream.write_all(b"POST /data/aircraft.json HTTP/1.1\r\nHost: x\r\nContent-Length: 0\r\nConnection: close\r\n\r\n").await.unwrap();
+    let mut raw = String::new();
+    stream.read_to_string(&mut raw).await.unwrap();
+    assert!(raw.starts_with("HTTP/1.1 405"), "{raw}");
+    // Garbage instead of HTTP: the connection is refused, the server keeps serving.
+    let mut stream = tokio::net::TcpStream::connect(server.addr).await.unwrap();
+    stream.write_all(b"\x00\x1a\xff garbage\r\n\r\n").await.unwrap();
+    let mut raw = Vec::new();
+    let _ = tokio::time::timeout(Duration::from_secs(5), stream.read_to_end(&mut raw)).await;
+    let (status, _, _) = http_get(server.addr, "/healthz").await;
+    assert_eq!(status, 200);
+}
+
+/// The complete chunks of a chunked HTTP body received so far, decoded.
+fn dechunk_partial(body: &[u8]) -> String {
+    let mut out = Vec::new();
+    let mut rest = body;
+    while let Some(eol) = rest.windows(2).position(|w| w == b"\r\n") {
+        let Ok(n) = usize::from_str_radix(String::from_utf8_lossy(&rest[..eol]).trim(), 16) else { break };
+        let start = eol + 2;
+        if n == 0 || rest.len() < start + n + 2 {
+            break;
+        }
+        out.extend_from_slice(&rest[start..start + n]);
+        rest = &rest[start + n + 2..];
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// Reads the SSE response until its decoded body holds a complete event containing `needle`;
+/// returns the decoded body.
+async fn read_event(stream: &mut tokio::net::TcpStream, buf: &mut Vec<u8>, needle: &str) -> String {
+    tokio::time::timeout(Duration::from_secs(10), async {
+        let mut chunk = [0u8; 4096];
+        loop {
+            if let Some(split) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
+                let body = dechunk_partial(&buf[split + 4..]);
+                if let Some(at) = body.find(needle) {
+                    if body[at..].contains("\n\n") {
+                        return body;
+                    }
+                }
+            }
+            let n = stream.read(&mut chunk).await.unwrap();
+            assert!(n > 0, "stream closed");
+            buf.extend_from_slice(&chunk[..n]);
+        }
+    })
+    .await
+    .expect(needle)
+}
+
+#[tokio::test]
+async fn sse_stream_sends_the_current_then_each_new_snapshot() {
+    let server = start(fixture_snapshot(unix_now())).await;
+    let mut stream = tokio::net::TcpStream::connect(server.addr).await.unwrap();
+    stream.write_all(b"GET /api/stream HTTP/1.1\r\nHost: x\r\n\r\n").await.unwrap();
+    let mut buf = Vec::new();
+    let body = read_event(&mut stream, &mut buf, "id: 3").await;
+    assert!(String::from_utf8_lossy(&buf).contains("text/event-stream"));
+    assert!(body.contains("event: snapshot"), "{body}");
+    let mut next = fixture_snapshot(unix_now());
+    next.seq = 4;
+    next.model_id = "second".into();
+    server.publisher.publish(next);
+    let body = read_event(&mut stream, &mut buf, "id: 4").await;
+    let data = body.split("id: 4").nth(1).unwrap();
+    let json_line = data.lines().find_map(|l| l.strip_prefix("data: ")).unwrap();
+    let v: Value = serde_json::from_str(json_line).unwrap();
+    assert_eq!(v["model_id"], "second");
+    assert_eq!(v["predictions"][0]["samples"].as_array().unwrap().len(), 2);
+}
+
+#[tokio::test]
+async fn the_page_and_its_assets_are_served_from_the_binary() {
+    let server = start(fixture_snapshot(unix_now())).await;
+    let (status, head, body) = http_get(server.addr, "/").await;
+    assert_eq!(status, 200);
+    assert!(head.contains("text/html"));
+    assert!(body.contains("app.js"), "page loads its script");
+    assert!(!body.contains("http://") && !body.contains("https://"), "no CDN: the page works offline");
+    let (status, head, js) = http_get(server.addr, "/app.js").await;
+    assert_eq!(status, 200);
+    assert!(head.contains("text/javascript"));
+    assert!(!js.contains("http://") && !js.contains("https://"));
+    let (status, _, _) = http_get(server.addr, "/style.css").await;
+    assert_eq!(status, 200);
+}
