@@ -8,6 +8,8 @@ mod commands;
 // Serving side (issue 7). Not yet called from `run` until the recorder's pipeline lands,
 // hence the allowance; each module is exercised by its own tests.
 #[allow(dead_code)]
+mod beast_out;
+#[allow(dead_code)]
 mod http;
 #[allow(dead_code)]
 mod live;
