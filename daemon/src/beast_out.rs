@@ -33,6 +33,8 @@ const ESCAPE: u8 = 0x1a;
 pub const TIMESTAMP_MASK: u64 = 0xFFFF_FFFF_FFFF;
 
 /// Beast message types carried on the output.
+// Named as the framing module's `FrameKind` names the same three kinds.
+#[allow(clippy::enum_variant_names)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BeastType {
     ModeAc,
