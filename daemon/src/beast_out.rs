@@ -403,6 +403,43 @@ mod tests {
         reader.abort();
     }
 
+    /// The project's own Beast framer (the one the serial input uses) reads our output back
+    /// to the same frames, heartbeats included as zero Mode A/C frames.
+    #[tokio::test]
+    async fn the_core_beast_framer_re_decodes_the_tcp_output() {
+        use trajair_core::framing::{BeastFramer, FrameKind};
+        let (addr, hub, _) = start(DEFAULT_CLIENT_QUEUE, HEARTBEAT).await;
+        let mut c = tokio::net::TcpStream::connect(addr).await.unwrap();
+        wait_for_clients(&hub, 1).await;
+        let input = frames(2000, 0xbea57);
+        let expected_len: usize = input.iter().map(|(t, s, d)| { let mut v = Vec::new(); encode(Some(*t), Some(*s), d, &mut v).unwrap(); v.len() }).sum();
+        let reader = tokio::spawn(async move {
+            let mut got = vec![0u8; expected_len];
+            tokio::time::timeout(Duration::from_secs(10), c.read_exact(&mut got)).await.unwrap().unwrap();
+            got
+        });
+        for (i, (t, s, d)) in input.iter().enumerate() {
+            hub.send(Some(*t), Some(*s), d).unwrap();
+            if i % 256 == 0 {
+                tokio::task::yield_now().await;
+            }
+        }
+        let bytes = reader.await.unwrap();
+        let mut framer = BeastFramer::new();
+        let mut decoded = Vec::new();
+        // Feed in odd-sized pieces: the framer keeps state across chunks, as on a socket.
+        for piece in bytes.chunks(97) {
+            framer.push(piece, |f| decoded.push((f.kind, f.timestamp, f.signal, f.data.to_vec())));
+        }
+        assert_eq!(decoded.len(), input.len(), "{:?}", framer.stats());
+        for ((kind, ts, sig, data), (t, s, d)) in decoded.iter().zip(&input) {
+            let want = match d.len() { 2 => FrameKind::ModeAc, 7 => FrameKind::ModeSShort, _ => FrameKind::ModeSLong };
+            assert_eq!((*kind, *ts, *sig, data), (want, Some(*t), Some(*s), d));
+        }
+        assert_eq!(framer.stats().resyncs, 0);
+        assert_eq!(framer.stats().garbage_bytes, 0);
+    }
+
     #[tokio::test]
     async fn an_idle_stream_carries_heartbeats() {
         let (addr, hub, _) = start(16, Duration::from_millis(50)).await;

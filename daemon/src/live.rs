@@ -250,6 +250,20 @@ pub enum FrameType {
     Gdl90 = 5,
 }
 
+impl From<trajair_core::framing::FrameKind> for FrameType {
+    fn from(k: trajair_core::framing::FrameKind) -> Self {
+        use trajair_core::framing::FrameKind as K;
+        match k {
+            K::ModeAc => FrameType::ModeAc,
+            K::ModeSShort => FrameType::ModeSShort,
+            K::ModeSLong => FrameType::ModeSLong,
+            K::UatDownlink => FrameType::UatDownlink,
+            K::UatUplink => FrameType::UatUplink,
+            K::Gdl90 => FrameType::Gdl90,
+        }
+    }
+}
+
 impl FrameType {
     pub const ALL: [FrameType; 6] = [
         FrameType::ModeAc,
@@ -435,6 +449,15 @@ pub(crate) mod tests {
         t.queue_gauge("ingest").store(2, Ordering::Relaxed);
         assert_eq!(t.queue_gauge("store").load(Ordering::Relaxed), 7);
         assert_eq!(t.queue_depths(), vec![("store".to_string(), 7), ("ingest".to_string(), 2)]);
+    }
+
+    #[test]
+    fn frame_types_match_the_framers_kinds_and_names() {
+        for k in trajair_core::framing::FrameKind::ALL {
+            let t = FrameType::from(k);
+            assert_eq!(t as usize, k.index());
+            assert_eq!(t.label(), k.name());
+        }
     }
 
     #[test]
