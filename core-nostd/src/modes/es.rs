@@ -58,7 +58,10 @@ impl VelocityKind {
     /// Ground speed, kt (subtypes 1/2 with both components).
     pub fn ground_speed_kt(&self) -> Option<f32> {
         match *self {
-            Self::Ground { east_kt: Some(e), north_kt: Some(n) } => {
+            Self::Ground {
+                east_kt: Some(e),
+                north_kt: Some(n),
+            } => {
                 let (e, n) = (e as f32, n as f32);
                 Some(libm::sqrtf(e * e + n * n))
             }
@@ -69,7 +72,10 @@ impl VelocityKind {
     /// Track over ground, degrees clockwise from true north in [0, 360).
     pub fn track_deg(&self) -> Option<f32> {
         match *self {
-            Self::Ground { east_kt: Some(e), north_kt: Some(n) } => {
+            Self::Ground {
+                east_kt: Some(e),
+                north_kt: Some(n),
+            } => {
                 let t = libm::atan2f(e as f32, n as f32).to_degrees();
                 Some(if t < 0.0 { t + 360.0 } else { t })
             }
@@ -244,6 +250,12 @@ impl Me {
     }
 }
 
+/// readsb's emitter category code (`category` "A3" is 0xA3): set A for TC 4, B for 3,
+/// C for 2, D for 1, then the 3-bit category. `None` outside TC 1-4.
+pub fn emitter_category_code(tc: u8, category: u8) -> Option<u8> {
+    (1..=4).contains(&tc).then(|| ((0x0E - tc) << 4) | (category & 7))
+}
+
 /// The Comm-B register an ES type code corresponds to (Doc 9871: BDS 0,5 airborne
 /// position, 0,6 surface, 0,8 identification, 0,9 velocity, 6,1 status, 6,2 target
 /// state, 6,5 operational status).
@@ -307,7 +319,9 @@ pub fn decode_me(me_bytes: &[u8; 7]) -> Me {
     let me = me_word(me_bytes);
     let tc = bits(me, 1, 5) as u8;
     match tc {
-        0 => Me::NoPosition { altitude_ft: decode_ac12(bits(me, 9, 12) as u16) },
+        0 => Me::NoPosition {
+            altitude_ft: decode_ac12(bits(me, 9, 12) as u16),
+        },
         1..=4 => Me::Identification {
             tc,
             category: bits(me, 6, 3) as u8,
@@ -326,9 +340,15 @@ pub fn decode_me(me_bytes: &[u8; 7]) -> Me {
             tc,
             surveillance_status: bits(me, 6, 2) as u8,
             nic_b: flag(me, 8),
-            // GNSS height uses the same AC12 coding as dump1090-fa / readsb decode it.
+            // GNSS height: DO-260 defines it in the same paragraph and coding as the
+            // barometric AC12 field, and dump1090-fa / readsb decode it so. pyModeS and
+            // the-1090mhz-riddle read the 12 bits as binary metres instead.
             altitude_ft: decode_ac12(bits(me, 9, 12) as u16),
-            altitude_source: if tc >= 20 { AltitudeSource::Gnss } else { AltitudeSource::Baro },
+            altitude_source: if tc >= 20 {
+                AltitudeSource::Gnss
+            } else {
+                AltitudeSource::Baro
+            },
             time_sync: flag(me, 21),
             odd: flag(me, 22),
             lat_cpr: bits(me, 23, 17),
@@ -369,12 +389,19 @@ fn decode_velocity(me: u64) -> Me {
         1 | 2 => {
             let east = magnitude(bits(me, 15, 10)).map(|v| if flag(me, 14) { -v } else { v });
             let north = magnitude(bits(me, 26, 10)).map(|v| if flag(me, 25) { -v } else { v });
-            VelocityKind::Ground { east_kt: east, north_kt: north }
+            VelocityKind::Ground {
+                east_kt: east,
+                north_kt: north,
+            }
         }
         3 | 4 => VelocityKind::Air {
             heading_deg: flag(me, 14).then(|| bits(me, 15, 10) as f32 * (360.0 / 1024.0)),
             airspeed_kt: magnitude(bits(me, 26, 10)),
-            airspeed_type: if flag(me, 25) { AirspeedType::True } else { AirspeedType::Indicated },
+            airspeed_type: if flag(me, 25) {
+                AirspeedType::True
+            } else {
+                AirspeedType::Indicated
+            },
         },
         _ => return Me::Other { tc: 19, raw: me },
     };
@@ -391,7 +418,11 @@ fn decode_velocity(me: u64) -> Me {
         nac_v: bits(me, 11, 3) as u8,
         speed,
         vertical_rate_fpm,
-        vertical_rate_source: if flag(me, 36) { AltitudeSource::Baro } else { AltitudeSource::Gnss },
+        vertical_rate_source: if flag(me, 36) {
+            AltitudeSource::Baro
+        } else {
+            AltitudeSource::Gnss
+        },
         gnss_baro_diff_ft,
     }
 }
@@ -546,7 +577,11 @@ impl AddressType {
     pub fn is_icao(self) -> bool {
         matches!(
             self,
-            Self::AdsbIcao | Self::AdsbIcaoNonTransponder | Self::AdsrIcao | Self::TisbIcao | Self::ModeS
+            Self::AdsbIcao
+                | Self::AdsbIcaoNonTransponder
+                | Self::AdsrIcao
+                | Self::TisbIcao
+                | Self::ModeS
         )
     }
 }
@@ -565,8 +600,10 @@ pub fn address_type(cf: ControlField, me_bytes: &[u8; 7]) -> AddressType {
     match cf {
         ControlField::AdsbNonTransponder => AddressType::AdsbIcaoNonTransponder,
         ControlField::AdsbOtherAddress => AddressType::AdsbOther,
-        ControlField::TisbFine | ControlField::TisbCoarse if imf => AddressType::TisbOther,
-        ControlField::TisbFine | ControlField::TisbCoarse => AddressType::TisbIcao,
+        ControlField::TisbFine if imf => AddressType::TisbOther,
+        ControlField::TisbFine => AddressType::TisbIcao,
+        // The coarse format is not decoded, so neither is its IMF: assume ICAO.
+        ControlField::TisbCoarse => AddressType::TisbIcao,
         ControlField::TisbFineOtherAddress => AddressType::TisbOther,
         ControlField::AdsRebroadcast if imf => AddressType::AdsrOther,
         ControlField::AdsRebroadcast => AddressType::AdsrIcao,
