@@ -13,6 +13,8 @@ mod beast_out;
 mod http;
 #[allow(dead_code)]
 mod live;
+#[allow(dead_code)]
+mod predict;
 
 #[derive(Parser)]
 #[command(name = "trajaird", version, about = "trajair-edge: ADS-B recorder and TrajAirNet predictor")]

@@ -1,0 +1,535 @@
+//! The predict loop: from frames to a published [`Snapshot`] every second.
+//!
+//! ```text
+//! frames --modes::decode--> tracks::AircraftTable --Fix--> resample::Resampler (1 Hz, runway
+//! frame) --> AgentHistories<_, 11> (scenes) + 1 Hz tracks kept 250 s (page, scoring)
+//! tick (1 Hz): close the seconds before now; every aircraft with the 11 s window ending
+//! at the last closed second joins the scene (split into scenes of <= 8, the core's
+//! capacity); the predictor draws N samples (best-of-N); predictions go to the page and to
+//! the store; scenes whose 120 s have passed are scored (live accuracy).
+//! ```
+//!
+//! The window end e is the last closed second (`floor(now) - 1`), so a frame is in a served
+//! prediction 1-2 s after it arrived (measured: `trajaird_frame_to_prediction_seconds`).
+//! Seeds: the scene ending at second e with chunk index c uses `seed + e + (c << 40)`, stored
+//! with the prediction, so `(model, window, seed)` reproduces it offline.
+pub mod accuracy;
+pub mod model;
+pub mod store;
+
+use crate::live::{
+    AircraftPrediction, AircraftState, AircraftTrack, AltBaro, FrameType, PredictedPoint, Snapshot, Telemetry, TrackPoint, WindState,
+    WindStatus,
+};
+use accuracy::Accuracy;
+use model::{Predictor, SceneAgent, Track12, OBS_LEN, PRED_POINTS, PRED_STEP_S};
+use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::Instant;
+use trajair_core::frame::{LatLon, RunwayFrame, RunwayPoint, KM_PER_FT};
+use trajair_core::framing::FrameKind;
+use trajair_core::model::MAX_AGENTS;
+use trajair_core::modes::{self, DecodeOptions, ModeSError};
+use trajair_core::resample::{AgentHistories, FilterConfig, GapFill, Resampler, Sample, TrackPoint as Point1Hz};
+use trajair_core::tracks::{AircraftTable, TrackerConfig, NON_ICAO_FLAG};
+
+/// Aircraft the live table, the resampler and the histories hold.
+pub const MAX_LIVE_AIRCRAFT: usize = 256;
+/// 1 Hz track kept per aircraft: 11 s observed + 120 s future + margin, for scoring.
+pub const TRACK_KEEP_S: i64 = 250;
+/// Track shown on the page (s).
+pub const PAGE_TRACK_S: i64 = 120;
+/// Seconds after t0 at which a scene is scored.
+pub const HORIZON_S: i64 = PRED_STEP_S * PRED_POINTS as i64;
+
+#[derive(Debug, Clone)]
+pub struct PredictConfig {
+    /// Best-of-N samples per scene (the paper: 5).
+    pub samples: usize,
+    pub seed: u64,
+    /// A METAR older than this is stale (still used, flagged).
+    pub wind_stale_after_s: f64,
+    /// Aircraft silent for longer are shown as stale.
+    pub aircraft_stale_after_s: f64,
+    /// A prediction older than this is no longer shown.
+    pub prediction_shown_s: f64,
+    pub decode: DecodeOptions,
+}
+
+impl Default for PredictConfig {
+    fn default() -> Self {
+        PredictConfig {
+            samples: 5,
+            seed: 0,
+            wind_stale_after_s: 2.0 * 3600.0,
+            aircraft_stale_after_s: 15.0,
+            prediction_shown_s: 5.0,
+            decode: DecodeOptions::default(),
+        }
+    }
+}
+
+/// The newest METAR as the recorder parsed it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindReport {
+    pub observed_unix: Option<f64>,
+    pub from_deg: Option<f64>,
+    pub speed_kt: Option<f64>,
+    pub variable: bool,
+    pub raw: String,
+}
+
+/// A prediction row for the store (one per aircraft per scene).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PredictionRow {
+    pub t0: f64,
+    pub address: u32,
+    pub scene_agents: usize,
+    pub model_id: String,
+    pub seed: u64,
+    pub samples: usize,
+    pub wind: [f64; 2],
+    pub wind_status: WindStatus,
+    pub wind_age_s: Option<f64>,
+    /// `[sample][point]` (x, y, z) km.
+    pub points: Vec<Track12>,
+}
+
+/// A live-accuracy row: one scored scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScoreRow {
+    pub t0: f64,
+    pub model_id: String,
+    pub seed: u64,
+    pub agents: usize,
+    pub agents_scored: usize,
+    pub ade_km: f64,
+    pub fde_km: f64,
+}
+
+#[derive(Debug, Default)]
+pub struct TickOutput {
+    pub predictions: Vec<PredictionRow>,
+    pub scores: Vec<ScoreRow>,
+}
+
+struct PendingScene {
+    t0: i64,
+    seed: u64,
+    addresses: Vec<u32>,
+    samples: Vec<Vec<Track12>>,
+}
+
+#[derive(Default)]
+struct Extra {
+    rssi: Option<f64>,
+    /// Earliest position frame not yet in a served prediction: (arrival, its second).
+    unserved: Option<(Instant, i64)>,
+}
+
+pub struct LivePipeline {
+    config: PredictConfig,
+    frame: RunwayFrame,
+    table: Box<AircraftTable<MAX_LIVE_AIRCRAFT>>,
+    resampler: Box<Resampler<MAX_LIVE_AIRCRAFT>>,
+    histories: Box<AgentHistories<MAX_LIVE_AIRCRAFT, OBS_LEN>>,
+    tracks: HashMap<u32, VecDeque<(i64, RunwayPoint)>>,
+    extra: HashMap<u32, Extra>,
+    predictor: Box<dyn Predictor>,
+    latest: HashMap<u32, AircraftPrediction>,
+    pending: VecDeque<PendingScene>,
+    accuracy: Accuracy,
+    wind_report: Option<WindReport>,
+    /// The last usable (non-variable) wind, as TrajAir reuses it for a VRB report.
+    last_wind: Option<(f64, f64)>,
+    last_scene_second: i64,
+    seq: u64,
+    messages: u64,
+    telemetry: Arc<Telemetry>,
+}
+
+fn point_array(p: &RunwayPoint) -> [f64; 3] {
+    [p.x_km, p.y_km, p.z_km]
+}
+
+impl LivePipeline {
+    pub fn new(config: PredictConfig, predictor: Box<dyn Predictor>, telemetry: Arc<Telemetry>) -> Self {
+        let frame = RunwayFrame::kbtp();
+        let tracker = TrackerConfig {
+            receiver: Some(trajair_core::cpr::LatLon { lat: crate::live::KBTP_RECEIVER_LAT, lon: crate::live::KBTP_RECEIVER_LON }),
+            ..TrackerConfig::default()
+        };
+        LivePipeline {
+            config,
+            frame,
+            table: Box::new(AircraftTable::new(tracker)),
+            resampler: Box::new(Resampler::new(frame, FilterConfig::default(), GapFill::PandasLimit(60))),
+            histories: Box::new(AgentHistories::new()),
+            tracks: HashMap::new(),
+            extra: HashMap::new(),
+            predictor,
+            latest: HashMap::new(),
+            pending: VecDeque::new(),
+            accuracy: Accuracy::default(),
+            wind_report: None,
+            last_wind: None,
+            last_scene_second: i64::MIN,
+            seq: 0,
+            messages: 0,
+            telemetry,
+        }
+    }
+
+    pub fn model_id(&self) -> &str {
+        self.predictor.id()
+    }
+
+    fn store_point(&mut self, p: Point1Hz) {
+        self.histories.push(&p);
+        let track = self.tracks.entry(p.address).or_default();
+        if track.back().is_none_or(|(s, _)| *s < p.second) {
+            track.push_back((p.second, p.point));
+        }
+    }
+
+    /// One frame from the input, with its host receive time (Unix s) and arrival instant.
+    pub fn on_frame(&mut self, rx_time: f64, arrival: Instant, kind: FrameKind, signal: Option<u8>, data: &[u8]) {
+        self.telemetry.count_frame(FrameType::from(kind));
+        if !matches!(kind, FrameKind::ModeSShort | FrameKind::ModeSLong) {
+            return;
+        }
+        let msg = match modes::decode(data, &self.config.decode) {
+            Ok(m) => m,
+            Err(ModeSError::BadCrc { .. }) => {
+                self.telemetry.crc_rejected.fetch_add(1, Ordering::Relaxed);
+                return;
+            }
+            Err(_) => return,
+        };
+        self.telemetry.messages_accepted.fetch_add(1, Ordering::Relaxed);
+        if msg.crc_fixed_bits > 0 {
+            self.telemetry.crc_repaired.fetch_add(1, Ordering::Relaxed);
+        }
+        self.messages += 1;
+        let address = trajair_core::tracks::modes_address(&msg);
+        if self.table.get(address).is_none() {
+            self.telemetry.tracks_all.fetch_add(1, Ordering::Relaxed);
+        }
+        let fix = self.table.update_modes(&msg, rx_time);
+        if let Some(b) = signal {
+            // Beast signal byte = round(sqrt(power) * 255): dBFS = 20 log10(b / 255).
+            let dbfs = 20.0 * (f64::from(b.max(1)) / 255.0).log10();
+            let e = self.extra.entry(address).or_default();
+            e.rssi = Some(e.rssi.map_or(dbfs, |r| 0.875 * r + 0.125 * dbfs));
+        }
+        let Some(fix) = fix else { return };
+        let altitude_ft = fix.alt_baro_ft.or(fix.alt_geom_ft);
+        let Some(altitude_ft) = altitude_ft else { return };
+        let sample = Sample {
+            address: fix.address,
+            time_s: fix.time_s,
+            position: LatLon::new(fix.lat, fix.lon),
+            altitude_ft: f64::from(altitude_ft),
+            airborne: !fix.on_ground,
+        };
+        let mut points = Vec::new();
+        if self.resampler.push(&sample, |p| points.push(p)).is_ok() {
+            let e = self.extra.entry(fix.address).or_default();
+            if e.unserved.is_none() {
+                e.unserved = Some((arrival, fix.time_s.floor() as i64));
+            }
+        }
+        for p in points {
+            self.store_point(p);
+        }
+    }
+
+    /// 1 Hz track points given directly (tests, and replays of TrajAir scene files).
+    pub fn on_track_point(&mut self, address: u32, second: i64, point: RunwayPoint) {
+        self.store_point(Point1Hz { address, second, point, interpolated: false });
+    }
+
+    pub fn on_wind(&mut self, report: WindReport) {
+        if !report.variable {
+            if let (Some(d), Some(v)) = (report.from_deg, report.speed_kt) {
+                let mps = v * trajair_core::metar::MPS_PER_KNOT_TRAJAIR;
+                self.last_wind = Some(trajair_core::metar::wind_runway_frame(d, mps, self.frame.x_bearing_deg()));
+            }
+        }
+        self.wind_report = Some(report);
+    }
+
+    fn wind_state(&self, now: f64) -> WindState {
+        let Some(r) = &self.wind_report else { return WindState::missing() };
+        let age = r.observed_unix.map(|t| (now - t).max(0.0));
+        let Some((x, y)) = self.last_wind else {
+            return WindState { raw: Some(r.raw.clone()), age_s: age, observed_unix: r.observed_unix, ..WindState::missing() };
+        };
+        let stale = age.is_none_or(|a| a > self.config.wind_stale_after_s);
+        WindState {
+            status: if stale { WindStatus::Stale } else { WindStatus::Fresh },
+            x_mps: x,
+            y_mps: y,
+            from_deg: if r.variable { None } else { r.from_deg },
+            speed_kt: r.speed_kt,
+            observed_unix: r.observed_unix,
+            age_s: age,
+            raw: Some(r.raw.clone()),
+        }
+    }
+
+    fn to_predicted_points(&self, track: &Track12) -> Vec<PredictedPoint> {
+        track
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                let ll = self.frame.to_lat_lon(p[0], p[1]).unwrap_or(LatLon::new(f64::NAN, f64::NAN));
+                PredictedPoint {
+                    dt_s: (PRED_STEP_S as u32) * (k as u32 + 1),
+                    lat: ll.lat_deg,
+                    lon: ll.lon_deg,
+                    alt_ft: p[2] / KM_PER_FT,
+                    x_km: p[0],
+                    y_km: p[1],
+                    z_km: p[2],
+                }
+            })
+            .collect()
+    }
+
+    /// The truth for `address` after `t0`: its 12 points, if every second of the 120 s is
+    /// present.
+    fn truth(&self, address: u32, t0: i64) -> Option<Track12> {
+        let track = self.tracks.get(&address)?;
+        let start = track.iter().position(|(s, _)| *s == t0 + 1)?;
+        let mut out = [[0.0; 3]; PRED_POINTS];
+        for k in 0..HORIZON_S as usize {
+            let (s, p) = track.get(start + k)?;
+            if *s != t0 + 1 + k as i64 {
+                return None;
+            }
+            if (k + 1) % PRED_STEP_S as usize == 0 {
+                out[(k + 1) / PRED_STEP_S as usize - 1] = point_array(p);
+            }
+        }
+        Some(out)
+    }
+
+    /// The 1 Hz tick at `now` (Unix s): predicts, scores, returns what to store. Call
+    /// [`LivePipeline::snapshot`] after it to publish.
+    pub fn tick(&mut self, now: f64) -> TickOutput {
+        let mut out = TickOutput::default();
+        let mut points = Vec::new();
+        self.resampler.advance(now, |p| points.push(p));
+        for p in points {
+            self.store_point(p);
+        }
+        let end = now.floor() as i64 - 1;
+        if end > self.last_scene_second {
+            self.last_scene_second = end;
+            self.predict_scenes(end, now, &mut out);
+        }
+        self.score(end, &mut out);
+        self.forget(now, end);
+        let stats = self.table.stats();
+        self.telemetry.cpr_global_ok.store(stats.fixes_global, Ordering::Relaxed);
+        self.telemetry.cpr_local_ok.store(stats.fixes_local_aircraft + stats.fixes_local_receiver, Ordering::Relaxed);
+        self.telemetry.cpr_global_bad.store(stats.cpr_errors + stats.implausible, Ordering::Relaxed);
+        out
+    }
+
+    fn predict_scenes(&mut self, end: i64, now: f64, out: &mut TickOutput) {
+        let mut windows = heapless::Vec::<(u32, [RunwayPoint; OBS_LEN]), MAX_LIVE_AIRCRAFT>::new();
+        self.histories.complete_windows(end, &mut windows);
+        if windows.is_empty() {
+            return;
+        }
+        windows.sort_unstable_by_key(|(a, _)| *a);
+        let wind = self.wind_state(now);
+        let samples = self.config.samples;
+        for (chunk_index, chunk) in windows.chunks(MAX_AGENTS).enumerate() {
+            let agents: Vec<SceneAgent> = chunk
+                .iter()
+                .map(|(address, w)| SceneAgent {
+                    address: *address,
+                    obs: std::array::from_fn(|t| point_array(&w[t])),
+                    wind: [wind.x_mps, wind.y_mps],
+                })
+                .collect();
+            let seed = self.config.seed.wrapping_add(end as u64).wrapping_add((chunk_index as u64) << 40);
+            let started = Instant::now();
+            let result = self.predictor.predict(&agents, samples, seed);
+            self.telemetry.inference_latency.observe_duration(started.elapsed());
+            let predictions = match result {
+                Ok(p) => p,
+                Err(e) => {
+                    self.telemetry.prediction_failures.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!(error = %e, agents = agents.len(), "prediction failed");
+                    continue;
+                }
+            };
+            for (a, agent) in agents.iter().enumerate() {
+                let per_sample: Vec<Track12> = predictions.iter().map(|s| s[a]).collect();
+                let hex = hex_of(agent.address);
+                self.latest.insert(
+                    agent.address,
+                    AircraftPrediction {
+                        hex,
+                        t0: end as f64,
+                        model_id: self.predictor.id().to_string(),
+                        seed,
+                        wind: wind.clone(),
+                        samples: per_sample.iter().map(|t| self.to_predicted_points(t)).collect(),
+                    },
+                );
+                out.predictions.push(PredictionRow {
+                    t0: end as f64,
+                    address: agent.address,
+                    scene_agents: agents.len(),
+                    model_id: self.predictor.id().to_string(),
+                    seed,
+                    samples: per_sample.len(),
+                    wind: [wind.x_mps, wind.y_mps],
+                    wind_status: wind.status,
+                    wind_age_s: wind.age_s,
+                    points: per_sample,
+                });
+                self.telemetry.predictions.fetch_add(1, Ordering::Relaxed);
+            }
+            self.pending.push_back(PendingScene {
+                t0: end,
+                seed,
+                addresses: agents.iter().map(|a| a.address).collect(),
+                samples: predictions,
+            });
+        }
+    }
+
+    fn score(&mut self, closed: i64, out: &mut TickOutput) {
+        while self.pending.front().is_some_and(|p| p.t0 + HORIZON_S <= closed) {
+            let Some(scene) = self.pending.pop_front() else { break };
+            let truth: Vec<Option<Track12>> = scene.addresses.iter().map(|a| self.truth(*a, scene.t0)).collect();
+            match accuracy::best_of_n(&scene.samples, &truth) {
+                Some((ade, fde, scored)) => {
+                    self.accuracy.add(scene.t0, ade, fde);
+                    self.telemetry.predictions_scored.fetch_add(1, Ordering::Relaxed);
+                    out.scores.push(ScoreRow {
+                        t0: scene.t0 as f64,
+                        model_id: self.predictor.id().to_string(),
+                        seed: scene.seed,
+                        agents: scene.addresses.len(),
+                        agents_scored: scored,
+                        ade_km: ade,
+                        fde_km: fde,
+                    });
+                }
+                None => self.accuracy.unscorable += 1,
+            }
+        }
+    }
+
+    fn forget(&mut self, now: f64, end: i64) {
+        self.table.evict_silent(now);
+        let horizon = end - TRACK_KEEP_S;
+        self.tracks.retain(|_, t| {
+            while t.front().is_some_and(|(s, _)| *s < horizon) {
+                t.pop_front();
+            }
+            !t.is_empty()
+        });
+        let live: std::collections::HashSet<u32> = self.table.iter().map(|a| a.address).collect();
+        self.extra.retain(|a, _| live.contains(a));
+        let shown = self.config.prediction_shown_s;
+        self.latest.retain(|_, p| now - p.t0 <= shown + 1.0);
+    }
+
+    /// The live picture after the last tick. Also records the frame-to-served latency of
+    /// every aircraft whose pending frames this publication serves.
+    pub fn snapshot(&mut self, now: f64, served_at: Instant) -> Snapshot {
+        self.seq += 1;
+        let end = self.last_scene_second;
+        for (address, e) in self.extra.iter_mut() {
+            if let Some((arrival, second)) = e.unserved {
+                if second <= end && self.latest.get(address).is_some_and(|p| p.t0 as i64 >= second) {
+                    self.telemetry.frame_to_prediction_latency.observe_duration(served_at.saturating_duration_since(arrival));
+                    e.unserved = None;
+                }
+            }
+        }
+        let mut aircraft: Vec<AircraftState> = self
+            .table
+            .iter()
+            .map(|a| {
+                let position = a.position;
+                let alt = a.alt_baro_ft.or(a.alt_geom_ft);
+                let runway = position.and_then(|(p, _)| {
+                    self.frame.to_runway(LatLon::new(p.lat, p.lon), f64::from(alt.unwrap_or(0))).ok().map(|r| point_array(&r))
+                });
+                AircraftState {
+                    address: a.address & 0xFF_FFFF,
+                    non_icao: a.address & NON_ICAO_FLAG != 0,
+                    source_type: if a.address & NON_ICAO_FLAG != 0 { "adsb_other" } else { "adsb_icao" },
+                    flight: a.callsign.map(|c| String::from_utf8_lossy(&c).trim_end().to_string()).filter(|s| !s.is_empty()),
+                    squawk: a.squawk.map(|s| format!("{s:04x}")),
+                    category: a.category.map(|c| format!("{c:02X}")),
+                    alt_baro: if a.on_ground { Some(AltBaro::Ground) } else { a.alt_baro_ft.map(AltBaro::Feet) },
+                    alt_geom: a.alt_geom_ft,
+                    gs: a.gs_kt.map(f64::from),
+                    track: a.track_deg.map(f64::from),
+                    baro_rate: a.baro_rate_fpm,
+                    geom_rate: a.geom_rate_fpm,
+                    lat: position.map(|(p, _)| p.lat),
+                    lon: position.map(|(p, _)| p.lon),
+                    last_seen_unix: a.last_seen_s,
+                    last_pos_unix: position.map(|(_, t)| t),
+                    messages: u64::from(a.messages),
+                    rssi: self.extra.get(&a.address).and_then(|e| e.rssi),
+                    runway_km: runway,
+                }
+            })
+            .collect();
+        aircraft.sort_by_key(|a| a.address);
+        let mut tracks: Vec<AircraftTrack> = self
+            .tracks
+            .iter()
+            .map(|(address, t)| AircraftTrack {
+                hex: hex_of(*address),
+                points: t
+                    .iter()
+                    .filter(|(s, _)| *s > end - PAGE_TRACK_S)
+                    .map(|(s, p)| TrackPoint { t: *s as f64, x_km: p.x_km, y_km: p.y_km, z_km: p.z_km })
+                    .collect(),
+            })
+            .filter(|t| !t.points.is_empty())
+            .collect();
+        tracks.sort_by(|a, b| a.hex.cmp(&b.hex));
+        let mut predictions: Vec<AircraftPrediction> = self.latest.values().cloned().collect();
+        predictions.sort_by(|a, b| a.hex.cmp(&b.hex));
+        let scene_samples = self.predictor.samples(self.config.samples);
+        Snapshot {
+            now,
+            seq: self.seq,
+            messages: self.messages,
+            model_id: self.predictor.id().to_string(),
+            samples_per_prediction: scene_samples,
+            aircraft,
+            tracks,
+            predictions,
+            wind: self.wind_state(now),
+            accuracy: self.accuracy.report(self.pending.len() as u64),
+            stale_after_s: self.config.aircraft_stale_after_s,
+        }
+    }
+}
+
+pub fn hex_of(address: u32) -> String {
+    if address & NON_ICAO_FLAG != 0 {
+        format!("~{:06x}", address & 0xFF_FFFF)
+    } else {
+        format!("{:06x}", address & 0xFF_FFFF)
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,177 @@
+//! The predictors the live loop can run: the int8 TrajAirNet of `trajair_core::model`
+//! (best-of-N as the paper does it: encoder and GAT once per scene, the decoder once per
+//! latent sample, one z shared by all agents; docs/model-format.md section 7 for the seeded
+//! z), and the paper's constant-velocity baseline (zero-acceleration Verlet, trajairnet.md
+//! 1.7) for when no model is wanted.
+use trajair_core::model::{AgentInput, AgentPrediction, Latent, LatentKind, Model, ModelError, Scratch, ZGenerator, MAX_AGENTS, MAX_LATENT};
+
+/// Observed points per agent (t-10 s ... t at 1 Hz).
+pub const OBS_LEN: usize = 11;
+/// Predicted points per agent (+10 s ... +120 s).
+pub const PRED_POINTS: usize = 12;
+/// Seconds between predicted points.
+pub const PRED_STEP_S: i64 = 10;
+
+/// Twelve predicted (x, y, z) km points.
+pub type Track12 = [[f64; 3]; PRED_POINTS];
+
+/// The compiled-in default model. `models/` ships only the exporter's test models so far;
+/// this is the CVAE one (same family and file format as a trained model).
+pub static DEFAULT_MODEL: &[u8] = include_bytes!("../../../models/test/tiny_cvae.tjq8");
+pub const DEFAULT_MODEL_ID: &str = "models/test/tiny_cvae.tjq8";
+
+/// One agent of a scene: its 11 observed runway-frame points and the wind it flew in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneAgent {
+    pub address: u32,
+    pub obs: [[f64; 3]; OBS_LEN],
+    /// Runway-frame air-mass velocity (m/s), the same at every observed point: one METAR.
+    pub wind: [f64; 2],
+}
+
+#[derive(Debug)]
+pub enum PredictError {
+    Model(ModelError),
+    /// More agents than the core's scratch holds (the caller splits scenes).
+    TooManyAgents(usize),
+    /// The model's configuration does not match the live loop's 11 -> 12 protocol.
+    Protocol { obs_len: usize, pred_len: usize },
+}
+
+impl std::fmt::Display for PredictError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PredictError::Model(e) => write!(f, "model: {e}"),
+            PredictError::TooManyAgents(n) => write!(f, "{n} agents, at most {MAX_AGENTS} per scene"),
+            PredictError::Protocol { obs_len, pred_len } => {
+                write!(f, "model observes {obs_len} and predicts {pred_len} points; the live loop needs {OBS_LEN} and {PRED_POINTS}")
+            }
+        }
+    }
+}
+impl std::error::Error for PredictError {}
+impl From<ModelError> for PredictError {
+    fn from(e: ModelError) -> Self {
+        PredictError::Model(e)
+    }
+}
+
+/// Something that turns a scene into N sampled futures per agent.
+pub trait Predictor: Send {
+    fn id(&self) -> &str;
+    /// Samples actually drawn for a request of `n` (a modes model has at most K).
+    fn samples(&self, n: usize) -> usize;
+    /// `[sample][agent]` predictions for the scene, reproducible from `seed`.
+    fn predict(&mut self, agents: &[SceneAgent], samples: usize, seed: u64) -> Result<Vec<Vec<Track12>>, PredictError>;
+}
+
+pub struct Int8Predictor {
+    model: Model<'static>,
+    scratch: Box<Scratch<MAX_AGENTS>>,
+    id: String,
+}
+
+impl Int8Predictor {
+    pub fn new(bytes: &'static [u8], id: impl Into<String>) -> Result<Self, PredictError> {
+        let model = Model::parse(bytes)?;
+        let c = model.config();
+        if c.obs_len != OBS_LEN || c.pred_len != PRED_POINTS {
+            return Err(PredictError::Protocol { obs_len: c.obs_len, pred_len: c.pred_len });
+        }
+        Ok(Int8Predictor { model, scratch: Box::new(Scratch::new()), id: id.into() })
+    }
+
+    /// The default model compiled into the binary.
+    pub fn default_model() -> Result<Self, PredictError> {
+        Self::new(DEFAULT_MODEL, DEFAULT_MODEL_ID)
+    }
+
+    /// A model file named in the configuration. Its bytes live as long as the process
+    /// (the model borrows them in place), so they are leaked once on purpose.
+    pub fn from_file(path: &std::path::Path) -> anyhow::Result<Self> {
+        let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("reading model {}: {e}", path.display()))?;
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        Self::new(bytes, path.display().to_string()).map_err(|e| anyhow::anyhow!("model {}: {e}", path.display()))
+    }
+}
+
+impl Predictor for Int8Predictor {
+    fn id(&self) -> &str {
+        &self.id
+    }
+    fn samples(&self, n: usize) -> usize {
+        match self.model.config().latent {
+            LatentKind::Cvae => n,
+            LatentKind::Modes => n.min(self.model.config().modes),
+        }
+    }
+    fn predict(&mut self, agents: &[SceneAgent], samples: usize, seed: u64) -> Result<Vec<Vec<Track12>>, PredictError> {
+        if agents.len() > MAX_AGENTS {
+            return Err(PredictError::TooManyAgents(agents.len()));
+        }
+        let inputs: Vec<AgentInput> = agents
+            .iter()
+            .map(|a| {
+                let mut i = AgentInput::default();
+                i.obs[..OBS_LEN].copy_from_slice(&a.obs);
+                for w in i.wind[..OBS_LEN].iter_mut() {
+                    *w = a.wind;
+                }
+                i
+            })
+            .collect();
+        self.model.encode(&inputs, &mut self.scratch)?;
+        let mut gen = ZGenerator::new(seed);
+        let mut z = [0i8; MAX_LATENT];
+        let zl = self.model.config().latent_size;
+        let mut out = Vec::with_capacity(samples);
+        for k in 0..self.samples(samples) {
+            let latent = match self.model.config().latent {
+                LatentKind::Modes => Latent::Mode(k),
+                LatentKind::Cvae => {
+                    gen.fill(&self.model, &mut z)?;
+                    Latent::Codes(&z[..zl])
+                }
+            };
+            let mut pred = [AgentPrediction::default(); MAX_AGENTS];
+            self.model.decode(latent, &mut self.scratch, &mut pred)?;
+            out.push(
+                pred[..agents.len()]
+                    .iter()
+                    .map(|p| {
+                        let mut t = [[0.0; 3]; PRED_POINTS];
+                        t.copy_from_slice(&p.points[..PRED_POINTS]);
+                        t
+                    })
+                    .collect(),
+            );
+        }
+        Ok(out)
+    }
+}
+
+/// The paper's constant-velocity baseline: p_k = x10 + k (x10 - x0), one "sample".
+pub struct ConstantVelocity;
+
+pub fn constant_velocity(obs: &[[f64; 3]; OBS_LEN]) -> Track12 {
+    let (first, last) = (obs[0], obs[OBS_LEN - 1]);
+    let mut t = [[0.0; 3]; PRED_POINTS];
+    for (k, p) in t.iter_mut().enumerate() {
+        for i in 0..3 {
+            p[i] = last[i] + (k + 1) as f64 * (last[i] - first[i]);
+        }
+    }
+    t
+}
+
+impl Predictor for ConstantVelocity {
+    fn id(&self) -> &str {
+        "constant-velocity"
+    }
+    fn samples(&self, _n: usize) -> usize {
+        1
+    }
+    fn predict(&mut self, agents: &[SceneAgent], _samples: usize, _seed: u64) -> Result<Vec<Vec<Track12>>, PredictError> {
+        Ok(vec![agents.iter().map(|a| constant_velocity(&a.obs)).collect()])
+    }
+}
