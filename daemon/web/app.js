@@ -36,7 +36,7 @@ function drawGrid() {
   ctx.fillStyle = "#555";
   ctx.fillRect(sx(RECEIVER_KM[0]) - 3, sy(RECEIVER_KM[1]) - 3, 6, 6);
   ctx.font = "11px sans-serif";
-  ctx.fillText("receiver", sx(RECEIVER_KM[0]) + 5, sy(RECEIVER_KM[1]) + 12);
+  ctx.fillText("receiver", sx(RECEIVER_KM[0]) - 20, sy(RECEIVER_KM[1]) - 8);
   // North: 1 km due north maps to (0.311, 0.951) in the runway frame.
   const nx = canvas.width - 40, ny = 60;
   ctx.strokeStyle = "#333"; ctx.beginPath(); ctx.moveTo(nx, ny); ctx.lineTo(nx + 0.311 * 30, ny - 0.951 * 30); ctx.stroke();
@@ -81,7 +81,7 @@ function drawWind(wind) {
   const speed = Math.hypot(wind.x_mps, wind.y_mps);
   if (speed < 0.01) { ctx.fillText("calm", cx - 12, cy + 4); return; }
   // Air-mass velocity: the arrow points where the air goes.
-  const scale = Math.min(1, speed / 15) * r / speed;
+  const scale = Math.min(1, speed / 10) * r / speed;
   const ex = cx + wind.x_mps * scale, ey = cy - wind.y_mps * scale;
   ctx.strokeStyle = wind.status === "fresh" ? "#0a6" : "#c60"; ctx.lineWidth = 3;
   ctx.beginPath(); ctx.moveTo(cx, cy); ctx.lineTo(ex, ey); ctx.stroke();

@@ -480,3 +480,107 @@ async fn the_page_and_its_assets_are_served_from_the_binary() {
     let (status, _, _) = http_get(server.addr, "/style.css").await;
     assert_eq!(status, 200);
 }
+
+/// Headless Chromium (Debian's package, installed by .ci/install.d/50-chromium.sh) with the
+/// flags that keep it offline and quiet.
+pub(crate) fn chromium_command() -> Option<std::process::Command> {
+    let exe = ["chromium", "chromium-browser"].into_iter().find(|c| {
+        std::process::Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success())
+    })?;
+    let profile = std::env::temp_dir().join(format!("trajaird-chromium-{}-{}", std::process::id(), unix_now() as u64));
+    let mut cmd = std::process::Command::new(exe);
+    cmd.args([
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--hide-scrollbars",
+        "--window-size=1400,900",
+        // Let the page's fetch and first draws run before the DOM is dumped.
+        "--virtual-time-budget=4000",
+    ]);
+    cmd.arg(format!("--user-data-dir={}", profile.display()));
+    Some(cmd)
+}
+
+pub(crate) fn artifact_dir() -> std::path::PathBuf {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/ci-artifacts");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs chromium on `url` in a blocking thread: returns the dumped DOM and writes the
+/// screenshot to `png`.
+pub(crate) async fn load_page(url: String, png: std::path::PathBuf) -> String {
+    tokio::task::spawn_blocking(move || {
+        let out = chromium_command().expect("chromium").arg("--dump-dom").arg(&url).output().unwrap();
+        assert!(out.status.success(), "chromium --dump-dom: {}", String::from_utf8_lossy(&out.stderr));
+        let shot = chromium_command().expect("chromium").arg(format!("--screenshot={}", png.display())).arg(&url).output().unwrap();
+        assert!(shot.status.success(), "chromium --screenshot: {}", String::from_utf8_lossy(&shot.stderr));
+        String::from_utf8(out.stdout).unwrap()
+    })
+    .await
+    .unwrap()
+}
+
+pub(crate) fn dom_count(dom: &str, attribute: &str) -> u64 {
+    let key = format!("{attribute}=\"");
+    let at = dom.find(&key).unwrap_or_else(|| panic!("{attribute} not in the DOM"));
+    dom[at + key.len()..].split('"').next().unwrap().parse().unwrap()
+}
+
+/// The page, served by the daemon's HTTP server from a snapshot the predict loop built for
+/// three known aircraft, draws all three, their predicted tracks, and names the wind state.
+#[tokio::test]
+#[ignore = "needs chromium (tests/ci.d/50-browser.sh runs it)"]
+async fn browser_draws_known_aircraft_and_their_predicted_tracks() {
+    use crate::predict::{model::Int8Predictor, LivePipeline, PredictConfig, WindReport};
+    use trajair_core::frame::RunwayPoint;
+    let now = unix_now().floor();
+    let mut p = LivePipeline::new(PredictConfig::default(), Box::new(Int8Predictor::default_model().unwrap()), Arc::new(Telemetry::default()));
+    p.on_wind(WindReport { observed_unix: Some(now - 600.0), from_deg: Some(250.0), speed_kt: Some(9.0), variable: false, raw: "KBTP 151200Z 25009KT 10SM FEW050 04/M02 A3010".into() });
+    // Three aircraft flying the runway 08 pattern legs for 40 s (1 Hz, runway frame).
+    for k in 0..40i64 {
+        let s = now as i64 - 40 + k;
+        let t = k as f64;
+        p.on_track_point(0xA1B2C3, s, RunwayPoint { x_km: 2.4 - 0.05 * t, y_km: 1.389, z_km: 0.686 }); // downwind
+        p.on_track_point(0xA1B2C4, s, RunwayPoint { x_km: -1.0, y_km: 1.2 - 0.03 * t, z_km: 0.62 - 0.002 * t }); // base
+        p.on_track_point(0xA1B2C5, s, RunwayPoint { x_km: 0.3 + 0.06 * t, y_km: 0.0, z_km: 0.40 + 0.003 * t }); // climb-out
+        p.tick(s as f64 + 1.05);
+    }
+    let mut snap = p.snapshot(now + 0.05, std::time::Instant::now());
+    assert_eq!(snap.predictions.len(), 3);
+    // The tracker is bypassed here, so give the page its aircraft list as the tracker would.
+    for (i, hex) in ["a1b2c3", "a1b2c4", "a1b2c5"].iter().enumerate() {
+        let track = snap.tracks.iter().find(|t| t.hex == *hex).unwrap();
+        let last = track.points.last().unwrap();
+        let mut a = crate::live::tests::test_aircraft(u32::from_str_radix(hex, 16).unwrap());
+        a.flight = Some(format!("N{}KB", 100 + i));
+        a.alt_baro = Some(AltBaro::Feet((last.z_km / 0.0003048) as i32));
+        a.last_seen_unix = now - 0.5;
+        a.last_pos_unix = Some(now - 0.5);
+        a.lat = Some(40.78);
+        a.lon = Some(-79.95);
+        a.messages = 300;
+        a.runway_km = Some([last.x_km, last.y_km, last.z_km]);
+        snap.aircraft.push(a);
+    }
+    let samples = snap.samples_per_prediction as u64;
+    assert_eq!(samples, 5);
+    let server = start(snap).await;
+    let url = format!("http://{}/", server.addr);
+    let png = artifact_dir().join("page-known-aircraft.png");
+    let _ = std::fs::remove_file(&png);
+    let dom = load_page(url, png.clone()).await;
+    assert_eq!(dom_count(&dom, "data-aircraft-drawn"), 3, "{dom}");
+    assert_eq!(dom_count(&dom, "data-predictions-drawn"), 3);
+    assert_eq!(dom_count(&dom, "data-predicted-tracks-drawn"), 3 * samples);
+    assert!(dom.contains("N100KB") && dom.contains("a1b2c5"), "aircraft table filled");
+    assert!(dom.contains("from 250° at 9 kt"), "wind shown");
+    let bytes = std::fs::read(&png).expect("screenshot written");
+    assert!(bytes.len() > 10_000 && bytes.starts_with(b"\x89PNG"), "screenshot is a real PNG");
+}

@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# The live page in headless Chromium (Debian's package, .ci/install.d/50-chromium.sh):
+# loads the page the daemon serves with known aircraft, checks in the DOM that aircraft and
+# predicted tracks are drawn, and keeps screenshots in target/ci-artifacts/.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+command -v chromium >/dev/null || { echo "chromium missing: run .ci/install.d/50-chromium.sh" >&2; exit 1; }
+mkdir -p target/ci-artifacts
+cargo test --release -p trajaird --bin trajaird browser_ -- --ignored --test-threads=1
+ls -l target/ci-artifacts/*.png
