@@ -18,7 +18,10 @@ use trajair_core::modes::{self, DecodeOptions};
 use trajair_core::tracks::{AircraftTable, TrackerConfig};
 
 fn thread_cpu_s() -> f64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: clock_gettime writes into the timespec we own.
     unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
     ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
@@ -35,12 +38,19 @@ fn measure(frames_per_pass: usize, seconds: f64, mut pass: impl FnMut() -> u64) 
         passes += 1;
     }
     let n = (passes * frames_per_pass) as f64;
-    (n / wall0.elapsed().as_secs_f64(), n / (thread_cpu_s() - cpu0))
+    (
+        n / wall0.elapsed().as_secs_f64(),
+        n / (thread_cpu_s() - cpu0),
+    )
 }
 
 fn main() {
     let path = std::env::args().nth(1).unwrap_or_else(|| {
-        concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/captures/beast/ulss7-2018-04-03.beast").into()
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../shared/captures/beast/ulss7-2018-04-03.beast"
+        )
+        .into()
     });
     let capture = std::fs::read(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     let mut frames: Vec<Vec<u8>> = Vec::new();
@@ -123,7 +133,10 @@ fn main() {
         ("adsb_deku 0.7.1", deku),
         ("rs1090 0.7.0", rs1090),
     ];
-    println!("{:<34} {:>14} {:>14}", "decoder", "M frames/s wall", "M frames/s CPU");
+    println!(
+        "{:<34} {:>14} {:>14}",
+        "decoder", "M frames/s wall", "M frames/s CPU"
+    );
     for (name, (wall, cpu)) in rows {
         println!("{name:<34} {:>14.3} {:>14.3}", wall / 1e6, cpu / 1e6);
     }

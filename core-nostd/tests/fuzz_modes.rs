@@ -22,7 +22,9 @@ impl XorShift {
 }
 
 fn hex_bytes(hex: &str) -> Vec<u8> {
-    (0..hex.len() / 2).map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap()).collect()
+    (0..hex.len() / 2)
+        .map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap())
+        .collect()
 }
 
 /// Exercises every derived accessor so a panic anywhere in them would surface.
@@ -30,7 +32,9 @@ fn touch(msg: &modes::Message) -> u64 {
     let mut acc = u64::from(msg.address) ^ u64::from(msg.crc_fixed_bits);
     let me = match msg.body {
         Body::ExtendedSquitter { me, .. } => Some(me),
-        Body::ExtendedSquitterNonTransponder { me, address_type, .. } => {
+        Body::ExtendedSquitterNonTransponder {
+            me, address_type, ..
+        } => {
             acc ^= address_type.as_str().len() as u64;
             me
         }
@@ -41,6 +45,7 @@ fn touch(msg: &modes::Message) -> u64 {
             acc ^= commb::bds20_identification(&c.mb).map_or(0, |c| c.trimmed().len()) as u64;
             acc ^= u64::from(commb::bds17_supported(&c.mb));
             acc ^= commb::bds10_capability(&c.mb).map_or(0, |r| u64::from(r.dte_status));
+            acc ^= u64::from(commb::candidates(&c.mb).len());
             None
         }
         _ => None,
@@ -64,9 +69,15 @@ fn touch(msg: &modes::Message) -> u64 {
 
 fn check(input: &[u8], stats: &mut [u64; 3]) {
     let options = [
-        DecodeOptions { fix_one_bit: false, fix_two_bits: false },
+        DecodeOptions {
+            fix_one_bit: false,
+            fix_two_bits: false,
+        },
         DecodeOptions::default(),
-        DecodeOptions { fix_one_bit: true, fix_two_bits: true },
+        DecodeOptions {
+            fix_one_bit: true,
+            fix_two_bits: true,
+        },
     ];
     for (i, opts) in options.iter().enumerate() {
         match modes::decode(input, opts) {
@@ -77,7 +88,12 @@ fn check(input: &[u8], stats: &mut [u64; 3]) {
                     assert_eq!(msg.crc_fixed_bits, 0);
                 }
                 if matches!(msg.df, 17 | 18) && msg.crc_fixed_bits == 0 {
-                    assert_eq!(crc::syndrome(input), 0, "accepted a bad DF{} {input:02X?}", msg.df);
+                    assert_eq!(
+                        crc::syndrome(input),
+                        0,
+                        "accepted a bad DF{} {input:02X?}",
+                        msg.df
+                    );
                 }
                 if msg.df == 11 && msg.crc_fixed_bits == 0 {
                     assert_eq!(crc::syndrome(input) & !0x7F, 0);

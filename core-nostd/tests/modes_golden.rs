@@ -12,7 +12,8 @@ const GOLDEN: &str = include_str!("fixtures/modes/golden_v2.tsv");
 const NOT_PRODUCED: &[(&str, &str)] = &[(
     "bds",
     "pyModeS's BDS inference heuristics (register guessed from value plausibility); \
-     the decoder reads a register only when told which one it is",
+     the decoder reads a register only when told which one it is (the plausibility \
+     screen commb::candidates is tested against these labels in modes_commb_candidates)",
 )];
 
 fn hex_bytes(hex: &str) -> Vec<u8> {

@@ -15,7 +15,8 @@ const FIXTURE: &str = include_str!("fixtures/modes/pymodes361.tsv");
 const NOT_PRODUCED: &[(&str, &str)] = &[(
     "bds(DF20/21)",
     "pyModeS guesses the Comm-B register from value plausibility (BDS inference); \
-     here a register is read only when its number is known",
+     here a register is read only when its number is known (commb::candidates, a \
+     plausibility screen, is tested against these labels in modes_commb_candidates)",
 )];
 
 fn hex_bytes(hex: &str) -> Vec<u8> {

@@ -9,7 +9,9 @@ fn shared(path: &str) -> PathBuf {
 }
 
 fn hex_bytes(hex: &str) -> Vec<u8> {
-    (0..hex.len() / 2).map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap()).collect()
+    (0..hex.len() / 2)
+        .map(|i| u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).unwrap())
+        .collect()
 }
 
 #[test]
@@ -26,7 +28,9 @@ fn pymodes_adsb_sample_crc_and_type_codes() {
         assert_eq!(msg.crc_fixed_bits, 0, "{line}");
         valid += 1;
         assert_eq!(format!("{:06X}", msg.address), cols[2], "{line}");
-        let Body::ExtendedSquitter { me, .. } = msg.body else { panic!("{line}") };
+        let Body::ExtendedSquitter { me, .. } = msg.body else {
+            panic!("{line}")
+        };
         assert_eq!(me.type_code().to_string(), cols[3], "{line}");
     }
     assert_eq!((rows, valid), (2000, 2000));
@@ -43,7 +47,10 @@ fn pymodes_commb_samples_recover_the_address() {
         ("A000009CC6500030AA0000E16CC9", "4C8FE7"),
         ("A6FAA2A000161DB2C80030A40000", "F20493"),
     ];
-    for (file, df) in [("sample_data_commb_df20.csv", 20), ("sample_data_commb_df21.csv", 21)] {
+    for (file, df) in [
+        ("sample_data_commb_df20.csv", 20),
+        ("sample_data_commb_df21.csv", 21),
+    ] {
         let text = std::fs::read_to_string(shared(&format!("vectors/pymodes/{file}"))).unwrap();
         let (mut rows, mut differ) = (0, 0);
         for line in text.lines().filter(|l| !l.is_empty()) {
@@ -62,7 +69,11 @@ fn pymodes_commb_samples_recover_the_address() {
             }
             rows += 1;
         }
-        assert_eq!((rows, differ), (5000, if df == 20 { 3 } else { 0 }), "{file}");
+        assert_eq!(
+            (rows, differ),
+            (5000, if df == 20 { 3 } else { 0 }),
+            "{file}"
+        );
     }
 }
 
@@ -119,13 +130,23 @@ fn ulss7_capture_every_mode_s_frame_decodes() {
     let mut per_df = [0u32; 25];
     let mut repaired = 0;
     for f in &frames {
-        let msg = modes::decode(f, &DecodeOptions::default()).unwrap_or_else(|e| panic!("{f:02X?}: {e}"));
+        let msg =
+            modes::decode(f, &DecodeOptions::default()).unwrap_or_else(|e| panic!("{f:02X?}: {e}"));
         per_df[usize::from(msg.df)] += 1;
         repaired += u32::from(msg.crc_fixed_bits != 0);
     }
     // captures/README.md: DF0 440, DF4 328, DF5 196, DF11 3,978, DF16 62, DF17 3,436,
     // DF20 262, DF21 226. dump1090 had already checked them: nothing needs repair.
-    let want = [(0, 440), (4, 328), (5, 196), (11, 3978), (16, 62), (17, 3436), (20, 262), (21, 226)];
+    let want = [
+        (0, 440),
+        (4, 328),
+        (5, 196),
+        (11, 3978),
+        (16, 62),
+        (17, 3436),
+        (20, 262),
+        (21, 226),
+    ];
     for (df, n) in want {
         assert_eq!(per_df[df], n, "DF{df}");
     }

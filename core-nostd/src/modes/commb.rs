@@ -1,9 +1,11 @@
 //! Comm-B registers carried in the 56-bit MB field of DF20/21 (ICAO Doc 9871 Appendix A,
 //! Tables A-2-16 BDS 1,0, A-2-23 BDS 1,7, A-2-32 BDS 2,0, A-2-64 BDS 4,0, A-2-80 BDS 5,0, A-2-96 BDS 6,0).
 //!
-//! A DF20/21 reply does not say which register it carries: only BDS 1,0 and 2,0 announce
-//! themselves in their first byte. The register decoders below read the layout they are
-//! given; choosing the register (pyModeS's "BDS inference" heuristics) is not done here.
+//! A DF20/21 reply does not say which register it carries: only BDS 1,0, 2,0 and 3,0
+//! announce themselves in their first byte. The register decoders below read the layout
+//! they are given. [`candidates`] is a cheap, conservative plausibility screen (status bits
+//! against their fields, reserved bits zero, physical ranges) that lists the registers an
+//! MB could be; it is not pyModeS's inference and does not try to break ties.
 
 use super::callsign::Callsign;
 
@@ -246,6 +248,153 @@ pub fn bds60(mb: &[u8; 7]) -> Bds60 {
         baro_vertical_rate_fpm: signed_with_status(w, 35, 9).map(|v| v * 32),
         inertial_vertical_rate_fpm: signed_with_status(w, 46, 9).map(|v| v * 32),
     }
+}
+
+/// Registers [`candidates`] can name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Register {
+    Bds10,
+    Bds17,
+    Bds20,
+    Bds30,
+    Bds40,
+    Bds50,
+    Bds60,
+}
+
+impl Register {
+    const ALL: [Register; 7] = [
+        Self::Bds10,
+        Self::Bds17,
+        Self::Bds20,
+        Self::Bds30,
+        Self::Bds40,
+        Self::Bds50,
+        Self::Bds60,
+    ];
+
+    /// `(x, y)` for BDS x,y.
+    pub fn number(self) -> (u8, u8) {
+        match self {
+            Self::Bds10 => (1, 0),
+            Self::Bds17 => (1, 7),
+            Self::Bds20 => (2, 0),
+            Self::Bds30 => (3, 0),
+            Self::Bds40 => (4, 0),
+            Self::Bds50 => (5, 0),
+            Self::Bds60 => (6, 0),
+        }
+    }
+}
+
+/// The set of registers an MB may hold (a 7-bit set over [`Register`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Candidates(u8);
+
+impl Candidates {
+    pub fn contains(self, r: Register) -> bool {
+        self.0 & (1 << r as u8) != 0
+    }
+    pub fn len(self) -> u32 {
+        self.0.count_ones()
+    }
+    pub fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+    /// The register, when exactly one is plausible.
+    pub fn single(self) -> Option<Register> {
+        if self.len() == 1 {
+            Register::ALL.into_iter().find(|r| self.contains(*r))
+        } else {
+            None
+        }
+    }
+    fn insert(&mut self, r: Register) {
+        self.0 |= 1 << r as u8;
+    }
+}
+
+/// A status bit at `status` governs the `len` bits after it: when it is clear they must be 0.
+#[inline]
+fn consistent(w: u64, status: u32, len: u32) -> bool {
+    flag(w, status) || bits(w, status + 1, len) == 0
+}
+
+fn plausible_40(mb: &[u8; 7], w: u64) -> bool {
+    let r = bds40(mb);
+    consistent(w, 1, 12)
+        && consistent(w, 14, 12)
+        && consistent(w, 27, 12)
+        && bits(w, 40, 8) == 0
+        && bits(w, 52, 2) == 0
+        && consistent(w, 48, 3)
+        && consistent(w, 54, 2)
+        && (flag(w, 1) || flag(w, 14) || flag(w, 27))
+        && r.selected_altitude_mcp_ft.is_none_or(|a| a <= 50_000)
+        && r.selected_altitude_fms_ft.is_none_or(|a| a <= 50_000)
+        && r.baro_setting_hpa
+            .is_none_or(|p| (900.0..=1100.0).contains(&p))
+}
+
+fn plausible_50(mb: &[u8; 7], w: u64) -> bool {
+    let r = bds50(mb);
+    consistent(w, 1, 10)
+        && consistent(w, 12, 11)
+        && consistent(w, 24, 10)
+        && consistent(w, 35, 10)
+        && consistent(w, 46, 10)
+        && (flag(w, 1) || flag(w, 12) || flag(w, 24) || flag(w, 35) || flag(w, 46))
+        && r.roll_deg.is_none_or(|v| v.abs() <= 50.0)
+        && r.ground_speed_kt.is_none_or(|v| v <= 700)
+        && r.true_airspeed_kt.is_none_or(|v| v <= 700)
+        && match (r.ground_speed_kt, r.true_airspeed_kt) {
+            (Some(gs), Some(tas)) => (gs - tas).abs() <= 200,
+            _ => true,
+        }
+}
+
+fn plausible_60(mb: &[u8; 7], w: u64) -> bool {
+    let r = bds60(mb);
+    consistent(w, 1, 11)
+        && consistent(w, 13, 10)
+        && consistent(w, 24, 10)
+        && consistent(w, 35, 10)
+        && consistent(w, 46, 10)
+        && (flag(w, 1) || flag(w, 13) || flag(w, 24) || flag(w, 35) || flag(w, 46))
+        && r.indicated_airspeed_kt.is_none_or(|v| v <= 500)
+        && r.mach.is_none_or(|v| v <= 1.0)
+        && r.baro_vertical_rate_fpm.is_none_or(|v| v.abs() <= 6000)
+        && r.inertial_vertical_rate_fpm.is_none_or(|v| v.abs() <= 6000)
+}
+
+/// Registers the MB could hold, judged from the MB alone.
+pub fn candidates(mb: &[u8; 7]) -> Candidates {
+    let w = word(mb);
+    let mut c = Candidates::default();
+    if w == 0 {
+        return c;
+    }
+    match mb[0] {
+        // Reserved bits 10-14 of BDS 1,0 must be zero.
+        0x10 if bits(w, 10, 5) == 0 => c.insert(Register::Bds10),
+        0x20 if bds20_identification(mb).is_some() => c.insert(Register::Bds20),
+        0x30 => c.insert(Register::Bds30),
+        _ => {}
+    }
+    // BDS 1,7: only bits 1-24 are defined, and a transponder that reports it supports 2,0.
+    if bits(w, 25, 32) == 0 && flag(w, 7) {
+        c.insert(Register::Bds17);
+    }
+    if plausible_40(mb, w) {
+        c.insert(Register::Bds40);
+    }
+    if plausible_50(mb, w) {
+        c.insert(Register::Bds50);
+    }
+    if plausible_60(mb, w) {
+        c.insert(Register::Bds60);
+    }
+    c
 }
 
 #[inline]

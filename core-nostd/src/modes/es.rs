@@ -253,7 +253,9 @@ impl Me {
 /// readsb's emitter category code (`category` "A3" is 0xA3): set A for TC 4, B for 3,
 /// C for 2, D for 1, then the 3-bit category. `None` outside TC 1-4.
 pub fn emitter_category_code(tc: u8, category: u8) -> Option<u8> {
-    (1..=4).contains(&tc).then(|| ((0x0E - tc) << 4) | (category & 7))
+    (1..=4)
+        .contains(&tc)
+        .then(|| ((0x0E - tc) << 4) | (category & 7))
 }
 
 /// The Comm-B register an ES type code corresponds to (Doc 9871: BDS 0,5 airborne

@@ -189,7 +189,10 @@ pub fn decode(data: &[u8], opts: &DecodeOptions) -> Result<Message, ModeSError> 
     if let Ok(frame) = <[u8; 7]>::try_from(data) {
         return decode_short(df, frame, opts);
     }
-    Err(ModeSError::WrongLength { df, len: data.len() })
+    Err(ModeSError::WrongLength {
+        df,
+        len: data.len(),
+    })
 }
 
 fn decode_short(df: u8, mut frame: [u8; 7], opts: &DecodeOptions) -> Result<Message, ModeSError> {
