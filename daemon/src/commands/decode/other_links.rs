@@ -197,7 +197,8 @@ pub fn gdl90<W: Write>(decoder: &mut Decoder<W>, frame: &Frame<'_>) {
                 let _ = write!(line, ",\"gs\":{gs}");
             }
             if let Some(track) = r.track_deg {
-                let _ = write!(line, ",\"track\":{track:.1}");
+                // 360/256-degree steps: two decimals keep them exact.
+                let _ = write!(line, ",\"track\":{track:.2}");
             }
             if let Some(vr) = r.vertical_velocity_fpm {
                 let _ = write!(line, ",\"baro_rate\":{vr}");
