@@ -294,3 +294,111 @@ fn overlong_frames_are_dropped_and_counted() {
     assert_eq!(framer.stats().too_long, 1);
     assert_eq!(framer.stats().garbage_bytes, 2000);
 }
+
+#[test]
+fn uat_pass_through_reports_feed_the_uat_decoder() {
+    // ID 30 = Basic UAT Report: ID, 3-byte TOR (LSB first, 80 ns units), 18-byte payload.
+    let payload = hex("00 A0 42 FF 27 EE AD 8B F5 20 59 C9 07 9A 0C 40 EF 00");
+    let mut msg = std::vec![30, 0x10, 0x27, 0x00];
+    msg.extend(&payload);
+    let mut framer = Gdl90Framer::new();
+    let mut seen = 0;
+    framer.push(&frame(&msg), |f| {
+        let Ok(Message::UatReport {
+            time_of_reception,
+            payload: p,
+        }) = decode(f.data)
+        else {
+            panic!("{:?}", decode(f.data))
+        };
+        assert_eq!(time_of_reception, Some(0x2710));
+        let d = trajair_core::uat::decode_downlink(p).unwrap();
+        assert_eq!(d.header.address, 0xA042FF);
+        assert_eq!(d.altitude_baro_ft(), Some(34_875));
+        seen += 1;
+    });
+    assert_eq!(seen, 1);
+    // TOR 0xFFFFFF = invalid.
+    msg[1..4].copy_from_slice(&[0xFF, 0xFF, 0xFF]);
+    assert!(matches!(
+        decode(&msg),
+        Ok(Message::UatReport {
+            time_of_reception: None,
+            ..
+        })
+    ));
+    // A 436-byte Uplink Data message hands over its 432-byte payload.
+    let mut up = std::vec![7, 0, 0, 0];
+    up.extend(std::iter::repeat_n(0u8, 432));
+    let Ok(Message::UplinkData { payload, .. }) = decode(&up) else {
+        panic!()
+    };
+    assert_eq!(payload.len(), 432);
+    assert!(trajair_core::uat::recognise_uplink(payload).is_ok());
+}
+
+/// Every message of the dump978 sample, re-sent the way a Stratux-like box forwards UAT over
+/// GDL 90 (ID 30 / 31 pass-through reports, ID 7 uplinks, heartbeats between), fed byte by
+/// in 61-byte chunks: all come back bit-exact, with real-size stuffing.
+#[test]
+#[ignore = "needs ../shared"]
+fn dump978_sample_round_trips_through_gdl90_pass_through() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/captures/uat/dump978-sample.txt"
+    );
+    let bytes = std::fs::read(path).unwrap();
+    let mut originals = std::vec::Vec::new();
+    let mut text = trajair_core::framing::Dump978Framer::new();
+    text.push(&bytes, |f| originals.push((f.kind, f.data.to_vec())));
+    assert_eq!(originals.len(), 1_143);
+
+    let mut wire = std::vec::Vec::new();
+    for (i, (kind, data)) in originals.iter().enumerate() {
+        if i % 50 == 0 {
+            wire.extend(frame(&hex(VECTORS[0].1)));
+        }
+        let id = match (kind, data.len()) {
+            (FrameKind::UatUplink, _) => 7,
+            (_, 18) => 30,
+            _ => 31,
+        };
+        let tor = (i as u32 * 997).to_le_bytes();
+        let mut msg = std::vec![id, tor[0], tor[1], tor[2]];
+        msg.extend(data);
+        wire.extend(frame(&msg));
+    }
+    let mut framer = Gdl90Framer::new();
+    let mut counts = Gdl90Counts::default();
+    let mut back = std::vec::Vec::new();
+    for piece in wire.chunks(61) {
+        framer.push(piece, |f| {
+            let r = decode(f.data);
+            counts.record(f.data, &r);
+            match r.unwrap() {
+                Message::UatReport { payload, .. } => {
+                    back.push((FrameKind::UatDownlink, payload.to_vec()))
+                }
+                Message::UplinkData { payload, .. } => {
+                    back.push((FrameKind::UatUplink, payload.to_vec()))
+                }
+                Message::Heartbeat(_) => {}
+                other => panic!("unexpected {other:?}"),
+            }
+        });
+    }
+    assert_eq!(back, originals);
+    assert_eq!(counts.decoded[7], 704);
+    assert_eq!(counts.decoded[30] + counts.decoded[31], 439);
+    assert_eq!(counts.decoded[0], 23);
+    let s = framer.stats();
+    assert!(
+        s.unstuffed > 100,
+        "uplinks carry 0x7D / 0x7E bytes: {}",
+        s.unstuffed
+    );
+    assert_eq!(
+        (s.bad_fcs, s.garbage_bytes, s.frame_bytes),
+        (0, 0, wire.len() as u64)
+    );
+}

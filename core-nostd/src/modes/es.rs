@@ -250,6 +250,12 @@ impl Me {
     }
 }
 
+/// readsb's emitter category code (`category` "A3" is 0xA3): set A for TC 4, B for 3,
+/// C for 2, D for 1, then the 3-bit category. `None` outside TC 1-4.
+pub fn emitter_category_code(tc: u8, category: u8) -> Option<u8> {
+    (1..=4).contains(&tc).then(|| ((0x0E - tc) << 4) | (category & 7))
+}
+
 /// The Comm-B register an ES type code corresponds to (Doc 9871: BDS 0,5 airborne
 /// position, 0,6 surface, 0,8 identification, 0,9 velocity, 6,1 status, 6,2 target
 /// state, 6,5 operational status).
@@ -334,7 +340,9 @@ pub fn decode_me(me_bytes: &[u8; 7]) -> Me {
             tc,
             surveillance_status: bits(me, 6, 2) as u8,
             nic_b: flag(me, 8),
-            // GNSS height uses the same AC12 coding as dump1090-fa / readsb decode it.
+            // GNSS height: DO-260 defines it in the same paragraph and coding as the
+            // barometric AC12 field, and dump1090-fa / readsb decode it so. pyModeS and
+            // the-1090mhz-riddle read the 12 bits as binary metres instead.
             altitude_ft: decode_ac12(bits(me, 9, 12) as u16),
             altitude_source: if tc >= 20 {
                 AltitudeSource::Gnss
@@ -592,8 +600,10 @@ pub fn address_type(cf: ControlField, me_bytes: &[u8; 7]) -> AddressType {
     match cf {
         ControlField::AdsbNonTransponder => AddressType::AdsbIcaoNonTransponder,
         ControlField::AdsbOtherAddress => AddressType::AdsbOther,
-        ControlField::TisbFine | ControlField::TisbCoarse if imf => AddressType::TisbOther,
-        ControlField::TisbFine | ControlField::TisbCoarse => AddressType::TisbIcao,
+        ControlField::TisbFine if imf => AddressType::TisbOther,
+        ControlField::TisbFine => AddressType::TisbIcao,
+        // The coarse format is not decoded, so neither is its IMF: assume ICAO.
+        ControlField::TisbCoarse => AddressType::TisbIcao,
         ControlField::TisbFineOtherAddress => AddressType::TisbOther,
         ControlField::AdsRebroadcast if imf => AddressType::AdsrOther,
         ControlField::AdsRebroadcast => AddressType::AdsrIcao,
