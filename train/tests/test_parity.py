@@ -94,3 +94,19 @@ def test_paper_parameter_counts():
     model = TrajAirNet(CONFIGS["paper"])
     assert sum(p.numel() for p in model.parameters()) == 2_985_592
     assert parameter_count(model) == 2_037_200
+
+
+def test_cvae_samples_draw_one_z_per_window_shared_by_its_agents():
+    model, _ = _model()
+    obs, wind, _ = _inputs(2, seed=9)
+    batch_obs = torch.stack([obs, obs])  # two identical windows
+    batch_wind = torch.stack([wind, wind])
+    mask = torch.ones(2, 2, dtype=torch.bool)
+    gen = torch.Generator().manual_seed(0)
+    out = model.samples(batch_obs, batch_wind, mask, 3, generator=gen)
+    assert out.shape == (3, 2, 2, 12, 3)
+    # Different windows get different draws even when their inputs are equal.
+    assert (out[:, 0] - out[:, 1]).abs().max() > 1e-6
+    # Same seed, same samples.
+    again = model.samples(batch_obs, batch_wind, mask, 3, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(out, again)

@@ -372,8 +372,10 @@ class TrajAirNet(nn.Module):
     def samples(self, obs, wind, mask, k: int, generator: torch.Generator | None = None) -> torch.Tensor:
         if self.cfg.latent == "modes":
             return self.predict(obs, wind, mask, self.modes[:k])
-        z = torch.randn(k, self.cfg.z_dim, generator=generator, dtype=obs.dtype)
-        return self.predict(obs, wind, mask, z)
+        # As test.py: per window, k draws of z ~ N(0, I), each shared by the window's agents.
+        z = torch.randn(k, obs.shape[0], self.cfg.z_dim, generator=generator, dtype=obs.dtype)
+        c, frame = self.encode(obs, wind, mask)
+        return self.decode(z[:, :, None, :], c, obs, frame)
 
     def cvae_forward(self, obs, wind, pred, mask):
         """Training pass of the CVAE: z from the encoder's posterior, per agent."""
