@@ -45,9 +45,10 @@ def evaluate_baseline(windows, predict, batch: int = 4096) -> Scores:
     for lo in range(0, len(windows), batch):
         index = np.arange(lo, min(lo + batch, len(windows)))
         obs, pred, _, mask = pad_windows(windows, index, max_agents)
-        b, a = mask.shape
-        samples = predict(obs.reshape(b * a, 11, 3))
-        acc.add_batch(samples.reshape(samples.shape[0], b, a, 12, 3), pred, mask)
+        valid = predict(obs[mask])  # only real agents: (K, n_valid, 12, 3)
+        samples = np.zeros((valid.shape[0],) + pred.shape)
+        samples[:, mask] = valid
+        acc.add_batch(samples, pred, mask)
     return acc.scores()
 
 
@@ -63,10 +64,19 @@ def run_eval(args) -> None:
     if args.nn_train:
         train = load_windows(args.nn_train, stride=args.nn_stride)
         nn_search = NearestNeighbour(train.obs, train.pred)
-        rows["nearest_neighbour_k1"] = evaluate_baseline(windows, lambda o: nn_search.predict(o, 1)).as_dict()
-        rows[f"nearest_neighbour_k{args.k}"] = evaluate_baseline(
-            windows, lambda o: nn_search.predict(o, args.k)
-        ).as_dict()
+        # One neighbour search over all test agents, in the order evaluate_baseline asks.
+        test_obs = windows.obs
+        order = {}
+        nearest = nn_search.neighbours(test_obs, args.k)
+        for i, key in enumerate(map(bytes, np.ascontiguousarray(test_obs).reshape(len(test_obs), -1).view(np.uint8))):
+            order.setdefault(key, i)
+
+        def lookup(o, k):
+            rows_ = [order[bytes(np.ascontiguousarray(x).view(np.uint8))] for x in o]
+            return train.pred[nearest[rows_, :k]].transpose(1, 0, 2, 3)
+
+        rows["nearest_neighbour_k1"] = evaluate_baseline(windows, lambda o: lookup(o, 1)).as_dict()
+        rows[f"nearest_neighbour_k{args.k}"] = evaluate_baseline(windows, lambda o: lookup(o, args.k)).as_dict()
     for path in args.int8 or []:
         from .export import LoadedModel, int8_samples
 
