@@ -27,9 +27,9 @@ eval)
     s=$2
     models=("$M/m4-$s.pt" "$M/m4-all.pt")
     int8=("$M/m4-$s.tjq8" "$M/m4-all.tjq8")
-    if [ "$s" = 7days1 ] && [ -f "$M/paper-7days1.pt" ]; then
-        models+=("$M/paper-7days1.pt"); int8+=("$M/paper-7days1.tjq8")
-    fi
     py eval --test "$D/$s/test" --model "${models[@]}" --int8 "${int8[@]}" --json "$M/results/models-$s.json" > /dev/null
+    ;;
+paper)
+    py eval --test "$D/7days1/test" --model "$M/paper-7days1.pt" --json "$M/results/paper-7days1-float.json" > /dev/null
     ;;
 esac

@@ -28,11 +28,10 @@ def label(key: str) -> str:
 def collect(results_dir: str) -> dict:
     rows: dict = {}
     for split in SPLITS:
-        for prefix in ("baselines", "models"):
-            path = os.path.join(results_dir, f"{prefix}-{split}.json")
-            if not os.path.exists(path):
+        for name in sorted(os.listdir(results_dir)):
+            if not (name.endswith(f"-{split}.json") or f"-{split}-" in name):
                 continue
-            data = json.load(open(path))
+            data = json.load(open(os.path.join(results_dir, name)))
             for key, value in data.items():
                 if isinstance(value, dict):
                     rows.setdefault(label(key), {})[split] = value
