@@ -118,6 +118,8 @@ impl core::fmt::Display for ModelError {
     }
 }
 
+impl core::error::Error for ModelError {}
+
 /// Tensor element types of the file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Dtype {

@@ -24,8 +24,33 @@ pub enum Path {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ShapeError;
 
-/// The fastest path available on this machine.
+static FORCED: core::sync::atomic::AtomicU8 = core::sync::atomic::AtomicU8::new(0);
+
+/// Makes [`gemm_acc`] use `path` (or, with `None`, the detected best again): for
+/// benchmarks and tests comparing paths. A path this machine lacks falls back to portable.
+pub fn force_path(path: Option<Path>) {
+    let code = match path {
+        None => 0,
+        Some(Path::Portable) => 1,
+        Some(Path::Avx2) => 2,
+        Some(Path::ArmDsp) => 3,
+    };
+    FORCED.store(code, core::sync::atomic::Ordering::Relaxed);
+}
+
+/// The path [`gemm_acc`] uses: the forced one, else the fastest available here.
 pub fn best_path() -> Path {
+    match FORCED.load(core::sync::atomic::Ordering::Relaxed) {
+        1 => return Path::Portable,
+        2 => return Path::Avx2,
+        3 => return Path::ArmDsp,
+        _ => {}
+    }
+    detected_path()
+}
+
+/// The fastest path available on this machine.
+pub fn detected_path() -> Path {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
         if std::is_x86_feature_detected!("avx2") {

@@ -1,7 +1,224 @@
-//! `trajaird eval`: evaluate an int8 model on TrajAir scene files with the paper's protocol. (under construction).
-#[derive(clap::Args)]
-pub struct Args {}
+//! `trajaird eval`: runs the int8 model (`trajair_core::model`) over TrajAir scene files
+//! with the paper's protocol (`docs/reference/trajairnet.md` 1.2 windows, 1.6 metric) and
+//! prints one JSON object:
+//!
+//! * `ade_km`, `fde_km`: per window, each latent sample's ADE averaged over the window's
+//!   agents; the sample with the lowest mean ADE is kept (its FDE is reported with it: a
+//!   joint, scene-level best-of-N); then the mean over windows.
+//! * `cv_ade_km`, `cv_fde_km`: the constant-velocity baseline (zero-acceleration Verlet),
+//!   averaged the same way (agents, then windows).
+//! * `agent_min_ade_km`, `agent_min_fde_km`: ASCENT's reading of the same predictions:
+//!   per agent the minimum ADE over samples and, separately, the minimum FDE, averaged over
+//!   all agent-windows.
+//!
+//! Latents: `latent=cvae` models draw z from `ZGenerator` seeded with `seed + window
+//! index` (reproducible per window); `latent=modes` models run their first `samples` modes.
+//! TCN, wind and GAT run once per window, the decoder once per sample.
+use std::path::PathBuf;
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`trajaird eval` is not implemented yet")
+use anyhow::Context;
+use serde::Serialize;
+use trajair_core::model::{AgentInput, AgentPrediction, LatentKind, Latent, Model, Scratch, ZGenerator, MAX_AGENTS};
+
+#[path = "../trajair_data.rs"]
+pub mod trajair_data;
+use trajair_data::{ade_fde, constant_velocity, scene_files, SceneFile, WindowAgent, OBS_LEN, PRED_POINTS};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// int8 model file (`docs/model-format.md`).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Directory of TrajAir scene files (`*.txt`), e.g. .../7days1/test.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Latent samples per window (best of N); modes models use min(N, K) modes.
+    #[arg(long, default_value_t = 5)]
+    pub samples: usize,
+    /// Window stride in frames (the reference's `skip`).
+    #[arg(long, default_value_t = 1)]
+    pub stride: usize,
+    /// Base seed of the latent generator.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (windows are split between them; results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+}
+
+#[derive(Serialize, Debug)]
+pub struct Report {
+    pub ade_km: f64,
+    pub fde_km: f64,
+    pub windows: usize,
+    pub samples: usize,
+    pub cv_ade_km: f64,
+    pub cv_fde_km: f64,
+    pub agent_min_ade_km: f64,
+    pub agent_min_fde_km: f64,
+    pub agent_windows: usize,
+    /// Windows with more agents than the core's capacity (skipped, counted).
+    pub skipped_windows: usize,
+    pub bad_lines: usize,
+    pub stride: usize,
+    pub seed: u64,
+}
+
+#[derive(Default, Clone, Copy)]
+struct WindowResult {
+    ade: f64,
+    fde: f64,
+    cv_ade: f64,
+    cv_fde: f64,
+    agent_min_ade_sum: f64,
+    agent_min_fde_sum: f64,
+    agents: usize,
+}
+
+fn to_input(a: &WindowAgent) -> AgentInput {
+    let mut i = AgentInput::default();
+    i.obs[..OBS_LEN].copy_from_slice(&a.obs);
+    i.wind[..OBS_LEN].copy_from_slice(&a.wind);
+    i
+}
+
+fn eval_window(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, window: &[WindowAgent], samples: usize, seed: u64) -> anyhow::Result<WindowResult> {
+    let inputs: Vec<AgentInput> = window.iter().map(to_input).collect();
+    model.encode(&inputs, scratch)?;
+    let na = window.len();
+    let mut best = (f64::INFINITY, 0.0);
+    let mut min_ade = vec![f64::INFINITY; na];
+    let mut min_fde = vec![f64::INFINITY; na];
+    let mut gen = ZGenerator::new(seed);
+    let mut z = [0i8; trajair_core::model::MAX_LATENT];
+    let zl = model.config().latent_size;
+    let q = model.config().pred_len.min(PRED_POINTS);
+    for k in 0..samples {
+        let latent = match model.config().latent {
+            LatentKind::Modes => Latent::Mode(k),
+            LatentKind::Cvae => {
+                gen.fill(model, &mut z)?;
+                Latent::Codes(&z[..zl])
+            }
+        };
+        let mut out = [AgentPrediction::default(); MAX_AGENTS];
+        model.decode(latent, scratch, &mut out)?;
+        let (mut sa, mut sf) = (0.0, 0.0);
+        for (a, agent) in window.iter().enumerate() {
+            let (ade, fde) = ade_fde(&out[a].points[..q], &agent.target[..q]);
+            sa += ade;
+            sf += fde;
+            min_ade[a] = min_ade[a].min(ade);
+            min_fde[a] = min_fde[a].min(fde);
+        }
+        let (ma, mf) = (sa / na as f64, sf / na as f64);
+        if ma < best.0 {
+            best = (ma, mf);
+        }
+    }
+    let (mut ca, mut cf) = (0.0, 0.0);
+    for agent in window {
+        let (a, f) = ade_fde(&constant_velocity(agent), &agent.target);
+        ca += a;
+        cf += f;
+    }
+    Ok(WindowResult {
+        ade: best.0,
+        fde: best.1,
+        cv_ade: ca / na as f64,
+        cv_fde: cf / na as f64,
+        agent_min_ade_sum: min_ade.iter().sum(),
+        agent_min_fde_sum: min_fde.iter().sum(),
+        agents: na,
+    })
+}
+
+/// Evaluates; the library form of the command (used by tests through the binary).
+pub fn evaluate(args: &Args) -> anyhow::Result<Report> {
+    let bytes = std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
+    let model = Model::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args.model.display()))?;
+    let samples = match model.config().latent {
+        LatentKind::Modes => args.samples.min(model.config().modes),
+        LatentKind::Cvae => args.samples,
+    };
+    anyhow::ensure!(samples >= 1, "--samples must be at least 1");
+    let mut windows = Vec::new();
+    let mut bad_lines = 0;
+    for path in scene_files(&args.data)? {
+        let scene = SceneFile::load(&path)?;
+        bad_lines += scene.bad_lines;
+        windows.extend(scene.windows(args.stride));
+    }
+    anyhow::ensure!(!windows.is_empty(), "no windows in {}", args.data.display());
+    let skipped = windows.iter().filter(|w| w.len() > MAX_AGENTS).count();
+    let total = windows.len();
+    tracing::info!(windows = total, skipped, samples, "evaluating");
+    let threads = args.threads.clamp(1, 64);
+    let chunk = total.div_ceil(threads);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<anyhow::Result<Vec<Option<WindowResult>>>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = windows
+            .chunks(chunk)
+            .enumerate()
+            .map(|(ci, part)| {
+                let model = &model;
+                let done = &done;
+                sc.spawn(move || -> anyhow::Result<Vec<Option<WindowResult>>> {
+                    let mut scratch: Box<Scratch<MAX_AGENTS>> = Box::new(Scratch::new());
+                    let mut v = Vec::with_capacity(part.len());
+                    for (i, w) in part.iter().enumerate() {
+                        let index = (ci * chunk + i) as u64;
+                        if w.len() > MAX_AGENTS {
+                            v.push(None);
+                            continue;
+                        }
+                        v.push(Some(eval_window(model, &mut scratch, w, samples, args.seed.wrapping_add(index))?));
+                        let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                        if d.is_multiple_of(5000) {
+                            tracing::info!("{d}/{total} windows");
+                        }
+                    }
+                    Ok(v)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("worker panicked")))).collect()
+    });
+    let mut acc = WindowResult::default();
+    let mut n = 0usize;
+    for r in results {
+        for w in r?.into_iter().flatten() {
+            acc.ade += w.ade;
+            acc.fde += w.fde;
+            acc.cv_ade += w.cv_ade;
+            acc.cv_fde += w.cv_fde;
+            acc.agent_min_ade_sum += w.agent_min_ade_sum;
+            acc.agent_min_fde_sum += w.agent_min_fde_sum;
+            acc.agents += w.agents;
+            n += 1;
+        }
+    }
+    let nf = n.max(1) as f64;
+    let af = acc.agents.max(1) as f64;
+    Ok(Report {
+        ade_km: acc.ade / nf,
+        fde_km: acc.fde / nf,
+        windows: n,
+        samples,
+        cv_ade_km: acc.cv_ade / nf,
+        cv_fde_km: acc.cv_fde / nf,
+        agent_min_ade_km: acc.agent_min_ade_sum / af,
+        agent_min_fde_km: acc.agent_min_fde_sum / af,
+        agent_windows: acc.agents,
+        skipped_windows: skipped,
+        bad_lines,
+        stride: args.stride,
+        seed: args.seed,
+    })
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let report = evaluate(&args)?;
+    println!("{}", serde_json::to_string(&report)?);
+    Ok(())
 }

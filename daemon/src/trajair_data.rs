@@ -1,0 +1,182 @@
+//! TrajAir processed scene files (`Frame ID x y z wind_x wind_y`, space separated, CRLF or
+//! LF, no header; `docs/reference/trajairnet.md` 2.2) and the paper's window protocol
+//! (castacks/trajairnet `TrajectoryDataset`, trajairnet.md 1.2): windows of 11 observed +
+//! 120 future frames slide over the file's distinct frames **by index** with a stride; an
+//! agent counts only if present in all 131 frames; observations are frames 0..=10 and the
+//! targets frames 20, 30, ..., 130 of the window.
+use std::collections::HashMap;
+use std::path::Path;
+
+/// Observed frames per window.
+pub const OBS_LEN: usize = 11;
+/// Future frames per window.
+pub const PRED_LEN: usize = 120;
+/// Keep every `PRED_STEP`-th future frame.
+pub const PRED_STEP: usize = 10;
+/// Target points per agent.
+pub const PRED_POINTS: usize = PRED_LEN / PRED_STEP;
+const SEQ_LEN: usize = OBS_LEN + PRED_LEN;
+
+/// A scene file or directory could not be read.
+#[derive(Debug)]
+pub enum DataError {
+    Io(std::path::PathBuf, std::io::Error),
+}
+
+impl std::error::Error for DataError {}
+
+impl std::fmt::Display for DataError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DataError::Io(p, e) => write!(f, "{}: {e}", p.display()),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Row {
+    id: u32,
+    xyz: [f64; 3],
+    wind: [f64; 2],
+}
+
+/// One agent of one window.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WindowAgent {
+    pub id: u32,
+    pub obs: [[f64; 3]; OBS_LEN],
+    pub wind: [[f64; 2]; OBS_LEN],
+    pub target: [[f64; 3]; PRED_POINTS],
+}
+
+/// One scene file: rows grouped by distinct frame (ascending).
+pub struct SceneFile {
+    frames: Vec<Vec<Row>>,
+    /// Lines that did not parse (counted, not fatal).
+    pub bad_lines: usize,
+}
+
+impl SceneFile {
+    pub fn load(path: &Path) -> Result<Self, DataError> {
+        let text = std::fs::read_to_string(path).map_err(|e| DataError::Io(path.to_path_buf(), e))?;
+        Ok(Self::parse(&text))
+    }
+
+    pub fn parse(text: &str) -> Self {
+        let mut rows: Vec<(i64, usize, Row)> = Vec::new();
+        let mut bad_lines = 0;
+        for (n, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() {
+                continue;
+            }
+            let mut v = [0f64; 7];
+            let mut count = 0;
+            for (i, field) in line.split_whitespace().enumerate() {
+                if i < 7 {
+                    v[i] = field.parse().unwrap_or(f64::NAN);
+                }
+                count += 1;
+            }
+            if count != 7 || v.iter().any(|x| !x.is_finite()) || v[1] < 0.0 || v[1] > u32::MAX as f64 {
+                bad_lines += 1;
+                continue;
+            }
+            rows.push((v[0].round() as i64, n, Row { id: v[1] as u32, xyz: [v[2], v[3], v[4]], wind: [v[5], v[6]] }));
+        }
+        rows.sort_by_key(|r| (r.0, r.1));
+        let mut frames: Vec<Vec<Row>> = Vec::new();
+        let mut last = None;
+        for (f, _, r) in rows {
+            if last != Some(f) {
+                frames.push(Vec::new());
+                last = Some(f);
+            }
+            if let Some(fr) = frames.last_mut() {
+                fr.push(r);
+            }
+        }
+        SceneFile { frames, bad_lines }
+    }
+
+    /// The windows at `stride` (the reference's `skip`), each with its fully present
+    /// agents sorted by ID; windows without any such agent are not returned.
+    pub fn windows(&self, stride: usize) -> Vec<Vec<WindowAgent>> {
+        let stride = stride.max(1);
+        let n = self.frames.len();
+        // run[f][id]: consecutive frames from f in which id appears exactly once
+        let mut run: Vec<HashMap<u32, usize>> = vec![HashMap::new(); n];
+        for f in (0..n).rev() {
+            let mut count: HashMap<u32, usize> = HashMap::new();
+            for r in &self.frames[f] {
+                *count.entry(r.id).or_default() += 1;
+            }
+            let mut here = HashMap::new();
+            for (id, c) in count {
+                if c == 1 {
+                    let next = if f + 1 < n { run[f + 1].get(&id).copied().unwrap_or(0) } else { 0 };
+                    here.insert(id, 1 + next);
+                }
+            }
+            run[f] = here;
+        }
+        let mut out = Vec::new();
+        let mut idx = 0;
+        while idx + SEQ_LEN <= n {
+            let mut ids: Vec<u32> = run[idx].iter().filter(|(_, &len)| len >= SEQ_LEN).map(|(&id, _)| id).collect();
+            ids.sort_unstable();
+            if !ids.is_empty() {
+                let agents = ids
+                    .iter()
+                    .map(|&id| {
+                        let row = |f: usize| *self.frames[idx + f].iter().find(|r| r.id == id).expect("present by run length");
+                        let mut a = WindowAgent { id, obs: [[0.0; 3]; OBS_LEN], wind: [[0.0; 2]; OBS_LEN], target: [[0.0; 3]; PRED_POINTS] };
+                        for t in 0..OBS_LEN {
+                            let r = row(t);
+                            a.obs[t] = r.xyz;
+                            a.wind[t] = r.wind;
+                        }
+                        for k in 0..PRED_POINTS {
+                            a.target[k] = row(OBS_LEN + PRED_STEP - 1 + k * PRED_STEP).xyz;
+                        }
+                        a
+                    })
+                    .collect();
+                out.push(agents);
+            }
+            idx += stride;
+        }
+        out
+    }
+}
+
+/// The `.txt` scene files of a directory, sorted by name.
+pub fn scene_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, DataError> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .map_err(|e| DataError::Io(dir.to_path_buf(), e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "txt"))
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+/// Mean over the points of the 3-D error, and the last point's error (km).
+pub fn ade_fde(pred: &[[f64; 3]], target: &[[f64; 3]]) -> (f64, f64) {
+    let d: Vec<f64> = pred.iter().zip(target).map(|(p, t)| ((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2) + (p[2] - t[2]).powi(2)).sqrt()).collect();
+    let n = d.len().max(1) as f64;
+    (d.iter().sum::<f64>() / n, d.last().copied().unwrap_or(0.0))
+}
+
+/// The paper's constant-velocity baseline: zero-acceleration Verlet from obs 0 and 10,
+/// `p_k = x10 + k (x10 - x0)`.
+pub fn constant_velocity(a: &WindowAgent) -> [[f64; 3]; PRED_POINTS] {
+    let (f, l) = (a.obs[0], a.obs[OBS_LEN - 1]);
+    let mut out = [[0.0; 3]; PRED_POINTS];
+    for (k, p) in out.iter_mut().enumerate() {
+        for d in 0..3 {
+            p[d] = l[d] + (k + 1) as f64 * (l[d] - f[d]);
+        }
+    }
+    out
+}
