@@ -21,7 +21,7 @@ use crate::kernels::verlet;
 /// Agents per scene the scratch memory can hold at most.
 pub const MAX_AGENTS: usize = 8;
 /// Observed points (paper 11).
-pub const MAX_T: usize = 16;
+pub const MAX_T: usize = 12;
 /// Output points (paper 12).
 pub const MAX_Q: usize = 16;
 /// TCN channels of any block.
@@ -409,7 +409,8 @@ impl<const N: usize> Scratch<N> {
             codes: [[0; MAX_ROW]; N],
             logits: [0; MAX_AGENTS * MAX_AGENTS],
             probs: [0; MAX_AGENTS * MAX_AGENTS],
-            frames: [AgentFrame { cos: 1.0, sin: 0.0, origin: [0.0; 3], first_mm: [0; 3], last_mm: [0; 3] }; N],
+            // all-zero so a `static` Scratch lives in .bss; `encode` sets every frame it uses
+            frames: [AgentFrame { cos: 0.0, sin: 0.0, origin: [0.0; 3], first_mm: [0; 3], last_mm: [0; 3] }; N],
         }
     }
 

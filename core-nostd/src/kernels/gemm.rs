@@ -210,55 +210,157 @@ mod avx2 {
 
 #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
 mod arm_dsp {
-    //! The activations are in natural order; `sxtb16` splits a weight word
-    //! [w0 w1 w2 w3] into (w0, w2) and, rotated by 8, (w1, w3), so each SMLAD pairs them
-    //! with activation words (x0, x2) / (x1, x3) built by a 16-bit pack of the two loads.
+    //! `sxtb16` splits a weight word [w0 w1 w2 w3] into (w0, w2) and, rotated by 8,
+    //! (w1, w3); each column is first copied with its activations permuted per group of
+    //! four to [x0 x2 x1 x3], so one `ldrd` yields the matching (x0, x2), (x1, x3) pairs.
+    //! Two columns share each weight load; unrolled twice: 20 instructions per 16 MACs in the
+    //! inner loop.
     use core::arch::asm;
 
-    #[inline(always)]
-    fn dot(w: &[i8], x: &[i16], k: usize) -> i32 {
-        let k4 = k & !3;
-        let mut acc: i32 = 0;
-        let mut i = 0;
-        while i < k4 {
-            // Index i..i+4 is in bounds of both (k <= len, checked by the caller).
-            let wword = u32::from_le_bytes([w[i] as u8, w[i + 1] as u8, w[i + 2] as u8, w[i + 3] as u8]);
-            let x01 = (x[i] as u16 as u32) | ((x[i + 1] as u16 as u32) << 16);
-            let x23 = (x[i + 2] as u16 as u32) | ((x[i + 3] as u16 as u32) << 16);
-            // (x0, x2) and (x1, x3)
-            let x02 = (x01 & 0xffff) | (x23 << 16);
-            let x13 = (x01 >> 16) | (x23 & 0xffff_0000);
-            // SAFETY: pure register arithmetic (sxtb16/smlad are Armv7E-M DSP instructions).
-            unsafe {
-                asm!(
-                    "sxtb16 {we}, {w}",
-                    "sxtb16 {wo}, {w}, ror #8",
-                    "smlad {acc}, {we}, {x02}, {acc}",
-                    "smlad {acc}, {wo}, {x13}, {acc}",
-                    w = in(reg) wword,
-                    x02 = in(reg) x02,
-                    x13 = in(reg) x13,
-                    we = out(reg) _,
-                    wo = out(reg) _,
-                    acc = inout(reg) acc,
-                    options(pure, nomem, nostack),
-                );
-            }
-            i += 4;
+    const MAX_K: usize = 1024;
+
+    #[repr(align(8))]
+    struct Col([i16; MAX_K]);
+
+    fn permute(x: &[i16], k4: usize, out: &mut Col) {
+        let mut g = 0;
+        while g < k4 {
+            out.0[g] = x[g];
+            out.0[g + 1] = x[g + 2];
+            out.0[g + 2] = x[g + 1];
+            out.0[g + 3] = x[g + 3];
+            g += 4;
         }
-        while i < k {
-            acc += w[i] as i32 * x[i] as i32;
-            i += 1;
-        }
-        acc
     }
 
     pub fn gemm(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &mut [i32]) {
-        for r in 0..rows {
-            let wr = &w[r * w_stride..r * w_stride + k];
-            for c in 0..cols {
-                out[c * rows + r] += dot(wr, &x[c * k..c * k + k], k);
+        if k > MAX_K {
+            return super::portable(w, w_stride, rows, k, x, cols, out);
+        }
+        let k4 = k & !3;
+        let groups = k4 / 4;
+        let mut a = Col([0; MAX_K]);
+        let mut b = Col([0; MAX_K]);
+        let mut c = 0;
+        while c < cols {
+            let two = c + 1 < cols;
+            let xa = &x[c * k..c * k + k];
+            permute(xa, k4, &mut a);
+            let xb = if two { &x[(c + 1) * k..(c + 2) * k] } else { xa };
+            if two {
+                permute(xb, k4, &mut b);
             }
+            for r in 0..rows {
+                let wr = &w[r * w_stride..r * w_stride + k];
+                let (mut acc_a, mut acc_b) = (0i32, 0i32);
+                if groups > 0 {
+                    if two {
+                        let (pairs, odd) = (groups / 2, groups % 2);
+                        let (mut pw, mut pa, mut pb) = (wr.as_ptr(), a.0.as_ptr(), b.0.as_ptr());
+                        if pairs > 0 {
+                            // SAFETY: reads 2*pairs <= groups words of the weight row (in
+                            // bounds: 4*groups = k4 <= k; unaligned LDR is allowed on
+                            // Armv7-M) and as many double words of each 8-aligned permuted
+                            // column (k4 <= MAX_K elements); pointers advance past them.
+                            unsafe {
+                                asm!(
+                                    "2:",
+                                    "ldr {w}, [{pw}], #4",
+                                    "sxtb16 {we}, {w}",
+                                    "sxtb16 {w}, {w}, ror #8",
+                                    "ldrd {t0}, {t1}, [{pa}], #8",
+                                    "smlad {aa}, {we}, {t0}, {aa}",
+                                    "smlad {aa}, {w}, {t1}, {aa}",
+                                    "ldrd {t0}, {t1}, [{pb}], #8",
+                                    "smlad {ab}, {we}, {t0}, {ab}",
+                                    "smlad {ab}, {w}, {t1}, {ab}",
+                                    "ldr {w}, [{pw}], #4",
+                                    "sxtb16 {we}, {w}",
+                                    "sxtb16 {w}, {w}, ror #8",
+                                    "ldrd {t0}, {t1}, [{pa}], #8",
+                                    "smlad {aa}, {we}, {t0}, {aa}",
+                                    "smlad {aa}, {w}, {t1}, {aa}",
+                                    "ldrd {t0}, {t1}, [{pb}], #8",
+                                    "smlad {ab}, {we}, {t0}, {ab}",
+                                    "smlad {ab}, {w}, {t1}, {ab}",
+                                    "subs {n}, {n}, #1",
+                                    "bne 2b",
+                                    pw = inout(reg) pw,
+                                    pa = inout(reg) pa,
+                                    pb = inout(reg) pb,
+                                    n = inout(reg) pairs => _,
+                                    w = out(reg) _,
+                                    we = out(reg) _,
+                                    t0 = out(reg) _,
+                                    t1 = out(reg) _,
+                                    aa = inout(reg) acc_a,
+                                    ab = inout(reg) acc_b,
+                                    options(nostack, readonly),
+                                );
+                            }
+                        }
+                        if odd == 1 {
+                            // SAFETY: the last group, same bounds as above.
+                            unsafe {
+                                asm!(
+                                    "ldr {w}, [{pw}]",
+                                    "sxtb16 {we}, {w}",
+                                    "sxtb16 {w}, {w}, ror #8",
+                                    "ldrd {t0}, {t1}, [{pa}]",
+                                    "smlad {aa}, {we}, {t0}, {aa}",
+                                    "smlad {aa}, {w}, {t1}, {aa}",
+                                    "ldrd {t0}, {t1}, [{pb}]",
+                                    "smlad {ab}, {we}, {t0}, {ab}",
+                                    "smlad {ab}, {w}, {t1}, {ab}",
+                                    pw = in(reg) pw,
+                                    pa = in(reg) pa,
+                                    pb = in(reg) pb,
+                                    w = out(reg) _,
+                                    we = out(reg) _,
+                                    t0 = out(reg) _,
+                                    t1 = out(reg) _,
+                                    aa = inout(reg) acc_a,
+                                    ab = inout(reg) acc_b,
+                                    options(nostack, readonly),
+                                );
+                            }
+                        }
+                    } else {
+                        // SAFETY: as above, one column.
+                        unsafe {
+                            asm!(
+                                "2:",
+                                "ldr {w}, [{pw}], #4",
+                                "sxtb16 {we}, {w}",
+                                "sxtb16 {w}, {w}, ror #8",
+                                "ldrd {t0}, {t1}, [{pa}], #8",
+                                "smlad {aa}, {we}, {t0}, {aa}",
+                                "smlad {aa}, {w}, {t1}, {aa}",
+                                "subs {n}, {n}, #1",
+                                "bne 2b",
+                                pw = inout(reg) wr.as_ptr() => _,
+                                pa = inout(reg) a.0.as_ptr() => _,
+                                n = inout(reg) groups => _,
+                                w = out(reg) _,
+                                we = out(reg) _,
+                                t0 = out(reg) _,
+                                t1 = out(reg) _,
+                                aa = inout(reg) acc_a,
+                                options(nostack, readonly),
+                            );
+                        }
+                    }
+                }
+                for i in k4..k {
+                    acc_a += wr[i] as i32 * xa[i] as i32;
+                    acc_b += wr[i] as i32 * xb[i] as i32;
+                }
+                out[c * rows + r] += acc_a;
+                if two {
+                    out[(c + 1) * rows + r] += acc_b;
+                }
+            }
+            c += 2;
         }
     }
 }

@@ -1,0 +1,156 @@
+//! Predict harness: runs the int8 TrajAirNet (`trajair_core::model`) on the bundled model
+//! (`models/test/tiny.tjq8`, read in place from flash) and the fixed scene of
+//! `predict_scene.rs`, printing the same lines as the host twin
+//! (`core-nostd/examples/predict_host.rs`) over semihosting; then the cost figures:
+//! instructions per MAC of a TCN-sized convolution (weights in flash) and of the whole
+//! prediction, counted with SysTick under `qemu-system-arm -icount shift=0` (1 virtual ns
+//! per instruction, SysTick on the 168 MHz core clock, calibrated with a 2-instruction
+//! loop), and the stack high-water mark (free RAM painted at boot).
+#![no_std]
+#![no_main]
+
+use core::fmt::Write as _;
+use core::sync::atomic::{AtomicU32, Ordering};
+
+use cortex_m::peripheral::syst::SystClkSource;
+use cortex_m_rt::{entry, exception};
+use cortex_m_semihosting::{debug, hio, hprintln};
+use panic_semihosting as _;
+use trajair_core::kernels::gemm::best_path;
+use trajair_core::model::{Model, Scratch};
+
+#[path = "../predict_scene.rs"]
+mod predict_scene;
+
+/// 4-aligned copy of the model file in flash (the reader views it in place).
+#[repr(C, align(4))]
+struct Aligned<T: ?Sized>(T);
+static MODEL: &Aligned<[u8]> = &Aligned(*include_bytes!("../../../models/test/tiny.tjq8"));
+
+static mut SCRATCH: Scratch<3> = Scratch::new();
+static mut COL: [i16; 11 * 384] = [0; 11 * 384];
+static mut ACC: [i32; 11 * 96] = [0; 11 * 96];
+
+const PAINT: u32 = 0xA5A5_A5A5;
+
+extern "C" {
+    static mut __sheap: u32;
+    static _stack_start: u32;
+}
+
+fn paint_stack() {
+    let sp = cortex_m::register::msp::read();
+    let start = core::ptr::addr_of_mut!(__sheap) as u32;
+    let end = sp.saturating_sub(256) & !3;
+    let mut p = start;
+    while p < end {
+        // SAFETY: RAM between the statics and well below the live stack.
+        unsafe { core::ptr::write_volatile(p as *mut u32, PAINT) };
+        p += 4;
+    }
+}
+
+fn stack_high_water() -> u32 {
+    let start = core::ptr::addr_of_mut!(__sheap) as u32;
+    let top = core::ptr::addr_of!(_stack_start) as u32;
+    let mut p = start;
+    // SAFETY: reading RAM words between the statics and the stack top.
+    while p < top && unsafe { core::ptr::read_volatile(p as *const u32) } == PAINT {
+        p += 4;
+    }
+    top - p
+}
+
+static WRAPS: AtomicU32 = AtomicU32::new(0);
+
+#[exception]
+fn SysTick() {
+    WRAPS.fetch_add(1, Ordering::Relaxed);
+}
+
+/// SysTick ticks since start (24-bit counter + wrap count).
+fn ticks() -> u64 {
+    loop {
+        let w = WRAPS.load(Ordering::Relaxed);
+        let cvr = cortex_m::peripheral::SYST::get_current();
+        if WRAPS.load(Ordering::Relaxed) == w {
+            return ((w as u64) << 24) + (0x00FF_FFFF - cvr) as u64;
+        }
+    }
+}
+
+/// 2 instructions per iteration (`subs`, `bne`).
+#[inline(never)]
+fn spin(n: u32) {
+    // SAFETY: register-only countdown loop.
+    unsafe {
+        core::arch::asm!("2:", "subs {0}, {0}, #1", "bne 2b", inout(reg) n => _, options(nomem, nostack));
+    }
+}
+
+struct Host(hio::HostStream);
+
+impl core::fmt::Write for Host {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        self.0.write_str(s)
+    }
+}
+
+#[entry]
+fn main() -> ! {
+    paint_stack();
+    let mut cp = cortex_m::Peripherals::take().unwrap();
+    cp.SYST.set_clock_source(SystClkSource::Core);
+    cp.SYST.set_reload(0x00FF_FFFF);
+    cp.SYST.clear_current();
+    cp.SYST.enable_interrupt();
+    cp.SYST.enable_counter();
+    let code = run();
+    hprintln!("stack_high_water_bytes={}", stack_high_water());
+    debug::exit(code);
+    #[allow(clippy::empty_loop)]
+    loop {}
+}
+
+fn run() -> debug::ExitStatus {
+    let Ok(stdout) = hio::hstdout() else { return debug::EXIT_FAILURE };
+    let mut out = Host(stdout);
+    let model = match Model::parse(&MODEL.0) {
+        Ok(m) => m,
+        Err(e) => {
+            hprintln!("model error: {}", e);
+            return debug::EXIT_FAILURE;
+        }
+    };
+    // SAFETY: the only reference to these statics, taken once in this single-threaded program.
+    let (scratch, col, acc) = unsafe { (&mut *core::ptr::addr_of_mut!(SCRATCH), &mut *core::ptr::addr_of_mut!(COL), &mut *core::ptr::addr_of_mut!(ACC)) };
+    // calibration: 2,000,000 instructions
+    let t0 = ticks();
+    spin(1_000_000);
+    let cal = (ticks() - t0).max(1);
+    let instr = |t: u64| t * 2_000_000 / cal;
+
+    let t0 = ticks();
+    let r = predict_scene::run(&model, scratch, &mut out);
+    let pred_instr = instr(ticks() - t0);
+    if r.is_err() {
+        return debug::EXIT_FAILURE;
+    }
+    let (enc, dec) = model.config().macs(3);
+    let samples = predict_scene::SAMPLES.min(if model.config().modes > 0 { model.config().modes } else { predict_scene::SAMPLES }) as u64;
+    let macs = enc + samples * dec;
+
+    // one TCN convolution: im2col once (untimed), then the matrix kernel (timed alone)
+    if predict_scene::conv_prepare(col, acc).is_err() {
+        return debug::EXIT_FAILURE;
+    }
+    let t0 = ticks();
+    let ok = predict_scene::conv_run(col, acc).is_ok();
+    let conv_instr = instr(ticks() - t0);
+    let conv_macs = predict_scene::conv_macs();
+    let _ = writeln!(out, "conv_checksum={} ok={}", predict_scene::conv_checksum(acc), ok);
+    hprintln!("path={:?} calibration_ticks_per_2M_instructions={}", best_path(), cal);
+    hprintln!("conv_macs={} conv_instructions={} conv_instructions_per_mac_x1000={}", conv_macs, conv_instr, conv_instr * 1000 / conv_macs);
+    hprintln!("predict_macs={} predict_instructions={} predict_instructions_per_mac_x1000={}", macs, pred_instr, pred_instr * 1000 / macs.max(1));
+    debug::EXIT_SUCCESS
+}
