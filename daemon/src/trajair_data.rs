@@ -180,3 +180,64 @@ pub fn constant_velocity(a: &WindowAgent) -> [[f64; 3]; PRED_POINTS] {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_original_and_float_layouts_and_counts_bad_lines() {
+        let text = "3166 10561439 1.5 2.5 0.9 1.0 -2.0\r\n3166.0 10561439.0 1.5 2.5 0.9 1.0 -2.0\nbad\n1 2 3\n4 5 6 7 8 9 nan\n";
+        let f = SceneFile::parse(text);
+        assert_eq!(f.bad_lines, 3);
+        assert_eq!(f.frames.len(), 1);
+        assert_eq!(f.frames[0].len(), 2);
+        assert_eq!(f.frames[0][0].id, 10561439);
+    }
+
+    #[test]
+    fn agents_with_gaps_or_duplicates_do_not_count() {
+        let mut s = String::new();
+        for f in 0..131 {
+            s.push_str(&format!("{f} 1 0 0 0 0 0\n"));
+            if f != 60 {
+                s.push_str(&format!("{f} 2 0 0 0 0 0\n")); // agent 2 misses a frame
+            }
+            s.push_str(&format!("{f} 3 0 0 0 0 0\n"));
+            if f == 70 {
+                s.push_str(&format!("{f} 3 1 1 1 0 0\n")); // agent 3 twice in one frame
+            }
+        }
+        let w = SceneFile::parse(&s).windows(1);
+        assert_eq!(w.len(), 1);
+        assert_eq!(w[0].iter().map(|a| a.id).collect::<Vec<_>>(), vec![1]);
+    }
+
+    /// Bounded fuzz: 100,000 random lines of digits, signs, dots, spaces and junk.
+    #[test]
+    fn random_input_never_panics() {
+        let mut x = 0x1234_5678_9abc_def0u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let alphabet = b"0123456789 .-eE\r\nnax+";
+        let mut text = String::new();
+        for _ in 0..100_000 {
+            let len = (next() % 40) as usize;
+            for _ in 0..len {
+                text.push(alphabet[(next() % alphabet.len() as u64) as usize] as char);
+            }
+            text.push('\n');
+            if text.len() > 200_000 {
+                let f = SceneFile::parse(&text);
+                let _ = f.windows(1 + (next() % 3) as usize);
+                text.clear();
+            }
+        }
+        let f = SceneFile::parse(&text);
+        let _ = f.windows(1);
+    }
+}
