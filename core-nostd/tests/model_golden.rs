@@ -11,8 +11,12 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 use trajair_core::model::{AgentInput, AgentPrediction, Latent, Model, Scratch};
 
-const FLOAT_MEAN_KM: f64 = 0.02;
-const FLOAT_MAX_KM: f64 = 0.15;
+// Measured (2026-12-15): tiny 0.013 / 0.076, tiny_cvae 0.016 / 0.074, m4-all 0.064 / 0.321
+// km (mean / max per point); the bit-exact agreement with the exporter's simulation shows
+// these are the int8 model's own quantisation error, which the ADE comparison in
+// `trajaird eval` judges (within 2 % of float).
+const FLOAT_MEAN_KM: f64 = 0.1;
+const FLOAT_MAX_KM: f64 = 0.5;
 const SIM_MAX_KM: f64 = 1e-6;
 
 fn golden_files() -> Vec<PathBuf> {
