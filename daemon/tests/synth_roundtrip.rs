@@ -385,3 +385,38 @@ fn gdl90_round_trip_gives_every_row_back() {
     // GDL 90 positions are 24-bit semicircles (2.1e-5 deg, about 2 m): within 10 m too.
     assert_rows_back(&rows, &resample_with(&fixes, false), &BTreeSet::new());
 }
+
+/// The whole 7days1 test split (111 scenes, about 107k rows) through Beast and back.
+#[test]
+#[ignore = "needs ../shared"]
+fn every_7days1_test_scene_round_trips_through_beast() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/trajair/7days1/test");
+    let mut files: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    let (mut rows_total, mut worst_xy, mut worst_z, mut interpolated) = (0usize, 0.0f64, 0.0f64, 0usize);
+    for path in &files {
+        let rows = scene_rows(path.to_str().unwrap());
+        let out = tmp("all.beast");
+        synth(path.to_str().unwrap(), "beast", &out, &[]);
+        let (counts, fixes) = decode_modes(&std::fs::read(&out).unwrap(), true);
+        assert_eq!(counts.rejected, 0);
+        let points = resample(&fixes);
+        let by_key: BTreeMap<(u32, i64), &TrackPoint> = points.iter().map(|p| ((p.address, p.second), p)).collect();
+        for row in &rows {
+            let p = by_key.get(&(row.id, row.frame)).unwrap_or_else(|| panic!("{path:?}: {row:?} missing"));
+            // A near-stationary target's CPR fixes can repeat exactly for a whole second;
+            // TrajAir's de-duplication then drops them and the row is interpolated, as in
+            // the original processing. It must still be within tolerance.
+            if p.interpolated {
+                interpolated += 1;
+            }
+            worst_xy = worst_xy.max((p.point.x_km - row.x_km).hypot(p.point.y_km - row.y_km) * 1000.0);
+            worst_z = worst_z.max((p.point.z_km - row.z_km).abs() / KM_PER_FT);
+        }
+        rows_total += rows.len();
+    }
+    println!("{} scenes, {rows_total} rows ({interpolated} interpolated), worst x/y {worst_xy:.2} m, worst z {worst_z:.2} ft", files.len());
+    assert!(interpolated * 1000 < rows_total, "at most 0.1% of rows interpolated");
+    assert!(worst_xy <= 10.0 && worst_z <= 25.0);
+    assert!(rows_total > 100_000);
+}
