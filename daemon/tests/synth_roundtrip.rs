@@ -89,8 +89,8 @@ fn decode_modes(bytes: &[u8], beast: bool) -> (ModeSCounts, Vec<Fix>) {
     (counts, fixes)
 }
 
-/// Fixes -> TrajAir 1 Hz points (range filter opened to 5.01 km: the scenes' own maximum
-/// receiver distance is 5.0002 km, see the report).
+/// Fixes -> TrajAir 1 Hz points with TrajAir's filters (no 7days1 test row is 5 km or
+/// more from the receiver, nor at or above 6000 ft once quantised to 25 ft).
 fn resample(fixes: &[Fix]) -> Vec<TrackPoint> {
     resample_with(fixes, true)
 }
@@ -101,7 +101,7 @@ fn resample(fixes: &[Fix]) -> Vec<TrackPoint> {
 fn resample_with(fixes: &[Fix], drop_repeated: bool) -> Vec<TrackPoint> {
     let mut r: Resampler<64> = Resampler::new(
         RunwayFrame::kbtp(),
-        FilterConfig { max_range_km: 5.01, drop_repeated_positions: drop_repeated, ..FilterConfig::default() },
+        FilterConfig { drop_repeated_positions: drop_repeated, ..FilterConfig::default() },
         GapFill::default(),
     );
     let mut out = Vec::new();
