@@ -10,7 +10,7 @@
 //! - [`callsign`]: the 6-bit character set of identification messages.
 //! - [`df`]: surveillance, ACAS, all-call and Comm-B bodies (DF0/4/5/11/16/20/21).
 //! - [`es`]: the extended squitter ME field by type code (DF17/18).
-//! - [`commb`]: Comm-B registers (BDS 1,0 2,0 4,0 5,0 6,0) read from a DF20/21 MB field.
+//! - [`commb`]: Comm-B registers (BDS 1,0 1,7 2,0 4,0 5,0 6,0) read from a DF20/21 MB field.
 //!
 //! Address/parity: DF17/18 carry the address in clear and the CRC remainder must be zero
 //! (1-bit repair by default, 2-bit behind [`DecodeOptions::fix_two_bits`]). DF11 leaves
@@ -182,15 +182,14 @@ pub fn decode(data: &[u8], opts: &DecodeOptions) -> Result<Message, ModeSError> 
         0 | 4 | 5 | 11 | 16 | 17 | 18 | 20 | 21 => {}
         other => return Err(ModeSError::UnsupportedDf(other)),
     }
-    if want == 7 {
-        let mut frame = [0u8; 7];
-        frame.copy_from_slice(data);
-        decode_short(df, frame, opts)
-    } else {
-        let mut frame = [0u8; 14];
-        frame.copy_from_slice(data);
-        decode_long(df, frame, opts)
+    // Conversions, not slice copies: no length-mismatch panic path exists in the binary.
+    if let Ok(frame) = <[u8; 14]>::try_from(data) {
+        return decode_long(df, frame, opts);
     }
+    if let Ok(frame) = <[u8; 7]>::try_from(data) {
+        return decode_short(df, frame, opts);
+    }
+    Err(ModeSError::WrongLength { df, len: data.len() })
 }
 
 fn decode_short(df: u8, mut frame: [u8; 7], opts: &DecodeOptions) -> Result<Message, ModeSError> {

@@ -1,0 +1,279 @@
+//! METAR polling over HTTP(S) and the recorder's tolerant METAR reading.
+//!
+//! Source: the aviationweather.gov data API (`/api/data/metar?ids=KBTP&format=raw`,
+//! reference `daemon.md` 3.1), at most once a minute, with a custom User-Agent, a global
+//! timeout per request, exponential backoff after a failure (10 s doubling up to the poll
+//! interval) and a staleness limit reported in the status.
+//!
+//! Every distinct report that comes back is stored raw; its parse result sits beside it
+//! (station, observation time, wind in knots). Parsing is `trajair_core::metar` (WMO
+//! No. 306 FM 15 / FMH-1 groups; never panics, lists what it could not read): a report
+//! with any issue, or a NIL report, is stored with `parse_ok = 0` and the issues in
+//! `parse_error`, and counted; never fatal.
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio::sync::{mpsc, watch};
+use trajair_core::metar::{MetarReport, SpeedUnit, Wind};
+
+use crate::config::MetarConfig;
+use crate::schedule::Clock;
+use crate::store::{MetarRow, StoreCommand};
+
+fn knots(value: u16, unit: SpeedUnit) -> i32 {
+    let v = f64::from(value);
+    match unit {
+        SpeedUnit::Knots => i32::from(value),
+        // 1 kt = 1852 m/h exactly.
+        SpeedUnit::MetresPerSecond => (v * 3600.0 / 1852.0).round() as i32,
+        SpeedUnit::KilometresPerHour => (v * 1000.0 / 1852.0).round() as i32,
+    }
+}
+
+/// Why a report is stored as not parsed (None: parsed).
+fn parse_problem(report: &MetarReport) -> Option<String> {
+    if report.nil {
+        return Some("NIL report".into());
+    }
+    if report.issues.is_empty() && report.issues_dropped == 0 {
+        return None;
+    }
+    let mut text: Vec<String> = report
+        .issues
+        .iter()
+        .map(|i| format!("{:?} at byte {}", i.kind, i.at))
+        .collect();
+    if report.issues_dropped > 0 {
+        text.push(format!("{} more", report.issues_dropped));
+    }
+    Some(text.join("; "))
+}
+
+/// Builds the stored row for one report.
+pub fn to_row(raw: &str, station: &str, fetch_unix: f64) -> MetarRow {
+    let report = trajair_core::metar::parse(raw.as_bytes());
+    let (wind_dir_deg, wind_speed_kt, wind_gust_kt, wind_variable) = match report.wind {
+        Wind::NotReported | Wind::Missing { .. } => (None, None, None, false),
+        Wind::Calm { .. } => (None, Some(0), None, false),
+        Wind::Reported {
+            direction_deg,
+            speed,
+            gust,
+            unit,
+            ..
+        } => (
+            direction_deg.map(i32::from),
+            Some(knots(speed, unit)),
+            gust.map(|g| knots(g, unit)),
+            direction_deg.is_none(),
+        ),
+    };
+    let reported_station = report.station_str();
+    MetarRow {
+        fetch_time: fetch_unix,
+        station: if reported_station.is_empty() {
+            station.to_string()
+        } else {
+            reported_station.to_string()
+        },
+        raw: raw.to_string(),
+        parse_error: parse_problem(&report),
+        obs_time: report
+            .time
+            .and_then(|t| t.resolve_unix(fetch_unix as i64))
+            .map(|t| t as f64),
+        wind_dir_deg,
+        wind_speed_kt,
+        wind_gust_kt,
+        wind_variable,
+    }
+}
+
+/// Poller counters.
+#[derive(Debug, Default)]
+pub struct MetarStats {
+    pub fetches: AtomicU64,
+    pub reports_stored: AtomicU64,
+    pub unchanged: AtomicU64,
+    pub http_errors: AtomicU64,
+    pub timeouts: AtomicU64,
+    pub transport_errors: AtomicU64,
+    pub parse_errors: AtomicU64,
+    pub empty_bodies: AtomicU64,
+    /// f64 bits of the newest observation (or fetch, if unparsed) time; 0 = none yet.
+    pub latest_unix_bits: AtomicU64,
+}
+
+impl MetarStats {
+    /// Age of the newest report, seconds; None before the first.
+    pub fn age_s(&self, now_unix: f64) -> Option<f64> {
+        let t = f64::from_bits(self.latest_unix_bits.load(Ordering::Relaxed));
+        (t > 0.0).then(|| (now_unix - t).max(0.0))
+    }
+}
+
+enum FetchOutcome {
+    Body(String),
+    Status(u16),
+    Timeout,
+    Transport(String),
+}
+
+fn fetch(agent: &ureq::Agent, url: &str) -> FetchOutcome {
+    match agent.get(url).call() {
+        Ok(mut response) => {
+            let status = response.status().as_u16();
+            if status != 200 {
+                return FetchOutcome::Status(status);
+            }
+            match response.body_mut().with_config().limit(256 * 1024).read_to_string() {
+                Ok(body) => FetchOutcome::Body(body),
+                Err(ureq::Error::Timeout(_)) => FetchOutcome::Timeout,
+                Err(e) => FetchOutcome::Transport(e.to_string()),
+            }
+        }
+        Err(ureq::Error::Timeout(_)) => FetchOutcome::Timeout,
+        Err(ureq::Error::Io(e)) if e.kind() == std::io::ErrorKind::TimedOut => {
+            FetchOutcome::Timeout
+        }
+        Err(e) => FetchOutcome::Transport(e.to_string()),
+    }
+}
+
+/// The newest report of a `format=raw` body: its first non-empty line.
+fn newest_report(body: &str) -> Option<&str> {
+    body.lines().map(str::trim).find(|l| !l.is_empty())
+}
+
+/// Polls forever; stores each new report while `recording` is true; publishes the newest
+/// parsed report on `latest` (the wind for issue 7's predictor).
+pub async fn poll(
+    config: MetarConfig,
+    station: String,
+    clock: Arc<dyn Clock>,
+    recording: Arc<AtomicBool>,
+    store: mpsc::Sender<StoreCommand>,
+    stats: Arc<MetarStats>,
+    latest: watch::Sender<Option<MetarRow>>,
+) {
+    let agent: ureq::Agent = ureq::Agent::config_builder()
+        .timeout_global(Some(Duration::from_secs(config.timeout_s)))
+        .user_agent(config.user_agent.as_str())
+        .http_status_as_error(false)
+        .build()
+        .into();
+    let interval = Duration::from_secs(config.interval_s);
+    let mut failures = 0u32;
+    let mut last_raw: Option<String> = None;
+    loop {
+        stats.fetches.fetch_add(1, Ordering::Relaxed);
+        let (a, url) = (agent.clone(), config.url.clone());
+        let outcome = tokio::task::spawn_blocking(move || fetch(&a, &url))
+            .await
+            .unwrap_or_else(|e| FetchOutcome::Transport(e.to_string()));
+        let ok = match outcome {
+            FetchOutcome::Body(body) => match newest_report(&body) {
+                None => {
+                    stats.empty_bodies.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!(url = %config.url, "METAR server returned an empty body");
+                    false
+                }
+                Some(raw) if last_raw.as_deref() == Some(raw) => {
+                    stats.unchanged.fetch_add(1, Ordering::Relaxed);
+                    true
+                }
+                Some(raw) => {
+                    let fetched = clock.now_unix();
+                    let row = to_row(raw, &station, fetched);
+                    if let Some(e) = &row.parse_error {
+                        stats.parse_errors.fetch_add(1, Ordering::Relaxed);
+                        tracing::warn!(raw, error = %e, "METAR did not parse; stored raw");
+                    } else {
+                        tracing::info!(raw, "new METAR");
+                    }
+                    let t = row.obs_time.unwrap_or(fetched);
+                    stats.latest_unix_bits.store(t.to_bits(), Ordering::Relaxed);
+                    last_raw = Some(raw.to_string());
+                    if recording.load(Ordering::Relaxed) {
+                        if store.send(StoreCommand::Metar(row.clone())).await.is_err() {
+                            return; // the writer is gone: shutting down
+                        }
+                        stats.reports_stored.fetch_add(1, Ordering::Relaxed);
+                    }
+                    latest.send_replace(Some(row));
+                    true
+                }
+            },
+            FetchOutcome::Status(status) => {
+                stats.http_errors.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!(status, url = %config.url, "METAR server answered with an error");
+                false
+            }
+            FetchOutcome::Timeout => {
+                stats.timeouts.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!(timeout_s = config.timeout_s, url = %config.url, "METAR fetch timed out");
+                false
+            }
+            FetchOutcome::Transport(error) => {
+                stats.transport_errors.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!(%error, url = %config.url, "METAR fetch failed");
+                false
+            }
+        };
+        let delay = if ok {
+            failures = 0;
+            interval
+        } else {
+            failures = failures.saturating_add(1);
+            // 10 s doubling, never longer than the interval (or shorter, in tests).
+            let base = Duration::from_secs(10).min(interval);
+            (base * 2u32.saturating_pow(failures.min(16) - 1)).min(interval)
+        };
+        tokio::time::sleep(delay).await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FETCH: f64 = 1_797_364_800.0; // 2026-12-15T20:00:00Z
+
+    #[test]
+    fn parsed_report_fills_the_columns() {
+        let row = to_row("METAR KBTP 151953Z AUTO 27012G20KT 10SM CLR 05/M03 A3002 RMK AO2=", "KBTP", FETCH);
+        assert_eq!(row.parse_error, None);
+        assert_eq!(row.station, "KBTP");
+        assert_eq!(row.obs_time, Some(FETCH - 7.0 * 60.0));
+        assert_eq!((row.wind_dir_deg, row.wind_speed_kt, row.wind_gust_kt), (Some(270), Some(12), Some(20)));
+        let vrb = to_row("SPECI KBTP 151953Z VRB03KT 10SM", "KBTP", FETCH);
+        assert!(vrb.wind_variable && vrb.wind_dir_deg.is_none() && vrb.wind_speed_kt == Some(3));
+        let mps = to_row("UUEE 151300Z 33004MPS 300V360 CAVOK M05/M10 Q1025 NOSIG", "KBTP", FETCH);
+        assert_eq!((mps.station.as_str(), mps.wind_speed_kt), ("UUEE", Some(8)));
+        let calm = to_row("KBTP 140053Z AUTO 00000KT 10SM CLR", "KBTP", FETCH);
+        assert_eq!((calm.wind_dir_deg, calm.wind_speed_kt), (None, Some(0)));
+    }
+
+    #[test]
+    fn unparsable_reports_keep_their_raw_text_and_say_why() {
+        let row = to_row("<html>maintenance</html>", "KBTP", FETCH);
+        assert!(row.parse_error.is_some());
+        assert_eq!(row.raw, "<html>maintenance</html>");
+        assert_eq!(row.station, "KBTP", "configured station when none is readable");
+        let nil = to_row("KBTP 161553Z NIL", "KBTP", FETCH);
+        assert_eq!(nil.parse_error.as_deref(), Some("NIL report"));
+    }
+
+    #[test]
+    fn every_example_of_the_shared_fixture_gives_a_row() {
+        let text = include_str!("../../tests/fixtures/metar_examples.txt");
+        let mut parsed = 0;
+        for line in text.lines().filter(|l| !l.starts_with('#') && !l.trim().is_empty()) {
+            let row = to_row(line, "KBTP", FETCH);
+            assert_eq!(row.raw, line);
+            parsed += usize::from(row.parse_error.is_none());
+        }
+        assert!(parsed >= 10, "{parsed}");
+    }
+}
