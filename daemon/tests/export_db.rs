@@ -1,6 +1,5 @@
-//! `trajaird export` end to end: a committed KBTP capture is decoded into a recorder-style
-//! database (the tables of the recorder's migration 1 that export reads, as defined on
-//! branch `recorder` in daemon/src/store/schema.rs), exported, and the processed scene file
+//! `trajaird export` end to end: a committed KBTP capture is decoded into a database with
+//! the recorder's schema (daemon/src/store/schema.rs), exported, and the processed scene file
 //! must hold every row of the original TrajAir scene (x/y within 10 m, z within 25 ft) with
 //! the METAR wind; the raw CSV must carry TrajAir's recorder columns.
 use rusqlite::{params, Connection};
@@ -18,25 +17,27 @@ const CAPTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/captures")
 /// 2020-09-13T12:26:40Z: scene seconds are shifted onto a real date.
 const EPOCH: f64 = 1_600_000_000.0;
 
-const SCHEMA: &str = "
-CREATE TABLE fixes (
-    id INTEGER PRIMARY KEY, time REAL NOT NULL, address INTEGER NOT NULL,
-    address_type INTEGER NOT NULL DEFAULT 0, lat REAL NOT NULL, lon REAL NOT NULL,
-    alt_baro_ft INTEGER, alt_geom_ft INTEGER, gs_kt REAL, track_deg REAL,
-    vert_rate_fpm INTEGER, on_ground INTEGER NOT NULL DEFAULT 0, source_kind INTEGER);
-CREATE TABLE identities (
-    id INTEGER PRIMARY KEY, time REAL NOT NULL, address INTEGER NOT NULL,
-    callsign TEXT, category TEXT, squawk TEXT);
-CREATE TABLE metar (
-    id INTEGER PRIMARY KEY, fetch_time REAL NOT NULL, station TEXT NOT NULL, raw TEXT NOT NULL,
-    parse_ok INTEGER NOT NULL, parse_error TEXT, obs_time REAL, wind_dir_deg INTEGER,
-    wind_speed_kt INTEGER, wind_gust_kt INTEGER, wind_variable INTEGER);
-PRAGMA user_version = 1;
-";
+/// The recorder's own migrations (daemon/src/store/schema.rs), applied in order, so this
+/// test breaks if export and the recorder's schema drift apart.
+const SCHEMA_RS: &str = include_str!("../src/store/schema.rs");
+
+fn apply_recorder_schema(conn: &Connection) {
+    let mut rest = SCHEMA_RS;
+    let mut applied = 0;
+    while let Some(start) = rest.find("sql: r#\"") {
+        let body = &rest[start + 8..];
+        let end = body.find("\"#").expect("end of migration SQL");
+        conn.execute_batch(&body[..end]).unwrap();
+        applied += 1;
+        rest = &body[end..];
+    }
+    assert!(applied >= 1, "no migrations found in schema.rs");
+    conn.pragma_update(None, "user_version", applied).unwrap();
+}
 
 fn build_db(path: &std::path::Path) -> usize {
     let mut conn = Connection::open(path).unwrap();
-    conn.execute_batch(SCHEMA).unwrap();
+    apply_recorder_schema(&conn);
     let conn = conn.transaction().unwrap();
     let r = SiteGeometry::KBTP.receiver;
     let mut table: AircraftTable<64> =
