@@ -8,6 +8,7 @@
 //!   taken as a counter reset and replayed without delay);
 //! - AVR text: `@`/`<` 12 MHz counters;
 //! - dump978 text: `t=` Unix times; Stratux logs: the monotonic ns prefix;
+//! - TRJCAP1 containers (`docs/capture-format.md`, e.g. GDL 90): each record's `time_us`;
 //! - frames without a time follow the previous one at once.
 //!
 //! `--speed X` divides every delay (0: as fast as the device takes it); `--line-rate BAUD`
@@ -25,7 +26,8 @@ use trajair_core::framing::{
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Capture file: Beast binary, AVR text, dump978 text, Stratux log or GDL 90 binary.
+    /// Capture file: Beast binary, AVR text, dump978 text, Stratux log, GDL 90 binary or a
+    /// TRJCAP1 timed container (docs/capture-format.md).
     #[arg(long)]
     capture: PathBuf,
     /// Serial device or pseudo-terminal to write to ("-" for standard output).
@@ -129,6 +131,19 @@ fn detect(data: &[u8]) -> &'static str {
 
 fn load(path: &Path, format: Option<&str>) -> anyhow::Result<(Vec<Unit>, &'static str)> {
     let data = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    if data.starts_with(b"TRJCAP1\n") {
+        // The timed container of docs/capture-format.md: each record is written at its time.
+        let records = crate::synth::capture::parse(&data)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let units = records
+            .into_iter()
+            .map(|(time_us, bytes)| Unit {
+                bytes,
+                time_s: Some(time_us as f64 / 1e6),
+            })
+            .collect();
+        return Ok((units, "trjcap1"));
+    }
     let format = match format {
         Some("beast") => "beast",
         Some("avr") => "avr",
