@@ -7,6 +7,7 @@ import os
 import sys
 
 SPLITS = ("7days1", "7days2", "7days3")
+FULL_WINDOWS = {"7days1": 46895, "7days2": 21885, "7days3": 14760}  # stride 1, trajairnet.md 1.7
 PAPER = {"TrajAirNet (paper, Table I)": ("0.73/1.42", "0.81/1.63", "0.86/1.72"),
          "Constant velocity (paper)": ("1.79/4.08", "1.90/4.31", "1.92/4.30"),
          "Nearest neighbour (paper)": ("3.13/2.70", "1.92/1.99", "3.41/2.69")}
@@ -32,9 +33,11 @@ def collect(results_dir: str) -> dict:
             if not (name.endswith(f"-{split}.json") or f"-{split}-" in name):
                 continue
             data = json.load(open(os.path.join(results_dir, name)))
+            full = FULL_WINDOWS.get(split)
+            suffix = "" if data.get("windows") == full else f" [{data.get('windows')} of {full} windows]"
             for key, value in data.items():
                 if isinstance(value, dict):
-                    rows.setdefault(label(key), {})[split] = value
+                    rows.setdefault(label(key) + suffix, {})[split] = value
     return rows
 
 
