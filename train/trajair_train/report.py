@@ -36,9 +36,22 @@ def collect(results_dir: str) -> dict:
             full = FULL_WINDOWS.get(split)
             suffix = "" if data.get("windows") == full else f" [{data.get('windows')} of {full} windows]"
             for key, value in data.items():
-                if isinstance(value, dict):
-                    rows.setdefault(label(key) + suffix, {})[split] = value
-    return rows
+                if not isinstance(value, dict) or (suffix and key == "constant_velocity"):
+                    continue
+                # Each split's own model goes in one row: `m4-<split>`.
+                name = label(key).replace(f"`m4-{split}`", "`m4-<split>` (per split)")
+                rows.setdefault(name + suffix, {})[split] = value
+    return dict(sorted(rows.items(), key=lambda item: row_rank(item[0])))
+
+
+def row_rank(name: str):
+    order = ["Constant", "Nearest neighbour, K=1", "Nearest neighbour, 5", "`paper-7days1` float",
+             "`paper-7days1` int8", "`m4-<split>` (per split) float", "`m4-<split>` (per split) int8",
+             "`m4-all` float", "`m4-all` int8"]
+    for i, prefix in enumerate(order):
+        if name.startswith(prefix):
+            return (i, name)
+    return (len(order), name)
 
 
 def table(rows: dict, reading: str) -> str:
