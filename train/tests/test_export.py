@@ -80,7 +80,7 @@ def test_corruption_is_rejected(sample_windows):
     with pytest.raises(ModelFileError):
         read_model_file(blob[:-8])
     rng = np.random.default_rng(0)
-    for _ in range(300):
+    for _ in range(3000):
         m = bytearray(blob)
         m[rng.integers(len(m) - 4)] = rng.integers(256)
         body = bytes(m[:-4])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import SAMPLE, SHARED, needs_shared
-from trajair_train.data import SceneFormatError, load_windows, read_scene, scene_windows
+from trajair_train.data import SceneFormatError, load_windows, parse_line, read_scene, scene_windows
 
 OBS, PRED, STEP = 11, 120, 10
 SEQ = OBS + PRED
@@ -140,3 +140,34 @@ def test_check_figures_on_7days1_test():
     """trajairnet.md 1.7: 46,895 windows / 71,095 agent-windows on 7days1 test at stride 1."""
     w = load_windows(os.path.join(SHARED, "data", "trajair", "7days1", "test"))
     assert (len(w), int(w.start[-1])) == (46895, 71095)
+
+
+def test_line_parser_fuzz_100k():
+    """1e5 seeded mutations of real lines: each parses to 7 finite floats, is blank, or
+    raises SceneFormatError; nothing else escapes."""
+    rng = np.random.default_rng(7)
+    lines = open(SAMPLE, "rb").read().splitlines(keepends=True)
+    alphabet = b"0123456789.-+eE naNinf\t\r\n\x00\xff,"
+    outcomes = {"ok": 0, "blank": 0, "error": 0}
+    for _ in range(100_000):
+        line = bytearray(lines[rng.integers(len(lines))])
+        for _ in range(rng.integers(1, 4)):
+            pos = rng.integers(len(line) + 1)
+            op = rng.integers(3)
+            if op == 0 and line:
+                line[min(pos, len(line) - 1)] = alphabet[rng.integers(len(alphabet))]
+            elif op == 1:
+                line.insert(pos, alphabet[rng.integers(len(alphabet))])
+            elif line:
+                del line[min(pos, len(line) - 1)]
+        try:
+            values = parse_line(bytes(line))
+        except SceneFormatError:
+            outcomes["error"] += 1
+            continue
+        if values is None:
+            outcomes["blank"] += 1
+        else:
+            assert len(values) == 7 and all(math.isfinite(v) for v in values)
+            outcomes["ok"] += 1
+    assert outcomes["ok"] > 1000 and outcomes["error"] > 1000

@@ -34,20 +34,27 @@ def read_scene(path: str) -> np.ndarray:
     rows = []
     with open(path, "rb") as handle:
         for line_no, raw in enumerate(handle, start=1):
-            line = raw.strip()
-            if not line:
-                continue
-            fields = line.split()
-            if len(fields) != 7:
-                raise SceneFormatError(f"{path}:{line_no}: expected 7 fields, got {len(fields)}")
-            try:
-                values = [float(f) for f in fields]
-            except ValueError as err:
-                raise SceneFormatError(f"{path}:{line_no}: {err}") from None
-            if not all(math.isfinite(v) for v in values):
-                raise SceneFormatError(f"{path}:{line_no}: non-finite value")
-            rows.append(values)
+            values = parse_line(raw, f"{path}:{line_no}")
+            if values is not None:
+                rows.append(values)
     return np.asarray(rows, dtype=np.float64).reshape(-1, 7)
+
+
+def parse_line(raw: bytes, where: str = "line"):
+    """One scene line -> 7 floats, None for a blank line, SceneFormatError otherwise."""
+    line = raw.strip()
+    if not line:
+        return None
+    fields = line.split()
+    if len(fields) != 7:
+        raise SceneFormatError(f"{where}: expected 7 fields, got {len(fields)}")
+    try:
+        values = [float(f) for f in fields]
+    except ValueError as err:
+        raise SceneFormatError(f"{where}: {err}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise SceneFormatError(f"{where}: non-finite value")
+    return values
 
 
 @dataclass
