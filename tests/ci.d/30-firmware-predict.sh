@@ -6,7 +6,7 @@
 # kernels) byte for byte. Prints the cost figures and the flash/RAM footprint.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
-model="$root/models/test/tiny.tjq8"
+model="$root/models/m4-all.tjq8"
 cd "$root/firmware"
 cargo build --release --bin predict
 elf=target/thumbv7em-none-eabihf/release/predict

@@ -1,5 +1,5 @@
 //! Predict harness: runs the int8 TrajAirNet (`trajair_core::model`) on the bundled model
-//! (`models/test/tiny.tjq8`, read in place from flash) and the fixed scene of
+//! (`models/m4-all.tjq8`, read in place from flash) and the fixed scene of
 //! `predict_scene.rs`, printing the same lines as the host twin
 //! (`core-nostd/examples/predict_host.rs`) over semihosting; then the cost figures:
 //! instructions per MAC of a TCN-sized convolution (weights in flash) and of the whole
@@ -25,7 +25,7 @@ mod predict_scene;
 /// 4-aligned copy of the model file in flash (the reader views it in place).
 #[repr(C, align(4))]
 struct Aligned<T: ?Sized>(T);
-static MODEL: &Aligned<[u8]> = &Aligned(*include_bytes!("../../../models/test/tiny.tjq8"));
+static MODEL: &Aligned<[u8]> = &Aligned(*include_bytes!("../../../models/m4-all.tjq8"));
 
 static mut SCRATCH: Scratch<3> = Scratch::new();
 static mut COL: [i16; 11 * 384] = [0; 11 * 384];
