@@ -17,6 +17,19 @@ fn connected(d: &Daemon, connects: u64) {
     });
 }
 
+/// Byte offset just after the `frames`-th complete Beast frame of `stream`.
+fn frame_end_offset(stream: &[u8], frames: usize) -> usize {
+    let mut framer = BeastFramer::new();
+    let mut seen = 0;
+    for (i, b) in stream.iter().enumerate() {
+        if seen == frames {
+            return i;
+        }
+        framer.push(std::slice::from_ref(b), |_| seen += 1);
+    }
+    stream.len()
+}
+
 #[test]
 fn pty_closed_and_reopened_mid_stream_loses_nothing() {
     let dir = scratch("unplug");
@@ -25,19 +38,7 @@ fn pty_closed_and_reopened_mid_stream_loses_nothing() {
     // Split at a frame boundary: the frames of the first half, then the rest.
     let first = dir.join("first.beast");
     let second = dir.join("second.beast");
-    let cut = {
-        let mut framer = BeastFramer::new();
-        let mut frames = 0;
-        let mut at = 0;
-        for (i, b) in stream.iter().enumerate() {
-            framer.push(std::slice::from_ref(b), |_| frames += 1);
-            if frames == 2000 {
-                at = i + 1;
-                break;
-            }
-        }
-        at
-    };
+    let cut = frame_end_offset(&stream, 2000);
     std::fs::write(&first, &stream[..cut]).unwrap();
     std::fs::write(&second, &stream[cut..]).unwrap();
 
@@ -225,4 +226,39 @@ fn kill_9_during_ingestion_then_restart_loses_nothing_committed() {
     // Every stored frame is one of the stream's frames (no corruption, no invention).
     let known: std::collections::HashSet<_> = expected.iter().collect();
     assert!(last.iter().all(|f| known.contains(f)));
+}
+
+/// The TCP Beast source (readsb / dump1090 port 30005 style): every frame of two
+/// connections stored, the dropped connection counted and reconnected.
+#[test]
+fn tcp_beast_source_reconnects_and_loses_nothing() {
+    use std::io::Write;
+    let dir = scratch("tcp");
+    let stream = synthetic_beast(2000, 13);
+    let expected = expected_frames(&stream, &mut BeastFramer::new());
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let address = listener.local_addr().unwrap().to_string();
+    let daemon = Daemon::start_with_input(&dir, &["--tcp", &address], &[]);
+    // First connection: a third of the stream cut at an arbitrary byte, then closed.
+    let cut = stream.len() / 3;
+    let (mut first, _) = listener.accept().unwrap();
+    first.write_all(&stream[..cut]).unwrap();
+    drop(first);
+    daemon.wait_for("the drop", LONG, |s| n(s, "input.disconnects") >= 1);
+    // Second connection: everything again from the start of the frame that was cut.
+    let (mut second, _) = listener.accept().unwrap();
+    // The first frame the first connection did not complete starts where the frames
+    // completed by `cut` end.
+    let mut completed = 0usize;
+    BeastFramer::new().push(&stream[..cut], |_| completed += 1);
+    let resume = frame_end_offset(&stream, completed);
+    second.write_all(&stream[resume..]).unwrap();
+    let s = daemon.wait_for("every frame", LONG, |s| {
+        n(s, "store.frames_committed") >= expected.len() as u64
+    });
+    assert_eq!(n(&s, "input.connects"), 2);
+    assert!(n(&s, "framer.truncated") + n(&s, "framer.garbage_bytes") > 0, "the cut frame is counted");
+    drop(second);
+    assert!(daemon.stop().success());
+    assert_eq!(stored_frames(&dir.join("trajaird.sqlite")), expected);
 }

@@ -256,6 +256,12 @@ impl Daemon {
     /// Starts `trajaird run` reading `dongle`, with the database and status in `dir`.
     /// `extra` adds flags (the default here: no window, no clock-sync wait, no METAR).
     pub fn start(dir: &Path, dongle: &Path, extra: &[&str]) -> Daemon {
+        let device = dongle.display().to_string();
+        Self::start_with_input(dir, &["--device", &device], extra)
+    }
+
+    /// As [`Daemon::start`] with any input flags (`--tcp host:port`).
+    pub fn start_with_input(dir: &Path, input: &[&str], extra: &[&str]) -> Daemon {
         let db = dir.join("trajaird.sqlite");
         let status_file = dir.join("status.json");
         let log = (1..)
@@ -263,10 +269,9 @@ impl Daemon {
             .find(|p| !p.exists())
             .unwrap();
         let _ = std::fs::remove_file(&status_file);
-        let mut args: Vec<String> = vec![
-            "run".into(),
-            "--device".into(),
-            dongle.display().to_string(),
+        let mut args: Vec<String> = vec!["run".into()];
+        args.extend(input.iter().map(|s| s.to_string()));
+        args.extend([
             "--db".into(),
             db.display().to_string(),
             "--status-file".into(),
@@ -274,7 +279,7 @@ impl Daemon {
             "--no-clock-sync-wait".into(),
             "--batch-ms".into(),
             "200".into(),
-        ];
+        ]);
         if !extra.contains(&"--metar-url") {
             args.push("--no-metar".into());
         }
