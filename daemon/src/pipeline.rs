@@ -25,6 +25,7 @@ use trajair_core::framing::{
     AvrFramer, BeastFramer, Dump978Framer, Frame, FrameKind, Framer, FramerStats, Gdl90Framer,
 };
 use trajair_core::modes::{self, DecodeOptions};
+use trajair_core::{gdl90, uat};
 use trajair_core::tracks::{self, AircraftTable, TrackerConfig, NON_ICAO_FLAG};
 
 use crate::config::{Config, FormatChoice};
@@ -58,6 +59,10 @@ pub struct IngestStats {
     pub modes_crc_repaired: AtomicU64,
     /// Mode S frames rejected (CRC, unknown DF, bad length).
     pub modes_rejected: AtomicU64,
+    /// UAT downlinks (direct or inside GDL 90 pass-through) that did not decode.
+    pub uat_rejected: AtomicU64,
+    /// GDL 90 messages that did not decode (unknown ID, wrong length).
+    pub gdl90_rejected: AtomicU64,
     /// Position fixes the tracker produced (stored only inside the window).
     pub fixes: AtomicU64,
     /// Identity changes (callsign, category, squawk) seen.
@@ -149,9 +154,8 @@ fn add_stats(total: &mut FramerStats, s: &FramerStats) {
 /// Aircraft the tracker holds at once (a GA field sees tens; 256 leaves room for TIS-B).
 const TRACKED_AIRCRAFT: usize = 256;
 
-/// Decodes Mode S frames and runs them through `trajair_core::tracks` for fixes and
-/// identity changes. UAT / GDL 90 frames are stored raw only until the tracker has
-/// adapters for them.
+/// Decodes Mode S, UAT downlink and GDL 90 traffic frames and runs them through
+/// `trajair_core::tracks` for fixes and identity changes.
 struct TrackStage {
     table: Box<AircraftTable<TRACKED_AIRCRAFT>>,
     options: DecodeOptions,
@@ -159,6 +163,13 @@ struct TrackStage {
 }
 
 type Identity = (Option<[u8; 8]>, Option<u8>, Option<u16>);
+
+/// A frame decoded for the tracker: Mode S goes through CPR pairing, UAT and GDL 90
+/// carry their position directly.
+enum Decoded {
+    ModeS(modes::Message),
+    Direct(u32, heapless::Vec<tracks::Observation, 3>),
+}
 
 impl TrackStage {
     fn new() -> Self {
@@ -175,6 +186,61 @@ impl TrackStage {
             .map(|a| (a.callsign, a.category, a.squawk))
     }
 
+    /// One stored frame as the tracker takes it; frames that carry no aircraft state
+    /// (Mode A/C, uplinks, heartbeats) and frames that do not decode give None, the latter
+    /// counted.
+    fn decode(&self, row: &RawFrameRow, stats: &IngestStats) -> Option<Decoded> {
+        match row.kind {
+            StoredKind::ModeSShort | StoredKind::ModeSLong => {
+                match modes::decode(&row.bytes, &self.options) {
+                    Ok(msg) => {
+                        stats.modes_decoded.fetch_add(1, Ordering::Relaxed);
+                        if msg.crc_fixed_bits > 0 {
+                            stats.modes_crc_repaired.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Some(Decoded::ModeS(msg))
+                    }
+                    Err(_) => {
+                        stats.modes_rejected.fetch_add(1, Ordering::Relaxed);
+                        None
+                    }
+                }
+            }
+            StoredKind::UatDownlink => match uat::decode_downlink(&row.bytes) {
+                Ok(downlink) => {
+                    let (address, observations) = tracks::observations_from_uat(&downlink);
+                    Some(Decoded::Direct(address, observations))
+                }
+                Err(_) => {
+                    stats.uat_rejected.fetch_add(1, Ordering::Relaxed);
+                    None
+                }
+            },
+            StoredKind::Gdl90 => match gdl90::decode(&row.bytes) {
+                Ok(gdl90::Message::TrafficReport(report) | gdl90::Message::OwnshipReport(report)) => {
+                    let (address, observations) = tracks::observations_from_gdl90(&report);
+                    Some(Decoded::Direct(address, observations))
+                }
+                Ok(gdl90::Message::UatReport { payload, .. }) => match uat::decode_downlink(payload) {
+                    Ok(downlink) => {
+                        let (address, observations) = tracks::observations_from_uat(&downlink);
+                        Some(Decoded::Direct(address, observations))
+                    }
+                    Err(_) => {
+                        stats.uat_rejected.fetch_add(1, Ordering::Relaxed);
+                        None
+                    }
+                },
+                Ok(_) => None,
+                Err(_) => {
+                    stats.gdl90_rejected.fetch_add(1, Ordering::Relaxed);
+                    None
+                }
+            },
+            StoredKind::ModeAc | StoredKind::UatUplink => None,
+        }
+    }
+
     fn process(
         &mut self,
         rows: &[RawFrameRow],
@@ -183,23 +249,20 @@ impl TrackStage {
         identities: &mut Vec<IdentityRow>,
     ) {
         for row in rows {
-            if !matches!(row.kind, StoredKind::ModeSShort | StoredKind::ModeSLong) {
+            let Some(decoded) = self.decode(row, stats) else {
                 continue;
-            }
-            let msg = match modes::decode(&row.bytes, &self.options) {
-                Ok(m) => m,
-                Err(_) => {
-                    stats.modes_rejected.fetch_add(1, Ordering::Relaxed);
-                    continue;
+            };
+            let address = match &decoded {
+                Decoded::ModeS(msg) => tracks::modes_address(msg),
+                Decoded::Direct(address, _) => *address,
+            };
+            let before = self.identity(address);
+            let fix = match &decoded {
+                Decoded::ModeS(msg) => self.table.update_modes(msg, row.rx_time),
+                Decoded::Direct(address, observations) => {
+                    self.table.update_many(*address, row.rx_time, observations)
                 }
             };
-            stats.modes_decoded.fetch_add(1, Ordering::Relaxed);
-            if msg.crc_fixed_bits > 0 {
-                stats.modes_crc_repaired.fetch_add(1, Ordering::Relaxed);
-            }
-            let address = tracks::modes_address(&msg);
-            let before = self.identity(address);
-            let fix = self.table.update_modes(&msg, row.rx_time);
             let after = self.identity(address);
             let (non_icao, icao) = (address & NON_ICAO_FLAG != 0, address & 0xff_ffff);
             if let Some(fix) = fix {
@@ -485,6 +548,8 @@ pub fn status_json(shared: &Shared) -> serde_json::Value {
             "modes_decoded": r(&shared.ingest.modes_decoded),
             "modes_crc_repaired": r(&shared.ingest.modes_crc_repaired),
             "modes_rejected": r(&shared.ingest.modes_rejected),
+            "uat_rejected": r(&shared.ingest.uat_rejected),
+            "gdl90_rejected": r(&shared.ingest.gdl90_rejected),
             "fixes": r(&shared.ingest.fixes),
             "identities": r(&shared.ingest.identities),
             "aircraft": r(&shared.ingest.aircraft),

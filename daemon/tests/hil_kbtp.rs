@@ -1,7 +1,7 @@
 //! Hardware-in-the-loop on the committed KBTP captures (tests/captures, synthesised from
 //! TrajAir 7days1 scenes by `trajaird synth`): Beast, impaired Beast, dump978 UAT and GDL 90
 //! in its TRJCAP1 container go through `trajaird replay` -> pty -> `trajaird run`; every
-//! frame is in the database with its bytes, and the Beast ones decode to fixes.
+//! frame is in the database with its bytes, and every format decodes to fixes near KBTP.
 mod hil_support;
 
 use std::path::{Path, PathBuf};
@@ -78,11 +78,17 @@ fn kbtp_impaired_beast_capture_every_frame() {
 }
 
 #[test]
-fn kbtp_uat_capture_every_frame() {
-    record("7days1-test-139.uat", &mut Dump978Framer::new(), &[]);
+fn kbtp_uat_capture_every_frame_and_fixes_near_kbtp() {
+    let db = record("7days1-test-139.uat", &mut Dump978Framer::new(), &[]);
+    let (count, far) = fixes(&db);
+    assert!(count > 100, "UAT: {count} fixes");
+    assert_eq!(far, 0, "UAT: fixes far from KBTP");
 }
 
 #[test]
-fn kbtp_gdl90_container_every_frame() {
-    record("7days1-test-147.gdl90", &mut Gdl90Framer::new(), &["--format", "gdl90"]);
+fn kbtp_gdl90_container_every_frame_and_fixes_near_kbtp() {
+    let db = record("7days1-test-147.gdl90", &mut Gdl90Framer::new(), &["--format", "gdl90"]);
+    let (count, far) = fixes(&db);
+    assert!(count > 100, "GDL 90: {count} fixes");
+    assert_eq!(far, 0, "GDL 90: fixes far from KBTP");
 }
