@@ -5,16 +5,18 @@
 use clap::{Parser, Subcommand};
 
 mod commands;
-// Serving side (issue 7). Not yet called from `run` until the recorder's pipeline lands,
-// hence the allowance; each module is exercised by its own tests.
-#[allow(dead_code)]
+// Serving side (issue 7), started by `run` (predict::runner).
 mod beast_out;
-#[allow(dead_code)]
 mod http;
-#[allow(dead_code)]
 mod live;
-#[allow(dead_code)]
 mod predict;
+// Recorder (issue 6) modules: `run` is built from these.
+mod config;
+mod metar;
+mod pipeline;
+mod schedule;
+mod serial;
+mod store;
 
 #[derive(Parser)]
 #[command(name = "trajaird", version, about = "trajair-edge: ADS-B recorder and TrajAirNet predictor")]

@@ -80,6 +80,7 @@ pub fn render(t: &Telemetry, snap: &Snapshot, now: f64) -> String {
     o.counter("trajaird_beast_frames_sent_total", "Frames written to Beast output clients.", &t.beast_frames_sent);
     o.counter("trajaird_beast_clients_dropped_total", "Beast output clients dropped for being too slow.", &t.beast_clients_dropped);
     o.gauge("trajaird_beast_clients", "Beast output clients connected.", t.beast_clients.load(Ordering::Relaxed) as f64);
+    o.counter("trajaird_live_batches_skipped_total", "Frame batches the predict loop missed (still recorded).", &t.live_batches_skipped);
     o.counter("trajaird_http_requests_total", "HTTP requests served.", &t.http_requests);
 
     o.head("trajaird_queue_depth", "gauge", "Items waiting in each internal queue.");

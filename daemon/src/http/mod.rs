@@ -27,7 +27,6 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
 use std::convert::Infallible;
-use std::net::SocketAddr;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use tokio_stream::wrappers::WatchStream;
@@ -96,17 +95,6 @@ pub fn router(state: AppState) -> Router {
         .route("/metrics", get(metrics_text))
         .route("/healthz", get(healthz))
         .with_state(state)
-}
-
-/// Binds `addr` and serves until `shutdown` resolves. Also runs the stats sampler.
-pub async fn serve(
-    addr: SocketAddr,
-    state: AppState,
-    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
-) -> std::io::Result<()> {
-    let listener = tokio::net::TcpListener::bind(addr).await?;
-    tracing::info!(%addr, "HTTP server listening");
-    serve_on(listener, state, shutdown).await
 }
 
 /// Serves on an already bound listener (tests bind port 0 and read the address back).

@@ -59,6 +59,7 @@ pub fn encode_points(points: &[super::model::Track12]) -> Vec<u8> {
     out
 }
 
+#[cfg(test)]
 pub fn decode_points(blob: &[u8]) -> Option<Vec<super::model::Track12>> {
     const SAMPLE_BYTES: usize = 12 * 3 * 4;
     if !blob.len().is_multiple_of(SAMPLE_BYTES) {

@@ -1,0 +1,236 @@
+//! The serving half of `trajaird run` (issue 7): the predict loop, the HTTP server and the
+//! Beast output as tasks beside the recorder's (see `pipeline` for those).
+//!
+//! ```text
+//! ingest --broadcast FrameBatch--> predict task (owns LivePipeline) --watch Arc<Snapshot>--> HTTP
+//!                                      |  `--> BeastHub --broadcast--> Beast clients
+//! metar --watch MetarRow-------------->|  `--> StoreCommand::Predictions --> db writer
+//! ```
+//! The predict task ticks once a second, 50 ms after the second turns (the clock of the
+//! recorder, so test clocks move it too), publishes the snapshot and sends the rows to the
+//! store's single writer.
+use super::model::{ConstantVelocity, Int8Predictor, Predictor};
+use super::{LivePipeline, PredictConfig, WindReport};
+use crate::beast_out::{self, BeastHub};
+use crate::http::{self, AppState, SiteInfo};
+use crate::live::{self, Telemetry};
+use crate::pipeline::Shared;
+use crate::store::{MetarRow, StoreCommand, StoredKind};
+use serde::{Deserialize, Serialize};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::{broadcast, mpsc};
+use trajair_core::framing::FrameKind;
+
+/// `[serve]` of the configuration file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServeConfig {
+    /// Run the predict loop and the servers at all.
+    pub enabled: bool,
+    /// HTTP bind address ("" for none). Loopback by default.
+    pub http: String,
+    /// Beast output bind address ("" for none). Loopback by default; 0.0.0.0:30005 to feed
+    /// other machines.
+    pub beast_out: String,
+    /// Model file; none = the model compiled into the binary; "constant-velocity" = the
+    /// paper's baseline instead of a network.
+    pub model: Option<PathBuf>,
+    /// Best-of-N samples per scene.
+    pub samples: usize,
+    /// Base seed of the latent generator.
+    pub seed: u64,
+    /// Encoded frames a Beast client may lag before it is dropped.
+    pub beast_client_queue: usize,
+}
+
+impl Default for ServeConfig {
+    fn default() -> Self {
+        ServeConfig {
+            enabled: true,
+            http: http::DEFAULT_BIND.into(),
+            beast_out: beast_out::DEFAULT_BIND.into(),
+            model: None,
+            samples: 5,
+            seed: 0,
+            beast_client_queue: beast_out::DEFAULT_CLIENT_QUEUE,
+        }
+    }
+}
+
+fn bind_address(what: &str, s: &str) -> anyhow::Result<Option<SocketAddr>> {
+    if s.is_empty() {
+        return Ok(None);
+    }
+    s.parse()
+        .map(Some)
+        .map_err(|_| anyhow::anyhow!("serve.{what} {s:?} is not an address:port (e.g. 127.0.0.1:8080), or \"\" for none"))
+}
+
+impl ServeConfig {
+    /// The checked bind addresses (HTTP, Beast).
+    pub fn validate(&self) -> anyhow::Result<(Option<SocketAddr>, Option<SocketAddr>)> {
+        anyhow::ensure!((1..=16).contains(&self.samples), "serve.samples {} must be 1..=16", self.samples);
+        anyhow::ensure!(self.beast_client_queue > 0, "serve.beast_client_queue must be > 0");
+        Ok((bind_address("http", &self.http)?, bind_address("beast_out", &self.beast_out)?))
+    }
+
+    pub fn predictor(&self) -> anyhow::Result<Box<dyn Predictor>> {
+        match &self.model {
+            None => Ok(Box::new(Int8Predictor::default_model().map_err(|e| anyhow::anyhow!("compiled-in model: {e}"))?)),
+            Some(p) if p.as_os_str() == "constant-velocity" => Ok(Box::new(ConstantVelocity)),
+            Some(p) => Ok(Box::new(Int8Predictor::from_file(p)?)),
+        }
+    }
+}
+
+fn frame_kind(k: StoredKind) -> FrameKind {
+    match k {
+        StoredKind::ModeAc => FrameKind::ModeAc,
+        StoredKind::ModeSShort => FrameKind::ModeSShort,
+        StoredKind::ModeSLong => FrameKind::ModeSLong,
+        StoredKind::UatDownlink => FrameKind::UatDownlink,
+        StoredKind::UatUplink => FrameKind::UatUplink,
+        StoredKind::Gdl90 => FrameKind::Gdl90,
+    }
+}
+
+fn wind_report(m: &MetarRow) -> WindReport {
+    WindReport {
+        observed_unix: m.obs_time,
+        from_deg: m.wind_dir_deg.map(f64::from),
+        speed_kt: m.wind_speed_kt.map(f64::from),
+        variable: m.wind_variable,
+        raw: m.raw.clone(),
+    }
+}
+
+/// Starts the serving tasks. Errors (bad model, port in use) are returned before anything
+/// runs, so `trajaird run` fails fast with a clear message.
+pub async fn spawn(
+    config: &ServeConfig,
+    shared: Arc<Shared>,
+    store: mpsc::Sender<StoreCommand>,
+    metar_stale_after_s: f64,
+    telemetry: Arc<Telemetry>,
+) -> anyhow::Result<Vec<tokio::task::JoinHandle<()>>> {
+    let (http_addr, beast_addr) = config.validate()?;
+    let predictor = config.predictor()?;
+    tracing::info!(model = predictor.id(), samples = config.samples, "predictor ready");
+    let mut tasks = Vec::new();
+    let now = shared.clock.now_unix();
+    let (publisher, subscriber) = live::channel(now);
+    if let Some(addr) = http_addr {
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .map_err(|e| anyhow::anyhow!("HTTP: cannot listen on {addr}: {e}"))?;
+        tracing::info!(%addr, "HTTP server listening");
+        let state = AppState::new(subscriber.clone(), telemetry.clone(), SiteInfo::default());
+        tasks.push(tokio::spawn(async move {
+            if let Err(e) = http::serve_on(listener, state, std::future::pending()).await {
+                tracing::error!(error = %e, "HTTP server stopped");
+            }
+        }));
+    }
+    let hub = BeastHub::new(config.beast_client_queue, telemetry.clone());
+    if let Some(addr) = beast_addr {
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .map_err(|e| anyhow::anyhow!("Beast output: cannot listen on {addr}: {e}"))?;
+        tracing::info!(%addr, "Beast output listening");
+        tasks.push(tokio::spawn(beast_out::serve_on(listener, hub.clone(), beast_out::HEARTBEAT, beast_out::WRITE_STALL_LIMIT)));
+    }
+    let predict_config = PredictConfig {
+        samples: config.samples,
+        seed: config.seed,
+        wind_stale_after_s: metar_stale_after_s,
+        ..PredictConfig::default()
+    };
+    let pipeline = LivePipeline::new(predict_config, predictor, telemetry.clone());
+    let frames = shared.frames.subscribe();
+    tasks.push(tokio::spawn(predict_task(pipeline, frames, shared, store, publisher, hub, telemetry)));
+    Ok(tasks)
+}
+
+async fn predict_task(
+    mut pipeline: LivePipeline,
+    mut frames: broadcast::Receiver<crate::pipeline::FrameBatch>,
+    shared: Arc<Shared>,
+    store: mpsc::Sender<StoreCommand>,
+    publisher: live::Publisher,
+    hub: BeastHub,
+    telemetry: Arc<Telemetry>,
+) {
+    let mut metar = shared.latest_metar.clone();
+    if let Some(m) = metar.borrow_and_update().as_ref() {
+        pipeline.on_wind(wind_report(m));
+    }
+    let store_gauge = telemetry.queue_gauge("store");
+    let frames_gauge = telemetry.queue_gauge("frames");
+    let beast_gauge = telemetry.queue_gauge("beast_clients");
+    let mut metar_open = true;
+    let mut next_tick = next_second(shared.clock.now_unix());
+    loop {
+        // Short real-time naps: a test clock may run faster than real time.
+        let wait = Duration::from_secs_f64((next_tick - shared.clock.now_unix()).clamp(0.0, 0.1));
+        tokio::select! {
+            batch = frames.recv() => match batch {
+                Ok(batch) => {
+                    let arrival = Instant::now();
+                    for row in batch.iter() {
+                        let kind = frame_kind(row.kind);
+                        if matches!(kind, FrameKind::ModeAc | FrameKind::ModeSShort | FrameKind::ModeSLong) {
+                            let _ = hub.send(row.device_ticks, row.signal, &row.bytes);
+                        }
+                        pipeline.on_frame(row.rx_time, arrival, kind, row.signal, &row.bytes);
+                    }
+                }
+                Err(broadcast::error::RecvError::Lagged(n)) => {
+                    // The recorder still stored them; only the live picture missed them.
+                    telemetry.live_batches_skipped.fetch_add(n, Ordering::Relaxed);
+                    tracing::warn!(frames_batches = n, "predict loop fell behind the input; batches skipped");
+                }
+                Err(broadcast::error::RecvError::Closed) => return,
+            },
+            changed = metar.changed(), if metar_open => {
+                if changed.is_err() {
+                    // The METAR task is gone (disabled): keep predicting with what we have.
+                    metar_open = false;
+                    continue;
+                }
+                if let Some(m) = metar.borrow_and_update().as_ref() {
+                    pipeline.on_wind(wind_report(m));
+                }
+            }
+            _ = tokio::time::sleep(wait) => {
+                let now = shared.clock.now_unix();
+                if now + 0.001 < next_tick {
+                    continue;
+                }
+                next_tick = next_second(now);
+                let out = pipeline.tick(now);
+                let framer = shared.ingest.framer.lock().map(|f| f.clone()).unwrap_or_default();
+                telemetry.resyncs.store(framer.resyncs, Ordering::Relaxed);
+                telemetry.garbage_bytes.store(framer.garbage_bytes, Ordering::Relaxed);
+                store_gauge.store((store.max_capacity() - store.capacity()) as u64, Ordering::Relaxed);
+                frames_gauge.store(frames.len() as u64, Ordering::Relaxed);
+                beast_gauge.store(hub.clients() as u64, Ordering::Relaxed);
+                let snapshot = pipeline.snapshot(now, Instant::now());
+                publisher.publish(snapshot);
+                if (!out.predictions.is_empty() || !out.scores.is_empty())
+                    && store.send(StoreCommand::Predictions(out.predictions, out.scores)).await.is_err()
+                {
+                    return;
+                }
+            }
+        }
+    }
+}
+
+/// 50 ms after the next whole second: the resampler closes a second once the clock passed it.
+fn next_second(now: f64) -> f64 {
+    now.floor() + 1.05
+}
