@@ -11,7 +11,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use hil_support::*;
-use trajair_core::framing::{BeastFramer, Framer};
+use trajair_core::framing::BeastFramer;
 
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
@@ -149,7 +149,7 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
             page_in_chromium(http);
         }
         // Mid-replay: the tar1090 contract and the tracks, while aircraft are live.
-        if predicted.len() == 3 && started.elapsed().as_secs() % 10 == 0 {
+        if predicted.len() == 3 && started.elapsed().as_secs().is_multiple_of(10) {
             let a = get_json(http, "/data/aircraft.json");
             for ac in a["aircraft"].as_array().unwrap() {
                 for key in ["hex", "seen", "messages", "mlat", "tisb", "type"] {
