@@ -17,6 +17,7 @@ mod pipeline;
 mod schedule;
 mod serial;
 mod store;
+mod synth;
 
 #[derive(Parser)]
 #[command(name = "trajaird", version, about = "trajair-edge: ADS-B recorder and TrajAirNet predictor")]
