@@ -108,8 +108,28 @@ fn wind_report(m: &MetarRow) -> WindReport {
     }
 }
 
-/// Starts the serving tasks. Errors (bad model, port in use) are returned before anything
-/// runs, so `trajaird run` fails fast with a clear message.
+/// A port already in use must not stop the recorder: log it, retry every 10 s.
+async fn bind_with_retry(what: &'static str, addr: SocketAddr) -> tokio::net::TcpListener {
+    let mut logged = false;
+    loop {
+        match tokio::net::TcpListener::bind(addr).await {
+            Ok(l) => {
+                tracing::info!(%addr, "{what} listening");
+                return l;
+            }
+            Err(e) => {
+                if !logged {
+                    tracing::error!(%addr, error = %e, "{what}: cannot listen; recording goes on, retrying every 10 s");
+                    logged = true;
+                }
+                tokio::time::sleep(Duration::from_secs(10)).await;
+            }
+        }
+    }
+}
+
+/// Starts the serving tasks. A bad model is an error before anything runs (`trajaird run`
+/// fails fast with a clear message); a busy port is retried in the background.
 pub async fn spawn(
     config: &ServeConfig,
     shared: Arc<Shared>,
@@ -124,12 +144,9 @@ pub async fn spawn(
     let now = shared.clock.now_unix();
     let (publisher, subscriber) = live::channel(now);
     if let Some(addr) = http_addr {
-        let listener = tokio::net::TcpListener::bind(addr)
-            .await
-            .map_err(|e| anyhow::anyhow!("HTTP: cannot listen on {addr}: {e}"))?;
-        tracing::info!(%addr, "HTTP server listening");
         let state = AppState::new(subscriber.clone(), telemetry.clone(), SiteInfo::default());
         tasks.push(tokio::spawn(async move {
+            let listener = bind_with_retry("HTTP", addr).await;
             if let Err(e) = http::serve_on(listener, state, std::future::pending()).await {
                 tracing::error!(error = %e, "HTTP server stopped");
             }
@@ -137,11 +154,11 @@ pub async fn spawn(
     }
     let hub = BeastHub::new(config.beast_client_queue, telemetry.clone());
     if let Some(addr) = beast_addr {
-        let listener = tokio::net::TcpListener::bind(addr)
-            .await
-            .map_err(|e| anyhow::anyhow!("Beast output: cannot listen on {addr}: {e}"))?;
-        tracing::info!(%addr, "Beast output listening");
-        tasks.push(tokio::spawn(beast_out::serve_on(listener, hub.clone(), beast_out::HEARTBEAT, beast_out::WRITE_STALL_LIMIT)));
+        let hub = hub.clone();
+        tasks.push(tokio::spawn(async move {
+            let listener = bind_with_retry("Beast output", addr).await;
+            beast_out::serve_on(listener, hub, beast_out::HEARTBEAT, beast_out::WRITE_STALL_LIMIT).await;
+        }));
     }
     let predict_config = PredictConfig {
         samples: config.samples,
