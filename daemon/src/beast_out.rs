@@ -13,7 +13,6 @@
 //! `Telemetry::beast_clients_dropped`, so one slow consumer never holds up the pipeline or
 //! the other clients. UAT and GDL 90 frames have no Beast type and are not forwarded.
 use crate::live::Telemetry;
-use std::net::SocketAddr;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
@@ -48,13 +47,6 @@ impl BeastType {
             BeastType::ModeAc => b'1',
             BeastType::ModeSShort => b'2',
             BeastType::ModeSLong => b'3',
-        }
-    }
-    pub fn data_len(self) -> usize {
-        match self {
-            BeastType::ModeAc => 2,
-            BeastType::ModeSShort => 7,
-            BeastType::ModeSLong => 14,
         }
     }
     /// The Beast type for a payload of `len` bytes.
@@ -168,12 +160,6 @@ pub async fn serve_on(listener: tokio::net::TcpListener, hub: BeastHub, heartbea
     }
 }
 
-pub async fn serve(addr: SocketAddr, hub: BeastHub) -> std::io::Result<()> {
-    let listener = tokio::net::TcpListener::bind(addr).await?;
-    tracing::info!(%addr, "Beast output listening");
-    serve_on(listener, hub, HEARTBEAT, WRITE_STALL_LIMIT).await;
-    Ok(())
-}
 
 async fn run_client(
     mut socket: tokio::net::TcpStream,
@@ -232,6 +218,7 @@ async fn run_client(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::net::SocketAddr;
     use tokio::io::AsyncReadExt;
 
     /// An independent Beast reader for the tests: (type, timestamp, signal, data) per frame.

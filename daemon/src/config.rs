@@ -182,6 +182,8 @@ pub struct Config {
     pub metar: MetarConfig,
     pub store: StoreConfig,
     pub status: StatusConfig,
+    /// Predict loop, HTTP server and Beast output (issue 7).
+    pub serve: crate::predict::runner::ServeConfig,
 }
 
 /// Why a configuration was refused.

@@ -234,9 +234,6 @@ impl Publisher {
     pub fn publish(&self, snapshot: Snapshot) {
         self.tx.send_replace(Arc::new(snapshot));
     }
-    pub fn subscribe(&self) -> Subscriber {
-        self.tx.subscribe()
-    }
 }
 
 /// Frame types counted by `/metrics` (mirrors `trajair_core::framing::FrameKind`).
@@ -297,6 +294,13 @@ pub struct Histogram {
     buckets: [AtomicU64; LATENCY_BUCKETS_S.len() + 1],
     sum_ns: AtomicU64,
     count: AtomicU64,
+}
+
+impl std::fmt::Debug for Histogram {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let r = self.read();
+        write!(f, "Histogram {{ count: {}, sum_s: {} }}", r.count, r.sum_s)
+    }
 }
 
 impl Default for Histogram {
@@ -379,16 +383,22 @@ pub struct Telemetry {
     pub beast_clients_dropped: AtomicU64,
     pub beast_frames_sent: AtomicU64,
     pub http_requests: AtomicU64,
+    /// Frame batches the predict loop missed because it fell behind (still recorded).
+    pub live_batches_skipped: AtomicU64,
     /// Model inference per scene (all N samples).
     pub inference_latency: Histogram,
-    /// One store transaction (BEGIN..COMMIT) in the writer task.
-    pub db_commit_latency: Histogram,
+    /// One store transaction (BEGIN..COMMIT) in the writer task (the store's own histogram).
+    pub db_commit_latency: Arc<Histogram>,
     /// From a frame's arrival to a prediction that includes it being published.
     pub frame_to_prediction_latency: Histogram,
     queues: Mutex<Vec<(String, Gauge)>>,
 }
 
 impl Telemetry {
+    /// Telemetry whose DB commit histogram is the store writer's own.
+    pub fn with_db_commit_latency(db_commit_latency: Arc<Histogram>) -> Self {
+        Telemetry { db_commit_latency, ..Default::default() }
+    }
     pub fn count_frame(&self, kind: FrameType) {
         self.frames[kind as usize].fetch_add(1, Ordering::Relaxed);
     }

@@ -5,6 +5,11 @@
 use clap::{Parser, Subcommand};
 
 mod commands;
+// Serving side (issue 7), started by `run` (predict::runner).
+mod beast_out;
+mod http;
+mod live;
+mod predict;
 // Recorder (issue 6) modules: `run` is built from these.
 mod config;
 mod metar;
@@ -13,16 +18,6 @@ mod schedule;
 mod serial;
 mod store;
 mod synth;
-// Serving side (issue 7). Not yet called from `run` until the recorder's pipeline lands,
-// hence the allowance; each module is exercised by its own tests.
-#[allow(dead_code)]
-mod beast_out;
-#[allow(dead_code)]
-mod http;
-#[allow(dead_code)]
-mod live;
-#[allow(dead_code)]
-mod predict;
 
 #[derive(Parser)]
 #[command(name = "trajaird", version, about = "trajair-edge: ADS-B recorder and TrajAirNet predictor")]
@@ -31,6 +26,8 @@ struct Cli {
     command: Command,
 }
 
+// Parsed once at start-up: the size of the largest variant (run's flags) costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// Decode a capture (Beast, AVR, UAT text, GDL 90) to one JSON object per message.

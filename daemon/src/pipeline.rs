@@ -803,6 +803,23 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
         }
     }));
 
+    if config.serve.enabled {
+        // Issue 7: predict loop, HTTP server and Beast output (crate::predict::runner).
+        let telemetry = Arc::new(crate::live::Telemetry::with_db_commit_latency(
+            store.stats.commit_latency.clone(),
+        ));
+        background.extend(
+            crate::predict::runner::spawn(
+                &config.serve,
+                shared.clone(),
+                store.sender.clone(),
+                config.metar.stale_after_s as f64,
+                telemetry,
+            )
+            .await?,
+        );
+    }
+
     let _ = sd_notify::notify(&[
         sd_notify::NotifyState::Ready,
         sd_notify::NotifyState::Status(&format!("recording from {}", shared.source)),

@@ -65,6 +65,24 @@ pub struct Args {
     /// e.g. `2026-11-01T04:59:58Z@1`. Only for tests of the collection window.
     #[arg(long, hide = true)]
     debug_clock: Option<String>,
+    /// HTTP bind address of the page and API (serve.http; "" for none).
+    #[arg(long)]
+    http: Option<String>,
+    /// Beast output bind address (serve.beast_out; "" for none).
+    #[arg(long)]
+    beast_out: Option<String>,
+    /// int8 model file instead of the compiled-in one, or "constant-velocity" (serve.model).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Best-of-N samples per scene (serve.samples).
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Base seed of the latent generator (serve.seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Record only: no prediction, no HTTP, no Beast output.
+    #[arg(long)]
+    no_serve: bool,
     /// Check the configuration, print it as the daemon sees it, and exit.
     #[arg(long)]
     check_config: bool,
@@ -143,12 +161,33 @@ fn effective_config(args: &Args) -> anyhow::Result<Config> {
     if let Some(batch) = args.batch_ms {
         config.store.batch_ms = batch;
     }
+    if let Some(http) = &args.http {
+        config.serve.http = http.clone();
+    }
+    if let Some(beast) = &args.beast_out {
+        config.serve.beast_out = beast.clone();
+    }
+    if let Some(model) = &args.model {
+        config.serve.model = Some(model.clone());
+    }
+    if let Some(samples) = args.samples {
+        config.serve.samples = samples;
+    }
+    if let Some(seed) = args.seed {
+        config.serve.seed = seed;
+    }
+    if args.no_serve {
+        config.serve.enabled = false;
+    }
     Ok(config)
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = effective_config(&args)?;
     let window = config.validate()?;
+    if config.serve.enabled {
+        config.serve.validate()?;
+    }
     if args.check_config {
         println!("{config:#?}");
         return Ok(());

@@ -2,6 +2,7 @@
 use super::*;
 use crate::live::*;
 use serde_json::Value;
+use std::net::SocketAddr;
 use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 

@@ -15,6 +15,7 @@
 //! with the prediction, so `(model, window, seed)` reproduces it offline.
 pub mod accuracy;
 pub mod model;
+pub mod runner;
 pub mod store;
 
 use crate::live::{
@@ -181,10 +182,6 @@ impl LivePipeline {
         }
     }
 
-    pub fn model_id(&self) -> &str {
-        self.predictor.id()
-    }
-
     fn store_point(&mut self, p: Point1Hz) {
         self.histories.push(&p);
         let track = self.tracks.entry(p.address).or_default();
@@ -245,7 +242,8 @@ impl LivePipeline {
         }
     }
 
-    /// 1 Hz track points given directly (tests, and replays of TrajAir scene files).
+    /// 1 Hz track points given directly (tests).
+    #[cfg(test)]
     pub fn on_track_point(&mut self, address: u32, second: i64, point: RunwayPoint) {
         self.store_point(Point1Hz { address, second, point, interpolated: false });
     }

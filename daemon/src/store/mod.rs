@@ -105,6 +105,8 @@ pub enum StoreCommand {
     Identity(IdentityRow),
     Metar(MetarRow),
     Event { time: f64, kind: String, detail: String },
+    /// Predictions and live-accuracy scores of one predict tick (issue 7).
+    Predictions(Vec<crate::predict::PredictionRow>, Vec<crate::predict::ScoreRow>),
     /// Commit what is pending (sent about once a second).
     Tick,
     /// Commit, then `PRAGMA wal_checkpoint(TRUNCATE)` (sent at the end of each window).
@@ -129,6 +131,9 @@ pub struct StoreStats {
     pub rows_deleted_retention: AtomicU64,
     /// Ticks taken: proves the writer thread is alive (the watchdog watches it).
     pub ticks: AtomicU64,
+    pub predictions_committed: AtomicU64,
+    /// Time of each transaction (shared with `/metrics`' `trajaird_db_commit_seconds`).
+    pub commit_latency: Arc<crate::live::Histogram>,
 }
 
 /// Writer settings.
@@ -238,6 +243,8 @@ struct Pending {
     identities: Vec<IdentityRow>,
     metar: Vec<MetarRow>,
     events: Vec<(f64, String, String)>,
+    predictions: Vec<crate::predict::PredictionRow>,
+    scores: Vec<crate::predict::ScoreRow>,
 }
 
 impl Pending {
@@ -247,6 +254,8 @@ impl Pending {
             + self.identities.len()
             + self.metar.len()
             + self.events.len()
+            + self.predictions.len()
+            + self.scores.len()
     }
 }
 
@@ -275,6 +284,10 @@ impl Writer {
                 StoreCommand::Fix(row) => self.pending.fixes.push(row),
                 StoreCommand::Identity(row) => self.pending.identities.push(row),
                 StoreCommand::Metar(row) => self.pending.metar.push(row),
+                StoreCommand::Predictions(p, s) => {
+                    self.pending.predictions.extend(p);
+                    self.pending.scores.extend(s);
+                }
                 StoreCommand::Event { time, kind, detail } => {
                     self.pending.events.push((time, kind, detail))
                 }
@@ -324,6 +337,9 @@ impl Writer {
                     .fetch_add(batch.metar.len() as u64, Ordering::Relaxed);
                 s.events_committed
                     .fetch_add(batch.events.len() as u64, Ordering::Relaxed);
+                s.predictions_committed
+                    .fetch_add(batch.predictions.len() as u64, Ordering::Relaxed);
+                s.commit_latency.observe_duration(started.elapsed());
                 s.commits.fetch_add(1, Ordering::Relaxed);
                 s.last_commit_micros.store(micros, Ordering::Relaxed);
                 s.max_commit_micros.fetch_max(micros, Ordering::Relaxed);
@@ -386,6 +402,8 @@ impl Writer {
             ("identities", "time"),
             ("metar", "fetch_time"),
             ("events", "time"),
+            ("predictions", "t0"),
+            ("prediction_scores", "t0"),
         ] {
             match self
                 .conn
@@ -489,6 +507,7 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
             insert.execute(params![time, kind, detail])?;
         }
     }
+    crate::predict::store::insert(&tx, &batch.predictions, &batch.scores)?;
     tx.commit()
 }
 

@@ -107,6 +107,11 @@ CREATE TABLE events (
 );
 CREATE INDEX events_time ON events (time);
 "#,
+},
+Migration {
+    // Issue 7's tables live with their writer code in `predict::store`.
+    description: crate::predict::store::MIGRATION_DESCRIPTION,
+    sql: crate::predict::store::MIGRATION_SQL,
 }];
 
 /// Schema version this build writes.

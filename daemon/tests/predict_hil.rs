@@ -1,0 +1,211 @@
+//! Hardware-in-the-loop for issue 7: a KBTP capture synthesised from a TrajAir test scene
+//! (`tests/captures/7days1-test-139.beast`, 3 aircraft) through `trajaird replay` -> pty ->
+//! `trajaird run`, checked from outside through the daemon's HTTP server and Beast output:
+//! predictions for every aircraft with 11 s of history, tracks that follow the scene,
+//! tar1090's aircraft.json contract, /metrics, the Beast output re-decoding to the capture's
+//! frames, prediction rows in SQLite, and (with chromium) a screenshot of the live page.
+mod hil_support;
+
+use std::io::{Read, Write};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use hil_support::*;
+use trajair_core::framing::BeastFramer;
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn http_get(port: u16, path: &str) -> Option<(u16, String)> {
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
+    s.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    write!(s, "GET {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n").ok()?;
+    let mut raw = String::new();
+    s.read_to_string(&mut raw).ok()?;
+    let (head, body) = raw.split_once("\r\n\r\n")?;
+    let status = head.split_whitespace().nth(1)?.parse().ok()?;
+    Some((status, body.to_string()))
+}
+
+fn get_json(port: u16, path: &str) -> serde_json::Value {
+    let (status, body) = http_get(port, path).unwrap_or_else(|| panic!("GET {path}"));
+    assert_eq!(status, 200, "{path}: {body}");
+    serde_json::from_str(&body).unwrap()
+}
+
+/// Scene rows per aircraft: (frame, x, y, z) km.
+fn scene(path: &Path) -> std::collections::HashMap<String, Vec<(i64, [f64; 3])>> {
+    let mut m: std::collections::HashMap<String, Vec<(i64, [f64; 3])>> = Default::default();
+    for line in std::fs::read_to_string(path).unwrap().lines() {
+        let f: Vec<f64> = line.split_whitespace().map(|v| v.parse().unwrap()).collect();
+        m.entry(format!("{:06x}", f[1] as u32)).or_default().push((f[0] as i64, [f[2], f[3], f[4]]));
+    }
+    m
+}
+
+/// Distance (km) from p to the polyline of the scene track.
+fn distance_to_track(p: [f64; 3], track: &[(i64, [f64; 3])]) -> f64 {
+    track
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0].1, w[1].1);
+            let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+            let len2 = ab.iter().map(|v| v * v).sum::<f64>();
+            let t = if len2 > 0.0 { (ab.iter().zip(&ap).map(|(x, y)| x * y).sum::<f64>() / len2).clamp(0.0, 1.0) } else { 0.0 };
+            (0..3).map(|i| (ap[i] - t * ab[i]).powi(2)).sum::<f64>().sqrt()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The real daemon's page in headless Chromium while aircraft are live: aircraft and
+/// predicted tracks drawn (counts the page puts in the DOM), screenshot kept as a CI
+/// artefact. Chromium is required in CI (CI=true), optional on a developer machine.
+fn page_in_chromium(http: u16) {
+    let exe = ["chromium", "chromium-browser"]
+        .into_iter()
+        .find(|c| std::process::Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success()));
+    let Some(exe) = exe else {
+        assert!(std::env::var_os("CI").is_none(), "chromium is required in CI");
+        eprintln!("chromium not installed: page check skipped");
+        return;
+    };
+    let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/ci-artifacts");
+    std::fs::create_dir_all(&shots).unwrap();
+    let profile = scratch("predict-hil-chromium");
+    let url = format!("http://127.0.0.1:{http}/");
+    let run = |extra: &str| {
+        let out = std::process::Command::new(exe)
+            .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--hide-scrollbars", "--window-size=1400,900", "--virtual-time-budget=3000"])
+            .arg(format!("--user-data-dir={}", profile.display()))
+            .arg(extra)
+            .arg(&url)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "chromium: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let dom = run("--dump-dom");
+    let count = |attr: &str| -> u64 {
+        let key = format!("{attr}=\"");
+        let at = dom.find(&key).unwrap_or_else(|| panic!("{attr} not in {dom}"));
+        dom[at + key.len()..].split('"').next().unwrap().parse().unwrap()
+    };
+    assert!(count("data-aircraft-drawn") >= 2, "{dom}");
+    assert!(count("data-predictions-drawn") >= 2);
+    assert!(count("data-predicted-tracks-drawn") >= 10);
+    let png = shots.join("page-hil-7days1-test-139.png");
+    run(&format!("--screenshot={}", png.display()));
+    assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
+}
+
+#[test]
+fn replayed_kbtp_capture_is_predicted_and_served() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let capture = root.join("tests/captures/7days1-test-139.beast");
+    let scene = scene(&root.join("tests/captures/7days1-test-139.txt"));
+    assert_eq!(scene.len(), 3);
+    let dir = scratch("predict-hil");
+    let cable = Cable::new(&dir);
+    let (http, beast) = (free_port(), free_port());
+    let speed = 5;
+    let clock = format!("{}@{speed}", jiff::Timestamp::now());
+    let http_arg = format!("127.0.0.1:{http}");
+    let beast_arg = format!("127.0.0.1:{beast}");
+    let daemon = Daemon::start(&dir, &cable.dongle, &["--no-window", "--debug-clock", &clock, "--http", &http_arg, "--beast-out", &beast_arg, "--seed", "7"]);
+    daemon.wait_for("the input to connect", Duration::from_secs(20), |s| s["input"]["connected"] == true);
+
+    // A Beast client (a feeder, say) reads everything from the start.
+    let mut client = std::net::TcpStream::connect(("127.0.0.1", beast)).unwrap();
+    client.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+    let started = Instant::now();
+    let replay_thread = {
+        let (capture, tty) = (capture.clone(), cable.replay_tty.clone());
+        std::thread::spawn(move || replay(&capture, &tty, &["--speed", &speed.to_string()]))
+    };
+    let mut beast_bytes = Vec::new();
+    let mut predicted = std::collections::BTreeSet::new();
+    let mut buf = vec![0u8; 65536];
+    let mut shot = false;
+    while started.elapsed() < Duration::from_secs(150) {
+        if let Ok(n) = client.read(&mut buf) {
+            beast_bytes.extend_from_slice(&buf[..n]);
+        }
+        if let Some((200, body)) = http_get(http, "/api/predictions") {
+            let v: serde_json::Value = serde_json::from_str(&body).unwrap();
+            for p in v["predictions"].as_array().unwrap() {
+                predicted.insert(p["hex"].as_str().unwrap().to_string());
+                assert_eq!(p["samples"].as_array().unwrap().len(), 5);
+                assert_eq!(p["wind"]["status"], "missing", "no METAR configured");
+                assert_eq!(p["model_id"], "models/test/tiny_cvae.tjq8");
+            }
+            if predicted.len() == 3 && replay_thread.is_finished() {
+                break;
+            }
+        }
+        if predicted.len() == 3 && !shot {
+            shot = true;
+            page_in_chromium(http);
+        }
+        // Mid-replay: the tar1090 contract and the tracks, while aircraft are live.
+        if predicted.len() == 3 && started.elapsed().as_secs().is_multiple_of(10) {
+            let a = get_json(http, "/data/aircraft.json");
+            for ac in a["aircraft"].as_array().unwrap() {
+                for key in ["hex", "seen", "messages", "mlat", "tisb", "type"] {
+                    assert!(ac.get(key).is_some(), "{key} missing in {ac}");
+                }
+            }
+        }
+    }
+    let scene_hex: std::collections::BTreeSet<String> = scene.keys().cloned().collect();
+    assert_eq!(predicted, scene_hex, "every aircraft with 11 s of history was predicted");
+    replay_thread.join().unwrap();
+    // Drain the Beast output.
+    let drain = Instant::now();
+    while drain.elapsed() < Duration::from_secs(3) {
+        match client.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => beast_bytes.extend_from_slice(&buf[..n]),
+            Err(_) => {}
+        }
+    }
+    let data = std::fs::read(&capture).unwrap();
+    let want = expected_frames(&data, &mut BeastFramer::new());
+    let mut got = expected_frames(&beast_bytes, &mut BeastFramer::new());
+    got.retain(|(kind, bytes)| !(*kind == 0 && bytes.iter().all(|b| *b == 0))); // heartbeats
+    assert_eq!(got, want, "the Beast output re-decodes to the capture's frames");
+
+    // Tracks in the runway frame follow the scene within CPR/altitude quanta plus 1 s of
+    // motion (the daemon's 1 Hz bins are on its own clock, not the scene's).
+    let tracks = get_json(http, "/api/aircraft");
+    let mut checked = 0;
+    for t in tracks["tracks"].as_array().unwrap() {
+        let hex = t["hex"].as_str().unwrap();
+        for p in t["points"].as_array().unwrap() {
+            let pt = [p["x_km"].as_f64().unwrap(), p["y_km"].as_f64().unwrap(), p["z_km"].as_f64().unwrap()];
+            let d = distance_to_track(pt, &scene[hex]);
+            assert!(d < 0.1, "{hex}: {pt:?} is {d} km from the scene track");
+            checked += 1;
+        }
+    }
+    assert!(checked > 100, "{checked} points checked");
+    let metrics = http_get(http, "/metrics").unwrap().1;
+    let frames: f64 = metrics
+        .lines()
+        .filter(|l| l.starts_with("trajaird_frames_total{"))
+        .map(|l| l.rsplit_once(' ').unwrap().1.parse::<f64>().unwrap())
+        .sum();
+    assert_eq!(frames as usize, want.len());
+    assert!(metrics.contains("trajaird_inference_seconds_count"));
+    let latency_count = metrics.lines().find(|l| l.starts_with("trajaird_frame_to_prediction_seconds_count")).unwrap();
+    assert!(!latency_count.ends_with(" 0"), "{latency_count}");
+    let status = daemon.stop();
+    assert!(status.success(), "{status:?}");
+    let conn = rusqlite::Connection::open(dir.join("trajaird.sqlite")).unwrap();
+    let (rows, aircraft): (i64, i64) = conn
+        .query_row("SELECT count(*), count(DISTINCT address) FROM predictions WHERE model_id = 'models/test/tiny_cvae.tjq8' AND wind_status = 'missing' AND samples = 5", [], |r| Ok((r.get(0)?, r.get(1)?)))
+        .unwrap();
+    assert_eq!(aircraft, 3);
+    assert!(rows > 100, "{rows} prediction rows");
+}
