@@ -15,10 +15,10 @@ pub const PRED_STEP_S: i64 = 10;
 /// Twelve predicted (x, y, z) km points.
 pub type Track12 = [[f64; 3]; PRED_POINTS];
 
-/// The compiled-in default model. `models/` ships only the exporter's test models so far;
-/// this is the CVAE one (same family and file format as a trained model).
-pub static DEFAULT_MODEL: &[u8] = include_bytes!("../../../models/test/tiny_cvae.tjq8");
-pub const DEFAULT_MODEL_ID: &str = "models/test/tiny_cvae.tjq8";
+/// The compiled-in default model: `m4` trained on all four TrajAir train parts
+/// (`models/README.md`), 5 learned modes, 326 KiB.
+pub static DEFAULT_MODEL: &[u8] = include_bytes!("../../../models/m4-all.tjq8");
+pub const DEFAULT_MODEL_ID: &str = "models/m4-all.tjq8";
 
 /// One agent of a scene: its 11 observed runway-frame points and the wind it flew in.
 #[derive(Debug, Clone, Copy, PartialEq)]

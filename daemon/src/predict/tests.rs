@@ -2,7 +2,7 @@
 //! the HIL tests).
 use super::model::{constant_velocity, ConstantVelocity, Int8Predictor, DEFAULT_MODEL};
 use super::*;
-use trajair_core::model::{AgentInput, AgentPrediction, Latent, Model, Scratch, ZGenerator};
+use trajair_core::model::{AgentInput, AgentPrediction, Latent, LatentKind, Model, Scratch, ZGenerator};
 
 const T_START: i64 = 1_765_800_000;
 
@@ -184,9 +184,16 @@ fn int8_predictions_equal_the_core_model_run_directly_with_the_stored_seed() {
     let zl = model.config().latent_size;
     for k in 0..5 {
         let mut z = [0i8; 256];
-        gen.fill(&model, &mut z).unwrap();
+        // A CVAE model draws z from the stored seed; a modes model runs mode k.
+        let latent = match model.config().latent {
+            LatentKind::Modes => Latent::Mode(k),
+            LatentKind::Cvae => {
+                gen.fill(&model, &mut z).unwrap();
+                Latent::Codes(&z[..zl])
+            }
+        };
         let mut out = [AgentPrediction::default(); 8];
-        model.decode(Latent::Codes(&z[..zl]), &mut scratch, &mut out).unwrap();
+        model.decode(latent, &mut scratch, &mut out).unwrap();
         for (a, r) in row_scene.iter().enumerate() {
             assert_eq!(r.points[k][..], out[a].points[..12], "sample {k} agent {a}");
         }
