@@ -92,3 +92,35 @@ fn kbtp_gdl90_container_every_frame_and_fixes_near_kbtp() {
     assert!(count > 100, "GDL 90: {count} fixes");
     assert_eq!(far, 0, "GDL 90: fixes far from KBTP");
 }
+
+/// `trajaird replay --pty LINK` (what `./demo` runs): the daemon reads the replay's own
+/// pseudo-terminal through the link, as from a dongle, and stores every frame.
+#[test]
+fn replay_into_its_own_pty_reaches_the_daemon_whole() {
+    let path = capture("7days1-test-40.beast");
+    let expected = expected_frames(&line_bytes(&path), &mut BeastFramer::new());
+    let dir = scratch("kbtp-own-pty");
+    let link = dir.join("dongle");
+    // The replay holds the capture until the daemon has opened the line and configured it.
+    let mut replay = std::process::Command::new(env!("CARGO_BIN_EXE_trajaird"))
+        .args(["replay", "--speed", "0", "--start-delay", "3", "--capture"])
+        .arg(&path)
+        .arg("--pty")
+        .arg(&link)
+        .spawn()
+        .unwrap();
+    for _ in 0..100 {
+        if link.exists() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(link.exists(), "replay made no pty link");
+    let daemon = Daemon::start(&dir, &link, &[]);
+    let want = expected.len() as u64;
+    daemon.wait_for("every frame", Duration::from_secs(60), |s| n(s, "store.frames_committed") >= want);
+    assert!(replay.wait().unwrap().success());
+    assert!(daemon.stop().success());
+    let stored = stored_frames(&dir.join("trajaird.sqlite"));
+    assert!(stored == expected, "{} stored, {} expected", stored.len(), expected.len());
+}

@@ -31,8 +31,12 @@ pub struct Args {
     #[arg(long)]
     capture: PathBuf,
     /// Serial device or pseudo-terminal to write to ("-" for standard output).
+    #[arg(long, required_unless_present = "pty", conflicts_with = "pty")]
+    to: Option<PathBuf>,
+    /// Make a pseudo-terminal of our own and link its serial end here, so that
+    /// `trajaird run --device LINK` reads the capture as from a dongle (no hardware needed).
     #[arg(long)]
-    to: PathBuf,
+    pty: Option<PathBuf>,
     /// Speed-up factor for the capture's own timing; 0 writes as fast as possible.
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
@@ -163,6 +167,58 @@ fn load(path: &Path, format: Option<&str>) -> anyhow::Result<(Vec<Unit>, &'stati
     Ok((units, format))
 }
 
+/// The controller side of a pseudo-terminal whose device side is linked at `link`. The
+/// device side stays open here too, so the line neither hangs up nor loses its raw
+/// settings while the reader reopens it.
+struct PtyOutput {
+    controller: std::fs::File,
+    _device: std::fs::File,
+}
+
+impl Write for PtyOutput {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.controller.write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.controller.flush()
+    }
+}
+
+fn open_pty(link: &Path) -> anyhow::Result<PtyOutput> {
+    use std::os::fd::FromRawFd;
+    let (mut controller, mut device) = (-1, -1);
+    let mut name = [0 as libc::c_char; 128];
+    // SAFETY: openpty writes two descriptors and a NUL-terminated name into buffers we own
+    // (128 bytes is more than any /dev/pts path).
+    let rc = unsafe {
+        libc::openpty(&mut controller, &mut device, name.as_mut_ptr(), std::ptr::null(), std::ptr::null())
+    };
+    anyhow::ensure!(rc == 0, "openpty failed: {}", std::io::Error::last_os_error());
+    // SAFETY: both descriptors were just opened by openpty and are owned by nobody else.
+    let (controller, device) = unsafe { (std::fs::File::from_raw_fd(controller), std::fs::File::from_raw_fd(device)) };
+    {
+        use std::os::fd::AsRawFd;
+        // SAFETY: termios is plain data; tcgetattr fills it for a valid descriptor.
+        let mut tio: libc::termios = unsafe { std::mem::zeroed() };
+        // SAFETY: valid descriptor and a termios we own.
+        unsafe {
+            if libc::tcgetattr(device.as_raw_fd(), &mut tio) == 0 {
+                libc::cfmakeraw(&mut tio);
+                libc::tcsetattr(device.as_raw_fd(), libc::TCSANOW, &tio);
+            }
+        }
+    }
+    // SAFETY: openpty NUL-terminated the name.
+    let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }.to_string_lossy().into_owned();
+    if std::fs::symlink_metadata(link).is_ok() {
+        std::fs::remove_file(link).with_context(|| format!("cannot replace {}", link.display()))?;
+    }
+    std::os::unix::fs::symlink(&path, link)
+        .with_context(|| format!("cannot link {} to {path}", link.display()))?;
+    tracing::info!(link = %link.display(), device = %path, "pseudo-terminal ready");
+    Ok(PtyOutput { controller, _device: device })
+}
+
 fn open_output(path: &Path, baud: u32) -> anyhow::Result<Box<dyn Write>> {
     if path == Path::new("-") {
         return Ok(Box::new(std::io::stdout()));
@@ -225,12 +281,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let (units, format) = load(&args.capture, args.format.as_deref())?;
     anyhow::ensure!(!units.is_empty(), "{} is empty", args.capture.display());
-    let mut out = open_output(&args.to, args.baud)?;
+    let (mut out, to): (Box<dyn Write>, PathBuf) = match (&args.pty, &args.to) {
+        (Some(link), _) => (Box::new(open_pty(link)?), link.clone()),
+        (None, Some(to)) => (open_output(to, args.baud)?, to.clone()),
+        (None, None) => anyhow::bail!("give --to DEVICE or --pty LINK"),
+    };
     if args.start_delay > 0.0 {
         std::thread::sleep(Duration::from_secs_f64(args.start_delay));
     }
     tracing::info!(capture = %args.capture.display(), format, units = units.len(),
-        to = %args.to.display(), "replaying");
+        to = %to.display(), "replaying");
     let started = Instant::now();
     let mut buffer = Vec::with_capacity(64 * 1024);
     let (mut passes, mut written, mut frames) = (0u64, 0u64, 0u64);
