@@ -164,6 +164,20 @@ struct TrackStage {
 
 type Identity = (Option<[u8; 8]>, Option<u8>, Option<u16>);
 
+/// A UAT downlink payload (sent as such, or inside a GDL 90 pass-through report).
+fn uat_downlink(payload: &[u8], stats: &IngestStats) -> Option<Decoded> {
+    match uat::decode_downlink(payload) {
+        Ok(downlink) => {
+            let (address, observations) = tracks::observations_from_uat(&downlink);
+            Some(Decoded::Direct(address, observations))
+        }
+        Err(_) => {
+            stats.uat_rejected.fetch_add(1, Ordering::Relaxed);
+            None
+        }
+    }
+}
+
 /// A frame decoded for the tracker: Mode S goes through CPR pairing, UAT and GDL 90
 /// carry their position directly.
 enum Decoded {
@@ -206,31 +220,13 @@ impl TrackStage {
                     }
                 }
             }
-            StoredKind::UatDownlink => match uat::decode_downlink(&row.bytes) {
-                Ok(downlink) => {
-                    let (address, observations) = tracks::observations_from_uat(&downlink);
-                    Some(Decoded::Direct(address, observations))
-                }
-                Err(_) => {
-                    stats.uat_rejected.fetch_add(1, Ordering::Relaxed);
-                    None
-                }
-            },
+            StoredKind::UatDownlink => uat_downlink(&row.bytes, stats),
             StoredKind::Gdl90 => match gdl90::decode(&row.bytes) {
                 Ok(gdl90::Message::TrafficReport(report) | gdl90::Message::OwnshipReport(report)) => {
                     let (address, observations) = tracks::observations_from_gdl90(&report);
                     Some(Decoded::Direct(address, observations))
                 }
-                Ok(gdl90::Message::UatReport { payload, .. }) => match uat::decode_downlink(payload) {
-                    Ok(downlink) => {
-                        let (address, observations) = tracks::observations_from_uat(&downlink);
-                        Some(Decoded::Direct(address, observations))
-                    }
-                    Err(_) => {
-                        stats.uat_rejected.fetch_add(1, Ordering::Relaxed);
-                        None
-                    }
-                },
+                Ok(gdl90::Message::UatReport { payload, .. }) => uat_downlink(payload, stats),
                 Ok(_) => None,
                 Err(_) => {
                     stats.gdl90_rejected.fetch_add(1, Ordering::Relaxed);
