@@ -101,9 +101,9 @@ fn replay_into_its_own_pty_reaches_the_daemon_whole() {
     let expected = expected_frames(&line_bytes(&path), &mut BeastFramer::new());
     let dir = scratch("kbtp-own-pty");
     let link = dir.join("dongle");
-    // The replay holds the capture until the daemon has opened the line and configured it.
+    // The replay holds the capture until the daemon has opened the line.
     let mut replay = std::process::Command::new(env!("CARGO_BIN_EXE_trajaird"))
-        .args(["replay", "--speed", "0", "--start-delay", "3", "--capture"])
+        .args(["replay", "--speed", "0", "--capture"])
         .arg(&path)
         .arg("--pty")
         .arg(&link)
