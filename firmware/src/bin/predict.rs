@@ -31,35 +31,9 @@ static mut SCRATCH: Scratch<3> = Scratch::new();
 static mut COL: [i16; 11 * 384] = [0; 11 * 384];
 static mut ACC: [i32; 11 * 96] = [0; 11 * 96];
 
-const PAINT: u32 = 0xA5A5_A5A5;
-
-extern "C" {
-    static mut __sheap: u32;
-    static _stack_start: u32;
-}
-
-fn paint_stack() {
-    let sp = cortex_m::register::msp::read();
-    let start = core::ptr::addr_of_mut!(__sheap) as u32;
-    let end = sp.saturating_sub(256) & !3;
-    let mut p = start;
-    while p < end {
-        // SAFETY: RAM between the statics and well below the live stack.
-        unsafe { core::ptr::write_volatile(p as *mut u32, PAINT) };
-        p += 4;
-    }
-}
-
-fn stack_high_water() -> u32 {
-    let start = core::ptr::addr_of_mut!(__sheap) as u32;
-    let top = core::ptr::addr_of!(_stack_start) as u32;
-    let mut p = start;
-    // SAFETY: reading RAM words between the statics and the stack top.
-    while p < top && unsafe { core::ptr::read_volatile(p as *const u32) } == PAINT {
-        p += 4;
-    }
-    top - p
-}
+#[path = "../stack_paint.rs"]
+mod stack_paint;
+use stack_paint::{paint_stack, stack_high_water};
 
 static WRAPS: AtomicU32 = AtomicU32::new(0);
 
