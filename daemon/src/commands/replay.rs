@@ -168,70 +168,64 @@ fn load(path: &Path, format: Option<&str>) -> anyhow::Result<(Vec<Unit>, &'stati
     Ok((units, format))
 }
 
-/// The controller side of a pseudo-terminal whose device side is linked at `link`.
-struct PtyOutput {
-    controller: std::fs::File,
-    device_path: PathBuf,
+/// Waits until a reader has the device side open (the controller stops reporting
+/// POLLHUP), then `settle` more: opening a serial port flushes and reconfigures the
+/// line, and bytes written before that would be lost.
+fn wait_for_reader(controller: &std::fs::File, settle: Duration) -> anyhow::Result<()> {
+    use std::os::fd::AsRawFd;
+    let mut logged = false;
+    loop {
+        let mut fd = libc::pollfd { fd: controller.as_raw_fd(), events: libc::POLLOUT, revents: 0 };
+        // SAFETY: one valid pollfd we own.
+        let rc = unsafe { libc::poll(&mut fd, 1, 100) };
+        anyhow::ensure!(rc >= 0, "poll on the pseudo-terminal failed: {}", std::io::Error::last_os_error());
+        if rc > 0 && fd.revents & libc::POLLHUP == 0 {
+            break;
+        }
+        if !logged {
+            tracing::info!("waiting for a reader to open the pseudo-terminal");
+            logged = true;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(settle);
+    Ok(())
 }
 
-impl PtyOutput {
-    /// Waits until a reader has the device side open (the controller stops reporting
-    /// POLLHUP), then `settle` more: opening a serial port flushes and reconfigures the
-    /// line, and bytes written before that would be lost.
-    fn wait_for_reader(&self, settle: Duration) -> anyhow::Result<()> {
-        use std::os::fd::AsRawFd;
-        let mut logged = false;
-        loop {
-            let mut fd = libc::pollfd { fd: self.controller.as_raw_fd(), events: libc::POLLOUT, revents: 0 };
-            // SAFETY: one valid pollfd we own.
-            let rc = unsafe { libc::poll(&mut fd, 1, 100) };
-            anyhow::ensure!(rc >= 0, "poll on the pseudo-terminal failed: {}", std::io::Error::last_os_error());
-            if rc > 0 && fd.revents & libc::POLLHUP == 0 {
-                break;
-            }
-            if !logged {
-                tracing::info!("waiting for a reader to open the pseudo-terminal");
-                logged = true;
-            }
-            std::thread::sleep(Duration::from_millis(50));
+/// Waits until the reader has taken every byte written: closing the controller hangs
+/// the line up and throws away what the reader has not read yet.
+fn wait_until_read(device_path: &Path, timeout: Duration) {
+    use std::os::fd::AsRawFd;
+    use std::os::unix::fs::OpenOptionsExt;
+    let device = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
+        .open(device_path);
+    let Ok(device) = device else {
+        // Held exclusively by a reader we may not share with: give it a moment instead.
+        std::thread::sleep(Duration::from_secs(2));
+        return;
+    };
+    let deadline = Instant::now() + timeout;
+    loop {
+        let mut unread: libc::c_int = 0;
+        // SAFETY: FIONREAD writes one c_int into memory we own, on a valid descriptor.
+        let rc = unsafe { libc::ioctl(device.as_raw_fd(), libc::FIONREAD, &mut unread) };
+        if rc != 0 || unread == 0 {
+            break;
         }
-        std::thread::sleep(settle);
-        Ok(())
-    }
-
-    /// Waits until the reader has taken every byte written: closing the controller hangs
-    /// the line up and throws away what the reader has not read yet.
-    fn wait_until_read(&self, timeout: Duration) {
-        use std::os::fd::AsRawFd;
-        use std::os::unix::fs::OpenOptionsExt;
-        let device = std::fs::OpenOptions::new()
-            .read(true)
-            .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
-            .open(&self.device_path);
-        let Ok(device) = device else {
-            // Held exclusively by a reader we may not share with: give it a moment instead.
-            std::thread::sleep(Duration::from_secs(2));
-            return;
-        };
-        let deadline = Instant::now() + timeout;
-        loop {
-            let mut unread: libc::c_int = 0;
-            // SAFETY: FIONREAD writes one c_int into memory we own, on a valid descriptor.
-            let rc = unsafe { libc::ioctl(device.as_raw_fd(), libc::FIONREAD, &mut unread) };
-            if rc != 0 || unread == 0 {
-                break;
-            }
-            if Instant::now() >= deadline {
-                tracing::warn!(unread, "the reader did not take the last bytes in time");
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(50));
+        if Instant::now() >= deadline {
+            tracing::warn!(unread, "the reader did not take the last bytes in time");
+            break;
         }
-        std::thread::sleep(Duration::from_millis(200));
+        std::thread::sleep(Duration::from_millis(50));
     }
+    std::thread::sleep(Duration::from_millis(200));
 }
 
-fn open_pty(link: &Path) -> anyhow::Result<PtyOutput> {
+/// Opens a pseudo-terminal, links its device side at `link`, and returns the controller
+/// side (to write to) and the device side's path.
+fn open_pty(link: &Path) -> anyhow::Result<(std::fs::File, PathBuf)> {
     use std::os::fd::FromRawFd;
     let (mut controller, mut device) = (-1, -1);
     let mut name = [0 as libc::c_char; 128];
@@ -266,7 +260,7 @@ fn open_pty(link: &Path) -> anyhow::Result<PtyOutput> {
     // The device side is closed again here: the reader opens its own, and the controller
     // reports POLLHUP until it does (see `wait_for_reader`).
     drop(device);
-    Ok(PtyOutput { controller, device_path: PathBuf::from(path) })
+    Ok((controller, PathBuf::from(path)))
 }
 
 fn open_output(path: &Path, baud: u32) -> anyhow::Result<Box<dyn Write>> {
@@ -331,14 +325,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let (units, format) = load(&args.capture, args.format.as_deref())?;
     anyhow::ensure!(!units.is_empty(), "{} is empty", args.capture.display());
-    let mut pty = None;
+    let mut pty_device = None;
     let (mut out, to): (Box<dyn Write>, PathBuf) = match (&args.pty, &args.to) {
         (Some(link), _) => {
-            let opened = open_pty(link)?;
-            opened.wait_for_reader(Duration::from_millis(500))?;
-            let out = opened.controller.try_clone().context("cannot share the pseudo-terminal")?;
-            pty = Some(opened);
-            (Box::new(out), link.clone())
+            let (controller, device) = open_pty(link)?;
+            wait_for_reader(&controller, Duration::from_millis(500))?;
+            pty_device = Some(device);
+            (Box::new(controller), link.clone())
         }
         (None, Some(to)) => (open_output(to, args.baud)?, to.clone()),
         (None, None) => anyhow::bail!("give --to DEVICE or --pty LINK"),
@@ -392,8 +385,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     out.write_all(&buffer).context("write to the device failed")?;
     written += buffer.len() as u64;
     out.flush().context("flush to the device failed")?;
-    if let Some(pty) = &pty {
-        pty.wait_until_read(Duration::from_secs(30));
+    if let Some(device) = &pty_device {
+        wait_until_read(device, Duration::from_secs(30));
     }
     let elapsed = started.elapsed().as_secs_f64();
     tracing::info!(passes, units = frames, bytes = written, seconds = format!("{elapsed:.3}"),
