@@ -385,6 +385,9 @@ pub struct Telemetry {
     pub http_requests: AtomicU64,
     /// Frame batches the predict loop missed because it fell behind (still recorded).
     pub live_batches_skipped: AtomicU64,
+    /// Fixes the 1 Hz resampler refused because their second had already closed (they
+    /// reached the predict loop after its tick): recorded, but not in the live windows.
+    pub fixes_late: AtomicU64,
     /// Model inference per scene (all N samples).
     pub inference_latency: Histogram,
     /// One store transaction (BEGIN..COMMIT) in the writer task (the store's own histogram).

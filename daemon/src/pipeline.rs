@@ -10,11 +10,11 @@
 //!  status task: writes status.json every second, pets the systemd watchdog
 //! ```
 //!
-//! Where issue 7 plugs in (not built here): [`Shared::frames`] is a broadcast of every
-//! framed batch (recorded or not) for the tracker/predictor and a Beast TCP output;
-//! [`Shared::latest_metar`] is the newest parsed METAR (the wind); [`Shared`] as a whole
-//! is the read-only snapshot an HTTP server renders (`status_json` is `/metrics`' source).
-//! Predictions go to the writer as a new `StoreCommand` variant and their own migration.
+//! The ingest task's tracker is the only one (one owner): [`Shared::frames`] broadcasts,
+//! for every read (recorded or not), the frames, the fixes the tracker made of them and the
+//! state of each aircraft they touched ([`LiveBatch`]); the predict loop and the Beast
+//! output (`predict::runner`) consume that. [`Shared::latest_metar`] is the newest parsed
+//! METAR (the wind); [`Shared`] as a whole is the read-only view the HTTP server renders.
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -37,8 +37,38 @@ use crate::store::{
     StoreStats, StoredKind,
 };
 
-/// Frames one read turned into, as broadcast to in-process consumers.
-pub type FrameBatch = Arc<Vec<RawFrameRow>>;
+/// What one read turned into, as broadcast to in-process consumers.
+#[derive(Debug, Clone)]
+pub struct LiveBatch {
+    /// When the ingest task had the bytes (for frame-to-prediction latency).
+    pub arrived: std::time::Instant,
+    pub frames: Vec<RawFrameRow>,
+    /// The fixes the tracker made of these frames, in order (also what the recorder stores).
+    pub fixes: Vec<FixRow>,
+    /// The state, after this batch, of every aircraft these frames touched.
+    pub aircraft: Vec<AircraftUpdate>,
+}
+
+/// One aircraft as the tracker holds it, with its smoothed signal level.
+#[derive(Debug, Clone, Copy)]
+pub struct AircraftUpdate {
+    pub state: tracks::Aircraft,
+    /// dBFS, exponentially smoothed over the aircraft's frames (readsb's `rssi`).
+    pub rssi: Option<f64>,
+}
+
+impl FixRow {
+    /// The tracker's address: 24 bits, with [`NON_ICAO_FLAG`] for non-ICAO addresses.
+    pub fn tracker_address(&self) -> u32 {
+        if self.non_icao {
+            self.address | NON_ICAO_FLAG
+        } else {
+            self.address
+        }
+    }
+}
+
+pub type FrameBatch = Arc<LiveBatch>;
 
 /// Counters of the ingest task.
 #[derive(Debug, Default)]
@@ -69,6 +99,10 @@ pub struct IngestStats {
     pub identities: AtomicU64,
     /// Aircraft in the table now.
     pub aircraft: AtomicU64,
+    /// Addresses that entered the table (tar1090's `tracks.all`).
+    pub aircraft_seen: AtomicU64,
+    /// The tracker's CPR and eviction counters.
+    pub tracker: Mutex<tracks::TrackStats>,
 }
 
 /// The read-only view of the running daemon.
@@ -160,6 +194,15 @@ struct TrackStage {
     table: Box<AircraftTable<TRACKED_AIRCRAFT>>,
     options: DecodeOptions,
     last_eviction: f64,
+    rssi: std::collections::HashMap<u32, f64>,
+}
+
+/// dBFS of a frame: dump978's own figure, else the Beast signal byte
+/// (`round(sqrt(power) * 255)`, so dBFS = 20 log10(b / 255), as readsb reports it).
+fn frame_dbfs(row: &RawFrameRow) -> Option<f64> {
+    row.rssi
+        .map(f64::from)
+        .or_else(|| row.signal.map(|b| 20.0 * (f64::from(b.max(1)) / 255.0).log10()))
 }
 
 type Identity = (Option<[u8; 8]>, Option<u8>, Option<u16>);
@@ -186,11 +229,15 @@ enum Decoded {
 }
 
 impl TrackStage {
-    fn new() -> Self {
+    fn new(receiver: Option<trajair_core::cpr::LatLon>) -> Self {
         Self {
-            table: Box::new(AircraftTable::new(TrackerConfig::default())),
+            table: Box::new(AircraftTable::new(TrackerConfig {
+                receiver,
+                ..TrackerConfig::default()
+            })),
             options: DecodeOptions::default(),
             last_eviction: 0.0,
+            rssi: std::collections::HashMap::new(),
         }
     }
 
@@ -243,6 +290,7 @@ impl TrackStage {
         stats: &IngestStats,
         fixes: &mut Vec<FixRow>,
         identities: &mut Vec<IdentityRow>,
+        touched: &mut Vec<u32>,
     ) {
         for row in rows {
             let Some(decoded) = self.decode(row, stats) else {
@@ -253,6 +301,9 @@ impl TrackStage {
                 Decoded::Direct(address, _) => *address,
             };
             let before = self.identity(address);
+            if self.table.get(address).is_none() {
+                stats.aircraft_seen.fetch_add(1, Ordering::Relaxed);
+            }
             let fix = match &decoded {
                 Decoded::ModeS(msg) => self.table.update_modes(msg, row.rx_time),
                 Decoded::Direct(address, observations) => {
@@ -260,6 +311,15 @@ impl TrackStage {
                 }
             };
             let after = self.identity(address);
+            if after.is_some() {
+                if let Some(dbfs) = frame_dbfs(row) {
+                    let r = self.rssi.entry(address).or_insert(dbfs);
+                    *r = 0.875 * *r + 0.125 * dbfs;
+                }
+                if !touched.contains(&address) {
+                    touched.push(address);
+                }
+            }
             let (non_icao, icao) = (address & NON_ICAO_FLAG != 0, address & 0xff_ffff);
             if let Some(fix) = fix {
                 let aircraft = self.table.get(address);
@@ -291,7 +351,12 @@ impl TrackStage {
             if row.rx_time - self.last_eviction > 10.0 {
                 self.table.evict_silent(row.rx_time);
                 self.last_eviction = row.rx_time;
+                let table = &self.table;
+                self.rssi.retain(|a, _| table.get(*a).is_some());
             }
+        }
+        if let Ok(mut t) = stats.tracker.lock() {
+            *t = *self.table.stats();
         }
         stats.fixes.fetch_add(fixes.len() as u64, Ordering::Relaxed);
         stats
@@ -320,6 +385,8 @@ struct Ingest {
     store: mpsc::Sender<StoreCommand>,
     frames: broadcast::Sender<FrameBatch>,
     tracker: TrackStage,
+    /// When the event being processed reached this task.
+    arrived: std::time::Instant,
 }
 
 impl Ingest {
@@ -406,20 +473,32 @@ impl Ingest {
             .await;
     }
 
-    async fn deliver(&mut self, rows: Vec<RawFrameRow>) -> bool {
+    async fn deliver(&mut self, mut rows: Vec<RawFrameRow>) -> bool {
         if rows.is_empty() {
             return true;
         }
         let n = rows.len() as u64;
-        let (mut fixes, mut identities) = (Vec::new(), Vec::new());
+        let (mut fixes, mut identities, mut touched) = (Vec::new(), Vec::new(), Vec::new());
         self.tracker
-            .process(&rows, &self.stats, &mut fixes, &mut identities);
-        let rows = Arc::new(rows);
+            .process(&rows, &self.stats, &mut fixes, &mut identities, &mut touched);
+        let recording = self.recording.load(Ordering::Relaxed);
         if self.frames.receiver_count() > 0 {
-            let _ = self.frames.send(rows.clone());
+            let aircraft = touched
+                .iter()
+                .filter_map(|a| {
+                    let state = *self.tracker.table.get(*a)?;
+                    Some(AircraftUpdate { state, rssi: self.tracker.rssi.get(a).copied() })
+                })
+                .collect();
+            let batch = LiveBatch {
+                arrived: self.arrived,
+                frames: if recording { rows.clone() } else { std::mem::take(&mut rows) },
+                fixes: fixes.clone(),
+                aircraft,
+            };
+            let _ = self.frames.send(Arc::new(batch));
         }
-        if self.recording.load(Ordering::Relaxed) {
-            let rows = Arc::try_unwrap(rows).unwrap_or_else(|shared| (*shared).clone());
+        if recording {
             if self.store.send(StoreCommand::Frames(rows)).await.is_err() {
                 return false;
             }
@@ -444,6 +523,7 @@ impl Ingest {
 
     async fn run(mut self, mut events: mpsc::Receiver<InputEvent>) {
         while let Some(event) = events.recv().await {
+            self.arrived = std::time::Instant::now();
             let mut rows = Vec::new();
             match event {
                 InputEvent::Connected { connection, rx_time, source } => {
@@ -741,7 +821,10 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
             recording: shared.recording.clone(),
             store: store.sender.clone(),
             frames: shared.frames.clone(),
-            tracker: TrackStage::new(),
+            // Global CPR only, as dump1090 without --lat/--lon: a receiver position is not
+            // configurable yet, and a wrong one would place aircraft silently wrong.
+            tracker: TrackStage::new(None),
+            arrived: std::time::Instant::now(),
         }
         .run(events_rx),
     );

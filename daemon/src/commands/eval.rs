@@ -11,6 +11,9 @@
 //!   per agent the minimum ADE over samples and, separately, the minimum FDE, averaged over
 //!   all agent-windows.
 //!
+//! With `--db` instead of `--data` it recomputes what `trajaird run` stored (its
+//! predictions and live-accuracy scores) from the recorded fixes: see [`db`].
+//!
 //! Latents: `latent=cvae` models draw z from `ZGenerator` seeded with `seed + window
 //! index` (reproducible per window); `latent=modes` models run their first `samples` modes.
 //! TCN, wind and GAT run once per window, the decoder once per sample.
@@ -20,6 +23,7 @@ use anyhow::Context;
 use serde::Serialize;
 use trajair_core::model::{AgentInput, AgentPrediction, LatentKind, Latent, Model, Scratch, ZGenerator, MAX_AGENTS};
 
+pub mod db;
 #[path = "../trajair_data.rs"]
 pub mod trajair_data;
 use trajair_data::{ade_fde, constant_velocity, scene_files, SceneFile, WindowAgent, OBS_LEN, PRED_POINTS};
@@ -30,8 +34,17 @@ pub struct Args {
     #[arg(long)]
     pub model: PathBuf,
     /// Directory of TrajAir scene files (`*.txt`), e.g. .../7days1/test.
+    #[arg(long, required_unless_present = "db", conflicts_with = "db")]
+    pub data: Option<PathBuf>,
+    /// A recorder database written by `trajaird run`: recompute its stored predictions and
+    /// live scores offline from its fixes, and say how many equal the stored ones (each
+    /// stored scene carries its own samples, seed and wind: --samples/--stride/--seed
+    /// do not apply).
     #[arg(long)]
-    pub data: PathBuf,
+    pub db: Option<PathBuf>,
+    /// With --db: whose predictions (the `model_id` stored; default: the only one there).
+    #[arg(long, requires = "db")]
+    pub model_id: Option<String>,
     /// Latent samples per window (best of N); modes models use min(N, K) modes.
     #[arg(long, default_value_t = 5)]
     pub samples: usize,
@@ -134,7 +147,7 @@ fn eval_window(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, window: &[W
 }
 
 /// Evaluates; the library form of the command (used by tests through the binary).
-pub fn evaluate(args: &Args) -> anyhow::Result<Report> {
+pub fn evaluate(args: &Args, data: &std::path::Path) -> anyhow::Result<Report> {
     let bytes = std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
     let model = Model::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args.model.display()))?;
     let samples = match model.config().latent {
@@ -144,12 +157,12 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Report> {
     anyhow::ensure!(samples >= 1, "--samples must be at least 1");
     let mut windows = Vec::new();
     let mut bad_lines = 0;
-    for path in scene_files(&args.data)? {
+    for path in scene_files(data)? {
         let scene = SceneFile::load(&path)?;
         bad_lines += scene.bad_lines;
         windows.extend(scene.windows(args.stride));
     }
-    anyhow::ensure!(!windows.is_empty(), "no windows in {}", args.data.display());
+    anyhow::ensure!(!windows.is_empty(), "no windows in {}", data.display());
     let skipped = windows.iter().filter(|w| w.len() > MAX_AGENTS).count();
     let total = windows.len();
     tracing::info!(windows = total, skipped, samples, "evaluating");
@@ -218,7 +231,15 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Report> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let report = evaluate(&args)?;
+    if let Some(db) = &args.db {
+        let bytes = std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
+        let model = Model::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args.model.display()))?;
+        let report = db::evaluate(&model, args.model_id.as_deref(), db)?;
+        println!("{}", serde_json::to_string(&report)?);
+        return Ok(());
+    }
+    let data = args.data.as_deref().context("--data or --db is required")?;
+    let report = evaluate(&args, data)?;
     println!("{}", serde_json::to_string(&report)?);
     Ok(())
 }

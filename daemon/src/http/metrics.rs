@@ -69,11 +69,12 @@ pub fn render(t: &Telemetry, snap: &Snapshot, now: f64) -> String {
     }
     o.counter("trajaird_messages_valid_total", "Mode S messages accepted (CRC good or repaired).", &t.messages_accepted);
     o.counter("trajaird_crc_repaired_total", "Mode S messages accepted after CRC error correction.", &t.crc_repaired);
-    o.counter("trajaird_crc_rejected_total", "Mode S messages rejected on CRC.", &t.crc_rejected);
+    o.counter("trajaird_crc_rejected_total", "Mode S frames rejected (CRC failed and not repairable, unknown DF, bad length).", &t.crc_rejected);
     o.counter("trajaird_resyncs_total", "Framer resynchronisations on the input stream.", &t.resyncs);
     o.counter("trajaird_garbage_bytes_total", "Input bytes discarded outside any frame.", &t.garbage_bytes);
     o.counter("trajaird_cpr_global_ok_total", "Global CPR position decodes accepted.", &t.cpr_global_ok);
     o.counter("trajaird_cpr_local_ok_total", "Local CPR position decodes accepted.", &t.cpr_local_ok);
+    o.counter("trajaird_fixes_late_total", "Fixes that reached the predict loop after their second closed (not in live windows).", &t.fixes_late);
     o.counter("trajaird_predictions_total", "Per-aircraft predictions made.", &t.predictions);
     o.counter("trajaird_prediction_failures_total", "Scenes the model failed on.", &t.prediction_failures);
     o.counter("trajaird_predictions_scored_total", "Predictions scored against the track that followed.", &t.predictions_scored);

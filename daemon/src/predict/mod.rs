@@ -1,8 +1,9 @@
 //! The predict loop: from frames to a published [`Snapshot`] every second.
 //!
 //! ```text
-//! frames --modes::decode--> tracks::AircraftTable --Fix--> resample::Resampler (1 Hz, runway
-//! frame) --> AgentHistories<_, 11> (scenes) + 1 Hz tracks kept 250 s (page, scoring)
+//! ingest (the recorder's tracker: Mode S, UAT, GDL 90) --LiveBatch: fixes + aircraft-->
+//! resample::Resampler (1 Hz, runway frame) --> AgentHistories<_, 11> (scenes) + 1 Hz tracks
+//! kept 250 s (page, scoring)
 //! tick (1 Hz): close the seconds before now; every aircraft with the 11 s window ending
 //! at the last closed second joins the scene (split into scenes of <= 8, the core's
 //! capacity); the predictor draws N samples (best-of-N); predictions go to the page and to
@@ -29,11 +30,12 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Instant;
 use trajair_core::frame::{LatLon, RunwayFrame, RunwayPoint, KM_PER_FT};
-use trajair_core::framing::FrameKind;
+use crate::pipeline::{AircraftUpdate, LiveBatch};
+use crate::store::FixRow;
+use runner::frame_kind;
 use trajair_core::model::MAX_AGENTS;
-use trajair_core::modes::{self, DecodeOptions, ModeSError};
 use trajair_core::resample::{AgentHistories, FilterConfig, GapFill, Resampler, Sample, TrackPoint as Point1Hz};
-use trajair_core::tracks::{AircraftTable, TrackerConfig, NON_ICAO_FLAG};
+use trajair_core::tracks::{TrackerConfig, NON_ICAO_FLAG};
 
 /// Aircraft the live table, the resampler and the histories hold.
 pub const MAX_LIVE_AIRCRAFT: usize = 256;
@@ -43,6 +45,31 @@ pub const TRACK_KEEP_S: i64 = 250;
 pub const PAGE_TRACK_S: i64 = 120;
 /// Seconds after t0 at which a scene is scored.
 pub const HORIZON_S: i64 = PRED_STEP_S * PRED_POINTS as i64;
+/// TrajAir's gap filling (pandas `interpolate(limit=60)`), live and in `trajaird eval --db`.
+pub const GAP_FILL: GapFill = GapFill::PandasLimit(60);
+
+/// The resampler the live loop runs (TrajAir's filters and gap fill, KBTP runway frame);
+/// `trajaird eval --db` builds the same one to re-derive the windows offline.
+pub fn resampler() -> Box<Resampler<MAX_LIVE_AIRCRAFT>> {
+    Box::new(Resampler::new(RunwayFrame::kbtp(), FilterConfig::default(), GAP_FILL))
+}
+
+/// A recorded fix as the resampler takes it (None without any altitude).
+pub fn sample_of(fix: &FixRow) -> Option<Sample> {
+    let altitude_ft = fix.alt_baro_ft.or(fix.alt_geom_ft)?;
+    Some(Sample {
+        address: fix.tracker_address(),
+        time_s: fix.time,
+        position: LatLon::new(fix.lat, fix.lon),
+        altitude_ft: f64::from(altitude_ft),
+        airborne: !fix.on_ground,
+    })
+}
+
+/// The latent seed of the scene ending at second `end`, chunk `chunk` of that second.
+pub fn scene_seed(base: u64, end: i64, chunk: usize) -> u64 {
+    base.wrapping_add(end as u64).wrapping_add((chunk as u64) << 40)
+}
 
 #[derive(Debug, Clone)]
 pub struct PredictConfig {
@@ -55,7 +82,6 @@ pub struct PredictConfig {
     pub aircraft_stale_after_s: f64,
     /// A prediction older than this is no longer shown.
     pub prediction_shown_s: f64,
-    pub decode: DecodeOptions,
 }
 
 impl Default for PredictConfig {
@@ -66,7 +92,6 @@ impl Default for PredictConfig {
             wind_stale_after_s: 2.0 * 3600.0,
             aircraft_stale_after_s: 15.0,
             prediction_shown_s: 5.0,
-            decode: DecodeOptions::default(),
         }
     }
 }
@@ -124,7 +149,6 @@ struct PendingScene {
 
 #[derive(Default)]
 struct Extra {
-    rssi: Option<f64>,
     /// Earliest position frame not yet in a served prediction: (arrival, its second).
     unserved: Option<(Instant, i64)>,
 }
@@ -132,7 +156,8 @@ struct Extra {
 pub struct LivePipeline {
     config: PredictConfig,
     frame: RunwayFrame,
-    table: Box<AircraftTable<MAX_LIVE_AIRCRAFT>>,
+    /// The aircraft as the recorder's tracker last reported them.
+    aircraft: HashMap<u32, AircraftUpdate>,
     resampler: Box<Resampler<MAX_LIVE_AIRCRAFT>>,
     histories: Box<AgentHistories<MAX_LIVE_AIRCRAFT, OBS_LEN>>,
     tracks: HashMap<u32, VecDeque<(i64, RunwayPoint)>>,
@@ -146,7 +171,6 @@ pub struct LivePipeline {
     last_wind: Option<(f64, f64)>,
     last_scene_second: i64,
     seq: u64,
-    messages: u64,
     telemetry: Arc<Telemetry>,
 }
 
@@ -157,15 +181,11 @@ fn point_array(p: &RunwayPoint) -> [f64; 3] {
 impl LivePipeline {
     pub fn new(config: PredictConfig, predictor: Box<dyn Predictor>, telemetry: Arc<Telemetry>) -> Self {
         let frame = RunwayFrame::kbtp();
-        let tracker = TrackerConfig {
-            receiver: Some(trajair_core::cpr::LatLon { lat: crate::live::KBTP_RECEIVER_LAT, lon: crate::live::KBTP_RECEIVER_LON }),
-            ..TrackerConfig::default()
-        };
         LivePipeline {
             config,
             frame,
-            table: Box::new(AircraftTable::new(tracker)),
-            resampler: Box::new(Resampler::new(frame, FilterConfig::default(), GapFill::PandasLimit(60))),
+            aircraft: HashMap::new(),
+            resampler: resampler(),
             histories: Box::new(AgentHistories::new()),
             tracks: HashMap::new(),
             extra: HashMap::new(),
@@ -177,7 +197,6 @@ impl LivePipeline {
             last_wind: None,
             last_scene_second: i64::MIN,
             seq: 0,
-            messages: 0,
             telemetry,
         }
     }
@@ -190,51 +209,29 @@ impl LivePipeline {
         }
     }
 
-    /// One frame from the input, with its host receive time (Unix s) and arrival instant.
-    pub fn on_frame(&mut self, rx_time: f64, arrival: Instant, kind: FrameKind, signal: Option<u8>, data: &[u8]) {
-        self.telemetry.count_frame(FrameType::from(kind));
-        if !matches!(kind, FrameKind::ModeSShort | FrameKind::ModeSLong) {
-            return;
+    /// One batch from the ingest task: its frames are counted by type, its fixes (made by
+    /// the recorder's tracker, the only one) go to the 1 Hz resampler, and its aircraft
+    /// states replace the ones shown.
+    pub fn on_batch(&mut self, batch: &LiveBatch) {
+        for row in &batch.frames {
+            self.telemetry.count_frame(FrameType::from(frame_kind(row.kind)));
         }
-        let msg = match modes::decode(data, &self.config.decode) {
-            Ok(m) => m,
-            Err(ModeSError::BadCrc { .. }) => {
-                self.telemetry.crc_rejected.fetch_add(1, Ordering::Relaxed);
-                return;
-            }
-            Err(_) => return,
-        };
-        self.telemetry.messages_accepted.fetch_add(1, Ordering::Relaxed);
-        if msg.crc_fixed_bits > 0 {
-            self.telemetry.crc_repaired.fetch_add(1, Ordering::Relaxed);
+        for update in &batch.aircraft {
+            self.aircraft.insert(update.state.address, *update);
         }
-        self.messages += 1;
-        let address = trajair_core::tracks::modes_address(&msg);
-        if self.table.get(address).is_none() {
-            self.telemetry.tracks_all.fetch_add(1, Ordering::Relaxed);
+        for fix in &batch.fixes {
+            self.on_fix(fix, batch.arrived);
         }
-        let fix = self.table.update_modes(&msg, rx_time);
-        if let Some(b) = signal {
-            // Beast signal byte = round(sqrt(power) * 255): dBFS = 20 log10(b / 255).
-            let dbfs = 20.0 * (f64::from(b.max(1)) / 255.0).log10();
-            let e = self.extra.entry(address).or_default();
-            e.rssi = Some(e.rssi.map_or(dbfs, |r| 0.875 * r + 0.125 * dbfs));
-        }
-        let Some(fix) = fix else { return };
-        let altitude_ft = fix.alt_baro_ft.or(fix.alt_geom_ft);
-        let Some(altitude_ft) = altitude_ft else { return };
-        let sample = Sample {
-            address: fix.address,
-            time_s: fix.time_s,
-            position: LatLon::new(fix.lat, fix.lon),
-            altitude_ft: f64::from(altitude_ft),
-            airborne: !fix.on_ground,
-        };
+    }
+
+    /// One fix (recorder's [`FixRow`]) that arrived at `arrival`.
+    pub fn on_fix(&mut self, fix: &FixRow, arrival: Instant) {
+        let Some(sample) = sample_of(fix) else { return };
         let mut points = Vec::new();
         if self.resampler.push(&sample, |p| points.push(p)).is_ok() {
-            let e = self.extra.entry(fix.address).or_default();
+            let e = self.extra.entry(sample.address).or_default();
             if e.unserved.is_none() {
-                e.unserved = Some((arrival, fix.time_s.floor() as i64));
+                e.unserved = Some((arrival, fix.time.floor() as i64));
             }
         }
         for p in points {
@@ -330,10 +327,7 @@ impl LivePipeline {
         }
         self.score(end, &mut out);
         self.forget(now, end);
-        let stats = self.table.stats();
-        self.telemetry.cpr_global_ok.store(stats.fixes_global, Ordering::Relaxed);
-        self.telemetry.cpr_local_ok.store(stats.fixes_local_aircraft + stats.fixes_local_receiver, Ordering::Relaxed);
-        self.telemetry.cpr_global_bad.store(stats.cpr_errors + stats.implausible, Ordering::Relaxed);
+        self.telemetry.fixes_late.store(self.resampler.stats().out_of_order, Ordering::Relaxed);
         out
     }
 
@@ -355,7 +349,7 @@ impl LivePipeline {
                     wind: [wind.x_mps, wind.y_mps],
                 })
                 .collect();
-            let seed = self.config.seed.wrapping_add(end as u64).wrapping_add((chunk_index as u64) << 40);
+            let seed = scene_seed(self.config.seed, end, chunk_index);
             let started = Instant::now();
             let result = self.predictor.predict(&agents, samples, seed);
             self.telemetry.inference_latency.observe_duration(started.elapsed());
@@ -428,7 +422,9 @@ impl LivePipeline {
     }
 
     fn forget(&mut self, now: f64, end: i64) {
-        self.table.evict_silent(now);
+        // The tracker's own eviction rule (300 s silent), applied to the copies shown.
+        let timeout = TrackerConfig::default().eviction_timeout_s;
+        self.aircraft.retain(|_, a| now - a.state.last_seen_s <= timeout);
         let horizon = end - TRACK_KEEP_S;
         self.tracks.retain(|_, t| {
             while t.front().is_some_and(|(s, _)| *s < horizon) {
@@ -436,8 +432,8 @@ impl LivePipeline {
             }
             !t.is_empty()
         });
-        let live: std::collections::HashSet<u32> = self.table.iter().map(|a| a.address).collect();
-        self.extra.retain(|a, _| live.contains(a));
+        let aircraft = &self.aircraft;
+        self.extra.retain(|a, _| aircraft.contains_key(a));
         let shown = self.config.prediction_shown_s;
         self.latest.retain(|_, p| now - p.t0 <= shown + 1.0);
     }
@@ -456,9 +452,10 @@ impl LivePipeline {
             }
         }
         let mut aircraft: Vec<AircraftState> = self
-            .table
-            .iter()
-            .map(|a| {
+            .aircraft
+            .values()
+            .map(|u| {
+                let a = &u.state;
                 let position = a.position;
                 let alt = a.alt_baro_ft.or(a.alt_geom_ft);
                 let runway = position.and_then(|(p, _)| {
@@ -482,7 +479,7 @@ impl LivePipeline {
                     last_seen_unix: a.last_seen_s,
                     last_pos_unix: position.map(|(_, t)| t),
                     messages: u64::from(a.messages),
-                    rssi: self.extra.get(&a.address).and_then(|e| e.rssi),
+                    rssi: u.rssi,
                     runway_km: runway,
                 }
             })
@@ -508,7 +505,7 @@ impl LivePipeline {
         Snapshot {
             now,
             seq: self.seq,
-            messages: self.messages,
+            messages: self.aircraft.values().map(|a| u64::from(a.state.messages)).sum(),
             model_id: self.predictor.id().to_string(),
             samples_per_prediction: scene_samples,
             aircraft,

@@ -2,7 +2,7 @@
 //! Beast output as tasks beside the recorder's (see `pipeline` for those).
 //!
 //! ```text
-//! ingest --broadcast FrameBatch--> predict task (owns LivePipeline) --watch Arc<Snapshot>--> HTTP
+//! ingest --broadcast LiveBatch--> predict task (owns LivePipeline) --watch Arc<Snapshot>--> HTTP
 //!                                      |  `--> BeastHub --broadcast--> Beast clients
 //! metar --watch MetarRow-------------->|  `--> StoreCommand::Predictions --> db writer
 //! ```
@@ -87,7 +87,7 @@ impl ServeConfig {
     }
 }
 
-fn frame_kind(k: StoredKind) -> FrameKind {
+pub(crate) fn frame_kind(k: StoredKind) -> FrameKind {
     match k {
         StoredKind::ModeAc => FrameKind::ModeAc,
         StoredKind::ModeSShort => FrameKind::ModeSShort,
@@ -194,23 +194,8 @@ async fn predict_task(
         // Short real-time naps: a test clock may run faster than real time.
         let wait = Duration::from_secs_f64((next_tick - shared.clock.now_unix()).clamp(0.0, 0.1));
         tokio::select! {
-            batch = frames.recv() => match batch {
-                Ok(batch) => {
-                    let arrival = Instant::now();
-                    for row in batch.iter() {
-                        let kind = frame_kind(row.kind);
-                        if matches!(kind, FrameKind::ModeAc | FrameKind::ModeSShort | FrameKind::ModeSLong) {
-                            let _ = hub.send(row.device_ticks, row.signal, &row.bytes);
-                        }
-                        pipeline.on_frame(row.rx_time, arrival, kind, row.signal, &row.bytes);
-                    }
-                }
-                Err(broadcast::error::RecvError::Lagged(n)) => {
-                    // The recorder still stored them; only the live picture missed them.
-                    telemetry.live_batches_skipped.fetch_add(n, Ordering::Relaxed);
-                    tracing::warn!(frames_batches = n, "predict loop fell behind the input; batches skipped");
-                }
-                Err(broadcast::error::RecvError::Closed) => return,
+            batch = frames.recv() => if !take_batch(batch, &mut pipeline, &hub, &telemetry) {
+                return;
             },
             changed = metar.changed(), if metar_open => {
                 if changed.is_err() {
@@ -228,7 +213,24 @@ async fn predict_task(
                     continue;
                 }
                 next_tick = next_second(now);
+                // Whatever the ingest task sent before this tick belongs to the seconds it
+                // closes: take it first, so a busy scheduler does not make fixes late.
+                loop {
+                    match frames.try_recv() {
+                        Err(broadcast::error::TryRecvError::Empty) => break,
+                        Err(broadcast::error::TryRecvError::Closed) => return,
+                        Err(broadcast::error::TryRecvError::Lagged(n)) => {
+                            if !take_batch(Err(broadcast::error::RecvError::Lagged(n)), &mut pipeline, &hub, &telemetry) {
+                                return;
+                            }
+                        }
+                        Ok(batch) => {
+                            take_batch(Ok(batch), &mut pipeline, &hub, &telemetry);
+                        }
+                    }
+                }
                 let out = pipeline.tick(now);
+                copy_ingest_counters(&shared, &telemetry);
                 let framer = shared.ingest.framer.lock().map(|f| f.clone()).unwrap_or_default();
                 telemetry.resyncs.store(framer.resyncs, Ordering::Relaxed);
                 telemetry.garbage_bytes.store(framer.garbage_bytes, Ordering::Relaxed);
@@ -244,6 +246,50 @@ async fn predict_task(
                 }
             }
         }
+    }
+}
+
+/// One batch from the ingest broadcast into the Beast output and the pipeline; false once
+/// the ingest task is gone.
+fn take_batch(
+    batch: Result<crate::pipeline::FrameBatch, broadcast::error::RecvError>,
+    pipeline: &mut LivePipeline,
+    hub: &BeastHub,
+    telemetry: &Telemetry,
+) -> bool {
+    match batch {
+        Ok(batch) => {
+            for row in &batch.frames {
+                if matches!(frame_kind(row.kind), FrameKind::ModeAc | FrameKind::ModeSShort | FrameKind::ModeSLong) {
+                    let _ = hub.send(row.device_ticks, row.signal, &row.bytes);
+                }
+            }
+            pipeline.on_batch(&batch);
+            true
+        }
+        Err(broadcast::error::RecvError::Lagged(n)) => {
+            // The recorder still stored them; only the live picture missed them.
+            telemetry.live_batches_skipped.fetch_add(n, Ordering::Relaxed);
+            tracing::warn!(frames_batches = n, "predict loop fell behind the input; batches skipped");
+            true
+        }
+        Err(broadcast::error::RecvError::Closed) => false,
+    }
+}
+
+/// The decode and tracker counters belong to the ingest task (the only decoder); /metrics
+/// and stats.json read them through the telemetry.
+fn copy_ingest_counters(shared: &Shared, telemetry: &Telemetry) {
+    let i = &shared.ingest;
+    let get = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
+    telemetry.messages_accepted.store(get(&i.modes_decoded), Ordering::Relaxed);
+    telemetry.crc_repaired.store(get(&i.modes_crc_repaired), Ordering::Relaxed);
+    telemetry.crc_rejected.store(get(&i.modes_rejected), Ordering::Relaxed);
+    telemetry.tracks_all.store(get(&i.aircraft_seen), Ordering::Relaxed);
+    if let Ok(t) = i.tracker.lock() {
+        telemetry.cpr_global_ok.store(t.fixes_global, Ordering::Relaxed);
+        telemetry.cpr_local_ok.store(t.fixes_local_aircraft + t.fixes_local_receiver, Ordering::Relaxed);
+        telemetry.cpr_global_bad.store(t.cpr_errors + t.implausible, Ordering::Relaxed);
     }
 }
 

@@ -1,0 +1,362 @@
+//! `trajaird eval --db`: the offline path over what the live loop recorded, so a site can
+//! check its predictions and live accuracy (issue 7) against an independent recomputation.
+//!
+//! From the recorder's database (schema: `store::schema`, migration 2 for predictions):
+//! 1. the recorded fixes, in the order they were stored, through the 1 Hz resampler the
+//!    live loop uses (`predict::resampler`: TrajAir's filters, gap fill, runway frame), in
+//!    one batch instead of second by second;
+//! 2. every stored scene (rows sharing `t0` and `seed`, in address order) rebuilt from those
+//!    tracks: the 11 points `t0-10 ..= t0` of each of its aircraft and the wind stored with
+//!    it, run through eval's own int8 loop (encode once, `samples` decoder passes, z from
+//!    `ZGenerator(seed)`);
+//! 3. each scene scored as the live loop does (trajairnet.md 1.6, joint best-of-N over the
+//!    agents whose 120 s afterwards were all observed), averaged per UTC hour and day.
+//!
+//! The report counts how many stored predictions and scores the offline results equal bit
+//! for bit (points compared as the f32 the store keeps, scores as f64).
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+use anyhow::{bail, Context};
+use rusqlite::{Connection, OpenFlags};
+use serde::Serialize;
+use trajair_core::model::{AgentInput, AgentPrediction, Latent, LatentKind, Model, Scratch, ZGenerator, MAX_AGENTS, MAX_LATENT};
+
+use super::trajair_data::{ade_fde, OBS_LEN, PRED_POINTS};
+use crate::predict::{self, store::encode_points};
+use crate::store::FixRow;
+
+const PRED_STEP_S: i64 = 10;
+const HORIZON_S: i64 = PRED_STEP_S * PRED_POINTS as i64;
+
+/// Mean ADE/FDE of the scenes scored in one UTC period.
+#[derive(Serialize, Debug, Clone, PartialEq)]
+pub struct Bucket {
+    pub start: i64,
+    pub windows: u64,
+    pub ade_km: f64,
+    pub fde_km: f64,
+}
+
+/// How the offline results compare with what the live loop stored.
+#[derive(Serialize, Debug, Default, Clone, PartialEq)]
+pub struct Agreement {
+    /// Stored prediction rows whose points equal the offline ones bit for bit.
+    pub predictions_equal: usize,
+    pub predictions_differ: usize,
+    /// Largest |live - offline| over every point of the rows that differ (km).
+    pub max_point_diff_km: f64,
+    pub scores_equal: usize,
+    pub scores_differ: usize,
+    /// Scenes the live loop scored but offline could not (or the reverse).
+    pub scores_only_live: usize,
+    pub scores_only_offline: usize,
+}
+
+#[derive(Serialize, Debug)]
+pub struct DbReport {
+    pub scenes: usize,
+    pub prediction_rows: usize,
+    /// Scenes whose 11 s are not all in the offline tracks (not recomputed).
+    pub scenes_incomplete_offline: usize,
+    pub fixes: usize,
+    pub scored_windows: usize,
+    pub unscorable_windows: usize,
+    /// Means over scored scenes.
+    pub ade_km: f64,
+    pub fde_km: f64,
+    pub hourly: Vec<Bucket>,
+    pub daily: Vec<Bucket>,
+    pub live: Agreement,
+}
+
+struct StoredRow {
+    address: u32,
+    points: Vec<u8>,
+}
+
+struct StoredScene {
+    t0: i64,
+    seed: u64,
+    samples: usize,
+    wind: [f64; 2],
+    rows: Vec<StoredRow>,
+}
+
+fn open(db: &Path) -> anyhow::Result<Connection> {
+    let conn = Connection::open_with_flags(db, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
+        .with_context(|| format!("opening {} read-only", db.display()))?;
+    let version: u32 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
+    if version < 2 {
+        bail!("{}: schema version {version} has no predictions (trajaird run writes them from version 2)", db.display());
+    }
+    Ok(conn)
+}
+
+fn read_fixes(conn: &Connection) -> anyhow::Result<Vec<FixRow>> {
+    let mut st = conn.prepare("SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, on_ground FROM fixes ORDER BY id")?;
+    let rows = st.query_map([], |r| {
+        Ok(FixRow {
+            time: r.get(0)?,
+            address: r.get::<_, i64>(1)? as u32 & 0xFF_FFFF,
+            non_icao: r.get::<_, i64>(2)? != 0,
+            lat: r.get(3)?,
+            lon: r.get(4)?,
+            alt_baro_ft: r.get(5)?,
+            alt_geom_ft: r.get(6)?,
+            gs_kt: None,
+            track_deg: None,
+            vert_rate_fpm: None,
+            on_ground: r.get::<_, i64>(7)? != 0,
+            source_kind: None,
+        })
+    })?;
+    rows.collect::<Result<Vec<_>, _>>().context("reading fixes")
+}
+
+fn read_scenes(conn: &Connection, model_id: &str) -> anyhow::Result<(Vec<StoredScene>, usize)> {
+    let mut st = conn.prepare("SELECT t0, address, seed, samples, wind_x, wind_y, points FROM predictions WHERE model_id = ?1 ORDER BY id")?;
+    let mut rows = st.query([model_id])?;
+    let mut scenes: Vec<StoredScene> = Vec::new();
+    let mut n = 0;
+    while let Some(r) = rows.next()? {
+        let t0: f64 = r.get(0)?;
+        let seed = r.get::<_, i64>(2)? as u64;
+        let row = StoredRow { address: r.get::<_, i64>(1)? as u32, points: r.get(6)? };
+        n += 1;
+        match scenes.last_mut() {
+            Some(s) if s.t0 == t0 as i64 && s.seed == seed => s.rows.push(row),
+            _ => scenes.push(StoredScene {
+                t0: t0 as i64,
+                seed,
+                samples: r.get::<_, i64>(3)? as usize,
+                wind: [r.get(4)?, r.get(5)?],
+                rows: vec![row],
+            }),
+        }
+    }
+    Ok((scenes, n))
+}
+
+fn read_scores(conn: &Connection, model_id: &str) -> anyhow::Result<HashMap<(i64, u64), (f64, f64)>> {
+    let mut st = conn.prepare("SELECT t0, seed, ade_km, fde_km FROM prediction_scores WHERE model_id = ?1")?;
+    let rows = st.query_map([model_id], |r| Ok(((r.get::<_, f64>(0)? as i64, r.get::<_, i64>(1)? as u64), (r.get(2)?, r.get(3)?))))?;
+    rows.collect::<Result<HashMap<_, _>, _>>().context("reading scores")
+}
+
+/// The 1 Hz tracks the resampler makes of the fixes: address -> second -> (x, y, z) km.
+fn tracks(fixes: &[FixRow]) -> HashMap<u32, BTreeMap<i64, [f64; 3]>> {
+    let mut resampler = predict::resampler();
+    let mut out: HashMap<u32, BTreeMap<i64, [f64; 3]>> = HashMap::new();
+    let mut sink = |p: trajair_core::resample::TrackPoint| {
+        out.entry(p.address).or_default().insert(p.second, [p.point.x_km, p.point.y_km, p.point.z_km]);
+    };
+    for fix in fixes {
+        if let Some(sample) = predict::sample_of(fix) {
+            let _ = resampler.push(&sample, &mut sink);
+        }
+    }
+    resampler.flush(&mut sink);
+    out
+}
+
+fn observed(track: &BTreeMap<i64, [f64; 3]>, t0: i64) -> Option<[[f64; 3]; OBS_LEN]> {
+    let mut obs = [[0.0; 3]; OBS_LEN];
+    for (t, o) in obs.iter_mut().enumerate() {
+        *o = *track.get(&(t0 - (OBS_LEN as i64 - 1) + t as i64))?;
+    }
+    Some(obs)
+}
+
+/// The 12 points after `t0` if every second of the 120 s is in the track.
+fn truth(track: &BTreeMap<i64, [f64; 3]>, t0: i64) -> Option<[[f64; 3]; PRED_POINTS]> {
+    if track.range(t0 + 1..=t0 + HORIZON_S).count() != HORIZON_S as usize {
+        return None;
+    }
+    let mut out = [[0.0; 3]; PRED_POINTS];
+    for (k, p) in out.iter_mut().enumerate() {
+        *p = track[&(t0 + PRED_STEP_S * (k as i64 + 1))];
+    }
+    Some(out)
+}
+
+/// `[sample][agent]` predictions of one scene, eval's way.
+fn predict_scene(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, obs: &[[[f64; 3]; OBS_LEN]], wind: [f64; 2], samples: usize, seed: u64) -> anyhow::Result<Vec<Vec<[[f64; 3]; PRED_POINTS]>>> {
+    let inputs: Vec<AgentInput> = obs
+        .iter()
+        .map(|o| {
+            let mut i = AgentInput::default();
+            i.obs[..OBS_LEN].copy_from_slice(o);
+            for w in i.wind[..OBS_LEN].iter_mut() {
+                *w = wind;
+            }
+            i
+        })
+        .collect();
+    model.encode(&inputs, scratch)?;
+    let mut gen = ZGenerator::new(seed);
+    let mut z = [0i8; MAX_LATENT];
+    let zl = model.config().latent_size;
+    let mut out = Vec::with_capacity(samples);
+    for k in 0..samples {
+        let latent = match model.config().latent {
+            LatentKind::Modes => Latent::Mode(k),
+            LatentKind::Cvae => {
+                gen.fill(model, &mut z)?;
+                Latent::Codes(&z[..zl])
+            }
+        };
+        let mut pred = [AgentPrediction::default(); MAX_AGENTS];
+        model.decode(latent, scratch, &mut pred)?;
+        out.push(
+            pred[..obs.len()]
+                .iter()
+                .map(|p| {
+                    let mut t = [[0.0; 3]; PRED_POINTS];
+                    t.copy_from_slice(&p.points[..PRED_POINTS]);
+                    t
+                })
+                .collect(),
+        );
+    }
+    Ok(out)
+}
+
+/// Joint best-of-N over the scorable agents: (ADE, FDE) of the sample with the lowest
+/// agent-mean ADE (the first of equals).
+fn score(samples: &[Vec<[[f64; 3]; PRED_POINTS]>], truth: &[Option<[[f64; 3]; PRED_POINTS]>]) -> Option<(f64, f64)> {
+    let scored = truth.iter().flatten().count();
+    if scored == 0 {
+        return None;
+    }
+    let mut best: Option<(f64, f64)> = None;
+    for sample in samples {
+        let (mut sa, mut sf) = (0.0, 0.0);
+        for (pred, t) in sample.iter().zip(truth) {
+            if let Some(t) = t {
+                let (a, f) = ade_fde(pred, t);
+                sa += a;
+                sf += f;
+            }
+        }
+        let (ma, mf) = (sa / scored as f64, sf / scored as f64);
+        if best.is_none_or(|(b, _)| ma < b) {
+            best = Some((ma, mf));
+        }
+    }
+    best
+}
+
+fn max_diff(live: &[u8], offline: &[u8]) -> f64 {
+    let f = |b: &[u8]| b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>();
+    let (a, b) = (f(live), f(offline));
+    if a.len() != b.len() {
+        return f64::INFINITY;
+    }
+    a.iter().zip(&b).map(|(x, y)| f64::from((x - y).abs())).fold(0.0, f64::max)
+}
+
+fn buckets(m: &BTreeMap<i64, (u64, f64, f64)>) -> Vec<Bucket> {
+    m.iter().map(|(&start, &(n, a, f))| Bucket { start, windows: n, ade_km: a / n as f64, fde_km: f / n as f64 }).collect()
+}
+
+/// The one model that predicted in `db` (an error naming them when there are several).
+fn only_model_id(conn: &Connection, db: &Path) -> anyhow::Result<String> {
+    let mut st = conn.prepare("SELECT DISTINCT model_id FROM predictions")?;
+    let ids = st.query_map([], |r| r.get::<_, String>(0))?.collect::<Result<Vec<_>, _>>()?;
+    match ids.as_slice() {
+        [one] => Ok(one.clone()),
+        [] => bail!("{}: no predictions stored", db.display()),
+        many => bail!("{}: predictions by several models ({}); name one with --model-id", db.display(), many.join(", ")),
+    }
+}
+
+/// Recomputes with `model` the predictions stored in `db` by `model_id` (default: the only
+/// model there).
+pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow::Result<DbReport> {
+    let conn = open(db)?;
+    let model_id = match model_id {
+        Some(m) => m.to_string(),
+        None => only_model_id(&conn, db)?,
+    };
+    let model_id = model_id.as_str();
+    let fixes = read_fixes(&conn)?;
+    let (scenes, prediction_rows) = read_scenes(&conn, model_id)?;
+    if scenes.is_empty() {
+        bail!("{}: no predictions by model {model_id:?} (see `SELECT DISTINCT model_id FROM predictions`)", db.display());
+    }
+    let live_scores = read_scores(&conn, model_id)?;
+    let tracks = tracks(&fixes);
+    tracing::info!(fixes = fixes.len(), aircraft = tracks.len(), scenes = scenes.len(), "recomputing the live scenes");
+    let mut scratch: Box<Scratch<MAX_AGENTS>> = Box::new(Scratch::new());
+    let mut agreement = Agreement::default();
+    let (mut incomplete, mut unscorable) = (0, 0);
+    let (mut sum_ade, mut sum_fde, mut scored) = (0.0, 0.0, 0usize);
+    let mut hourly: BTreeMap<i64, (u64, f64, f64)> = BTreeMap::new();
+    let mut daily: BTreeMap<i64, (u64, f64, f64)> = BTreeMap::new();
+    let mut offline_scored = std::collections::HashSet::new();
+    for (i, scene) in scenes.iter().enumerate() {
+        if i % 1000 == 999 {
+            tracing::info!("{}/{} scenes", i + 1, scenes.len());
+        }
+        let empty = BTreeMap::new();
+        let agent_tracks: Vec<&BTreeMap<i64, [f64; 3]>> = scene.rows.iter().map(|r| tracks.get(&r.address).unwrap_or(&empty)).collect();
+        let Some(obs) = agent_tracks.iter().map(|t| observed(t, scene.t0)).collect::<Option<Vec<_>>>() else {
+            incomplete += 1;
+            agreement.predictions_differ += scene.rows.len();
+            agreement.max_point_diff_km = f64::INFINITY;
+            continue;
+        };
+        if obs.len() > MAX_AGENTS {
+            bail!("scene at {} has {} agents, more than the core's {MAX_AGENTS}", scene.t0, obs.len());
+        }
+        let predictions = predict_scene(model, &mut scratch, &obs, scene.wind, scene.samples, scene.seed)?;
+        for (a, row) in scene.rows.iter().enumerate() {
+            let per_sample: Vec<[[f64; 3]; PRED_POINTS]> = predictions.iter().map(|s| s[a]).collect();
+            let offline = encode_points(&per_sample);
+            if offline == row.points {
+                agreement.predictions_equal += 1;
+            } else {
+                agreement.predictions_differ += 1;
+                agreement.max_point_diff_km = agreement.max_point_diff_km.max(max_diff(&row.points, &offline));
+            }
+        }
+        let truth: Vec<Option<[[f64; 3]; PRED_POINTS]>> = agent_tracks.iter().map(|t| truth(t, scene.t0)).collect();
+        let key = (scene.t0, scene.seed);
+        match (score(&predictions, &truth), live_scores.get(&key)) {
+            (Some((ade, fde)), live) => {
+                offline_scored.insert(key);
+                match live {
+                    Some(&(la, lf)) if la == ade && lf == fde => agreement.scores_equal += 1,
+                    Some(_) => agreement.scores_differ += 1,
+                    None => agreement.scores_only_offline += 1,
+                }
+                sum_ade += ade;
+                sum_fde += fde;
+                scored += 1;
+                for (map, period) in [(&mut hourly, 3600), (&mut daily, 86_400)] {
+                    let e = map.entry(scene.t0.div_euclid(period) * period).or_default();
+                    e.0 += 1;
+                    e.1 += ade;
+                    e.2 += fde;
+                }
+            }
+            (None, _) => unscorable += 1,
+        }
+    }
+    agreement.scores_only_live = live_scores.keys().filter(|k| !offline_scored.contains(k)).count();
+    let n = scored.max(1) as f64;
+    Ok(DbReport {
+        scenes: scenes.len(),
+        prediction_rows,
+        scenes_incomplete_offline: incomplete,
+        fixes: fixes.len(),
+        scored_windows: scored,
+        unscorable_windows: unscorable,
+        ade_km: sum_ade / n,
+        fde_km: sum_fde / n,
+        hourly: buckets(&hourly),
+        daily: buckets(&daily),
+        live: agreement,
+    })
+}
