@@ -45,6 +45,8 @@ pub const TRACK_KEEP_S: i64 = 250;
 pub const PAGE_TRACK_S: i64 = 120;
 /// Seconds after t0 at which a scene is scored.
 pub const HORIZON_S: i64 = PRED_STEP_S * PRED_POINTS as i64;
+/// The 1 Hz tick runs this long after each whole second (then closes the second before).
+pub const TICK_AFTER_SECOND_S: f64 = 0.05;
 /// TrajAir's gap filling (pandas `interpolate(limit=60)`), live and in `trajaird eval --db`.
 pub const GAP_FILL: GapFill = GapFill::PandasLimit(60);
 

@@ -293,7 +293,7 @@ fn copy_ingest_counters(shared: &Shared, telemetry: &Telemetry) {
     }
 }
 
-/// 50 ms after the next whole second: the resampler closes a second once the clock passed it.
+/// Just after the next whole second: the resampler closes a second once the clock passed it.
 fn next_second(now: f64) -> f64 {
-    now.floor() + 1.05
+    now.floor() + 1.0 + super::TICK_AFTER_SECOND_S
 }

@@ -255,3 +255,4 @@ fn constant_velocity_is_zero_acceleration_verlet() {
     assert!((cv[11][0] - 13.0).abs() < 1e-12);
     assert!((cv[11][2] - (0.6 + 12.0 * 0.1)).abs() < 1e-12);
 }
+

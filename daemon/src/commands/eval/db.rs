@@ -3,8 +3,11 @@
 //!
 //! From the recorder's database (schema: `store::schema`, migration 2 for predictions):
 //! 1. the recorded fixes, in the order they were stored, through the 1 Hz resampler the
-//!    live loop uses (`predict::resampler`: TrajAir's filters, gap fill, runway frame), in
-//!    one batch instead of second by second;
+//!    live loop uses (`predict::resampler`: TrajAir's filters, gap fill, runway frame),
+//!    with the live loop's tick schedule (every second closed at `+1 s +
+//!    TICK_AFTER_SECOND_S`), noting when each 1 Hz point became known: a gap is filled only
+//!    when the aircraft is seen again, so the live loop, scoring at +120 s, cannot use a
+//!    fill that comes later, and neither does this;
 //! 2. every stored scene (rows sharing `t0` and `seed`, in address order) rebuilt from those
 //!    tracks: the 11 points `t0-10 ..= t0` of each of its aircraft and the wind stored with
 //!    it, run through eval's own int8 loop (encode once, `samples` decoder passes, z from
@@ -144,38 +147,56 @@ fn read_scores(conn: &Connection, model_id: &str) -> anyhow::Result<HashMap<(i64
     rows.collect::<Result<HashMap<_, _>, _>>().context("reading scores")
 }
 
-/// The 1 Hz tracks the resampler makes of the fixes: address -> second -> (x, y, z) km.
-fn tracks(fixes: &[FixRow]) -> HashMap<u32, BTreeMap<i64, [f64; 3]>> {
+/// One 1 Hz point and the time (Unix s) the live loop had it.
+#[derive(Clone, Copy)]
+struct Known {
+    point: [f64; 3],
+    at: f64,
+}
+
+type Track = BTreeMap<i64, Known>;
+
+/// The 1 Hz tracks the resampler makes of the fixes: address -> second -> point.
+fn tracks(fixes: &[FixRow]) -> HashMap<u32, Track> {
     let mut resampler = predict::resampler();
-    let mut out: HashMap<u32, BTreeMap<i64, [f64; 3]>> = HashMap::new();
-    let mut sink = |p: trajair_core::resample::TrackPoint| {
-        out.entry(p.address).or_default().insert(p.second, [p.point.x_km, p.point.y_km, p.point.z_km]);
+    let mut out: HashMap<u32, Track> = HashMap::new();
+    let mut keep = |p: trajair_core::resample::TrackPoint, at: f64| {
+        out.entry(p.address).or_default().insert(p.second, Known { point: [p.point.x_km, p.point.y_km, p.point.z_km], at });
     };
+    let tick = |second: i64| second as f64 + 1.0 + predict::TICK_AFTER_SECOND_S;
+    let mut next = fixes.first().map_or(0, |f| f.time.floor() as i64);
     for fix in fixes {
+        while tick(next) <= fix.time {
+            resampler.advance(tick(next), |p| keep(p, tick(next)));
+            next += 1;
+        }
         if let Some(sample) = predict::sample_of(fix) {
-            let _ = resampler.push(&sample, &mut sink);
+            let _ = resampler.push(&sample, |p| keep(p, fix.time));
         }
     }
-    resampler.flush(&mut sink);
+    // The live loop goes on ticking after the last fix.
+    resampler.advance(tick(next), |p| keep(p, tick(next)));
     out
 }
 
-fn observed(track: &BTreeMap<i64, [f64; 3]>, t0: i64) -> Option<[[f64; 3]; OBS_LEN]> {
+fn observed(track: &Track, t0: i64) -> Option<[[f64; 3]; OBS_LEN]> {
     let mut obs = [[0.0; 3]; OBS_LEN];
     for (t, o) in obs.iter_mut().enumerate() {
-        *o = *track.get(&(t0 - (OBS_LEN as i64 - 1) + t as i64))?;
+        *o = track.get(&(t0 - (OBS_LEN as i64 - 1) + t as i64))?.point;
     }
     Some(obs)
 }
 
-/// The 12 points after `t0` if every second of the 120 s is in the track.
-fn truth(track: &BTreeMap<i64, [f64; 3]>, t0: i64) -> Option<[[f64; 3]; PRED_POINTS]> {
-    if track.range(t0 + 1..=t0 + HORIZON_S).count() != HORIZON_S as usize {
+/// The 12 points after `t0` if every second of the 120 s was known at the tick that closes
+/// `t0 + 120` (when the live loop scores).
+fn truth(track: &Track, t0: i64) -> Option<[[f64; 3]; PRED_POINTS]> {
+    let scored_at = (t0 + HORIZON_S) as f64 + 1.0 + predict::TICK_AFTER_SECOND_S;
+    if track.range(t0 + 1..=t0 + HORIZON_S).filter(|(_, k)| k.at <= scored_at).count() != HORIZON_S as usize {
         return None;
     }
     let mut out = [[0.0; 3]; PRED_POINTS];
     for (k, p) in out.iter_mut().enumerate() {
-        *p = track[&(t0 + PRED_STEP_S * (k as i64 + 1))];
+        *p = track[&(t0 + PRED_STEP_S * (k as i64 + 1))].point;
     }
     Some(out)
 }
@@ -299,8 +320,8 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         if i % 1000 == 999 {
             tracing::info!("{}/{} scenes", i + 1, scenes.len());
         }
-        let empty = BTreeMap::new();
-        let agent_tracks: Vec<&BTreeMap<i64, [f64; 3]>> = scene.rows.iter().map(|r| tracks.get(&r.address).unwrap_or(&empty)).collect();
+        let empty = Track::new();
+        let agent_tracks: Vec<&Track> = scene.rows.iter().map(|r| tracks.get(&r.address).unwrap_or(&empty)).collect();
         let Some(obs) = agent_tracks.iter().map(|t| observed(t, scene.t0)).collect::<Option<Vec<_>>>() else {
             incomplete += 1;
             agreement.predictions_differ += scene.rows.len();
