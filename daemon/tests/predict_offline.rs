@@ -48,9 +48,12 @@ fn metric(port: u16, name: &str) -> f64 {
         .sum()
 }
 
+/// One aircraft's 1 Hz track: second -> (x, y, z) km.
+type Track = BTreeMap<i64, [f64; 3]>;
+
 /// Scene rows: hex -> frame -> (x, y, z) km.
-fn scene(path: &Path) -> HashMap<String, BTreeMap<i64, [f64; 3]>> {
-    let mut m: HashMap<String, BTreeMap<i64, [f64; 3]>> = HashMap::new();
+fn scene(path: &Path) -> HashMap<String, Track> {
+    let mut m: HashMap<String, Track> = HashMap::new();
     for line in std::fs::read_to_string(path).unwrap().lines() {
         let v: Vec<f64> = line.split_whitespace().map(|x| x.parse().unwrap()).collect();
         m.entry(format!("{:06x}", v[1] as u32)).or_default().insert(v[0] as i64, [v[2], v[3], v[4]]);
@@ -60,7 +63,7 @@ fn scene(path: &Path) -> HashMap<String, BTreeMap<i64, [f64; 3]>> {
 
 /// The scene position at time `t` (frames), linear between rows: at a half second it is the
 /// midpoint, which is what a 1 Hz bin holding one message of each of two rows averages to.
-fn scene_at(rows: &BTreeMap<i64, [f64; 3]>, t: f64) -> Option<[f64; 3]> {
+fn scene_at(rows: &Track, t: f64) -> Option<[f64; 3]> {
     let f = t.floor() as i64;
     let a = rows.get(&f)?;
     let w = t - f as f64;
@@ -76,7 +79,7 @@ fn within_quanta(p: &[f64; 3], q: &[f64; 3]) -> bool {
 }
 
 struct Run {
-    tracks: HashMap<String, BTreeMap<i64, [f64; 3]>>,
+    tracks: HashMap<String, Track>,
     predicted: std::collections::BTreeSet<String>,
     accuracy: serde_json::Value,
     fixes_late: f64,
@@ -97,7 +100,7 @@ fn run_capture(name: &str, capture: &Path, format: &str, speed: u32) -> Run {
         let (capture, tty) = (capture.to_path_buf(), cable.replay_tty.clone());
         std::thread::spawn(move || replay(&capture, &tty, &["--speed", &speed.to_string()]))
     };
-    let mut tracks: HashMap<String, BTreeMap<i64, [f64; 3]>> = HashMap::new();
+    let mut tracks: HashMap<String, Track> = HashMap::new();
     let mut predicted = std::collections::BTreeSet::new();
     let mut last_point = i64::MIN;
     let started = Instant::now();
@@ -184,8 +187,8 @@ fn assert_live_equals_offline(run: &Run) -> serde_json::Value {
 
 /// The daemon's 1 Hz points are scene rows (or midpoints of two consecutive rows, when its
 /// seconds straddle the scene's) within the CPR and altitude quanta, at one time offset.
-fn assert_positions_follow_the_scene(run: &Run, scene: &HashMap<String, BTreeMap<i64, [f64; 3]>>) {
-    let points: Vec<(&BTreeMap<i64, [f64; 3]>, i64, [f64; 3])> = run
+fn assert_positions_follow_the_scene(run: &Run, scene: &HashMap<String, Track>) {
+    let points: Vec<(&Track, i64, [f64; 3])> = run
         .tracks
         .iter()
         .flat_map(|(hex, t)| {
