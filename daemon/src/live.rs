@@ -376,6 +376,18 @@ pub struct Telemetry {
     pub tracks_all: AtomicU64,
     pub tracks_single_message: AtomicU64,
     pub strong_signals: AtomicU64,
+    /// Replies for addresses not heard in an all-call or squitter (readsb's unknown_icao).
+    pub unknown_icao: AtomicU64,
+    /// Positions beyond the receiver range / failing the speed check.
+    pub cpr_range: AtomicU64,
+    pub cpr_speed: AtomicU64,
+    /// CPR messages not resolvable yet (no pair, no reference).
+    pub cpr_skipped: AtomicU64,
+    pub cpr_local_aircraft: AtomicU64,
+    pub cpr_local_receiver: AtomicU64,
+    /// Signal power sum (linear, x 1e9) and frames summed, for the mean signal level.
+    pub signal_power_e9: AtomicU64,
+    pub signal_frames: AtomicU64,
     pub predictions: AtomicU64,
     pub prediction_failures: AtomicU64,
     pub predictions_scored: AtomicU64,

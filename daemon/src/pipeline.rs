@@ -101,6 +101,14 @@ pub struct IngestStats {
     pub aircraft: AtomicU64,
     /// Addresses that entered the table (tar1090's `tracks.all`).
     pub aircraft_seen: AtomicU64,
+    /// ES airborne / surface position messages decoded (stats.json `cpr.airborne/surface`).
+    pub cpr_airborne: AtomicU64,
+    pub cpr_surface: AtomicU64,
+    /// Frames stronger than -3 dBFS (readsb's `strong_signals`).
+    pub strong_signals: AtomicU64,
+    /// Sum of the signal power (linear, x 1e9) and the frames counted, for the mean level.
+    pub signal_power_e9: AtomicU64,
+    pub signal_frames: AtomicU64,
     /// The tracker's CPR and eviction counters.
     pub tracker: Mutex<tracks::TrackStats>,
 }
@@ -197,6 +205,20 @@ struct TrackStage {
     rssi: std::collections::HashMap<u32, f64>,
 }
 
+fn count_position_kind(msg: &modes::Message, stats: &IngestStats) {
+    use modes::{es::Me, Body};
+    let me = match &msg.body {
+        Body::ExtendedSquitter { me, .. } => me,
+        Body::ExtendedSquitterNonTransponder { me: Some(me), .. } => me,
+        _ => return,
+    };
+    match me {
+        Me::AirbornePosition { .. } => stats.cpr_airborne.fetch_add(1, Ordering::Relaxed),
+        Me::SurfacePosition { .. } => stats.cpr_surface.fetch_add(1, Ordering::Relaxed),
+        _ => 0,
+    };
+}
+
 /// dBFS of a frame: dump978's own figure, else the Beast signal byte
 /// (`round(sqrt(power) * 255)`, so dBFS = 20 log10(b / 255), as readsb reports it).
 fn frame_dbfs(row: &RawFrameRow) -> Option<f64> {
@@ -256,6 +278,7 @@ impl TrackStage {
                 match modes::decode(&row.bytes, &self.options) {
                     Ok(msg) => {
                         stats.modes_decoded.fetch_add(1, Ordering::Relaxed);
+                        count_position_kind(&msg, stats);
                         if msg.crc_fixed_bits > 0 {
                             stats.modes_crc_repaired.fetch_add(1, Ordering::Relaxed);
                         }
@@ -311,6 +334,14 @@ impl TrackStage {
                 }
             };
             let after = self.identity(address);
+            if let Some(dbfs) = frame_dbfs(row) {
+                if dbfs > -3.0 {
+                    stats.strong_signals.fetch_add(1, Ordering::Relaxed);
+                }
+                let power = 10f64.powf(dbfs / 10.0);
+                stats.signal_power_e9.fetch_add((power * 1e9) as u64, Ordering::Relaxed);
+                stats.signal_frames.fetch_add(1, Ordering::Relaxed);
+            }
             if after.is_some() {
                 if let Some(dbfs) = frame_dbfs(row) {
                     let r = self.rssi.entry(address).or_insert(dbfs);

@@ -83,6 +83,7 @@ struct Run {
     predicted: std::collections::BTreeSet<String>,
     accuracy: serde_json::Value,
     fixes_late: f64,
+    stats: serde_json::Value,
     db: std::path::PathBuf,
 }
 
@@ -130,9 +131,10 @@ fn run_capture(name: &str, capture: &Path, format: &str, speed: u32) -> Run {
     replay_thread.join().unwrap();
     let accuracy = get_json(http, "/api/accuracy").expect("/api/accuracy")["accuracy"].clone();
     let fixes_late = metric(http, "trajaird_fixes_late_total");
+    let stats = get_json(http, "/data/stats.json").expect("/data/stats.json");
     let status = daemon.stop();
     assert!(status.success(), "{status:?}");
-    Run { tracks, predicted, accuracy, fixes_late, db: dir.join("trajaird.sqlite") }
+    Run { tracks, predicted, accuracy, fixes_late, stats, db: dir.join("trajaird.sqlite") }
 }
 
 fn eval_db(db: &Path) -> serde_json::Value {
@@ -221,6 +223,17 @@ fn beast_capture_live_predictions_and_scores_equal_eval_offline() {
     assert_eq!(run.predicted, scene_hex, "every aircraft with 11 s of history was predicted");
     assert_live_equals_offline(&run);
     assert_positions_follow_the_scene(&run, &scene);
+    // stats.json counts what the capture holds (its .json accounting): 554 rows -> 1,108
+    // airborne position squitters, 2,882 frames all clean, 3 aircraft.
+    let total = &run.stats["total"];
+    assert_eq!(total["cpr"]["airborne"], 1108, "{total}");
+    assert_eq!(total["cpr"]["surface"], 0);
+    assert_eq!(total["local"]["modes"], 2882);
+    assert_eq!(total["local"]["accepted"][0], 2882);
+    assert_eq!(total["tracks"]["all"], 3);
+    assert!(total["cpr"]["global_ok"].as_u64().unwrap() > 1000);
+    let signal = total["local"]["signal"].as_f64().expect("mean signal level");
+    assert!((-40.0..=0.0).contains(&signal), "{signal} dBFS");
     // The comparison can fail: one stored point and one stored score altered.
     let tampered = run.db.with_file_name("tampered.sqlite");
     std::fs::copy(&run.db, &tampered).unwrap();

@@ -4,7 +4,9 @@
 //! wiedehopf/graphs1090 @426c70c6 `dump1090.py`): periods `latest`, `last1min`, `last5min`,
 //! `last15min`, `total`, each with `start`, `end`, `messages`, `local{modes, modeac, bad,
 //! unknown_icao, accepted[], strong_signals}` (a serial receiver is "local"), `cpr{...}`,
-//! `tracks{all, single_message}` and `cpu{demod, reader, background}` (ms). graphs1090
+//! `tracks{all, single_message}` and `cpu{demod, reader, background}` (ms). `local.signal` is
+//! the mean frame level (dBFS); `tracks.single_message` is not counted (0): the core's
+//! eviction does not report the message count of what it removes. graphs1090
 //! raises if `total.cpr` or `total.tracks` is missing, so every period carries all groups.
 //!
 //! Periods are differences of counter samples taken every [`SAMPLE_EVERY`]; `latest` is the
@@ -38,6 +40,14 @@ pub struct CounterValues {
     pub tracks_single_message: u64,
     pub http_requests: u64,
     pub cpu_ms: u64,
+    pub unknown_icao: u64,
+    pub cpr_range: u64,
+    pub cpr_speed: u64,
+    pub cpr_skipped: u64,
+    pub cpr_local_aircraft: u64,
+    pub cpr_local_receiver: u64,
+    pub signal_power_e9: u64,
+    pub signal_frames: u64,
 }
 
 impl CounterValues {
@@ -62,6 +72,14 @@ impl CounterValues {
             tracks_single_message: l(&t.tracks_single_message),
             http_requests: l(&t.http_requests),
             cpu_ms: process_cpu_ms().unwrap_or(0),
+            unknown_icao: l(&t.unknown_icao),
+            cpr_range: l(&t.cpr_range),
+            cpr_speed: l(&t.cpr_speed),
+            cpr_skipped: l(&t.cpr_skipped),
+            cpr_local_aircraft: l(&t.cpr_local_aircraft),
+            cpr_local_receiver: l(&t.cpr_local_receiver),
+            signal_power_e9: l(&t.signal_power_e9),
+            signal_frames: l(&t.signal_frames),
         }
     }
     fn minus(&self, o: &Self) -> Self {
@@ -82,6 +100,14 @@ impl CounterValues {
             tracks_single_message: d(self.tracks_single_message, o.tracks_single_message),
             http_requests: d(self.http_requests, o.http_requests),
             cpu_ms: d(self.cpu_ms, o.cpu_ms),
+            unknown_icao: d(self.unknown_icao, o.unknown_icao),
+            cpr_range: d(self.cpr_range, o.cpr_range),
+            cpr_speed: d(self.cpr_speed, o.cpr_speed),
+            cpr_skipped: d(self.cpr_skipped, o.cpr_skipped),
+            cpr_local_aircraft: d(self.cpr_local_aircraft, o.cpr_local_aircraft),
+            cpr_local_receiver: d(self.cpr_local_receiver, o.cpr_local_receiver),
+            signal_power_e9: d(self.signal_power_e9, o.signal_power_e9),
+            signal_frames: d(self.signal_frames, o.signal_frames),
         }
     }
 }
@@ -152,18 +178,25 @@ impl StatsHistory {
 }
 
 fn period(start: f64, end: f64, v: &CounterValues) -> Value {
+    let mut local = json!({
+        "modes": v.modes,
+        "modeac": v.modeac,
+        "bad": v.bad,
+        "unknown_icao": v.unknown_icao,
+        "accepted": [v.accepted_clean, v.accepted_repaired],
+        "strong_signals": v.strong_signals,
+    });
+    // Mean signal power of the period's frames, in dBFS (readsb's `signal`); absent
+    // when no frame carried a level.
+    if v.signal_frames > 0 {
+        let mean = v.signal_power_e9 as f64 / 1e9 / v.signal_frames as f64;
+        local["signal"] = json!((10.0 * mean.log10() * 10.0).round() / 10.0);
+    }
     json!({
         "start": start,
         "end": end,
         "messages": v.accepted_clean + v.accepted_repaired,
-        "local": {
-            "modes": v.modes,
-            "modeac": v.modeac,
-            "bad": v.bad,
-            "unknown_icao": 0,
-            "accepted": [v.accepted_clean, v.accepted_repaired],
-            "strong_signals": v.strong_signals,
-        },
+        "local": local,
         "remote": {
             "modes": 0, "modeac": 0, "bad": 0, "unknown_icao": 0, "accepted": [0, 0],
             "http_requests": v.http_requests,
@@ -173,12 +206,14 @@ fn period(start: f64, end: f64, v: &CounterValues) -> Value {
             "airborne": v.cpr_airborne,
             "global_ok": v.cpr_global_ok,
             "global_bad": v.cpr_global_bad,
-            "global_range": 0,
-            "global_speed": 0,
-            "global_skipped": 0,
+            // The tracker counts range/speed rejects and unresolved frames once, not per
+            // global/local path: reported under global, local_* stay 0.
+            "global_range": v.cpr_range,
+            "global_speed": v.cpr_speed,
+            "global_skipped": v.cpr_skipped,
             "local_ok": v.cpr_local_ok,
-            "local_aircraft_relative": 0,
-            "local_receiver_relative": 0,
+            "local_aircraft_relative": v.cpr_local_aircraft,
+            "local_receiver_relative": v.cpr_local_receiver,
             "local_skipped": 0,
             "local_range": 0,
             "local_speed": 0,

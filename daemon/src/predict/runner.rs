@@ -286,10 +286,21 @@ fn copy_ingest_counters(shared: &Shared, telemetry: &Telemetry) {
     telemetry.crc_repaired.store(get(&i.modes_crc_repaired), Ordering::Relaxed);
     telemetry.crc_rejected.store(get(&i.modes_rejected), Ordering::Relaxed);
     telemetry.tracks_all.store(get(&i.aircraft_seen), Ordering::Relaxed);
+    telemetry.cpr_airborne.store(get(&i.cpr_airborne), Ordering::Relaxed);
+    telemetry.cpr_surface.store(get(&i.cpr_surface), Ordering::Relaxed);
+    telemetry.strong_signals.store(get(&i.strong_signals), Ordering::Relaxed);
+    telemetry.signal_power_e9.store(get(&i.signal_power_e9), Ordering::Relaxed);
+    telemetry.signal_frames.store(get(&i.signal_frames), Ordering::Relaxed);
     if let Ok(t) = i.tracker.lock() {
         telemetry.cpr_global_ok.store(t.fixes_global, Ordering::Relaxed);
         telemetry.cpr_local_ok.store(t.fixes_local_aircraft + t.fixes_local_receiver, Ordering::Relaxed);
+        telemetry.cpr_local_aircraft.store(t.fixes_local_aircraft, Ordering::Relaxed);
+        telemetry.cpr_local_receiver.store(t.fixes_local_receiver, Ordering::Relaxed);
         telemetry.cpr_global_bad.store(t.cpr_errors + t.implausible, Ordering::Relaxed);
+        telemetry.cpr_range.store(t.out_of_range, Ordering::Relaxed);
+        telemetry.cpr_speed.store(t.implausible, Ordering::Relaxed);
+        telemetry.cpr_skipped.store(t.unresolved, Ordering::Relaxed);
+        telemetry.unknown_icao.store(t.unknown_parity_address, Ordering::Relaxed);
     }
 }
 
