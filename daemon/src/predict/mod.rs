@@ -230,7 +230,10 @@ impl LivePipeline {
     pub fn on_fix(&mut self, fix: &FixRow, arrival: Instant) {
         let Some(sample) = sample_of(fix) else { return };
         let mut points = Vec::new();
-        if self.resampler.push(&sample, |p| points.push(p)).is_ok() {
+        // Latency is measured for aircraft already predicted: before its 11 s of history an
+        // aircraft has no prediction to update.
+        let predicted = self.latest.contains_key(&sample.address);
+        if self.resampler.push(&sample, |p| points.push(p)).is_ok() && predicted {
             let e = self.extra.entry(sample.address).or_default();
             if e.unserved.is_none() {
                 e.unserved = Some((arrival, fix.time.floor() as i64));
