@@ -619,4 +619,44 @@ mod tests {
             .unwrap();
         assert_eq!(ok, "ok");
     }
+
+    #[test]
+    fn retention_deletes_rows_older_than_the_configured_days_and_counts_them() {
+        let dir = temp_dir("retention");
+        let mut s = settings(&dir, 0);
+        s.retention_days = 7;
+        let handle = spawn_writer(s, 16).unwrap();
+        let now = now_unix();
+        let at = |age_days: f64, i: u32| RawFrameRow { rx_time: now - age_days * 86_400.0, ..frame(i) };
+        // 3 rows 8 days old, 2 just under 7 days, 4 fresh; one old fix, one fresh.
+        let rows = vec![at(8.0, 0), at(8.0, 1), at(8.0, 2), at(6.99, 3), at(6.99, 4), at(0.0, 5), at(0.0, 6), at(0.0, 7), at(0.0, 8)];
+        handle.sender.blocking_send(StoreCommand::Frames(rows)).unwrap();
+        for (age, address) in [(8.0, 1u32), (0.0, 2)] {
+            let fix = FixRow {
+                time: now - age * 86_400.0,
+                address,
+                non_icao: false,
+                lat: 40.78,
+                lon: -79.95,
+                alt_baro_ft: Some(1500),
+                alt_geom_ft: None,
+                gs_kt: None,
+                track_deg: None,
+                vert_rate_fpm: None,
+                on_ground: false,
+                source_kind: None,
+            };
+            handle.sender.blocking_send(StoreCommand::Fix(fix)).unwrap();
+        }
+        handle.sender.blocking_send(StoreCommand::Tick).unwrap();
+        let stats = handle.stats.clone();
+        handle.shutdown();
+        assert_eq!(stats.rows_deleted_retention.load(Ordering::Relaxed), 4, "3 frames + 1 fix");
+        let conn = open_read_only(&dir.join("t.sqlite")).unwrap();
+        let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
+        assert_eq!(count("SELECT count(*) FROM raw_frames"), 6);
+        assert_eq!(count("SELECT min(rx_time) >= strftime('%s','now') - 7 * 86400 FROM raw_frames"), 1);
+        assert_eq!(count("SELECT count(*) FROM fixes"), 1);
+        assert_eq!(count("SELECT address FROM fixes"), 2);
+    }
 }
