@@ -37,6 +37,11 @@ pub struct SiteConfig {
     pub airport: String,
     /// IANA time zone of the site.
     pub time_zone: String,
+    /// The antenna's position (degrees, WGS84), readsb's `--lat/--lon`: enables
+    /// receiver-relative CPR (a position from the first message, not only after an
+    /// even/odd pair). Leave both unset unless known: a wrong one places aircraft wrong.
+    pub receiver_lat: Option<f64>,
+    pub receiver_lon: Option<f64>,
 }
 
 impl Default for SiteConfig {
@@ -44,7 +49,16 @@ impl Default for SiteConfig {
         Self {
             airport: "KBTP".into(),
             time_zone: "America/New_York".into(),
+            receiver_lat: None,
+            receiver_lon: None,
         }
+    }
+}
+
+impl SiteConfig {
+    /// The receiver position, if both coordinates are set (checked by `Config::validate`).
+    pub fn receiver(&self) -> Option<trajair_core::cpr::LatLon> {
+        Some(trajair_core::cpr::LatLon { lat: self.receiver_lat?, lon: self.receiver_lon? })
     }
 }
 
@@ -215,6 +229,8 @@ pub enum ConfigError {
     BatchMs(u64),
     #[error("window: {0}")]
     Window(#[from] WindowError),
+    #[error("site.receiver_lat and site.receiver_lon go together, within -90..90 and -180..180")]
+    Receiver,
 }
 
 impl Config {
@@ -282,6 +298,11 @@ impl Config {
         }
         if !(50..=10_000).contains(&self.store.batch_ms) {
             return Err(ConfigError::BatchMs(self.store.batch_ms));
+        }
+        match (self.site.receiver_lat, self.site.receiver_lon) {
+            (None, None) => {}
+            (Some(lat), Some(lon)) if (-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon) => {}
+            _ => return Err(ConfigError::Receiver),
         }
         Ok(Window::new(
             &self.site.time_zone,
@@ -354,6 +375,11 @@ mod tests {
             Err(ConfigError::Window(WindowError::EmptyWindow { .. }))
         ));
         assert!(matches!(check("[store]\nbatch_ms = 1\n"), Err(ConfigError::BatchMs(1))));
+        assert!(matches!(check("[site]\nreceiver_lat = 40.78\n"), Err(ConfigError::Receiver)));
+        assert!(matches!(check("[site]\nreceiver_lat = 95.0\nreceiver_lon = -79.95\n"), Err(ConfigError::Receiver)));
+        let site = parse(&format!("{base}[site]\nreceiver_lat = 40.78\nreceiver_lon = -79.95\n")).unwrap();
+        assert!(site.validate().is_ok());
+        assert_eq!(site.site.receiver().map(|r| (r.lat, r.lon)), Some((40.78, -79.95)));
         let tcp = parse("[input]\ntcp = \"localhost:30005\"\nformat = \"avr\"\n").unwrap();
         assert!(matches!(tcp.validate(), Err(ConfigError::TcpFormat)));
         let tcp = parse("[input]\ntcp = \"localhost\"\n").unwrap();

@@ -852,9 +852,9 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
             recording: shared.recording.clone(),
             store: store.sender.clone(),
             frames: shared.frames.clone(),
-            // Global CPR only, as dump1090 without --lat/--lon: a receiver position is not
-            // configurable yet, and a wrong one would place aircraft silently wrong.
-            tracker: TrackStage::new(None),
+            // Receiver-relative CPR only with a configured antenna position (readsb's
+            // --lat/--lon); without one, global pairs only.
+            tracker: TrackStage::new(config.site.receiver()),
             arrived: std::time::Instant::now(),
         }
         .run(events_rx),
@@ -976,5 +976,35 @@ mod tests {
         let uat = b"-00a66ef135445d525a0c0519119021204800;\n".repeat(4);
         assert_eq!(detect_format(&uat), Some(InputFormat::Uat));
         assert_eq!(detect_format(b"hello world, this is not a receiver"), None);
+    }
+
+    /// The first airborne position squitter of a KBTP capture alone: a position with the
+    /// receiver configured (receiver-relative CPR), none without (global needs a pair).
+    #[test]
+    fn receiver_position_enables_a_fix_from_one_message() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/captures/7days1-test-139.beast");
+        let data = std::fs::read(path).unwrap();
+        let mut rows = Vec::new();
+        BeastFramer::new().push_bytes(&data, &mut |f| rows.push(row(f, InputFormat::Beast, 1_800_000_000.0)));
+        let first_position = rows
+            .iter()
+            .find(|r| {
+                modes::decode(&r.bytes, &DecodeOptions::default()).is_ok_and(|m| {
+                    matches!(m.body, modes::Body::ExtendedSquitter { me: modes::es::Me::AirbornePosition { .. }, .. })
+                })
+            })
+            .unwrap()
+            .clone();
+        let fixes_with = |receiver| {
+            let mut stage = TrackStage::new(receiver);
+            let (mut fixes, mut ids, mut touched) = (Vec::new(), Vec::new(), Vec::new());
+            stage.process(std::slice::from_ref(&first_position), &IngestStats::default(), &mut fixes, &mut ids, &mut touched);
+            fixes
+        };
+        assert!(fixes_with(None).is_empty());
+        let kbtp = trajair_core::cpr::LatLon { lat: crate::live::KBTP_RECEIVER_LAT, lon: crate::live::KBTP_RECEIVER_LON };
+        let fixes = fixes_with(Some(kbtp));
+        assert_eq!(fixes.len(), 1);
+        assert!((fixes[0].lat - kbtp.lat).abs() < 0.05 && (fixes[0].lon - kbtp.lon).abs() < 0.05, "{:?}", fixes[0]);
     }
 }
