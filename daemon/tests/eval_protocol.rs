@@ -120,6 +120,31 @@ fn bad_model_file_is_a_clear_error() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("bad magic"), "{}", String::from_utf8_lossy(&out.stderr));
 }
 
+/// `eval --db` on files that are not a recorder database with predictions: clear errors.
+#[test]
+fn eval_db_on_a_database_without_predictions_is_a_clear_error() {
+    let dir = tmpdir("db");
+    let model = write_model(&dir, 0);
+    let run = |db: &Path| {
+        let out = Command::new(env!("CARGO_BIN_EXE_trajaird")).args(["eval", "--model"]).arg(&model).arg("--db").arg(db).output().unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let missing = run(&dir.join("absent.sqlite"));
+    assert!(missing.contains("absent.sqlite"), "{missing}");
+    let old = dir.join("v1.sqlite");
+    rusqlite::Connection::open(&old).unwrap().pragma_update(None, "user_version", 1).unwrap();
+    let e = run(&old);
+    assert!(e.contains("has no predictions"), "{e}");
+    let text = dir.join("text.sqlite");
+    std::fs::write(&text, b"just text, not SQLite").unwrap();
+    let e = run(&text);
+    assert!(e.contains("text.sqlite") || e.contains("not a database"), "{e}");
+    // --data and --db together are refused by the argument parser.
+    let out = Command::new(env!("CARGO_BIN_EXE_trajaird")).args(["eval", "--model"]).arg(&model).arg("--db").arg(&old).arg("--data").arg(&dir).output().unwrap();
+    assert!(!out.status.success());
+}
+
 #[test]
 #[ignore = "needs ../shared"]
 fn paper_window_counts_and_cv_baseline_on_shared_data() {
