@@ -212,6 +212,9 @@ pub struct TrackStats {
     /// Tracks restarted after two consecutive implausible global decodes.
     pub track_resets: u64,
     pub evicted_silent: u64,
+    /// Of those, aircraft heard in one message only (readsb's `tracks.single_message`:
+    /// mostly corrupted addresses that passed the CRC).
+    pub evicted_single_message: u64,
     pub evicted_full: u64,
 }
 
@@ -274,8 +277,9 @@ impl<const N: usize> AircraftTable<N> {
 
     /// Removes aircraft silent for longer than the eviction timeout; returns how many.
     pub fn evict_silent(&mut self, now_s: f64) -> usize {
-        let evicted = evict(&mut self.aircraft, self.config.eviction_timeout_s, now_s);
+        let (evicted, single) = evict(&mut self.aircraft, self.config.eviction_timeout_s, now_s);
         self.stats.evicted_silent += evicted as u64;
+        self.stats.evicted_single_message += single as u64;
         self.last_sweep_s = now_s;
         evicted
     }
@@ -334,7 +338,9 @@ fn slot<'m, const N: usize>(
     time_s: f64,
 ) -> Option<&'m mut Aircraft> {
     if !map.contains_key(&address) && map.len() == N {
-        stats.evicted_silent += evict(map, timeout_s, time_s) as u64;
+        let (evicted, single) = evict(map, timeout_s, time_s);
+        stats.evicted_silent += evicted as u64;
+        stats.evicted_single_message += single as u64;
         if map.len() == N {
             let oldest = map.values().min_by(|a, b| a.last_seen_s.total_cmp(&b.last_seen_s)).map(|a| a.address);
             if let Some(oldest) = oldest {
@@ -349,10 +355,18 @@ fn slot<'m, const N: usize>(
     }
 }
 
-fn evict<const N: usize>(map: &mut FnvIndexMap<u32, Aircraft, N>, timeout_s: f64, now_s: f64) -> usize {
+/// Removes the silent aircraft; returns (removed, of which heard only once).
+fn evict<const N: usize>(map: &mut FnvIndexMap<u32, Aircraft, N>, timeout_s: f64, now_s: f64) -> (usize, usize) {
     let before = map.len();
-    map.retain(|_, a| now_s - a.last_seen_s <= timeout_s);
-    before - map.len()
+    let mut single = 0;
+    map.retain(|_, a| {
+        let keep = now_s - a.last_seen_s <= timeout_s;
+        if !keep && a.messages <= 1 {
+            single += 1;
+        }
+        keep
+    });
+    (before - map.len(), single)
 }
 
 fn apply(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft, t: f64, obs: &Observation) -> Option<Fix> {

@@ -187,9 +187,13 @@ fn silent_aircraft_are_evicted_and_full_table_makes_room() {
     assert_eq!(t.evict_silent(302.5), 2);
     assert!(t.get(1).is_none() && t.get(2).is_none() && t.get(3).is_some());
     assert_eq!(t.stats().evicted_silent, 2);
-    // update() sweeps by itself.
+    assert_eq!(t.stats().evicted_single_message, 2, "1 and 2 were heard once each");
+    // update() sweeps by itself; 3 was heard twice, so it is not a single-message track.
+    t.update(3, 250.0, &Observation::Seen);
     t.update(7, 1000.0, &Observation::Seen);
     assert_eq!(t.len(), 1);
+    assert_eq!(t.stats().evicted_silent, 4);
+    assert_eq!(t.stats().evicted_single_message, 3, "100 once, 3 twice");
 }
 
 /// Seeded random observations (random CPR fields, random addresses, times, direct positions)

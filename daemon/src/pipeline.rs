@@ -1007,4 +1007,29 @@ mod tests {
         assert_eq!(fixes.len(), 1);
         assert!((fixes[0].lat - kbtp.lat).abs() < 0.05 && (fixes[0].lon - kbtp.lon).abs() < 0.05, "{:?}", fixes[0]);
     }
+
+    /// An aircraft heard once and then silent past the eviction timeout counts as a
+    /// single-message track (stats.json); one still being heard does not.
+    #[test]
+    fn silent_single_message_aircraft_are_counted_when_evicted() {
+        let frame = |hex: &str, t: f64| RawFrameRow {
+            rx_time: t,
+            format: InputFormat::Avr,
+            kind: StoredKind::ModeSLong,
+            device_ticks: None,
+            signal: None,
+            rssi: None,
+            rs_errors: None,
+            bytes: (0..hex.len()).step_by(2).map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap()).collect(),
+        };
+        // DF17 identification squitters (pyModeS' examples): 406B90 once, 4840D6 400 s later.
+        let rows = vec![frame("8D406B902015A678D4D220AA4BDA", 1000.0), frame("8D4840D6202CC371C32CE0576098", 1400.0)];
+        let stats = IngestStats::default();
+        let mut stage = TrackStage::new(None);
+        let (mut fixes, mut ids, mut touched) = (Vec::new(), Vec::new(), Vec::new());
+        stage.process(&rows, &stats, &mut fixes, &mut ids, &mut touched);
+        assert_eq!(stats.aircraft_seen.load(Ordering::Relaxed), 2);
+        assert_eq!(stats.tracker.lock().unwrap().evicted_single_message, 1);
+        assert_eq!(stats.aircraft.load(Ordering::Relaxed), 1, "406B90 evicted, 4840D6 kept");
+    }
 }

@@ -5,8 +5,8 @@
 //! `last15min`, `total`, each with `start`, `end`, `messages`, `local{modes, modeac, bad,
 //! unknown_icao, accepted[], strong_signals}` (a serial receiver is "local"), `cpr{...}`,
 //! `tracks{all, single_message}` and `cpu{demod, reader, background}` (ms). `local.signal` is
-//! the mean frame level (dBFS); `tracks.single_message` is not counted (0): the core's
-//! eviction does not report the message count of what it removes. graphs1090
+//! the mean frame level (dBFS); `tracks.single_message` counts aircraft evicted as silent
+//! after one message (not those pushed out of a full table). graphs1090
 //! raises if `total.cpr` or `total.tracks` is missing, so every period carries all groups.
 //!
 //! Periods are differences of counter samples taken every [`SAMPLE_EVERY`]; `latest` is the

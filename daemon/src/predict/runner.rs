@@ -301,6 +301,7 @@ fn copy_ingest_counters(shared: &Shared, telemetry: &Telemetry) {
         telemetry.cpr_speed.store(t.implausible, Ordering::Relaxed);
         telemetry.cpr_skipped.store(t.unresolved, Ordering::Relaxed);
         telemetry.unknown_icao.store(t.unknown_parity_address, Ordering::Relaxed);
+        telemetry.tracks_single_message.store(t.evicted_single_message, Ordering::Relaxed);
     }
 }
 
