@@ -278,8 +278,12 @@ impl Dense<'_> {
     fn init_acc(&self, cols: usize, acc: &mut [i32]) -> Result<(), ModelError> {
         let n = cols * self.rows;
         let acc = acc.get_mut(..n).ok_or(ModelError::Shape)?;
-        for (i, a) in acc.iter_mut().enumerate() {
-            *a = self.bias.get(i % self.rows);
+        let (first, rest) = acc.split_at_mut(self.rows.min(n));
+        for (r, a) in first.iter_mut().enumerate() {
+            *a = self.bias.get(r);
+        }
+        for col in rest.chunks_exact_mut(self.rows) {
+            col.copy_from_slice(first);
         }
         Ok(())
     }
@@ -293,8 +297,12 @@ impl Dense<'_> {
     fn requant_to(&self, acc: &[i32], cols: usize, relu: bool, out: &mut [i8]) -> Result<(), ModelError> {
         let n = cols * self.rows;
         let (acc, out) = (acc.get(..n).ok_or(ModelError::Shape)?, out.get_mut(..n).ok_or(ModelError::Shape)?);
-        for (i, (a, o)) in acc.iter().zip(out.iter_mut()).enumerate() {
-            *o = requant8(*a, self.mult(i % self.rows), self.out.zero_point, relu);
+        // row outer: one multiplier decode per row, not per element
+        for r in 0..self.rows {
+            let m = self.mult(r);
+            for (a, o) in acc[r..].iter().step_by(self.rows).zip(out[r..].iter_mut().step_by(self.rows)) {
+                *o = requant8(*a, m, self.out.zero_point, relu);
+            }
         }
         Ok(())
     }
@@ -991,15 +999,21 @@ impl<'a> Model<'a> {
                     let one = CausalConv { kernel: 1, dilation: 1, ..conv };
                     one.im2col(&s.act_x, zp, &mut s.col)?;
                     one.accumulate(d.w, |o| d.bias.get(o), &s.col, &mut s.resid)?;
-                    for i in 0..n_out {
-                        s.resid[i] = d.mult(i % co).apply(s.resid[i]);
+                    // channel outer: one multiplier decode per channel, not per element
+                    for o in 0..co {
+                        let m = d.mult(o);
+                        for v in s.resid[o..n_out].iter_mut().step_by(co) {
+                            *v = m.apply(*v);
+                        }
                     }
                 }
                 Residual::Identity(r) => {
-                    for t in 0..t_len {
-                        for o in 0..co {
-                            let m = Multiplier::new(r.get(2 * o), r.get(2 * o + 1)).unwrap_or(Multiplier::ZERO);
-                            s.resid[t * co + o] = m.apply(s.act_x[o * t_len + t] as i32 - zp.get(o));
+                    for o in 0..co {
+                        let m = Multiplier::new(r.get(2 * o), r.get(2 * o + 1)).unwrap_or(Multiplier::ZERO);
+                        let z = zp.get(o);
+                        let src = s.act_x.get(o * t_len..(o + 1) * t_len).ok_or(ModelError::Shape)?;
+                        for (v, x) in s.resid[o..n_out].iter_mut().step_by(co).zip(src) {
+                            *v = m.apply(*x as i32 - z);
                         }
                     }
                 }
@@ -1008,9 +1022,11 @@ impl<'a> Model<'a> {
             conv.im2col(&s.act_x, zp, &mut s.col)?;
             conv.accumulate(b.conv1.w, |o| b.conv1.bias.get(o), &s.col, &mut s.acc)?;
             let z1 = b.conv1.out.zero_point;
-            for t in 0..t_len {
-                for o in 0..co {
-                    s.act_h[o * t_len + t] = requant8(s.acc[t * co + o], b.conv1.mult(o), z1, true);
+            for o in 0..co {
+                let m = b.conv1.mult(o);
+                let dst = s.act_h.get_mut(o * t_len..(o + 1) * t_len).ok_or(ModelError::Shape)?;
+                for (h, a) in dst.iter_mut().zip(s.acc[o..n_out].iter().step_by(co)) {
+                    *h = requant8(*a, m, z1, true);
                 }
             }
             // conv2, ReLU on int32, + residual, tanh table -> act_x
@@ -1018,12 +1034,13 @@ impl<'a> Model<'a> {
             conv2.im2col(&s.act_h, ZeroPoints::Uniform(z1), &mut s.col)?;
             conv2.accumulate(b.conv2.w, |o| b.conv2.bias.get(o), &s.col, &mut s.acc)?;
             let zu = b.conv2.out.zero_point;
-            for t in 0..t_len {
-                for o in 0..co {
-                    let i = t * co + o;
-                    let v = b.conv2.mult(o).apply(s.acc[i].max(0));
-                    let u = zu.saturating_add(v).saturating_add(s.resid[i]).clamp(-128, 127);
-                    s.act_x[o * t_len + t] = b.lut[u as i8 as u8 as usize];
+            for o in 0..co {
+                let m = b.conv2.mult(o);
+                let dst = s.act_x.get_mut(o * t_len..(o + 1) * t_len).ok_or(ModelError::Shape)?;
+                let accs = s.acc[o..n_out].iter().step_by(co).zip(s.resid[o..n_out].iter().step_by(co));
+                for (x, (a, r)) in dst.iter_mut().zip(accs) {
+                    let u = zu.saturating_add(m.apply((*a).max(0))).saturating_add(*r).clamp(-128, 127);
+                    *x = b.lut[u as i8 as u8 as usize];
                 }
             }
             in_zp_uniform = Some(b.out.zero_point);

@@ -48,14 +48,19 @@ impl CausalConv {
         if x.len() < self.c_in * self.t_len || col.len() < kl * self.t_len {
             return Err(ShapeError);
         }
+        let (k, d) = (self.kernel, self.dilation.max(1));
+        if k == 0 {
+            return Ok(());
+        }
         for t in 0..self.t_len {
+            // taps j < first look before t = 0: the causal padding, real zeros
+            let first = (k - 1).saturating_sub(t / d);
             let dst = &mut col[t * kl..(t + 1) * kl];
-            for c in 0..self.c_in {
+            for (c, (taps, xc)) in dst.chunks_exact_mut(k).zip(x.chunks_exact(self.t_len)).enumerate() {
                 let z = zp.get(c);
-                let xc = &x[c * self.t_len..(c + 1) * self.t_len];
-                for j in 0..self.kernel {
-                    let back = (self.kernel - 1 - j) * self.dilation;
-                    dst[c * self.kernel + j] = if back <= t { (xc[t - back] as i32 - z) as i16 } else { 0 };
+                taps[..first].fill(0);
+                for (j, v) in taps.iter_mut().enumerate().skip(first) {
+                    *v = (xc[t - (k - 1 - j) * d] as i32 - z) as i16;
                 }
             }
         }

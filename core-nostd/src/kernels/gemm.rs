@@ -122,90 +122,197 @@ fn portable(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: u
     }
 }
 
+/// The x86 paths share one tiled loop ([`x86_tiled_gemm!`]); each module supplies its vector
+/// type and four primitives (load 16/32 weights sign-extended to i16, load as many
+/// activations, multiply-accumulate pairs into i32 lanes, horizontal sum). Every primitive is
+/// exact: `vpmaddwd` / `vpdpwssd` add two i16 products (|w x| <= 128 * 255) into i32 without
+/// saturation, so each path gives the portable path's bits.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
-mod avx2 {
-    use core::arch::x86_64::*;
+macro_rules! x86_tiled_gemm {
+    ($feat:literal, $rows:literal, $cols:literal) => {
+        /// Columns whose k-tails are staged per pass (a stack buffer).
+        const TAIL_COLS: usize = 64;
 
-    #[inline(always)]
-    unsafe fn hsum(v: __m256i) -> i32 {
-        // SAFETY (whole fn): AVX2 enabled by the caller's target_feature.
-        unsafe {
-            let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
-            let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b01_00_11_10));
-            let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
-            _mm_cvtsi128_si32(s)
-        }
-    }
-
-    /// Two weight rows times four columns per pass: 2 weight and 4 activation loads per
-    /// 128 MACs, 8 accumulators in registers.
-    #[target_feature(enable = "avx2")]
-    pub unsafe fn gemm(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &mut [i32]) {
-        let k16 = k & !15;
-        let wp = w.as_ptr();
-        let xp = x.as_ptr();
-        // SAFETY: every index below is < the lengths checked by `super::check`
-        // (row r < rows reads w[r*w_stride .. r*w_stride+k], column c < cols reads
-        // x[c*k .. c*k+k], out[c*rows + r]).
-        unsafe {
-            let mut r = 0;
-            while r < rows {
-                let two = r + 1 < rows;
-                let w0 = wp.add(r * w_stride);
-                let w1 = if two { wp.add((r + 1) * w_stride) } else { w0 };
-                let mut c = 0;
-                while c < cols {
-                    let n = (cols - c).min(4);
-                    let xc = [
-                        xp.add(c * k),
-                        xp.add((c + 1).min(cols - 1) * k),
-                        xp.add((c + 2).min(cols - 1) * k),
-                        xp.add((c + 3).min(cols - 1) * k),
-                    ];
-                    let z = _mm256_setzero_si256();
-                    let (mut a00, mut a01, mut a02, mut a03) = (z, z, z, z);
-                    let (mut a10, mut a11, mut a12, mut a13) = (z, z, z, z);
-                    let mut i = 0;
-                    while i < k16 {
-                        let v0 = _mm256_cvtepi8_epi16(_mm_loadu_si128(w0.add(i) as *const __m128i));
-                        let v1 = _mm256_cvtepi8_epi16(_mm_loadu_si128(w1.add(i) as *const __m128i));
-                        let x0 = _mm256_loadu_si256(xc[0].add(i) as *const __m256i);
-                        let x1 = _mm256_loadu_si256(xc[1].add(i) as *const __m256i);
-                        let x2 = _mm256_loadu_si256(xc[2].add(i) as *const __m256i);
-                        let x3 = _mm256_loadu_si256(xc[3].add(i) as *const __m256i);
-                        a00 = _mm256_add_epi32(a00, _mm256_madd_epi16(v0, x0));
-                        a01 = _mm256_add_epi32(a01, _mm256_madd_epi16(v0, x1));
-                        a02 = _mm256_add_epi32(a02, _mm256_madd_epi16(v0, x2));
-                        a03 = _mm256_add_epi32(a03, _mm256_madd_epi16(v0, x3));
-                        a10 = _mm256_add_epi32(a10, _mm256_madd_epi16(v1, x0));
-                        a11 = _mm256_add_epi32(a11, _mm256_madd_epi16(v1, x1));
-                        a12 = _mm256_add_epi32(a12, _mm256_madd_epi16(v1, x2));
-                        a13 = _mm256_add_epi32(a13, _mm256_madd_epi16(v1, x3));
-                        i += 16;
+        /// `R` weight rows times `C` columns over `k_main` (a multiple of `STEP`), then one
+        /// step over the zero-padded tails when `k` is not a multiple of `STEP`.
+        #[target_feature(enable = $feat)]
+        #[inline]
+        unsafe fn block<const R: usize, const C: usize>(
+            w: &[*const i8; R],
+            w_tail: &[[i8; STEP]; R],
+            x: &[*const i16; C],
+            x_tail: &[*const i16; C],
+            k_main: usize,
+            has_tail: bool,
+        ) -> [[i32; C]; R] {
+            // SAFETY (whole fn): the caller's pointers are valid for `k_main` elements and the
+            // tail pointers for `STEP`; the ISA is enabled by this fn's target_feature.
+            unsafe {
+                let mut acc = [[zero(); C]; R];
+                let mut i = 0;
+                while i < k_main {
+                    let mut wv = [zero(); R];
+                    for r in 0..R {
+                        wv[r] = load_w(w[r].add(i));
                     }
-                    let mut s0 = [hsum(a00), hsum(a01), hsum(a02), hsum(a03)];
-                    let mut s1 = [hsum(a10), hsum(a11), hsum(a12), hsum(a13)];
-                    for i in k16..k {
-                        let ww0 = *w0.add(i) as i32;
-                        let ww1 = *w1.add(i) as i32;
-                        for j in 0..4 {
-                            let xv = *xc[j].add(i) as i32;
-                            s0[j] += ww0 * xv;
-                            s1[j] += ww1 * xv;
+                    for c in 0..C {
+                        let xv = load_x(x[c].add(i));
+                        for r in 0..R {
+                            acc[r][c] = mac(acc[r][c], wv[r], xv);
                         }
                     }
-                    for j in 0..n {
-                        *out.get_unchecked_mut((c + j) * rows + r) += s0[j];
-                        if two {
-                            *out.get_unchecked_mut((c + j) * rows + r + 1) += s1[j];
-                        }
-                    }
-                    c += 4;
+                    i += STEP;
                 }
-                r += 2;
+                if has_tail {
+                    let mut wv = [zero(); R];
+                    for r in 0..R {
+                        wv[r] = load_w(w_tail[r].as_ptr());
+                    }
+                    for c in 0..C {
+                        let xv = load_x(x_tail[c]);
+                        for r in 0..R {
+                            acc[r][c] = mac(acc[r][c], wv[r], xv);
+                        }
+                    }
+                }
+                let mut s = [[0i32; C]; R];
+                for r in 0..R {
+                    for c in 0..C {
+                        s[r][c] = hsum(acc[r][c]);
+                    }
+                }
+                s
             }
         }
+
+        /// One `R`-row strip against columns `c0 .. c0 + n` (`n <= TAIL_COLS`), `C` at a time.
+        #[target_feature(enable = $feat)]
+        #[inline]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn strip<const R: usize>(
+            w: &[i8],
+            w_stride: usize,
+            r0: usize,
+            rows: usize,
+            k: usize,
+            x: &[i16],
+            c0: usize,
+            n: usize,
+            x_tail: &[[i16; STEP]; TAIL_COLS],
+            out: &mut [i32],
+        ) {
+            let k_main = k - k % STEP;
+            let has_tail = k_main < k;
+            let mut w_rows = [w.as_ptr(); R];
+            let mut w_tail = [[0i8; STEP]; R];
+            for r in 0..R {
+                let row = &w[(r0 + r) * w_stride..(r0 + r) * w_stride + k];
+                w_rows[r] = row.as_ptr();
+                w_tail[r][..k - k_main].copy_from_slice(&row[k_main..]);
+            }
+            macro_rules! run {
+                ($c:literal, $j:expr) => {{
+                    let j = $j;
+                    let mut xs = [x.as_ptr(); $c];
+                    let mut xt = [x.as_ptr(); $c];
+                    for q in 0..$c {
+                        xs[q] = x[(c0 + j + q) * k..].as_ptr();
+                        xt[q] = x_tail[j + q].as_ptr();
+                    }
+                    // SAFETY: every row pointer has k readable elements, every column
+                    // pointer k, every tail STEP (slices bounds-checked just above).
+                    let s = unsafe { block::<R, $c>(&w_rows, &w_tail, &xs, &xt, k_main, has_tail) };
+                    for q in 0..$c {
+                        let col = &mut out[(c0 + j + q) * rows + r0..(c0 + j + q) * rows + r0 + R];
+                        for r in 0..R {
+                            col[r] += s[r][q];
+                        }
+                    }
+                }};
+            }
+            let mut j = 0;
+            while j + $cols <= n {
+                run!($cols, j);
+                j += $cols;
+            }
+            match n - j {
+                0 => {}
+                1 => run!(1, j),
+                2 => run!(2, j),
+                3 => run!(3, j),
+                4 => run!(4, j),
+                5 => run!(5, j),
+                _ => run!(6, j),
+            }
+        }
+
+        /// The product (shapes already checked by `super::check`, `k > 0`).
+        #[target_feature(enable = $feat)]
+        pub unsafe fn gemm(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &mut [i32]) {
+            let k_main = k - k % STEP;
+            let mut x_tail = [[0i16; STEP]; TAIL_COLS];
+            let mut c0 = 0;
+            while c0 < cols {
+                let n = (cols - c0).min(TAIL_COLS);
+                for q in 0..n {
+                    let c = c0 + q;
+                    x_tail[q][..k - k_main].copy_from_slice(&x[c * k + k_main..c * k + k]);
+                }
+                let mut r = 0;
+                while r + $rows <= rows {
+                    // SAFETY: ISA enabled here; bounds are slice-checked inside.
+                    unsafe { strip::<$rows>(w, w_stride, r, rows, k, x, c0, n, &x_tail, out) };
+                    r += $rows;
+                }
+                while r < rows {
+                    // SAFETY: as above.
+                    unsafe { strip::<1>(w, w_stride, r, rows, k, x, c0, n, &x_tail, out) };
+                    r += 1;
+                }
+                c0 += n;
+            }
+        }
+    };
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx2 {
+    //! `vpmovsxbw` + `vpmaddwd` + `vpaddd`, 16 MACs per multiply.
+    use core::arch::x86_64::*;
+    type V = __m256i;
+    const STEP: usize = 16;
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn zero() -> V {
+        _mm256_setzero_si256()
     }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> V {
+        // SAFETY: the caller guarantees 16 readable bytes.
+        unsafe { _mm256_cvtepi8_epi16(_mm_loadu_si128(p as *const __m128i)) }
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn load_x(p: *const i16) -> V {
+        // SAFETY: the caller guarantees 16 readable i16.
+        unsafe { _mm256_loadu_si256(p as *const __m256i) }
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn mac(acc: V, w: V, x: V) -> V {
+        _mm256_add_epi32(acc, _mm256_madd_epi16(w, x))
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn hsum(v: V) -> i32 {
+        let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b01_00_11_10));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
+        _mm_cvtsi128_si32(s)
+    }
+    x86_tiled_gemm!("avx2", 3, 4);
 }
 
 #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
