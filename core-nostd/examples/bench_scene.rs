@@ -2,7 +2,7 @@
 //! int8 model on given inputs, for `bench/inference_vs_pytorch.py` (which times the PyTorch
 //! model on the same inputs in the same run). Prints one JSON line per scene.
 //!
-//! `cargo run --release -p trajair-core --features std --example bench_scene -- MODEL SCENES.json REPS [portable|avx2]`
+//! `cargo run --release -p trajair-core --features std --example bench_scene -- MODEL SCENES.json REPS [portable|avx2|avx-vnni|avx512-vnni]`
 //! SCENES.json: `[{"obs": [[[x,y,z] x11] per agent], "wind": [[[wx,wy] x11] per agent]}, ...]`
 use std::time::Instant;
 
@@ -12,12 +12,14 @@ use trajair_core::model::{AgentInput, AgentPrediction, Latent, LatentKind, Model
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 4 {
-        eprintln!("usage: bench_scene MODEL SCENES.json REPS [portable|avx2]");
+        eprintln!("usage: bench_scene MODEL SCENES.json REPS [portable|avx2|avx-vnni|avx512-vnni]");
         std::process::exit(2);
     }
     match args.get(4).map(String::as_str) {
         Some("portable") => force_path(Some(Path::Portable)),
         Some("avx2") => force_path(Some(Path::Avx2)),
+        Some("avx-vnni") => force_path(Some(Path::AvxVnni)),
+        Some("avx512-vnni") => force_path(Some(Path::Avx512Vnni)),
         _ => {}
     }
     let bytes = std::fs::read(&args[1]).expect("model file");

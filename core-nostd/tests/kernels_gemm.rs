@@ -1,9 +1,12 @@
 //! The int8 x int16 matrix kernel: every path is exact, so the tolerance is 0 against an
-//! i64 reference, and the AVX2 path (when the CPU has it) is bit-identical to the portable.
+//! i64 reference, and the x86 paths (AVX2, AVX-VNNI, AVX-512 VNNI, each when the CPU has
+//! it) are bit-identical to the portable one.
 #![allow(clippy::needless_range_loop)]
 mod common;
 use common::Rng;
-use trajair_core::kernels::gemm::{best_path, gemm_acc_with, Path, ShapeError};
+use trajair_core::kernels::gemm::{best_path, gemm_acc_with, path_available, Path, ShapeError};
+
+const PATHS: [Path; 4] = [Path::Portable, Path::Avx2, Path::AvxVnni, Path::Avx512Vnni];
 
 fn reference(w: &[i8], ws: usize, rows: usize, k: usize, x: &[i16], cols: usize, init: &[i32]) -> Vec<i32> {
     let mut out = init.to_vec();
@@ -19,7 +22,7 @@ fn reference(w: &[i8], ws: usize, rows: usize, k: usize, x: &[i16], cols: usize,
 #[test]
 fn all_paths_equal_the_exact_reference() {
     let mut rng = Rng::new(3);
-    let paths = [Path::Portable, best_path(), Path::Avx2];
+    let paths = [Path::Portable, best_path(), Path::Avx2, Path::AvxVnni, Path::Avx512Vnni];
     for _ in 0..300 {
         let rows = 1 + rng.below(37);
         let cols = 1 + rng.below(13);
@@ -37,15 +40,51 @@ fn all_paths_equal_the_exact_reference() {
     }
 }
 
+/// The model's own shapes (TCN k = 24 / 48 / 256 / 1024 with 11 or 33 columns, GAT k = 139,
+/// decoder k = 531) and column counts past the 64-column tail staging and every remainder
+/// of the 4-column tile, with row counts leaving every remainder of the row tiles.
+#[test]
+fn model_shapes_and_tile_remainders_equal_the_reference() {
+    let mut rng = Rng::new(11);
+    let shapes = [(256, 24, 11), (256, 1024, 11), (12, 1024, 33), (13, 48, 11), (139, 256, 3), (256, 139, 5), (37, 531, 7), (5, 33, 70), (7, 31, 129), (6, 64, 6)];
+    for (rows, k, cols) in shapes {
+        let ws = k + (rows % 3);
+        let w: Vec<i8> = (0..rows * ws).map(|_| (rng.below(256) as i32 - 128) as i8).collect();
+        let x: Vec<i16> = (0..cols * k).map(|_| (rng.below(511) as i32 - 255) as i16).collect();
+        let init: Vec<i32> = (0..rows * cols).map(|_| rng.below(2000) as i32 - 1000).collect();
+        let want = reference(&w, ws, rows, k, &x, cols, &init);
+        for p in PATHS {
+            let mut out = init.clone();
+            gemm_acc_with(p, &w, ws, rows, k, &x, cols, &mut out).unwrap();
+            assert_eq!(out, want, "{p:?} rows {rows} cols {cols} k {k}");
+        }
+    }
+}
+
 #[test]
 fn extreme_values_do_not_overflow() {
-    // k = 1024 (the paper's TCN), all products at the extreme 127 * 255
-    let (rows, cols, k) = (3, 2, 1024);
-    let w = vec![-127i8; rows * k];
-    let x = vec![-255i16; cols * k];
-    let mut out = vec![0; rows * cols];
-    gemm_acc_with(best_path(), &w, k, rows, k, &x, cols, &mut out).unwrap();
-    assert!(out.iter().all(|&v| v == 127 * 255 * 1024));
+    // k = 1024 (the paper's TCN), all products at the extreme 127 * 255, on every path
+    let (rows, cols, k) = (5, 6, 1024);
+    for (wv, xv) in [(-127i8, -255i16), (127, -255), (-128, 255)] {
+        let w = vec![wv; rows * k];
+        let x = vec![xv; cols * k];
+        for p in PATHS {
+            let mut out = vec![0; rows * cols];
+            gemm_acc_with(p, &w, k, rows, k, &x, cols, &mut out).unwrap();
+            assert!(out.iter().all(|&v| v == wv as i32 * xv as i32 * 1024), "{p:?} {wv} {xv}");
+        }
+    }
+}
+
+/// On x86_64 hosts with `std` the detected path is one of the SIMD ones the CPU has.
+#[test]
+fn detected_path_is_available() {
+    let p = trajair_core::kernels::gemm::detected_path();
+    assert!(path_available(p), "{p:?}");
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    if std::is_x86_feature_detected!("avx2") {
+        assert_ne!(p, Path::Portable);
+    }
 }
 
 #[test]

@@ -58,9 +58,9 @@ impl CausalConv {
             let dst = &mut col[t * kl..(t + 1) * kl];
             for (c, (taps, xc)) in dst.chunks_exact_mut(k).zip(x.chunks_exact(self.t_len)).enumerate() {
                 let z = zp.get(c);
-                taps[..first].fill(0);
-                for (j, v) in taps.iter_mut().enumerate().skip(first) {
-                    *v = (xc[t - (k - 1 - j) * d] as i32 - z) as i16;
+                // (a select per tap: `fill` on a few elements becomes a memset call)
+                for (j, v) in taps.iter_mut().enumerate() {
+                    *v = if j < first { 0 } else { (xc[t - (k - 1 - j) * d] as i32 - z) as i16 };
                 }
             }
         }

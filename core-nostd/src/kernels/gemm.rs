@@ -14,8 +14,15 @@
 pub enum Path {
     /// Plain Rust, any target.
     Portable,
-    /// `vpmovsxbw` + `vpmaddwd` (x86_64 with AVX2, detected at run time; needs `std`).
+    /// `vpmovsxbw` + `vpmaddwd` + `vpaddd` (x86_64 with AVX2, detected at run time; needs
+    /// `std`).
     Avx2,
+    /// `vpmovsxbw` + AVX-VNNI `vpdpwssd` on ymm: the multiply and the accumulate fused
+    /// (x86_64 with AVX-VNNI, detected at run time; needs `std`).
+    AvxVnni,
+    /// `vpmovsxbw` + AVX-512 VNNI `vpdpwssd` on zmm, 32 MACs per instruction (x86_64 with
+    /// AVX-512 BW + VNNI, detected at run time; needs `std`).
+    Avx512Vnni,
     /// `sxtb16` + `smlad` (Armv7E-M DSP extension).
     ArmDsp,
 }
@@ -34,6 +41,8 @@ pub fn force_path(path: Option<Path>) {
         Some(Path::Portable) => 1,
         Some(Path::Avx2) => 2,
         Some(Path::ArmDsp) => 3,
+        Some(Path::AvxVnni) => 4,
+        Some(Path::Avx512Vnni) => 5,
     };
     FORCED.store(code, core::sync::atomic::Ordering::Relaxed);
 }
@@ -44,6 +53,8 @@ pub fn best_path() -> Path {
         1 => return Path::Portable,
         2 => return Path::Avx2,
         3 => return Path::ArmDsp,
+        4 => return Path::AvxVnni,
+        5 => return Path::Avx512Vnni,
         _ => {}
     }
     detected_path()
@@ -53,6 +64,12 @@ pub fn best_path() -> Path {
 pub fn detected_path() -> Path {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
+        if has_avx512_vnni() {
+            return Path::Avx512Vnni;
+        }
+        if has_avx_vnni() {
+            return Path::AvxVnni;
+        }
         if std::is_x86_feature_detected!("avx2") {
             return Path::Avx2;
         }
@@ -63,6 +80,33 @@ pub fn detected_path() -> Path {
     }
     #[allow(unreachable_code)]
     Path::Portable
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+fn has_avx_vnni() -> bool {
+    std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("avxvnni")
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+fn has_avx512_vnni() -> bool {
+    std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512bw") && std::is_x86_feature_detected!("avx512vnni")
+}
+
+/// Whether this machine can run `path` (else [`gemm_acc_with`] falls back to portable).
+pub fn path_available(path: Path) -> bool {
+    match path {
+        Path::Portable => true,
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::Avx2 => std::is_x86_feature_detected!("avx2"),
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::AvxVnni => has_avx_vnni(),
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::Avx512Vnni => has_avx512_vnni(),
+        #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
+        Path::ArmDsp => true,
+        #[allow(unreachable_patterns)]
+        _ => false,
+    }
 }
 
 fn check(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &[i32]) -> Result<(), ShapeError> {
@@ -96,6 +140,22 @@ pub fn gemm_acc_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usiz
         Path::Avx2 if std::is_x86_feature_detected!("avx2") => {
             // SAFETY: AVX2 is present (checked just above); shapes checked by `check`.
             unsafe { avx2::gemm(w, w_stride, rows, k, x, cols, out) };
+        }
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::AvxVnni if has_avx_vnni() => {
+            // SAFETY: AVX2 and AVX-VNNI are present (checked just above); shapes checked.
+            unsafe { avx_vnni::gemm(w, w_stride, rows, k, x, cols, out) };
+        }
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::Avx512Vnni if has_avx512_vnni() => {
+            if k < 32 {
+                // shorter than one zmm step: the ymm loop wastes less on padding
+                // SAFETY: AVX-512 F implies AVX2; shapes checked.
+                unsafe { avx2::gemm(w, w_stride, rows, k, x, cols, out) };
+            } else {
+                // SAFETY: AVX-512 F/BW/VNNI are present (checked just above); shapes checked.
+                unsafe { avx512_vnni::gemm(w, w_stride, rows, k, x, cols, out) };
+            }
         }
         #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
         Path::ArmDsp => arm_dsp::gemm(w, w_stride, rows, k, x, cols, out),
@@ -313,6 +373,83 @@ mod avx2 {
         _mm_cvtsi128_si32(s)
     }
     x86_tiled_gemm!("avx2", 3, 4);
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx_vnni {
+    //! `vpmovsxbw` + `vpdpwssd` ymm (the non-saturating form), 16 MACs per instruction.
+    use core::arch::x86_64::*;
+    type V = __m256i;
+    const STEP: usize = 16;
+
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn zero() -> V {
+        _mm256_setzero_si256()
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> V {
+        // SAFETY: the caller guarantees 16 readable bytes.
+        unsafe { _mm256_cvtepi8_epi16(_mm_loadu_si128(p as *const __m128i)) }
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    unsafe fn load_x(p: *const i16) -> V {
+        // SAFETY: the caller guarantees 16 readable i16.
+        unsafe { _mm256_loadu_si256(p as *const __m256i) }
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn mac(acc: V, w: V, x: V) -> V {
+        _mm256_dpwssd_avx_epi32(acc, w, x)
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn hsum(v: V) -> i32 {
+        let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b01_00_11_10));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
+        _mm_cvtsi128_si32(s)
+    }
+    x86_tiled_gemm!("avx2,avxvnni", 3, 4);
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx512_vnni {
+    //! `vpmovsxbw` ymm -> zmm + `vpdpwssd` zmm, 32 MACs per instruction.
+    use core::arch::x86_64::*;
+    type V = __m512i;
+    const STEP: usize = 32;
+
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn zero() -> V {
+        _mm512_setzero_si512()
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> V {
+        // SAFETY: the caller guarantees 32 readable bytes.
+        unsafe { _mm512_cvtepi8_epi16(_mm256_loadu_si256(p as *const __m256i)) }
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    unsafe fn load_x(p: *const i16) -> V {
+        // SAFETY: the caller guarantees 32 readable i16.
+        unsafe { _mm512_loadu_si512(p as *const __m512i) }
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn mac(acc: V, w: V, x: V) -> V {
+        _mm512_dpwssd_epi32(acc, w, x)
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn hsum(v: V) -> i32 {
+        _mm512_reduce_add_epi32(v)
+    }
+    x86_tiled_gemm!("avx512f,avx512bw,avx512vnni", 4, 4);
 }
 
 #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
