@@ -287,6 +287,12 @@ impl Dense<'_> {
         }
         Ok(())
     }
+    /// The multipliers of rows `0..out.len()`, decoded once for a whole layer.
+    fn mults(&self, out: &mut [Multiplier]) {
+        for (r, m) in out.iter_mut().enumerate() {
+            *m = self.mult(r);
+        }
+    }
     /// `acc[c][r] = bias[r] + W[r] . x[c]`.
     fn run(&self, x: &[i16], cols: usize, acc: &mut [i32]) -> Result<(), ModelError> {
         self.init_acc(cols, acc)?;
@@ -950,14 +956,18 @@ impl<'a> Model<'a> {
                 let (x, y, z) = to_frame(&frame, p);
                 let vals = [x, y, z, frame.origin[0], frame.origin[1], frame.origin[2]];
                 for (ch, (v, q)) in vals.iter().zip(&self.traj_q).take(c.traj_channels).enumerate() {
-                    s.act_x[ch * t_len + t] = quantize_input(*v, q.scale, q.zero_point);
+                    s.act_x[t * c.traj_channels + ch] = quantize_input(*v, q.scale, q.zero_point);
                 }
             }
             self.tcn(s)?;
-            let last = self.blocks.last().ok_or(ModelError::Shape)?;
-            let flat = c.tcn_out() * t_len;
-            s.gat_in[a][..flat].copy_from_slice(&s.act_x[..flat]);
-            let _ = last;
+            // PyTorch flattens the TCN output [channel][t]; the TCN keeps [t][channel]
+            let co = c.tcn_out();
+            let flat = co * t_len;
+            for (t, row) in s.act_x[..flat].chunks_exact(co).enumerate() {
+                for (o, v) in row.iter().enumerate() {
+                    s.gat_in[a][o * t_len + t] = *v;
+                }
+            }
             // wind
             let mut wind = [0i8; 2 * MAX_T];
             for t in 0..t_len {
@@ -981,9 +991,13 @@ impl<'a> Model<'a> {
         self.gat(s)
     }
 
-    /// TCN over `s.act_x` (input codes) leaving the last block's output in `s.act_x`.
+    /// TCN over `s.act_x` (input codes, time-major `[t][channel]`) leaving the last block's
+    /// output in `s.act_x`, time-major too: the GEMM's accumulators are `[t][channel]`, so
+    /// every requantisation below runs along contiguous rows with the per-channel
+    /// multipliers decoded once per layer.
     fn tcn<const N: usize>(&self, s: &mut Scratch<N>) -> Result<(), ModelError> {
         let t_len = self.config.obs_len;
+        let mut mults = [Multiplier::ZERO; MAX_TCN_CHANNELS];
         let mut in_zp_uniform = None;
         for b in &self.blocks {
             let zp = match in_zp_uniform {
@@ -992,53 +1006,52 @@ impl<'a> Model<'a> {
             };
             let conv = b.conv;
             let co = conv.c_out;
+            let mults = mults.get_mut(..co).ok_or(ModelError::Shape)?;
             // residual into `resid` (already mapped to the sum domain)
             let n_out = co * t_len;
             match &b.residual {
                 Residual::Downsample(d) => {
                     let one = CausalConv { kernel: 1, dilation: 1, ..conv };
-                    one.im2col(&s.act_x, zp, &mut s.col)?;
+                    one.im2col_time_major(&s.act_x, zp, &mut s.col)?;
                     one.accumulate(d.w, |o| d.bias.get(o), &s.col, &mut s.resid)?;
-                    // channel outer: one multiplier decode per channel, not per element
-                    for o in 0..co {
-                        let m = d.mult(o);
-                        for v in s.resid[o..n_out].iter_mut().step_by(co) {
+                    d.mults(mults);
+                    for row in s.resid[..n_out].chunks_exact_mut(co) {
+                        for (v, m) in row.iter_mut().zip(mults.iter()) {
                             *v = m.apply(*v);
                         }
                     }
                 }
                 Residual::Identity(r) => {
-                    for o in 0..co {
-                        let m = Multiplier::new(r.get(2 * o), r.get(2 * o + 1)).unwrap_or(Multiplier::ZERO);
-                        let z = zp.get(o);
-                        let src = s.act_x.get(o * t_len..(o + 1) * t_len).ok_or(ModelError::Shape)?;
-                        for (v, x) in s.resid[o..n_out].iter_mut().step_by(co).zip(src) {
-                            *v = m.apply(*x as i32 - z);
+                    for (o, m) in mults.iter_mut().enumerate() {
+                        *m = Multiplier::new(r.get(2 * o), r.get(2 * o + 1)).unwrap_or(Multiplier::ZERO);
+                    }
+                    let x = s.act_x.get(..n_out).ok_or(ModelError::Shape)?;
+                    for (row, xr) in s.resid[..n_out].chunks_exact_mut(co).zip(x.chunks_exact(co)) {
+                        for (o, ((v, xv), m)) in row.iter_mut().zip(xr).zip(mults.iter()).enumerate() {
+                            *v = m.apply(*xv as i32 - zp.get(o));
                         }
                     }
                 }
             }
-            // conv1 + fused ReLU -> act_h (channel-major)
-            conv.im2col(&s.act_x, zp, &mut s.col)?;
+            // conv1 + fused ReLU -> act_h
+            conv.im2col_time_major(&s.act_x, zp, &mut s.col)?;
             conv.accumulate(b.conv1.w, |o| b.conv1.bias.get(o), &s.col, &mut s.acc)?;
             let z1 = b.conv1.out.zero_point;
-            for o in 0..co {
-                let m = b.conv1.mult(o);
-                let dst = s.act_h.get_mut(o * t_len..(o + 1) * t_len).ok_or(ModelError::Shape)?;
-                for (h, a) in dst.iter_mut().zip(s.acc[o..n_out].iter().step_by(co)) {
-                    *h = requant8(*a, m, z1, true);
+            b.conv1.mults(mults);
+            for (h_row, a_row) in s.act_h[..n_out].chunks_exact_mut(co).zip(s.acc[..n_out].chunks_exact(co)) {
+                for ((h, a), m) in h_row.iter_mut().zip(a_row).zip(mults.iter()) {
+                    *h = requant8(*a, *m, z1, true);
                 }
             }
             // conv2, ReLU on int32, + residual, tanh table -> act_x
             let conv2 = CausalConv { c_in: co, ..conv };
-            conv2.im2col(&s.act_h, ZeroPoints::Uniform(z1), &mut s.col)?;
+            conv2.im2col_time_major(&s.act_h, ZeroPoints::Uniform(z1), &mut s.col)?;
             conv2.accumulate(b.conv2.w, |o| b.conv2.bias.get(o), &s.col, &mut s.acc)?;
             let zu = b.conv2.out.zero_point;
-            for o in 0..co {
-                let m = b.conv2.mult(o);
-                let dst = s.act_x.get_mut(o * t_len..(o + 1) * t_len).ok_or(ModelError::Shape)?;
-                let accs = s.acc[o..n_out].iter().step_by(co).zip(s.resid[o..n_out].iter().step_by(co));
-                for (x, (a, r)) in dst.iter_mut().zip(accs) {
+            b.conv2.mults(mults);
+            let rows = s.acc[..n_out].chunks_exact(co).zip(s.resid[..n_out].chunks_exact(co));
+            for (x_row, (a_row, r_row)) in s.act_x[..n_out].chunks_exact_mut(co).zip(rows) {
+                for (((x, a), r), m) in x_row.iter_mut().zip(a_row).zip(r_row).zip(mults.iter()) {
                     let u = zu.saturating_add(m.apply((*a).max(0))).saturating_add(*r).clamp(-128, 127);
                     *x = b.lut[u as i8 as u8 as usize];
                 }

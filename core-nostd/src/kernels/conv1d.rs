@@ -67,6 +67,65 @@ impl CausalConv {
         Ok(())
     }
 
+    /// [`Self::im2col`] of a time-major input (`x[t * c_in + c]`, the layout the TCN keeps
+    /// between layers because the GEMM writes `acc[t * c_out + o]`): the same columns. Each
+    /// column is `kernel` whole input rows interleaved, so with a uniform zero point it is a
+    /// plain interleave of widened rows (vectorised), with a row of zero-point codes standing
+    /// in for the causal padding.
+    pub fn im2col_time_major(&self, x: &[i8], zp: ZeroPoints<'_>, col: &mut [i16]) -> Result<(), ShapeError> {
+        let kl = self.col_len();
+        let (k, d, c_in) = (self.kernel, self.dilation.max(1), self.c_in);
+        if x.len() < c_in * self.t_len || col.len() < kl * self.t_len {
+            return Err(ShapeError);
+        }
+        if k == 0 || c_in == 0 {
+            return Ok(());
+        }
+        const PAD_ROW: usize = 1024;
+        let uniform = match zp {
+            ZeroPoints::Uniform(z) if (-128..=127).contains(&z) && c_in <= PAD_ROW => Some(z),
+            _ => None,
+        };
+        let Some(z) = uniform else {
+            for t in 0..self.t_len {
+                let first = (k - 1).saturating_sub(t / d);
+                for (c, taps) in col[t * kl..(t + 1) * kl].chunks_exact_mut(k).enumerate() {
+                    let zc = zp.get(c);
+                    for (j, v) in taps.iter_mut().enumerate() {
+                        *v = if j < first { 0 } else { (x[(t - (k - 1 - j) * d) * c_in + c] as i32 - zc) as i16 };
+                    }
+                }
+            }
+            return Ok(());
+        };
+        let pad = [z as i8; PAD_ROW];
+        for t in 0..self.t_len {
+            let row = |j: usize| {
+                let back = (k - 1 - j) * d;
+                if back <= t {
+                    &x[(t - back) * c_in..(t - back + 1) * c_in]
+                } else {
+                    &pad[..c_in]
+                }
+            };
+            let dst = &mut col[t * kl..(t + 1) * kl];
+            match k {
+                1 => interleave::<1>([row(0)], z, dst),
+                2 => interleave::<2>([row(0), row(1)], z, dst),
+                3 => interleave::<3>([row(0), row(1), row(2)], z, dst),
+                4 => interleave::<4>([row(0), row(1), row(2), row(3)], z, dst),
+                _ => {
+                    for (c, taps) in dst.chunks_exact_mut(k).enumerate() {
+                        for (j, v) in taps.iter_mut().enumerate() {
+                            *v = (row(j)[c] as i32 - z) as i16;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// The int32 accumulators `acc[t * c_out + o]` (bias included) from unfolded columns.
     pub fn accumulate(&self, w: &[i8], bias: impl Fn(usize) -> i32, col: &[i16], acc: &mut [i32]) -> Result<(), ShapeError> {
         let n = self.c_out * self.t_len;
@@ -80,6 +139,18 @@ impl CausalConv {
         }
         let kl = self.col_len();
         gemm::gemm_acc(w, kl, self.c_out, kl, col, self.t_len, &mut acc[..n])
+    }
+}
+
+/// `dst[c * K + j] = rows[j][c] - z`: `K` rows of codes interleaved and widened.
+#[inline(always)]
+fn interleave<const K: usize>(rows: [&[i8]; K], z: i32, dst: &mut [i16]) {
+    let n = rows.iter().map(|r| r.len()).min().unwrap_or(0).min(dst.len() / K);
+    let rows = rows.map(|r| &r[..n]);
+    for (c, taps) in dst[..n * K].chunks_exact_mut(K).enumerate() {
+        for j in 0..K {
+            taps[j] = (rows[j][c] as i32 - z) as i16;
+        }
     }
 }
 
