@@ -14,7 +14,7 @@ use core::fmt::Write as _;
 use crate::kernels::activation::{leaky_relu_i32, QParams};
 use crate::kernels::conv1d::{conv_valid, CausalConv, ZeroPoints};
 use crate::kernels::gemm::{self, ShapeError};
-use crate::kernels::requant::{quantize_input, requant8, Multiplier};
+use crate::kernels::requant::{apply_rows, quantize_input, relu_requant_add_rows, requant8, requant8_rows, ChannelMultipliers, Multiplier};
 use crate::kernels::softmax::{attention_softmax, SoftmaxMode};
 use crate::kernels::verlet;
 
@@ -286,12 +286,6 @@ impl Dense<'_> {
             col.copy_from_slice(first);
         }
         Ok(())
-    }
-    /// The multipliers of rows `0..out.len()`, decoded once for a whole layer.
-    fn mults(&self, out: &mut [Multiplier]) {
-        for (r, m) in out.iter_mut().enumerate() {
-            *m = self.mult(r);
-        }
     }
     /// `acc[c][r] = bias[r] + W[r] . x[c]`.
     fn run(&self, x: &[i16], cols: usize, acc: &mut [i32]) -> Result<(), ModelError> {
@@ -997,7 +991,7 @@ impl<'a> Model<'a> {
     /// multipliers decoded once per layer.
     fn tcn<const N: usize>(&self, s: &mut Scratch<N>) -> Result<(), ModelError> {
         let t_len = self.config.obs_len;
-        let mut mults = [Multiplier::ZERO; MAX_TCN_CHANNELS];
+        let mut mults: ChannelMultipliers<MAX_TCN_CHANNELS> = ChannelMultipliers::new();
         let mut in_zp_uniform = None;
         for b in &self.blocks {
             let zp = match in_zp_uniform {
@@ -1006,7 +1000,9 @@ impl<'a> Model<'a> {
             };
             let conv = b.conv;
             let co = conv.c_out;
-            let mults = mults.get_mut(..co).ok_or(ModelError::Shape)?;
+            if co > MAX_TCN_CHANNELS {
+                return Err(ModelError::Shape);
+            }
             // residual into `resid` (already mapped to the sum domain)
             let n_out = co * t_len;
             match &b.residual {
@@ -1014,47 +1010,35 @@ impl<'a> Model<'a> {
                     let one = CausalConv { kernel: 1, dilation: 1, ..conv };
                     one.im2col_time_major(&s.act_x, zp, &mut s.col)?;
                     one.accumulate(d.w, |o| d.bias.get(o), &s.col, &mut s.resid)?;
-                    d.mults(mults);
-                    for row in s.resid[..n_out].chunks_exact_mut(co) {
-                        for (v, m) in row.iter_mut().zip(mults.iter()) {
-                            *v = m.apply(*v);
-                        }
-                    }
+                    mults.fill(co, |o| d.mult(o));
+                    apply_rows(&mut s.resid[..n_out], &mults);
                 }
                 Residual::Identity(r) => {
-                    for (o, m) in mults.iter_mut().enumerate() {
-                        *m = Multiplier::new(r.get(2 * o), r.get(2 * o + 1)).unwrap_or(Multiplier::ZERO);
-                    }
                     let x = s.act_x.get(..n_out).ok_or(ModelError::Shape)?;
                     for (row, xr) in s.resid[..n_out].chunks_exact_mut(co).zip(x.chunks_exact(co)) {
-                        for (o, ((v, xv), m)) in row.iter_mut().zip(xr).zip(mults.iter()).enumerate() {
-                            *v = m.apply(*xv as i32 - zp.get(o));
+                        for (o, (v, xv)) in row.iter_mut().zip(xr).enumerate() {
+                            *v = *xv as i32 - zp.get(o);
                         }
                     }
+                    mults.fill(co, |o| Multiplier::new(r.get(2 * o), r.get(2 * o + 1)).unwrap_or(Multiplier::ZERO));
+                    apply_rows(&mut s.resid[..n_out], &mults);
                 }
             }
             // conv1 + fused ReLU -> act_h
             conv.im2col_time_major(&s.act_x, zp, &mut s.col)?;
             conv.accumulate(b.conv1.w, |o| b.conv1.bias.get(o), &s.col, &mut s.acc)?;
             let z1 = b.conv1.out.zero_point;
-            b.conv1.mults(mults);
-            for (h_row, a_row) in s.act_h[..n_out].chunks_exact_mut(co).zip(s.acc[..n_out].chunks_exact(co)) {
-                for ((h, a), m) in h_row.iter_mut().zip(a_row).zip(mults.iter()) {
-                    *h = requant8(*a, *m, z1, true);
-                }
-            }
+            mults.fill(co, |o| b.conv1.mult(o));
+            requant8_rows(&s.acc[..n_out], &mults, z1, true, &mut s.act_h[..n_out]);
             // conv2, ReLU on int32, + residual, tanh table -> act_x
             let conv2 = CausalConv { c_in: co, ..conv };
             conv2.im2col_time_major(&s.act_h, ZeroPoints::Uniform(z1), &mut s.col)?;
             conv2.accumulate(b.conv2.w, |o| b.conv2.bias.get(o), &s.col, &mut s.acc)?;
-            let zu = b.conv2.out.zero_point;
-            b.conv2.mults(mults);
-            let rows = s.acc[..n_out].chunks_exact(co).zip(s.resid[..n_out].chunks_exact(co));
-            for (x_row, (a_row, r_row)) in s.act_x[..n_out].chunks_exact_mut(co).zip(rows) {
-                for (((x, a), r), m) in x_row.iter_mut().zip(a_row).zip(r_row).zip(mults.iter()) {
-                    let u = zu.saturating_add(m.apply((*a).max(0))).saturating_add(*r).clamp(-128, 127);
-                    *x = b.lut[u as i8 as u8 as usize];
-                }
+            mults.fill(co, |o| b.conv2.mult(o));
+            let out = &mut s.act_x[..n_out];
+            relu_requant_add_rows(&s.acc[..n_out], &s.resid[..n_out], &mults, b.conv2.out.zero_point, out);
+            for v in out.iter_mut() {
+                *v = b.lut[*v as u8 as usize];
             }
             in_zp_uniform = Some(b.out.zero_point);
         }

@@ -79,3 +79,31 @@ fn valid_conv_matches_definition() {
     assert_eq!(acc, [105, 110, 115]);
     assert!(conv_valid(&w, |_| 0, &x, 2, 1, 5, 4, ZeroPoints::Uniform(0), &mut acc).is_err());
 }
+
+/// The time-major unfolding gives the channel-major one's columns exactly, for uniform and
+/// per-channel zero points, every kernel size (the interleave fast paths 1..=4 and the
+/// general one) and dilations whose taps reach before t = 0.
+#[test]
+fn time_major_im2col_equals_channel_major() {
+    let mut rng = Rng::new(9);
+    for _ in 0..400 {
+        let c_in = 1 + rng.below(40);
+        let kernel = 1 + rng.below(6);
+        let dilation = 1 << rng.below(4);
+        let t_len = 1 + rng.below(14);
+        let conv = CausalConv { c_in, c_out: 1, kernel, dilation, t_len };
+        let x: Vec<i8> = (0..c_in * t_len).map(|_| (rng.below(256) as i32 - 128) as i8).collect();
+        let xt: Vec<i8> = (0..t_len * c_in).map(|i| x[(i % c_in) * t_len + i / c_in]).collect();
+        let per: Vec<i32> = (0..c_in).map(|_| rng.below(256) as i32 - 128).collect();
+        for zp in [ZeroPoints::Uniform(per[0]), ZeroPoints::PerChannel(&per)] {
+            let mut want = vec![7i16; t_len * c_in * kernel];
+            let mut got = vec![-7i16; t_len * c_in * kernel];
+            conv.im2col(&x, zp, &mut want).unwrap();
+            conv.im2col_time_major(&xt, zp, &mut got).unwrap();
+            assert_eq!(got, want, "c_in {c_in} k {kernel} d {dilation} t {t_len}");
+        }
+    }
+    let conv = CausalConv { c_in: 2, c_out: 1, kernel: 2, dilation: 1, t_len: 3 };
+    assert!(conv.im2col_time_major(&[0; 5], ZeroPoints::Uniform(0), &mut [0; 12]).is_err());
+    assert!(conv.im2col_time_major(&[0; 6], ZeroPoints::Uniform(0), &mut [0; 11]).is_err());
+}

@@ -76,3 +76,57 @@ fn input_quantisation_rounds_half_away_and_clamps() {
     assert_eq!(quantize_input(f64::NAN, 0.1, 9), 9);
     assert_eq!(quantize_input(1.0, 0.0, 9), 9);
 }
+
+/// The row kernels (SIMD on x86_64 with AVX2, scalar when the portable path is forced)
+/// give exactly the scalar formulas' bits, for random and extreme accumulators, residuals,
+/// multipliers (including 0 and the shift extremes) and zero points, with partial rows.
+#[test]
+fn row_kernels_equal_the_scalar_formulas() {
+    use trajair_core::kernels::gemm::{force_path, Path};
+    use trajair_core::kernels::requant::{apply_rows, relu_requant_add_rows, requant8_rows, ChannelMultipliers};
+    let mut rng = Rng::new(21);
+    let extreme = [i32::MIN, i32::MIN + 1, -1, 0, 1, i32::MAX - 1, i32::MAX];
+    let value = |rng: &mut Rng| match rng.below(4) {
+        0 => extreme[rng.below(extreme.len())],
+        1 => rng.next_u64() as i32,
+        _ => (rng.next_u64() % 200_001) as i32 - 100_000,
+    };
+    for forced in [None, Some(Path::Portable)] {
+        force_path(forced);
+        for _ in 0..300 {
+            let ch = 1 + rng.below(300);
+            let n = ch * rng.below(4) + rng.below(ch);
+            let mults: Vec<Multiplier> = (0..ch)
+                .map(|_| match rng.below(5) {
+                    0 => Multiplier::ZERO,
+                    1 => Multiplier::new(i32::MAX, [-31, 30][rng.below(2)]).unwrap(),
+                    _ => Multiplier::new((1 << 30) + (rng.next_u64() % (1 << 30)) as i32, rng.below(62) as i32 - 31).unwrap(),
+                })
+                .collect();
+            let mut m: ChannelMultipliers<300> = ChannelMultipliers::new();
+            m.fill(ch, |c| mults[c]);
+            let acc: Vec<i32> = (0..n).map(|_| value(&mut rng)).collect();
+            let add: Vec<i32> = (0..n).map(|_| value(&mut rng)).collect();
+            let zp = rng.below(256) as i32 - 128;
+            let relu = rng.below(2) == 1;
+
+            let mut got = acc.clone();
+            apply_rows(&mut got, &m);
+            let want: Vec<i32> = acc.iter().enumerate().map(|(i, a)| mults[i % ch].apply(*a)).collect();
+            assert_eq!(got, want, "apply_rows ch {ch} {forced:?}");
+
+            let mut got = vec![0i8; n];
+            requant8_rows(&acc, &m, zp, relu, &mut got);
+            let want: Vec<i8> = acc.iter().enumerate().map(|(i, a)| requant8(*a, mults[i % ch], zp, relu)).collect();
+            assert_eq!(got, want, "requant8_rows ch {ch} zp {zp} relu {relu} {forced:?}");
+
+            let mut got = vec![0i8; n];
+            relu_requant_add_rows(&acc, &add, &m, zp, &mut got);
+            let want: Vec<i8> = (0..n)
+                .map(|i| zp.saturating_add(mults[i % ch].apply(acc[i].max(0))).saturating_add(add[i]).clamp(-128, 127) as i8)
+                .collect();
+            assert_eq!(got, want, "relu_requant_add_rows ch {ch} zp {zp} {forced:?}");
+        }
+    }
+    force_path(None);
+}

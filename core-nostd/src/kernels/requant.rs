@@ -97,6 +97,241 @@ pub fn requant8(acc: i32, m: Multiplier, zero_point: i32, relu: bool) -> i8 {
     (zero_point.saturating_add(m.apply(acc))).clamp(lo, 127) as i8
 }
 
+/// One layer's per-channel multipliers unpacked for the row kernels below (mantissa and
+/// `31 - shift` in separate arrays, so SIMD lanes load them directly), for up to `C`
+/// channels.
+#[derive(Clone, Debug)]
+pub struct ChannelMultipliers<const C: usize> {
+    mantissa: [i32; C],
+    total: [i32; C],
+    len: usize,
+}
+
+impl<const C: usize> ChannelMultipliers<C> {
+    pub const fn new() -> Self {
+        ChannelMultipliers { mantissa: [0; C], total: [31; C], len: 0 }
+    }
+
+    /// Channels `0..n` (at most `C`) from `m(channel)`.
+    pub fn fill(&mut self, n: usize, m: impl Fn(usize) -> Multiplier) {
+        self.len = n.min(C);
+        for c in 0..self.len {
+            let v = m(c);
+            self.mantissa[c] = v.mantissa;
+            self.total[c] = 31 - v.shift;
+        }
+    }
+
+    /// Channels held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    #[inline(always)]
+    fn get(&self, c: usize) -> Multiplier {
+        Multiplier { mantissa: self.mantissa[c], shift: 31 - self.total[c] }
+    }
+}
+
+impl<const C: usize> Default for ChannelMultipliers<C> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Row kernels: the values form rows of `m.len()` channels (`x[row * channels + c]`, how
+/// the TCN keeps its accumulators), channel `c` scaled by its own multiplier. Each gives
+/// exactly the scalar formula's bits; on x86_64 with `std` and AVX2 (unless the portable
+/// matrix path is forced, see [`super::gemm::force_path`]) four lanes at a time in i64.
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+fn rows_simd() -> bool {
+    std::is_x86_feature_detected!("avx2") && super::gemm::best_path() != super::gemm::Path::Portable
+}
+
+/// `x[i] = R_c(x[i])`.
+pub fn apply_rows<const C: usize>(x: &mut [i32], m: &ChannelMultipliers<C>) {
+    let ch = m.len;
+    if ch == 0 {
+        return;
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    if rows_simd() {
+        for row in x.chunks_mut(ch) {
+            // SAFETY: AVX2 present (checked); the kernel bounds itself by the row length.
+            unsafe { rows_avx2::apply(row, &m.mantissa[..ch], &m.total[..ch]) };
+        }
+        return;
+    }
+    for row in x.chunks_mut(ch) {
+        for (c, v) in row.iter_mut().enumerate() {
+            *v = m.get(c).apply(*v);
+        }
+    }
+}
+
+/// `out[i] = requant8(acc[i], m_c, zero_point, relu)`.
+pub fn requant8_rows<const C: usize>(acc: &[i32], m: &ChannelMultipliers<C>, zero_point: i32, relu: bool, out: &mut [i8]) {
+    let ch = m.len;
+    if ch == 0 {
+        return;
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    if rows_simd() && (-128..=127).contains(&zero_point) {
+        for (a, o) in acc.chunks(ch).zip(out.chunks_mut(ch)) {
+            // SAFETY: AVX2 present (checked); the kernel bounds itself by the row lengths.
+            unsafe { rows_avx2::requant8(a, &m.mantissa[..ch], &m.total[..ch], zero_point, relu, o) };
+        }
+        return;
+    }
+    for (a, o) in acc.chunks(ch).zip(out.chunks_mut(ch)) {
+        for (c, (av, ov)) in a.iter().zip(o.iter_mut()).enumerate() {
+            *ov = requant8(*av, m.get(c), zero_point, relu);
+        }
+    }
+}
+
+/// `out[i] = clamp(sat(sat(zero_point + R_c(max(acc[i], 0))) + add[i]), -128, 127)`, `sat`
+/// the i32-saturating sum: a ReLU'd convolution requantised and added to a residual that
+/// is already in the output's scale (the TCN block output before its table).
+pub fn relu_requant_add_rows<const C: usize>(acc: &[i32], add: &[i32], m: &ChannelMultipliers<C>, zero_point: i32, out: &mut [i8]) {
+    let ch = m.len;
+    if ch == 0 {
+        return;
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    if rows_simd() && (-128..=127).contains(&zero_point) {
+        for ((a, r), o) in acc.chunks(ch).zip(add.chunks(ch)).zip(out.chunks_mut(ch)) {
+            // SAFETY: AVX2 present (checked); the kernel bounds itself by the row lengths.
+            unsafe { rows_avx2::relu_requant_add(a, r, &m.mantissa[..ch], &m.total[..ch], zero_point, o) };
+        }
+        return;
+    }
+    for ((a, r), o) in acc.chunks(ch).zip(add.chunks(ch)).zip(out.chunks_mut(ch)) {
+        for (c, ((av, rv), ov)) in a.iter().zip(r).zip(o.iter_mut()).enumerate() {
+            let u = zero_point.saturating_add(m.get(c).apply((*av).max(0))).saturating_add(*rv);
+            *ov = u.clamp(-128, 127) as i8;
+        }
+    }
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[allow(clippy::needless_range_loop)] // the scalar tails index several parallel slices
+mod rows_avx2 {
+    //! Four channels per step in i64 lanes: `vpmuldq` for the exact product, a variable
+    //! logical shift of the offset-binary value for the arithmetic one (AVX2 has no
+    //! `vpsravq`), `vpcmpgtq` + blend for the clamps.
+    use super::Multiplier;
+    use core::arch::x86_64::*;
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn clamp64(v: __m256i, lo: i64, hi: i64) -> __m256i {
+        let (lo, hi) = (_mm256_set1_epi64x(lo), _mm256_set1_epi64x(hi));
+        let v = _mm256_blendv_epi8(v, lo, _mm256_cmpgt_epi64(lo, v));
+        _mm256_blendv_epi8(v, hi, _mm256_cmpgt_epi64(v, hi))
+    }
+
+    /// `R(x)` of four lanes, as i64 lanes already clamped to the i32 range.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn apply4(x: __m128i, m: __m128i, t: __m128i) -> __m256i {
+        let x = _mm256_cvtepi32_epi64(x);
+        let m = _mm256_cvtepi32_epi64(m);
+        let t = _mm256_cvtepi32_epi64(t);
+        let one = _mm256_set1_epi64x(1);
+        let round = _mm256_sllv_epi64(one, _mm256_sub_epi64(t, one));
+        let v = _mm256_add_epi64(_mm256_mul_epi32(x, m), round);
+        // (v + 2^63) >>> t - 2^63 >>> t == v >> t (arithmetic), exactly
+        let bias = _mm256_set1_epi64x(i64::MIN);
+        let v = _mm256_sub_epi64(_mm256_srlv_epi64(_mm256_xor_si256(v, bias), t), _mm256_srlv_epi64(bias, t));
+        clamp64(v, i32::MIN as i64, i32::MAX as i64)
+    }
+
+    /// Four i64 lanes holding i32 values -> four i32.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn narrow(v: __m256i) -> __m128i {
+        _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(v, _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6)))
+    }
+
+    /// Four i64 lanes holding int8 values -> four bytes.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn narrow8(v: __m256i) -> [i8; 4] {
+        let w = narrow(v);
+        let b = _mm_packs_epi16(_mm_packs_epi32(w, w), _mm_setzero_si128());
+        (_mm_cvtsi128_si32(b) as u32).to_le_bytes().map(|x| x as i8)
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn load4(s: &[i32]) -> __m128i {
+        let a: &[i32; 4] = s[..4].try_into().unwrap_or(&[0; 4]);
+        // SAFETY: `a` is four readable i32.
+        unsafe { _mm_loadu_si128(a.as_ptr() as *const __m128i) }
+    }
+
+    fn mult(m: &[i32], t: &[i32], c: usize) -> Multiplier {
+        Multiplier { mantissa: m[c], shift: 31 - t[c] }
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub fn apply(x: &mut [i32], m: &[i32], t: &[i32]) {
+        let n = x.len().min(m.len()).min(t.len());
+        let mut c = 0;
+        while c + 4 <= n {
+            let v = narrow(apply4(load4(&x[c..]), load4(&m[c..]), load4(&t[c..])));
+            // SAFETY: x[c..c + 4] is in bounds (c + 4 <= n <= x.len()).
+            unsafe { _mm_storeu_si128(x[c..c + 4].as_mut_ptr() as *mut __m128i, v) };
+            c += 4;
+        }
+        for c in c..n {
+            x[c] = mult(m, t, c).apply(x[c]);
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub fn requant8(acc: &[i32], m: &[i32], t: &[i32], zp: i32, relu: bool, out: &mut [i8]) {
+        let n = acc.len().min(out.len()).min(m.len()).min(t.len());
+        let lo = if relu { zp.max(-128) } else { -128 };
+        let zv = _mm256_set1_epi64x(zp as i64);
+        let mut c = 0;
+        while c + 4 <= n {
+            let v = _mm256_add_epi64(apply4(load4(&acc[c..]), load4(&m[c..]), load4(&t[c..])), zv);
+            out[c..c + 4].copy_from_slice(&narrow8(clamp64(v, lo as i64, 127)));
+            c += 4;
+        }
+        for c in c..n {
+            out[c] = super::requant8(acc[c], mult(m, t, c), zp, relu);
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub fn relu_requant_add(acc: &[i32], add: &[i32], m: &[i32], t: &[i32], zp: i32, out: &mut [i8]) {
+        let n = acc.len().min(add.len()).min(out.len()).min(m.len()).min(t.len());
+        let zv = _mm256_set1_epi64x(zp as i64);
+        let zero = _mm_setzero_si128();
+        let mut c = 0;
+        while c + 4 <= n {
+            let v = apply4(_mm_max_epi32(load4(&acc[c..]), zero), load4(&m[c..]), load4(&t[c..]));
+            // zp + v saturates only upwards (v >= 0, zp >= -128); then the exact sum with
+            // the residual clamped to [-128, 127] equals the saturating sum clamped
+            let s1 = clamp64(_mm256_add_epi64(v, zv), i64::MIN, i32::MAX as i64);
+            let s2 = _mm256_add_epi64(s1, _mm256_cvtepi32_epi64(load4(&add[c..])));
+            out[c..c + 4].copy_from_slice(&narrow8(clamp64(s2, -128, 127)));
+            c += 4;
+        }
+        for c in c..n {
+            let u = zp.saturating_add(mult(m, t, c).apply(acc[c].max(0))).saturating_add(add[c]);
+            out[c] = u.clamp(-128, 127) as i8;
+        }
+    }
+}
+
 /// Quantises a real input: `clamp(round_half_away(v / scale) + zp, -128, 127)` in f64.
 /// A non-finite value or scale gives the zero point (real 0) rather than garbage.
 pub fn quantize_input(v: f64, scale: f32, zero_point: i32) -> i8 {
