@@ -1,16 +1,35 @@
 #!/usr/bin/env python3
-"""Int8 Rust core vs the reference PyTorch TrajAirNet, same machine, same inputs, one run.
+"""Int8 Rust core vs PyTorch TrajAirNet: same machine, same real inputs, same weights, one run.
 
-For each scene (1, 3 and 5 agents, real 7days1 test windows) both sides do a best-of-5
-prediction: the TCN, wind and GAT stages once and the decoder for 5 latent samples
-(`TrajAirNet.samples` of train/, float32, torch.no_grad, 1 thread; the Rust side
-`core-nostd/examples/bench_scene.rs`, 1 thread, AVX2 kernel when the CPU has it). Reported:
-the minimum and median wall time over REPS repetitions and the speedup (PyTorch / Rust, on
-the minima). The model is the `paper` configuration: `--model-pt/--model-q8` if given
-(e.g. models/paper-7days1.{pt,tjq8}), else a random-weight paper model exported here with
+Three implementations predict the same scenes (1, 3 and 5 agents, the first 7days1 test
+windows with that many agents) as best of 5 samples, each on one thread:
+
+(a) **reference** -- castacks/trajairnet driven as its `test.py` drives it
+    (docs/reference/trajairnet.md 1.3 / 1.5): `model.inference(x, z, adj, context)` called
+    5 times per scene, once per z ~ N(0, I) of shape [1, 1, 128], each call running the whole
+    model (TCN per agent in a Python loop, GAT, decoder and Verlet per agent). The code is
+    `train/tests/reference_restatement.py`, a code-independent restatement of those
+    semantics that reads a reference-style state_dict; weight norm is recomputed in every
+    forward as the reference's weight_norm hook does. **Autograd is on**, as in test.py (no
+    `torch.no_grad()`; the weights are leaf tensors with `requires_grad=True`, like the
+    reference's nn.Parameters), and the inputs are float32 as test.py's. Dropout is off
+    (eval semantics, as `train.py` runs `test()` after `model.eval()`).
+(b) **optimised PyTorch** -- train/'s `TrajAirNet.samples` of the same weights: agents
+    batched, encoder (TCN, wind, GAT) once per scene, decoder for 5 z, `torch.no_grad()`.
+(c) **Rust int8** -- `core-nostd/examples/bench_scene.rs` on the int8 export of the same
+    weights: encoder once, decoder 5 times, one run per matrix path this CPU has (AVX2,
+    AVX-VNNI, AVX-512 VNNI; the portable path with --portable).
+
+Before timing, (a) is checked against trajair_train's model on the first scene (same z):
+both must give the same positions (max difference asserted below 1e-4 km), which proves
+they hold the same weights. Reported: minimum and median wall time per scene over REPS
+repetitions (Rust 4 x REPS), the load average, and the speedups of every Rust path over
+(a) and (b) on the minima. The model is `--model-pt/--model-q8` if given (e.g.
+models/paper-7days1.{pt,tjq8}), else a random-weight `paper` model exported here with
 train/'s exporter (the speed does not depend on the weights).
 
-  train/.venv/bin/python bench/inference_vs_pytorch.py --data ../shared/data/trajair/7days1/test
+  train/.venv/bin/python bench/inference_vs_pytorch.py --data ../shared/data/trajair/7days1/test \
+      --reps 30 --model-pt models/paper-7days1.pt --model-q8 models/paper-7days1.tjq8
 """
 import argparse
 import copy
@@ -23,22 +42,60 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "train"))
+sys.path.insert(0, os.path.join(ROOT, "train", "tests"))
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+import reference_restatement as ref  # noqa: E402
 from trajair_train import export as ex  # noqa: E402
 from trajair_train.data import load_windows  # noqa: E402
 from trajair_train.metrics import pad_windows  # noqa: E402
 from trajair_train.model import CONFIGS, build  # noqa: E402
 
+RUST_PATHS = ["avx2", "avx-vnni", "avx512-vnni"]
+
 
 def pick_scenes(windows, counts):
-    out = []
-    for n in counts:
-        idx = int(np.flatnonzero(windows.n_agents == n)[0])
-        out.append(idx)
-    return out
+    return [int(np.flatnonzero(windows.n_agents == n)[0]) for n in counts]
+
+
+def reference_weights(model):
+    """The model's state_dict as the reference checkpoint holds it (same keys, checked by
+    train/tests/test_parity.py), float tensors as autograd leaves like nn.Parameters."""
+    return {k: (v.detach().clone().float().requires_grad_(True) if v.is_floating_point() else v.clone()) for k, v in model.state_dict().items()}
+
+
+def minmed(ts):
+    ts = sorted(ts)
+    return ts[0], ts[len(ts) // 2]
+
+
+def time_reference(sd, x, ctx, reps, gen):
+    """test.py's loop for one scene: 5 x model.inference with a fresh z each, autograd on."""
+    ts = []
+    for rep in range(reps + 2):
+        t0 = time.perf_counter()
+        for _ in range(5):
+            z = torch.randn([1, 1, 128], generator=gen)
+            out = ref.inference(sd, x, z, ctx)
+        dt = (time.perf_counter() - t0) * 1e3
+        assert out.requires_grad, "the reference run must record autograd as test.py does"
+        if rep >= 2:  # two warm-up repetitions
+            ts.append(dt)
+    return minmed(ts)
+
+
+def time_optimised(model, o, wd, m, reps, gen):
+    ts = []
+    with torch.no_grad():
+        for _ in range(3):
+            model.samples(o, wd, m, 5, generator=gen)
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            model.samples(o, wd, m, 5, generator=gen)
+            ts.append((time.perf_counter() - t0) * 1e3)
+    return minmed(ts)
 
 
 def main():
@@ -47,9 +104,12 @@ def main():
     ap.add_argument("--config", default="paper")
     ap.add_argument("--model-pt", help="trained checkpoint (train/ fit output)")
     ap.add_argument("--model-q8", help="its int8 export")
-    ap.add_argument("--reps", type=int, default=50)
+    ap.add_argument("--reps", type=int, default=30)
     ap.add_argument("--agents", default="1,3,5")
+    ap.add_argument("--portable", action="store_true", help="also time the portable Rust path")
     args = ap.parse_args()
+    if args.config != "paper":
+        sys.exit("the reference restatement is the paper configuration only")
     torch.set_num_threads(1)
     windows = load_windows(args.data, stride=10)
     counts = [int(a) for a in args.agents.split(",")]
@@ -67,37 +127,74 @@ def main():
         q8 = os.path.join(tmp, f"{args.config}-random.tjq8")
         ex.write_model_file(ex.QuantizedModel(dbl, ranges), q8)
     model = model.float().eval()
-    scenes = []
-    torch_times = []
-    for w in chosen:
-        obs, _, wind, mask = pad_windows(windows, [w], int(windows.n_agents[w]))
+    assert model.cfg.frame == "absolute" and model.cfg.latent == "cvae", "not the paper configuration"
+    sd = reference_weights(model)
+
+    scenes, ref_times, opt_times = [], [], []
+    for n, w in zip(counts, chosen):
+        obs, _, wind, mask = pad_windows(windows, [w], n)
         scenes.append({"obs": np.asarray(obs[0]).tolist(), "wind": np.asarray(wind[0]).tolist()})
         o, wd = (torch.from_numpy(v).float() for v in (obs, wind))
         m = torch.from_numpy(mask)
+        # reference layout, as test.py passes them: x (11, 3, A), context (11, 2, A)
+        x, ctx = o[0].permute(1, 2, 0).contiguous(), wd[0].permute(1, 2, 0).contiguous()
+        if not ref_times:
+            z = torch.randn([1, 1, 128], generator=torch.Generator().manual_seed(1))
+            want = ref.inference(sd, x, z, ctx).detach()
+            with torch.no_grad():
+                got = model.predict(o, wd, m, z.reshape(1, 128))[0, 0]
+            diff = float((got - want).abs().max())
+            assert diff < 1e-4, f"reference restatement and trajair_train disagree by {diff} km: not the same weights"
+            print(f"reference restatement == trajair_train model on the {n}-agent scene: max |diff| {diff:.2e} km")
         gen = torch.Generator().manual_seed(0)
-        ts = []
-        with torch.no_grad():
-            for _ in range(5):
-                model.samples(o, wd, m, 5, generator=gen)
-            for _ in range(args.reps):
-                t0 = time.perf_counter()
-                model.samples(o, wd, m, 5, generator=gen)
-                ts.append((time.perf_counter() - t0) * 1e3)
-        ts.sort()
-        torch_times.append((ts[0], ts[len(ts) // 2]))
+        ref_times.append(time_reference(sd, x, ctx, args.reps, gen))
+        opt_times.append(time_optimised(model, o, wd, m, args.reps, gen))
     scene_file = os.path.join(tmp, "scenes.json")
     with open(scene_file, "w") as f:
         json.dump(scenes, f)
-    cmd = ["cargo", "run", "--quiet", "--release", "-p", "trajair-core", "--features", "std", "--example", "bench_scene", "--", q8, scene_file, str(args.reps * 4)]
-    rust = [json.loads(line) for line in subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True).stdout.splitlines()]
-    load = os.getloadavg()[0]
-    print(f"config {args.config}, {args.reps} PyTorch / {args.reps * 4} Rust repetitions, best of 5 samples, 1 thread, load average {load:.1f}")
-    print("agents | PyTorch min / median ms | Rust int8 min / median ms (path) | speedup (min)")
+
+    build_cmd = ["cargo", "build", "--quiet", "--release", "-p", "trajair-core", "--features", "std", "--example", "bench_scene"]
+    subprocess.run(build_cmd, cwd=ROOT, check=True)
+    exe = os.path.join(ROOT, "target", "release", "examples", "bench_scene")
+    rust = {}
+    for p in (["portable"] if args.portable else []) + RUST_PATHS:
+        out = subprocess.run([exe, q8, scene_file, str(args.reps * 4), p], cwd=ROOT, check=True, capture_output=True, text=True).stdout
+        rows = [json.loads(line) for line in out.splitlines()]
+        if rows and rows[0]["path"].lower().replace("_", "-") != "portable" or p == "portable":
+            rust[rows[0]["path"]] = rows  # a path this CPU lacks reports Portable: skipped
+
+    load = os.getloadavg()
+    print(
+        f"config {args.config}, best of 5 samples, 1 thread, {args.reps} PyTorch / {args.reps * 4} Rust repetitions, "
+        f"load average {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min)"
+    )
+    print("(a) reference = castacks/trajairnet as test.py runs it (restatement, 5 full forwards, autograd on)")
+    print("(b) optimised = train/ model: agents batched, encoder once, no_grad")
+    print("(c) Rust int8 = core-nostd, encoder once, decoder 5x; one column per matrix path")
+    names = list(rust)
+    head = "agents | (a) reference min / median ms | (b) optimised min / median ms | " + " | ".join(f"Rust {p} min / median ms" for p in names)
+    head += " | " + " | ".join(f"(a)/{p}" for p in names) + " | " + " | ".join(f"(b)/{p}" for p in names)
+    print(head)
     result = []
-    for n, (tmin, tmed), r in zip(counts, torch_times, rust):
-        sp = tmin / r["min_ms"]
-        print(f"{n} | {tmin:.3f} / {tmed:.3f} | {r['min_ms']:.3f} / {r['median_ms']:.3f} ({r['path']}) | {sp:.1f}x")
-        result.append({"agents": n, "torch_min_ms": tmin, "torch_median_ms": tmed, "rust_min_ms": r["min_ms"], "rust_median_ms": r["median_ms"], "path": r["path"], "speedup": sp})
+    for i, n in enumerate(counts):
+        (rmin, rmed), (omin, omed) = ref_times[i], opt_times[i]
+        cells = [f"{n}", f"{rmin:.3f} / {rmed:.3f}", f"{omin:.3f} / {omed:.3f}"]
+        cells += [f"{rust[p][i]['min_ms']:.3f} / {rust[p][i]['median_ms']:.3f}" for p in names]
+        cells += [f"{rmin / rust[p][i]['min_ms']:.1f}x" for p in names]
+        cells += [f"{omin / rust[p][i]['min_ms']:.1f}x" for p in names]
+        print(" | ".join(cells))
+        result.append(
+            {
+                "agents": n,
+                "reference_min_ms": rmin,
+                "reference_median_ms": rmed,
+                "optimised_min_ms": omin,
+                "optimised_median_ms": omed,
+                "rust": {p: {"min_ms": rust[p][i]["min_ms"], "median_ms": rust[p][i]["median_ms"]} for p in names},
+                "speedup_vs_reference": {p: rmin / rust[p][i]["min_ms"] for p in names},
+                "speedup_vs_optimised": {p: omin / rust[p][i]["min_ms"] for p in names},
+            }
+        )
     print(json.dumps({"config": args.config, "load_average": load, "scenes": result}))
 
 

@@ -6,7 +6,7 @@
 //! SCENES.json: `[{"obs": [[[x,y,z] x11] per agent], "wind": [[[wx,wy] x11] per agent]}, ...]`
 use std::time::Instant;
 
-use trajair_core::kernels::gemm::{best_path, force_path, Path};
+use trajair_core::kernels::gemm::{best_path, force_path, path_available, Path};
 use trajair_core::model::{AgentInput, AgentPrediction, Latent, LatentKind, Model, Scratch, ZGenerator};
 
 fn main() {
@@ -76,7 +76,8 @@ fn main() {
             "{{\"agents\": {}, \"samples\": {}, \"path\": \"{:?}\", \"min_ms\": {:.4}, \"median_ms\": {:.4}, \"reps\": {}}}",
             agents.len(),
             samples,
-            best_path(),
+            // a forced path this CPU lacks runs the portable one
+            if path_available(best_path()) { best_path() } else { Path::Portable },
             times[0],
             times[times.len() / 2],
             reps
