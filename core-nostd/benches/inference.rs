@@ -1,7 +1,8 @@
 //! Inference benchmark (criterion): one scene of 1, 3 and 5 agents, best of 5 (TCN + wind +
-//! GAT once, decoder 5 times), for the `paper` configuration and the small one, on the
-//! portable and the AVX2 matrix kernel (results are bit-identical; checked here before
-//! timing). Weights are random (the speed does not depend on them).
+//! GAT once, decoder 5 times), for the `paper` configuration and the small one, on every
+//! matrix path the CPU has: portable, AVX2, AVX-VNNI, AVX-512 VNNI (results are
+//! bit-identical; checked here before timing). Weights are random (the speed does not
+//! depend on them).
 //!
 //! `cargo bench -p trajair-core --features std --bench inference`
 #[allow(dead_code, clippy::all)]
@@ -9,7 +10,7 @@
 mod common;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use trajair_core::kernels::gemm::{detected_path, force_path, Path};
+use trajair_core::kernels::gemm::{force_path, path_available, Path};
 use trajair_core::model::{AgentInput, AgentPrediction, Latent, Model, Scratch, ZGenerator};
 
 fn model_bytes(fam: common::Family) -> Vec<u8> {
@@ -43,10 +44,8 @@ fn bench(c: &mut Criterion) {
     small.decoder = vec![64, 48];
     small.mlp = 16;
     let configs = [("paper", model_bytes(common::Family::paper())), ("small", model_bytes(small))];
-    let mut paths = vec![Path::Portable];
-    if detected_path() == Path::Avx2 {
-        paths.push(Path::Avx2);
-    }
+    // every matrix path this CPU has (each tier is detected at run time)
+    let paths: Vec<Path> = [Path::Portable, Path::Avx2, Path::AvxVnni, Path::Avx512Vnni].into_iter().filter(|&p| path_available(p)).collect();
     let mut rng = common::Rng::new(8);
     let mut s: Box<Scratch<8>> = Box::new(Scratch::new());
     let mut out = [AgentPrediction::default(); 8];
