@@ -14,7 +14,7 @@ use core::fmt::Write as _;
 use crate::kernels::activation::{leaky_relu_i32, QParams};
 use crate::kernels::conv1d::{conv_valid, CausalConv, ZeroPoints};
 use crate::kernels::gemm::{self, ShapeError};
-use crate::kernels::requant::{apply_rows, quantize_input, relu_requant_add_rows, requant8, requant8_rows, ChannelMultipliers, Multiplier};
+use crate::kernels::requant::{apply_rows, quantize_input, relu_requant_add_rows, requant8_rows, ChannelMultipliers, Multiplier};
 use crate::kernels::softmax::{attention_softmax, SoftmaxMode};
 use crate::kernels::verlet;
 
@@ -297,12 +297,19 @@ impl Dense<'_> {
     fn requant_to(&self, acc: &[i32], cols: usize, relu: bool, out: &mut [i8]) -> Result<(), ModelError> {
         let n = cols * self.rows;
         let (acc, out) = (acc.get(..n).ok_or(ModelError::Shape)?, out.get_mut(..n).ok_or(ModelError::Shape)?);
-        // row outer: one multiplier decode per row, not per element
-        for r in 0..self.rows {
-            let m = self.mult(r);
-            for (a, o) in acc[r..].iter().step_by(self.rows).zip(out[r..].iter_mut().step_by(self.rows)) {
-                *o = requant8(*a, m, self.out.zero_point, relu);
+        // blocks of rows: their multipliers decoded once, then each column's slice of the
+        // block through the row kernel (a small stack buffer, whatever `rows` is)
+        const BLOCK: usize = 64;
+        let mut m: ChannelMultipliers<BLOCK> = ChannelMultipliers::new();
+        let mut r0 = 0;
+        while r0 < self.rows {
+            let nb = (self.rows - r0).min(BLOCK);
+            m.fill(nb, |r| self.mult(r0 + r));
+            for c in 0..cols {
+                let base = c * self.rows + r0;
+                requant8_rows(&acc[base..base + nb], &m, self.out.zero_point, relu, &mut out[base..base + nb]);
             }
+            r0 += nb;
         }
         Ok(())
     }
@@ -1099,15 +1106,25 @@ impl<'a> Model<'a> {
             }
         }
         attention_softmax(&s.logits, na, MAX_AGENTS, layer.softmax, self.config.softmax, &mut s.probs);
-        for i in 0..na {
-            for fi in 0..width {
-                let mut acc = 0i32;
-                for j in 0..na {
-                    acc += s.probs[i * MAX_AGENTS + j] * s.wide2.as_flattened()[j * width + fi] as i32;
+        // h'_i = sum_j p_ij h_j, row by row (vectorisable), into `dacc` (free here)
+        let n = na * width;
+        let agg = s.dacc.as_flattened_mut().get_mut(..n).ok_or(ModelError::Shape)?;
+        let h = s.wide2.as_flattened().get(..n).ok_or(ModelError::Shape)?;
+        agg.fill(0);
+        for (i, row) in agg.chunks_exact_mut(width).enumerate() {
+            for (j, hj) in h.chunks_exact(width).enumerate() {
+                let p = s.probs[i * MAX_AGENTS + j];
+                for (a, x) in row.iter_mut().zip(hj) {
+                    *a += p * *x as i32;
                 }
-                let q = requant8(acc, layer.aggregate, layer.pre.zero_point, false);
-                s.codes.as_flattened_mut()[i * width + fi] = layer.lut[q as u8 as usize];
             }
+        }
+        let mut m: ChannelMultipliers<8> = ChannelMultipliers::new();
+        m.fill(8, |_| layer.aggregate);
+        let codes = s.codes.as_flattened_mut().get_mut(..n).ok_or(ModelError::Shape)?;
+        requant8_rows(agg, &m, layer.pre.zero_point, false, codes);
+        for v in codes.iter_mut() {
+            *v = layer.lut[*v as u8 as usize];
         }
         Ok(())
     }

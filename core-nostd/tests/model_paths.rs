@@ -1,0 +1,59 @@
+//! End to end, every matrix path this CPU has (portable, AVX2, AVX-VNNI, AVX-512 VNNI;
+//! with the AVX2 row kernels of the requantisation whenever a SIMD path is active) gives
+//! the same predictions bit for bit on the shipped models (`models/paper-7days1.tjq8`, the
+//! paper configuration, and `models/m4-all.tjq8`, the default) for scenes of 1 to 8
+//! agents, each with 5 latent samples or modes. The Cortex-M4 path is compared with the
+//! host's output by `tests/ci.d/30-firmware-predict.sh`.
+//!
+//! One test in this binary: it switches the process-wide path with `force_path`.
+mod common;
+use trajair_core::kernels::gemm::{force_path, path_available, Path};
+use trajair_core::model::{AgentPrediction, Latent, LatentKind, Model, Scratch, ZGenerator};
+
+fn predict(model: &Model<'_>, scene: &[trajair_core::model::AgentInput], s: &mut Scratch<8>) -> Vec<AgentPrediction> {
+    model.encode(scene, s).unwrap();
+    let c = model.config();
+    let mut gen = ZGenerator::new(5);
+    let mut z = [0i8; 256];
+    let mut all = vec![];
+    for k in 0..5 {
+        let latent = match c.latent {
+            LatentKind::Modes => Latent::Mode(k % c.modes),
+            LatentKind::Cvae => {
+                gen.fill(model, &mut z).unwrap();
+                Latent::Codes(&z[..c.latent_size])
+            }
+        };
+        let mut out = [AgentPrediction::default(); 8];
+        model.decode(latent, s, &mut out).unwrap();
+        all.extend_from_slice(&out[..scene.len()]);
+    }
+    all
+}
+
+#[test]
+fn every_path_predicts_the_same_bits() {
+    let paths: Vec<Path> = [Path::Portable, Path::Avx2, Path::AvxVnni, Path::Avx512Vnni].into_iter().filter(|&p| path_available(p)).collect();
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/");
+    let mut s: Box<Scratch<8>> = Box::new(Scratch::new());
+    let mut rng = common::Rng::new(77);
+    for name in ["paper-7days1.tjq8", "m4-all.tjq8"] {
+        let bytes = std::fs::read(format!("{root}{name}")).unwrap();
+        let model = Model::parse(&bytes).unwrap();
+        for agents in 1..=8 {
+            let scene = common::random_scene(&mut rng, agents);
+            let mut first: Option<Vec<AgentPrediction>> = None;
+            for &p in &paths {
+                force_path(Some(p));
+                let got = predict(&model, &scene, &mut s);
+                assert!(got.iter().all(|a| a.points.iter().all(|q| q.iter().all(|v| v.is_finite()))));
+                match &first {
+                    None => first = Some(got),
+                    Some(want) => assert!(want == &got, "{name}, {agents} agents: {p:?} differs from {:?}", paths[0]),
+                }
+            }
+        }
+    }
+    force_path(None);
+    eprintln!("paths compared: {paths:?}");
+}
