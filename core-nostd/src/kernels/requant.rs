@@ -160,10 +160,8 @@ pub fn apply_rows<const C: usize>(x: &mut [i32], m: &ChannelMultipliers<C>) {
     }
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     if rows_simd() {
-        for row in x.chunks_mut(ch) {
-            // SAFETY: AVX2 present (checked); the kernel bounds itself by the row length.
-            unsafe { rows_avx2::apply(row, &m.mantissa[..ch], &m.total[..ch]) };
-        }
+        // SAFETY: AVX2 present (checked); the kernel bounds itself by the slice lengths.
+        unsafe { rows_avx2::apply(x, &m.mantissa[..ch], &m.total[..ch]) };
         return;
     }
     for row in x.chunks_mut(ch) {
@@ -181,10 +179,8 @@ pub fn requant8_rows<const C: usize>(acc: &[i32], m: &ChannelMultipliers<C>, zer
     }
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     if rows_simd() && (-128..=127).contains(&zero_point) {
-        for (a, o) in acc.chunks(ch).zip(out.chunks_mut(ch)) {
-            // SAFETY: AVX2 present (checked); the kernel bounds itself by the row lengths.
-            unsafe { rows_avx2::requant8(a, &m.mantissa[..ch], &m.total[..ch], zero_point, relu, o) };
-        }
+        // SAFETY: AVX2 present (checked); the kernel bounds itself by the slice lengths.
+        unsafe { rows_avx2::requant8(acc, &m.mantissa[..ch], &m.total[..ch], zero_point, relu, out) };
         return;
     }
     for (a, o) in acc.chunks(ch).zip(out.chunks_mut(ch)) {
@@ -204,10 +200,8 @@ pub fn relu_requant_add_rows<const C: usize>(acc: &[i32], add: &[i32], m: &Chann
     }
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     if rows_simd() && (-128..=127).contains(&zero_point) {
-        for ((a, r), o) in acc.chunks(ch).zip(add.chunks(ch)).zip(out.chunks_mut(ch)) {
-            // SAFETY: AVX2 present (checked); the kernel bounds itself by the row lengths.
-            unsafe { rows_avx2::relu_requant_add(a, r, &m.mantissa[..ch], &m.total[..ch], zero_point, o) };
-        }
+        // SAFETY: AVX2 present (checked); the kernel bounds itself by the slice lengths.
+        unsafe { rows_avx2::relu_requant_add(acc, add, &m.mantissa[..ch], &m.total[..ch], zero_point, out) };
         return;
     }
     for ((a, r), o) in acc.chunks(ch).zip(add.chunks(ch)).zip(out.chunks_mut(ch)) {
@@ -281,6 +275,14 @@ mod rows_avx2 {
 
     #[target_feature(enable = "avx2")]
     pub fn apply(x: &mut [i32], m: &[i32], t: &[i32]) {
+        for row in x.chunks_mut(m.len().max(1)) {
+            apply_row(row, m, t);
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn apply_row(x: &mut [i32], m: &[i32], t: &[i32]) {
         let n = x.len().min(m.len()).min(t.len());
         let mut c = 0;
         while c + 4 <= n {
@@ -296,6 +298,14 @@ mod rows_avx2 {
 
     #[target_feature(enable = "avx2")]
     pub fn requant8(acc: &[i32], m: &[i32], t: &[i32], zp: i32, relu: bool, out: &mut [i8]) {
+        for (a, o) in acc.chunks(m.len().max(1)).zip(out.chunks_mut(m.len().max(1))) {
+            requant8_row(a, m, t, zp, relu, o);
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn requant8_row(acc: &[i32], m: &[i32], t: &[i32], zp: i32, relu: bool, out: &mut [i8]) {
         let n = acc.len().min(out.len()).min(m.len()).min(t.len());
         let lo = if relu { zp.max(-128) } else { -128 };
         let zv = _mm256_set1_epi64x(zp as i64);
@@ -312,6 +322,15 @@ mod rows_avx2 {
 
     #[target_feature(enable = "avx2")]
     pub fn relu_requant_add(acc: &[i32], add: &[i32], m: &[i32], t: &[i32], zp: i32, out: &mut [i8]) {
+        let ch = m.len().max(1);
+        for ((a, r), o) in acc.chunks(ch).zip(add.chunks(ch)).zip(out.chunks_mut(ch)) {
+            relu_requant_add_row(a, r, m, t, zp, o);
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn relu_requant_add_row(acc: &[i32], add: &[i32], m: &[i32], t: &[i32], zp: i32, out: &mut [i8]) {
         let n = acc.len().min(add.len()).min(out.len()).min(m.len()).min(t.len());
         let zv = _mm256_set1_epi64x(zp as i64);
         let zero = _mm_setzero_si128();
