@@ -6,8 +6,15 @@
 //!
 //! with `w` int8 weights (row r = one output channel) and `x` int16 activation columns
 //! (`q - zero_point`, in [-255, 255]). The sums are exact in i32 for `k` up to 66,000, so
-//! every path below (portable, x86 AVX2 with runtime detection, Cortex-M4 SMLAD) gives the
-//! same bits; `tests/kernels_gemm.rs` checks that.
+//! every path below (portable; x86 AVX2, AVX-VNNI and AVX-512 VNNI, each detected at run
+//! time; Cortex-M4 SMLAD) gives the same bits; `tests/kernels_gemm.rs` checks that.
+//!
+//! The x86 paths tile 3 or 4 weight rows by 4 columns (12 or 16 accumulators in
+//! registers, each weight vector sign-extended once and used for 4 columns), rows outer so
+//! a weight strip stays in L1 while every column streams past it; a `k` that is not a
+//! multiple of the vector width ends with one step over zero-padded copies of the tails
+//! (staged once per call for the columns) instead of a scalar loop. `vpmaddubsw` (u8 x s8)
+//! is not used: its i16 pair sums saturate for full-range codes, so it would not be exact.
 
 /// Which implementation ran / should run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
