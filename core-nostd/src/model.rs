@@ -1015,8 +1015,7 @@ impl<'a> Model<'a> {
             match &b.residual {
                 Residual::Downsample(d) => {
                     let one = CausalConv { kernel: 1, dilation: 1, ..conv };
-                    one.im2col_time_major(&s.act_x, zp, &mut s.col)?;
-                    one.accumulate(d.w, |o| d.bias.get(o), &s.col, &mut s.resid)?;
+                    causal_conv(&one, d, &s.act_x, zp, &mut s.col, &mut s.resid)?;
                     mults.fill(co, |o| d.mult(o));
                     apply_rows(&mut s.resid[..n_out], &mults);
                 }
@@ -1032,15 +1031,13 @@ impl<'a> Model<'a> {
                 }
             }
             // conv1 + fused ReLU -> act_h
-            conv.im2col_time_major(&s.act_x, zp, &mut s.col)?;
-            conv.accumulate(b.conv1.w, |o| b.conv1.bias.get(o), &s.col, &mut s.acc)?;
+            causal_conv(&conv, &b.conv1, &s.act_x, zp, &mut s.col, &mut s.acc)?;
             let z1 = b.conv1.out.zero_point;
             mults.fill(co, |o| b.conv1.mult(o));
             requant8_rows(&s.acc[..n_out], &mults, z1, true, &mut s.act_h[..n_out]);
             // conv2, ReLU on int32, + residual, tanh table -> act_x
             let conv2 = CausalConv { c_in: co, ..conv };
-            conv2.im2col_time_major(&s.act_h, ZeroPoints::Uniform(z1), &mut s.col)?;
-            conv2.accumulate(b.conv2.w, |o| b.conv2.bias.get(o), &s.col, &mut s.acc)?;
+            causal_conv(&conv2, &b.conv2, &s.act_h, ZeroPoints::Uniform(z1), &mut s.col, &mut s.acc)?;
             mults.fill(co, |o| b.conv2.mult(o));
             let out = &mut s.act_x[..n_out];
             relu_requant_add_rows(&s.acc[..n_out], &s.resid[..n_out], &mults, b.conv2.out.zero_point, out);
@@ -1193,6 +1190,24 @@ impl<'a> Model<'a> {
         }
         Ok(())
     }
+}
+
+/// `acc = bias + conv(x)` for a time-major input: through u8 columns and `vpdpbusd` when
+/// the matrix path has it and the zero point is uniform, else through int16 columns. Both
+/// are exact, so the choice does not change a bit.
+fn causal_conv(conv: &CausalConv, layer: &Dense<'_>, x: &[i8], zp: ZeroPoints<'_>, col: &mut [i16], acc: &mut [i32]) -> Result<(), ModelError> {
+    if let (Some(_), ZeroPoints::Uniform(z)) = (gemm::u8_path(), zp) {
+        // the int16 column buffer holds the u8 columns (half its bytes)
+        // SAFETY: u8 has alignment 1 and every bit pattern is valid; same allocation, twice
+        // the length in bytes, borrowed exclusively for this call.
+        let col8 = unsafe { core::slice::from_raw_parts_mut(col.as_mut_ptr() as *mut u8, col.len() * 2) };
+        conv.im2col_time_major_u8(x, z, col8)?;
+        conv.accumulate_u8(layer.w, |o| layer.bias.get(o), col8, z, acc)?;
+    } else {
+        conv.im2col_time_major(x, zp, col)?;
+        conv.accumulate(layer.w, |o| layer.bias.get(o), col, acc)?;
+    }
+    Ok(())
 }
 
 fn round_mm(km: f64) -> i32 {

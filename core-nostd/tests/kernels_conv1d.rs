@@ -107,3 +107,29 @@ fn time_major_im2col_equals_channel_major() {
     assert!(conv.im2col_time_major(&[0; 5], ZeroPoints::Uniform(0), &mut [0; 12]).is_err());
     assert!(conv.im2col_time_major(&[0; 6], ZeroPoints::Uniform(0), &mut [0; 11]).is_err());
 }
+
+/// The u8 unfolding is the int16 one plus the offset `zp + 128`, element by element, for
+/// every kernel size (fast paths 1..=4 and the general one) and causal padding.
+#[test]
+fn u8_im2col_is_the_int16_one_offset() {
+    let mut rng = Rng::new(13);
+    for _ in 0..400 {
+        let c_in = 1 + rng.below(40);
+        let kernel = 1 + rng.below(6);
+        let dilation = 1 << rng.below(4);
+        let t_len = 1 + rng.below(14);
+        let conv = CausalConv { c_in, c_out: 1, kernel, dilation, t_len };
+        let xt: Vec<i8> = (0..t_len * c_in).map(|_| (rng.below(256) as i32 - 128) as i8).collect();
+        let zp = rng.below(256) as i32 - 128;
+        let mut wide = vec![0i16; t_len * c_in * kernel];
+        let mut bytes = vec![0u8; t_len * c_in * kernel];
+        conv.im2col_time_major(&xt, ZeroPoints::Uniform(zp), &mut wide).unwrap();
+        conv.im2col_time_major_u8(&xt, zp, &mut bytes).unwrap();
+        for (i, (w, b)) in wide.iter().zip(&bytes).enumerate() {
+            assert_eq!(*w as i32, *b as i32 - (zp + 128), "element {i}: c_in {c_in} k {kernel} d {dilation} t {t_len}");
+        }
+    }
+    let conv = CausalConv { c_in: 2, c_out: 1, kernel: 2, dilation: 1, t_len: 3 };
+    assert!(conv.im2col_time_major_u8(&[0; 6], 128, &mut [0; 12]).is_err());
+    assert!(conv.im2col_time_major_u8(&[0; 6], 0, &mut [0; 11]).is_err());
+}

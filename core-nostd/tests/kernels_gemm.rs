@@ -95,3 +95,39 @@ fn short_slices_are_an_error() {
     assert_eq!(gemm_acc_with(Path::Portable, &[0; 8], 4, 2, 4, &[0; 8], 2, &mut out[..3]), Err(ShapeError));
     assert_eq!(gemm_acc_with(Path::Portable, &[0; 8], 3, 2, 4, &[0; 8], 2, &mut out), Err(ShapeError));
 }
+
+/// The u8-activation form (`vpdpbusd` on the VNNI paths, portable elsewhere) equals the
+/// exact reference on `u - z`, for random shapes (every tile and k-tail remainder of the
+/// 32- and 64-wide steps), the model's shapes and the extreme codes.
+#[test]
+fn u8_form_equals_the_exact_reference_on_every_path() {
+    use trajair_core::kernels::gemm::gemm_acc_u8_with;
+    let mut rng = Rng::new(5);
+    let mut shapes: Vec<(usize, usize, usize)> = (0..300).map(|_| (1 + rng.below(37), 1 + rng.below(300), 1 + rng.below(13))).collect();
+    shapes.extend([(256, 1024, 11), (12, 1024, 11), (12, 48, 11), (256, 1024, 33), (5, 64, 70), (7, 65, 3)]);
+    for (rows, k, cols) in shapes {
+        let ws = k + rng.below(5);
+        let w: Vec<i8> = (0..rows * ws).map(|_| (rng.below(256) as i32 - 128) as i8).collect();
+        let u: Vec<u8> = (0..cols * k).map(|_| rng.below(256) as u8).collect();
+        let z = rng.below(256) as i32;
+        let x: Vec<i16> = u.iter().map(|&v| (v as i32 - z) as i16).collect();
+        let init: Vec<i32> = (0..rows * cols).map(|_| rng.below(2000) as i32 - 1000).collect();
+        let want = reference(&w, ws, rows, k, &x, cols, &init);
+        for p in PATHS {
+            let mut out = init.clone();
+            gemm_acc_u8_with(p, &w, ws, rows, k, &u, z, cols, &mut out).unwrap();
+            assert_eq!(out, want, "{p:?} rows {rows} cols {cols} k {k} z {z}");
+        }
+    }
+    for (wv, uv, z) in [(-128i8, 255u8, 0), (127, 255, 0), (-128, 0, 255), (127, 0, 255)] {
+        let (rows, cols, k) = (5, 6, 1024);
+        let (w, u) = (vec![wv; rows * k], vec![uv; cols * k]);
+        for p in PATHS {
+            let mut out = vec![0; rows * cols];
+            gemm_acc_u8_with(p, &w, k, rows, k, &u, z, cols, &mut out).unwrap();
+            assert!(out.iter().all(|&v| v == wv as i32 * (uv as i32 - z) * 1024), "{p:?} {wv} {uv} {z}");
+        }
+    }
+    let mut out = vec![0; 4];
+    assert_eq!(gemm_acc_u8_with(Path::Avx512Vnni, &[0; 8], 4, 2, 4, &[0; 7], 0, 2, &mut out), Err(ShapeError));
+}

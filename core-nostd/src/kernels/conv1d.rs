@@ -126,6 +126,66 @@ impl CausalConv {
         Ok(())
     }
 
+    /// [`Self::im2col_time_major`] for a uniform zero point `zp`, as u8 codes `q + 128`
+    /// (the causal padding is `zp + 128`, i.e. real zero) for [`super::gemm::gemm_acc_u8`]
+    /// with offset `zp + 128`: no widening, half the bytes.
+    pub fn im2col_time_major_u8(&self, x: &[i8], zp: i32, col: &mut [u8]) -> Result<(), ShapeError> {
+        let kl = self.col_len();
+        let (k, d, c_in) = (self.kernel, self.dilation.max(1), self.c_in);
+        if x.len() < c_in * self.t_len || col.len() < kl * self.t_len || !(-128..=127).contains(&zp) {
+            return Err(ShapeError);
+        }
+        if k == 0 || c_in == 0 {
+            return Ok(());
+        }
+        const PAD_ROW: usize = 1024;
+        let pad = [zp as i8; PAD_ROW];
+        if c_in > PAD_ROW {
+            return Err(ShapeError);
+        }
+        for t in 0..self.t_len {
+            let row = |j: usize| {
+                let back = (k - 1 - j) * d;
+                if back <= t {
+                    &x[(t - back) * c_in..(t - back + 1) * c_in]
+                } else {
+                    &pad[..c_in]
+                }
+            };
+            let dst = &mut col[t * kl..(t + 1) * kl];
+            match k {
+                1 => interleave_u8::<1>([row(0)], dst),
+                2 => interleave_u8::<2>([row(0), row(1)], dst),
+                3 => interleave_u8::<3>([row(0), row(1), row(2)], dst),
+                4 => interleave_u8::<4>([row(0), row(1), row(2), row(3)], dst),
+                _ => {
+                    for (c, taps) in dst.chunks_exact_mut(k).enumerate() {
+                        for (j, v) in taps.iter_mut().enumerate() {
+                            *v = (row(j)[c] as u8) ^ 0x80;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// [`Self::accumulate`] from u8 columns of [`Self::im2col_time_major_u8`] (`zp` the
+    /// input's zero point).
+    pub fn accumulate_u8(&self, w: &[i8], bias: impl Fn(usize) -> i32, col: &[u8], zp: i32, acc: &mut [i32]) -> Result<(), ShapeError> {
+        let n = self.c_out * self.t_len;
+        if acc.len() < n {
+            return Err(ShapeError);
+        }
+        for t in 0..self.t_len {
+            for o in 0..self.c_out {
+                acc[t * self.c_out + o] = bias(o);
+            }
+        }
+        let kl = self.col_len();
+        gemm::gemm_acc_u8(w, kl, self.c_out, kl, col, zp + 128, self.t_len, &mut acc[..n])
+    }
+
     /// The int32 accumulators `acc[t * c_out + o]` (bias included) from unfolded columns.
     pub fn accumulate(&self, w: &[i8], bias: impl Fn(usize) -> i32, col: &[i16], acc: &mut [i32]) -> Result<(), ShapeError> {
         let n = self.c_out * self.t_len;
@@ -150,6 +210,18 @@ fn interleave<const K: usize>(rows: [&[i8]; K], z: i32, dst: &mut [i16]) {
     for (c, taps) in dst[..n * K].chunks_exact_mut(K).enumerate() {
         for j in 0..K {
             taps[j] = (rows[j][c] as i32 - z) as i16;
+        }
+    }
+}
+
+/// `dst[c * K + j] = rows[j][c] + 128` as u8 (flipping the sign bit).
+#[inline(always)]
+fn interleave_u8<const K: usize>(rows: [&[i8]; K], dst: &mut [u8]) {
+    let n = rows.iter().map(|r| r.len()).min().unwrap_or(0).min(dst.len() / K);
+    let rows = rows.map(|r| &r[..n]);
+    for (c, taps) in dst[..n * K].chunks_exact_mut(K).enumerate() {
+        for j in 0..K {
+            taps[j] = (rows[j][c] as u8) ^ 0x80;
         }
     }
 }

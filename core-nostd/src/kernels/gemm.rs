@@ -116,14 +116,14 @@ pub fn path_available(path: Path) -> bool {
     }
 }
 
-fn check(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &[i32]) -> Result<(), ShapeError> {
+fn check(w: &[i8], w_stride: usize, rows: usize, k: usize, x_len: usize, cols: usize, out: &[i32]) -> Result<(), ShapeError> {
     if rows == 0 || cols == 0 {
         return Ok(());
     }
     let w_need = (rows - 1).checked_mul(w_stride).and_then(|v| v.checked_add(k)).ok_or(ShapeError)?;
     let x_need = cols.checked_mul(k).ok_or(ShapeError)?;
     let o_need = cols.checked_mul(rows).ok_or(ShapeError)?;
-    if w_stride < k || w.len() < w_need || x.len() < x_need || out.len() < o_need {
+    if w_stride < k || w.len() < w_need || x_len < x_need || out.len() < o_need {
         return Err(ShapeError);
     }
     Ok(())
@@ -138,7 +138,7 @@ pub fn gemm_acc(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], col
 /// The product on a chosen path; a path this machine lacks falls back to the portable one.
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_acc_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &mut [i32]) -> Result<(), ShapeError> {
-    check(w, w_stride, rows, k, x, cols, out)?;
+    check(w, w_stride, rows, k, x.len(), cols, out)?;
     if rows == 0 || cols == 0 || k == 0 {
         return Ok(());
     }
@@ -146,22 +146,22 @@ pub fn gemm_acc_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usiz
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         Path::Avx2 if std::is_x86_feature_detected!("avx2") => {
             // SAFETY: AVX2 is present (checked just above); shapes checked by `check`.
-            unsafe { avx2::gemm(w, w_stride, rows, k, x, cols, out) };
+            unsafe { avx2::gemm(w, w_stride, rows, k, x, 0, cols, out) };
         }
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         Path::AvxVnni if has_avx_vnni() => {
             // SAFETY: AVX2 and AVX-VNNI are present (checked just above); shapes checked.
-            unsafe { avx_vnni::gemm(w, w_stride, rows, k, x, cols, out) };
+            unsafe { avx_vnni::gemm(w, w_stride, rows, k, x, 0, cols, out) };
         }
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         Path::Avx512Vnni if has_avx512_vnni() => {
             if k < 32 {
                 // shorter than one zmm step: the ymm loop wastes less on padding
                 // SAFETY: AVX-512 F implies AVX2; shapes checked.
-                unsafe { avx2::gemm(w, w_stride, rows, k, x, cols, out) };
+                unsafe { avx2::gemm(w, w_stride, rows, k, x, 0, cols, out) };
             } else {
                 // SAFETY: AVX-512 F/BW/VNNI are present (checked just above); shapes checked.
-                unsafe { avx512_vnni::gemm(w, w_stride, rows, k, x, cols, out) };
+                unsafe { avx512_vnni::gemm(w, w_stride, rows, k, x, 0, cols, out) };
             }
         }
         #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
@@ -169,6 +169,57 @@ pub fn gemm_acc_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usiz
         _ => portable(w, w_stride, rows, k, x, cols, out),
     }
     Ok(())
+}
+
+/// The path of [`gemm_acc_u8`], when the [`best_path`] has an exact u8 x s8 product
+/// (`vpdpbusd`: AVX-VNNI, AVX-512 VNNI); `None` elsewhere (use [`gemm_acc`]).
+pub fn u8_path() -> Option<Path> {
+    match best_path() {
+        p @ (Path::AvxVnni | Path::Avx512Vnni) if path_available(p) => Some(p),
+        _ => None,
+    }
+}
+
+/// `out[c * rows + r] += Σ_{i < k} w[r * w_stride + i] * (u[c * k + i] - z)`: the same
+/// product with the activations as u8 codes offset by `z` (an int8 code `q` with zero point
+/// `zp` is `u = q + 128`, `z = zp + 128`). `vpdpbusd` multiplies u8 by s8 and adds groups of
+/// four into i32 without saturation (4 * 255 * 128 < 2^31), so this is exact too, with
+/// twice the MACs per instruction of the i16 form; `z` times the row's weight sum is taken
+/// off once per row. A path without that instruction computes it portably.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_acc_u8_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usize, u: &[u8], z: i32, cols: usize, out: &mut [i32]) -> Result<(), ShapeError> {
+    check(w, w_stride, rows, k, u.len(), cols, out)?;
+    if rows == 0 || cols == 0 || k == 0 {
+        return Ok(());
+    }
+    match path {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::AvxVnni if has_avx_vnni() => {
+            // SAFETY: AVX2 and AVX-VNNI are present (checked just above); shapes checked.
+            unsafe { avx_vnni_u8::gemm(w, w_stride, rows, k, u, z, cols, out) };
+        }
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::Avx512Vnni if has_avx512_vnni() => {
+            // SAFETY: AVX-512 F/BW/VNNI are present (checked just above); shapes checked.
+            unsafe { avx512_vnni_u8::gemm(w, w_stride, rows, k, u, z, cols, out) };
+        }
+        _ => {
+            for r in 0..rows {
+                let wr = &w[r * w_stride..r * w_stride + k];
+                for c in 0..cols {
+                    let s: i32 = wr.iter().zip(&u[c * k..c * k + k]).map(|(a, b)| *a as i32 * (*b as i32 - z)).sum();
+                    out[c * rows + r] = out[c * rows + r].wrapping_add(s);
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// [`gemm_acc_u8_with`] on the [`best_path`].
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_acc_u8(w: &[i8], w_stride: usize, rows: usize, k: usize, u: &[u8], z: i32, cols: usize, out: &mut [i32]) -> Result<(), ShapeError> {
+    gemm_acc_u8_with(best_path(), w, w_stride, rows, k, u, z, cols, out)
 }
 
 #[inline(always)]
@@ -196,7 +247,7 @@ fn portable(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: u
 /// saturation, so each path gives the portable path's bits.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 macro_rules! x86_tiled_gemm {
-    ($feat:literal, $rows:literal, $cols:literal) => {
+    ($feat:literal, $x:ty, $rows:literal, $cols:literal) => {
         /// Columns whose k-tails are staged per pass (a stack buffer).
         const TAIL_COLS: usize = 64;
 
@@ -207,8 +258,8 @@ macro_rules! x86_tiled_gemm {
         unsafe fn block<const R: usize, const C: usize>(
             w: &[*const i8; R],
             w_tail: &[[i8; STEP]; R],
-            x: &[*const i16; C],
-            x_tail: &[*const i16; C],
+            x: &[*const $x; C],
+            x_tail: &[*const $x; C],
             k_main: usize,
             has_tail: bool,
         ) -> [[i32; C]; R] {
@@ -262,10 +313,11 @@ macro_rules! x86_tiled_gemm {
             r0: usize,
             rows: usize,
             k: usize,
-            x: &[i16],
+            x: &[$x],
+            z: i32,
             c0: usize,
             n: usize,
-            x_tail: &[[i16; STEP]; TAIL_COLS],
+            x_tail: &[[$x; STEP]; TAIL_COLS],
             out: &mut [i32],
         ) {
             let k_main = k - k % STEP;
@@ -276,6 +328,29 @@ macro_rules! x86_tiled_gemm {
                 let row = &w[(r0 + r) * w_stride..(r0 + r) * w_stride + k];
                 w_rows[r] = row.as_ptr();
                 w_tail[r][..k - k_main].copy_from_slice(&row[k_main..]);
+            }
+            // offset activations (x = u - z): subtract z * the row's weight sum, itself one
+            // multiply-accumulate against a vector of ones per step
+            let mut offset = [0i32; R];
+            if z != 0 {
+                let one = [ones(); 1];
+                let one_p = [one.as_ptr() as *const $x; 1];
+                let mut i = 0;
+                let mut acc = [zero(); R];
+                while i < k_main {
+                    for r in 0..R {
+                        // SAFETY: row r has k >= i + STEP readable weights.
+                        acc[r] = mac(acc[r], unsafe { load_w(w_rows[r].add(i)) }, unsafe { load_x(one_p[0]) });
+                    }
+                    i += STEP;
+                }
+                for r in 0..R {
+                    if has_tail {
+                        // SAFETY: the tail copy holds STEP weights.
+                        acc[r] = mac(acc[r], unsafe { load_w(w_tail[r].as_ptr()) }, unsafe { load_x(one_p[0]) });
+                    }
+                    offset[r] = hsum(acc[r]).wrapping_mul(z);
+                }
             }
             macro_rules! run {
                 ($c:literal, $j:expr) => {{
@@ -292,7 +367,7 @@ macro_rules! x86_tiled_gemm {
                     for q in 0..$c {
                         let col = &mut out[(c0 + j + q) * rows + r0..(c0 + j + q) * rows + r0 + R];
                         for r in 0..R {
-                            col[r] += s[r][q];
+                            col[r] = col[r].wrapping_add(s[r][q].wrapping_sub(offset[r]));
                         }
                     }
                 }};
@@ -313,11 +388,15 @@ macro_rules! x86_tiled_gemm {
             }
         }
 
-        /// The product (shapes already checked by `super::check`, `k > 0`).
+        /// The product with activations `x - z` (shapes already checked by `super::check`,
+        /// `k > 0`).
         #[target_feature(enable = $feat)]
-        pub unsafe fn gemm(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &mut [i32]) {
+        #[allow(clippy::too_many_arguments)]
+        pub unsafe fn gemm(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[$x], z: i32, cols: usize, out: &mut [i32]) {
             let k_main = k - k % STEP;
-            let mut x_tail = [[0i16; STEP]; TAIL_COLS];
+            // zero-padded tails: the padding's products are 0 whatever the offset, because
+            // the weight tail is zero-padded too
+            let mut x_tail = [[0 as $x; STEP]; TAIL_COLS];
             let mut c0 = 0;
             while c0 < cols {
                 let n = (cols - c0).min(TAIL_COLS);
@@ -328,12 +407,12 @@ macro_rules! x86_tiled_gemm {
                 let mut r = 0;
                 while r + $rows <= rows {
                     // SAFETY: ISA enabled here; bounds are slice-checked inside.
-                    unsafe { strip::<$rows>(w, w_stride, r, rows, k, x, c0, n, &x_tail, out) };
+                    unsafe { strip::<$rows>(w, w_stride, r, rows, k, x, z, c0, n, &x_tail, out) };
                     r += $rows;
                 }
                 while r < rows {
                     // SAFETY: as above.
-                    unsafe { strip::<1>(w, w_stride, r, rows, k, x, c0, n, &x_tail, out) };
+                    unsafe { strip::<1>(w, w_stride, r, rows, k, x, z, c0, n, &x_tail, out) };
                     r += 1;
                 }
                 c0 += n;
@@ -353,6 +432,11 @@ mod avx2 {
     #[inline]
     fn zero() -> V {
         _mm256_setzero_si256()
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn ones() -> V {
+        _mm256_set1_epi16(1)
     }
     #[target_feature(enable = "avx2")]
     #[inline]
@@ -379,7 +463,7 @@ mod avx2 {
         let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
         _mm_cvtsi128_si32(s)
     }
-    x86_tiled_gemm!("avx2", 3, 4);
+    x86_tiled_gemm!("avx2", i16, 3, 4);
 }
 
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -393,6 +477,11 @@ mod avx_vnni {
     #[inline]
     fn zero() -> V {
         _mm256_setzero_si256()
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn ones() -> V {
+        _mm256_set1_epi16(1)
     }
     #[target_feature(enable = "avx2,avxvnni")]
     #[inline]
@@ -419,7 +508,7 @@ mod avx_vnni {
         let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
         _mm_cvtsi128_si32(s)
     }
-    x86_tiled_gemm!("avx2,avxvnni", 3, 4);
+    x86_tiled_gemm!("avx2,avxvnni", i16, 3, 4);
 }
 
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -433,6 +522,11 @@ mod avx512_vnni {
     #[inline]
     fn zero() -> V {
         _mm512_setzero_si512()
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn ones() -> V {
+        _mm512_set1_epi16(1)
     }
     #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
     #[inline]
@@ -456,7 +550,94 @@ mod avx512_vnni {
     fn hsum(v: V) -> i32 {
         _mm512_reduce_add_epi32(v)
     }
-    x86_tiled_gemm!("avx512f,avx512bw,avx512vnni", 4, 4);
+    x86_tiled_gemm!("avx512f,avx512bw,avx512vnni", i16, 4, 4);
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx_vnni_u8 {
+    //! `vpdpbusd` ymm on raw u8 activations and s8 weights, 32 MACs per instruction.
+    use core::arch::x86_64::*;
+    type V = __m256i;
+    const STEP: usize = 32;
+
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn zero() -> V {
+        _mm256_setzero_si256()
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn ones() -> V {
+        _mm256_set1_epi8(1)
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> V {
+        // SAFETY: the caller guarantees 32 readable bytes.
+        unsafe { _mm256_loadu_si256(p as *const __m256i) }
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    unsafe fn load_x(p: *const u8) -> V {
+        // SAFETY: the caller guarantees 32 readable bytes.
+        unsafe { _mm256_loadu_si256(p as *const __m256i) }
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn mac(acc: V, w: V, x: V) -> V {
+        _mm256_dpbusd_avx_epi32(acc, x, w)
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn hsum(v: V) -> i32 {
+        let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b01_00_11_10));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
+        _mm_cvtsi128_si32(s)
+    }
+    x86_tiled_gemm!("avx2,avxvnni", u8, 3, 4);
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx512_vnni_u8 {
+    //! `vpdpbusd` zmm on raw u8 activations and s8 weights, 64 MACs per instruction.
+    use core::arch::x86_64::*;
+    type V = __m512i;
+    const STEP: usize = 64;
+
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn zero() -> V {
+        _mm512_setzero_si512()
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn ones() -> V {
+        _mm512_set1_epi8(1)
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> V {
+        // SAFETY: the caller guarantees 64 readable bytes.
+        unsafe { _mm512_loadu_si512(p as *const __m512i) }
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    unsafe fn load_x(p: *const u8) -> V {
+        // SAFETY: the caller guarantees 64 readable bytes.
+        unsafe { _mm512_loadu_si512(p as *const __m512i) }
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn mac(acc: V, w: V, x: V) -> V {
+        _mm512_dpbusd_epi32(acc, x, w)
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn hsum(v: V) -> i32 {
+        _mm512_reduce_add_epi32(v)
+    }
+    x86_tiled_gemm!("avx512f,avx512bw,avx512vnni", u8, 4, 4);
 }
 
 #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
