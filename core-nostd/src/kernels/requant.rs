@@ -229,7 +229,8 @@ mod rows_avx2 {
         _mm256_blendv_epi8(v, hi, _mm256_cmpgt_epi64(v, hi))
     }
 
-    /// `R(x)` of four lanes, as i64 lanes already clamped to the i32 range.
+    /// `R(x)` of four lanes before the saturation to i32, as i64 lanes (|value| < 2^62;
+    /// the callers clamp, directly to their final range where that gives the same result).
     #[target_feature(enable = "avx2")]
     #[inline]
     fn apply4(x: __m128i, m: __m128i, t: __m128i) -> __m256i {
@@ -241,8 +242,7 @@ mod rows_avx2 {
         let v = _mm256_add_epi64(_mm256_mul_epi32(x, m), round);
         // (v + 2^63) >>> t - 2^63 >>> t == v >> t (arithmetic), exactly
         let bias = _mm256_set1_epi64x(i64::MIN);
-        let v = _mm256_sub_epi64(_mm256_srlv_epi64(_mm256_xor_si256(v, bias), t), _mm256_srlv_epi64(bias, t));
-        clamp64(v, i32::MIN as i64, i32::MAX as i64)
+        _mm256_sub_epi64(_mm256_srlv_epi64(_mm256_xor_si256(v, bias), t), _mm256_srlv_epi64(bias, t))
     }
 
     /// Four i64 lanes holding i32 values -> four i32.
@@ -286,7 +286,7 @@ mod rows_avx2 {
         let n = x.len().min(m.len()).min(t.len());
         let mut c = 0;
         while c + 4 <= n {
-            let v = narrow(apply4(load4(&x[c..]), load4(&m[c..]), load4(&t[c..])));
+            let v = narrow(clamp64(apply4(load4(&x[c..]), load4(&m[c..]), load4(&t[c..])), i32::MIN as i64, i32::MAX as i64));
             // SAFETY: x[c..c + 4] is in bounds (c + 4 <= n <= x.len()).
             unsafe { _mm_storeu_si128(x[c..c + 4].as_mut_ptr() as *mut __m128i, v) };
             c += 4;
@@ -311,6 +311,8 @@ mod rows_avx2 {
         let zv = _mm256_set1_epi64x(zp as i64);
         let mut c = 0;
         while c + 4 <= n {
+            // clamp(zp + sat32(R), lo, 127) == clamp(zp + R, lo, 127): lo..=127 lies inside
+            // the i32 range, so saturating first cannot change which side R falls on
             let v = _mm256_add_epi64(apply4(load4(&acc[c..]), load4(&m[c..]), load4(&t[c..])), zv);
             out[c..c + 4].copy_from_slice(&narrow8(clamp64(v, lo as i64, 127)));
             c += 4;
@@ -337,8 +339,10 @@ mod rows_avx2 {
         let mut c = 0;
         while c + 4 <= n {
             let v = apply4(_mm_max_epi32(load4(&acc[c..]), zero), load4(&m[c..]), load4(&t[c..]));
-            // zp + v saturates only upwards (v >= 0, zp >= -128); then the exact sum with
+            // v >= 0: saturate it to i32 (a negative zp then keeps it below i32::MAX, as the
+            // scalar code does); zp + v can then only saturate upwards; the exact sum with
             // the residual clamped to [-128, 127] equals the saturating sum clamped
+            let v = clamp64(v, i64::MIN, i32::MAX as i64);
             let s1 = clamp64(_mm256_add_epi64(v, zv), i64::MIN, i32::MAX as i64);
             let s2 = _mm256_add_epi64(s1, _mm256_cvtepi32_epi64(load4(&add[c..])));
             out[c..c + 4].copy_from_slice(&narrow8(clamp64(s2, -128, 127)));
