@@ -87,7 +87,8 @@ fn valid_conv_matches_definition() {
 fn time_major_im2col_equals_channel_major() {
     let mut rng = Rng::new(9);
     for _ in 0..400 {
-        let c_in = 1 + rng.below(40);
+        // now and then wider than the stack padding row (256 channels)
+        let c_in = if rng.below(8) == 0 { 250 + rng.below(20) } else { 1 + rng.below(40) };
         let kernel = 1 + rng.below(6);
         let dilation = 1 << rng.below(4);
         let t_len = 1 + rng.below(14);
@@ -114,7 +115,8 @@ fn time_major_im2col_equals_channel_major() {
 fn u8_im2col_is_the_int16_one_offset() {
     let mut rng = Rng::new(13);
     for _ in 0..400 {
-        let c_in = 1 + rng.below(40);
+        // now and then wider than the stack padding row (256 channels)
+        let c_in = if rng.below(8) == 0 { 250 + rng.below(20) } else { 1 + rng.below(40) };
         let kernel = 1 + rng.below(6);
         let dilation = 1 << rng.below(4);
         let t_len = 1 + rng.below(14);

@@ -9,6 +9,10 @@
 //! each output is one row of the weight matrix times one column ([`super::gemm`]).
 use super::gemm::{self, ShapeError};
 
+/// Input channels up to which the time-major unfoldings use a stack row of zero-point codes
+/// for the causal padding (the TCN's 256; wider inputs take a per-element path).
+const PAD_ROW_CODES: usize = 256;
+
 /// Zero points of an input: one for the whole tensor or one per channel.
 #[derive(Clone, Copy, Debug)]
 pub enum ZeroPoints<'a> {
@@ -81,7 +85,7 @@ impl CausalConv {
         if k == 0 || c_in == 0 {
             return Ok(());
         }
-        const PAD_ROW: usize = 1024;
+        const PAD_ROW: usize = PAD_ROW_CODES;
         let uniform = match zp {
             ZeroPoints::Uniform(z) if (-128..=127).contains(&z) && c_in <= PAD_ROW => Some(z),
             _ => None,
@@ -138,11 +142,20 @@ impl CausalConv {
         if k == 0 || c_in == 0 {
             return Ok(());
         }
-        const PAD_ROW: usize = 1024;
-        let pad = [zp as i8; PAD_ROW];
+        const PAD_ROW: usize = PAD_ROW_CODES;
         if c_in > PAD_ROW {
-            return Err(ShapeError);
+            for t in 0..self.t_len {
+                for (c, taps) in col[t * kl..(t + 1) * kl].chunks_exact_mut(k).enumerate() {
+                    for (j, v) in taps.iter_mut().enumerate() {
+                        let back = (k - 1 - j) * d;
+                        let q = if back <= t { x[(t - back) * c_in + c] as i32 } else { zp };
+                        *v = (q + 128) as u8;
+                    }
+                }
+            }
+            return Ok(());
         }
+        let pad = [zp as i8; PAD_ROW];
         for t in 0..self.t_len {
             let row = |j: usize| {
                 let back = (k - 1 - j) * d;
