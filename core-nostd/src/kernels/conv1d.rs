@@ -190,11 +190,7 @@ impl CausalConv {
         if acc.len() < n {
             return Err(ShapeError);
         }
-        for t in 0..self.t_len {
-            for o in 0..self.c_out {
-                acc[t * self.c_out + o] = bias(o);
-            }
-        }
+        bias_rows(self.c_out, bias, &mut acc[..n]);
         let kl = self.col_len();
         gemm::gemm_acc_u8(w, kl, self.c_out, kl, col, zp + 128, self.t_len, &mut acc[..n])
     }
@@ -205,13 +201,23 @@ impl CausalConv {
         if acc.len() < n {
             return Err(ShapeError);
         }
-        for t in 0..self.t_len {
-            for o in 0..self.c_out {
-                acc[t * self.c_out + o] = bias(o);
-            }
-        }
+        bias_rows(self.c_out, bias, &mut acc[..n]);
         let kl = self.col_len();
         gemm::gemm_acc(w, kl, self.c_out, kl, col, self.t_len, &mut acc[..n])
+    }
+}
+
+/// Every row of `c_out` accumulators set to the bias (the first row computed, then copied).
+fn bias_rows(c_out: usize, bias: impl Fn(usize) -> i32, acc: &mut [i32]) {
+    if c_out == 0 {
+        return;
+    }
+    let (first, rest) = acc.split_at_mut(c_out.min(acc.len()));
+    for (o, a) in first.iter_mut().enumerate() {
+        *a = bias(o);
+    }
+    for row in rest.chunks_mut(c_out) {
+        row.copy_from_slice(&first[..row.len()]);
     }
 }
 

@@ -327,7 +327,9 @@ macro_rules! x86_tiled_gemm {
             for r in 0..R {
                 let row = &w[(r0 + r) * w_stride..(r0 + r) * w_stride + k];
                 w_rows[r] = row.as_ptr();
-                w_tail[r][..k - k_main].copy_from_slice(&row[k_main..]);
+                if has_tail {
+                    w_tail[r][..k - k_main].copy_from_slice(&row[k_main..]);
+                }
             }
             // offset activations (x = u - z): subtract z * the row's weight sum, itself one
             // multiply-accumulate against a vector of ones per step
@@ -400,9 +402,11 @@ macro_rules! x86_tiled_gemm {
             let mut c0 = 0;
             while c0 < cols {
                 let n = (cols - c0).min(TAIL_COLS);
-                for q in 0..n {
-                    let c = c0 + q;
-                    x_tail[q][..k - k_main].copy_from_slice(&x[c * k + k_main..c * k + k]);
+                if k_main < k {
+                    for q in 0..n {
+                        let c = c0 + q;
+                        x_tail[q][..k - k_main].copy_from_slice(&x[c * k + k_main..c * k + k]);
+                    }
                 }
                 let mut r = 0;
                 while r + $rows <= rows {
