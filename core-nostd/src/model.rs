@@ -14,7 +14,7 @@ use core::fmt::Write as _;
 use crate::kernels::activation::{leaky_relu_i32, QParams};
 use crate::kernels::conv1d::{conv_valid, CausalConv, ZeroPoints};
 use crate::kernels::gemm::{self, ShapeError};
-use crate::kernels::requant::{quantize_input, requant8, Multiplier};
+use crate::kernels::requant::{apply_rows, quantize_input, relu_requant_add_rows, requant8_rows, ChannelMultipliers, Multiplier};
 use crate::kernels::softmax::{attention_softmax, SoftmaxMode};
 use crate::kernels::verlet;
 
@@ -278,8 +278,12 @@ impl Dense<'_> {
     fn init_acc(&self, cols: usize, acc: &mut [i32]) -> Result<(), ModelError> {
         let n = cols * self.rows;
         let acc = acc.get_mut(..n).ok_or(ModelError::Shape)?;
-        for (i, a) in acc.iter_mut().enumerate() {
-            *a = self.bias.get(i % self.rows);
+        let (first, rest) = acc.split_at_mut(self.rows.min(n));
+        for (r, a) in first.iter_mut().enumerate() {
+            *a = self.bias.get(r);
+        }
+        for col in rest.chunks_exact_mut(self.rows) {
+            col.copy_from_slice(first);
         }
         Ok(())
     }
@@ -293,8 +297,19 @@ impl Dense<'_> {
     fn requant_to(&self, acc: &[i32], cols: usize, relu: bool, out: &mut [i8]) -> Result<(), ModelError> {
         let n = cols * self.rows;
         let (acc, out) = (acc.get(..n).ok_or(ModelError::Shape)?, out.get_mut(..n).ok_or(ModelError::Shape)?);
-        for (i, (a, o)) in acc.iter().zip(out.iter_mut()).enumerate() {
-            *o = requant8(*a, self.mult(i % self.rows), self.out.zero_point, relu);
+        // blocks of rows: their multipliers decoded once, then each column's slice of the
+        // block through the row kernel (a small stack buffer, whatever `rows` is)
+        const BLOCK: usize = 64;
+        let mut m: ChannelMultipliers<BLOCK> = ChannelMultipliers::new();
+        let mut r0 = 0;
+        while r0 < self.rows {
+            let nb = (self.rows - r0).min(BLOCK);
+            m.fill(nb, |r| self.mult(r0 + r));
+            for c in 0..cols {
+                let base = c * self.rows + r0;
+                requant8_rows(&acc[base..base + nb], &m, self.out.zero_point, relu, &mut out[base..base + nb]);
+            }
+            r0 += nb;
         }
         Ok(())
     }
@@ -942,14 +957,18 @@ impl<'a> Model<'a> {
                 let (x, y, z) = to_frame(&frame, p);
                 let vals = [x, y, z, frame.origin[0], frame.origin[1], frame.origin[2]];
                 for (ch, (v, q)) in vals.iter().zip(&self.traj_q).take(c.traj_channels).enumerate() {
-                    s.act_x[ch * t_len + t] = quantize_input(*v, q.scale, q.zero_point);
+                    s.act_x[t * c.traj_channels + ch] = quantize_input(*v, q.scale, q.zero_point);
                 }
             }
             self.tcn(s)?;
-            let last = self.blocks.last().ok_or(ModelError::Shape)?;
-            let flat = c.tcn_out() * t_len;
-            s.gat_in[a][..flat].copy_from_slice(&s.act_x[..flat]);
-            let _ = last;
+            // PyTorch flattens the TCN output [channel][t]; the TCN keeps [t][channel]
+            let co = c.tcn_out();
+            let flat = co * t_len;
+            for (t, row) in s.act_x[..flat].chunks_exact(co).enumerate() {
+                for (o, v) in row.iter().enumerate() {
+                    s.gat_in[a][o * t_len + t] = *v;
+                }
+            }
             // wind
             let mut wind = [0i8; 2 * MAX_T];
             for t in 0..t_len {
@@ -973,9 +992,13 @@ impl<'a> Model<'a> {
         self.gat(s)
     }
 
-    /// TCN over `s.act_x` (input codes) leaving the last block's output in `s.act_x`.
+    /// TCN over `s.act_x` (input codes, time-major `[t][channel]`) leaving the last block's
+    /// output in `s.act_x`, time-major too: the GEMM's accumulators are `[t][channel]`, so
+    /// every requantisation below runs along contiguous rows with the per-channel
+    /// multipliers decoded once per layer.
     fn tcn<const N: usize>(&self, s: &mut Scratch<N>) -> Result<(), ModelError> {
         let t_len = self.config.obs_len;
+        let mut mults: ChannelMultipliers<MAX_TCN_CHANNELS> = ChannelMultipliers::new();
         let mut in_zp_uniform = None;
         for b in &self.blocks {
             let zp = match in_zp_uniform {
@@ -984,47 +1007,42 @@ impl<'a> Model<'a> {
             };
             let conv = b.conv;
             let co = conv.c_out;
+            if co > MAX_TCN_CHANNELS {
+                return Err(ModelError::Shape);
+            }
             // residual into `resid` (already mapped to the sum domain)
             let n_out = co * t_len;
             match &b.residual {
                 Residual::Downsample(d) => {
                     let one = CausalConv { kernel: 1, dilation: 1, ..conv };
-                    one.im2col(&s.act_x, zp, &mut s.col)?;
-                    one.accumulate(d.w, |o| d.bias.get(o), &s.col, &mut s.resid)?;
-                    for i in 0..n_out {
-                        s.resid[i] = d.mult(i % co).apply(s.resid[i]);
-                    }
+                    causal_conv(&one, d, &s.act_x, zp, &mut s.col, &mut s.resid)?;
+                    mults.fill(co, |o| d.mult(o));
+                    apply_rows(&mut s.resid[..n_out], &mults);
                 }
                 Residual::Identity(r) => {
-                    for t in 0..t_len {
-                        for o in 0..co {
-                            let m = Multiplier::new(r.get(2 * o), r.get(2 * o + 1)).unwrap_or(Multiplier::ZERO);
-                            s.resid[t * co + o] = m.apply(s.act_x[o * t_len + t] as i32 - zp.get(o));
+                    let x = s.act_x.get(..n_out).ok_or(ModelError::Shape)?;
+                    for (row, xr) in s.resid[..n_out].chunks_exact_mut(co).zip(x.chunks_exact(co)) {
+                        for (o, (v, xv)) in row.iter_mut().zip(xr).enumerate() {
+                            *v = *xv as i32 - zp.get(o);
                         }
                     }
+                    mults.fill(co, |o| Multiplier::new(r.get(2 * o), r.get(2 * o + 1)).unwrap_or(Multiplier::ZERO));
+                    apply_rows(&mut s.resid[..n_out], &mults);
                 }
             }
-            // conv1 + fused ReLU -> act_h (channel-major)
-            conv.im2col(&s.act_x, zp, &mut s.col)?;
-            conv.accumulate(b.conv1.w, |o| b.conv1.bias.get(o), &s.col, &mut s.acc)?;
+            // conv1 + fused ReLU -> act_h
+            causal_conv(&conv, &b.conv1, &s.act_x, zp, &mut s.col, &mut s.acc)?;
             let z1 = b.conv1.out.zero_point;
-            for t in 0..t_len {
-                for o in 0..co {
-                    s.act_h[o * t_len + t] = requant8(s.acc[t * co + o], b.conv1.mult(o), z1, true);
-                }
-            }
+            mults.fill(co, |o| b.conv1.mult(o));
+            requant8_rows(&s.acc[..n_out], &mults, z1, true, &mut s.act_h[..n_out]);
             // conv2, ReLU on int32, + residual, tanh table -> act_x
             let conv2 = CausalConv { c_in: co, ..conv };
-            conv2.im2col(&s.act_h, ZeroPoints::Uniform(z1), &mut s.col)?;
-            conv2.accumulate(b.conv2.w, |o| b.conv2.bias.get(o), &s.col, &mut s.acc)?;
-            let zu = b.conv2.out.zero_point;
-            for t in 0..t_len {
-                for o in 0..co {
-                    let i = t * co + o;
-                    let v = b.conv2.mult(o).apply(s.acc[i].max(0));
-                    let u = zu.saturating_add(v).saturating_add(s.resid[i]).clamp(-128, 127);
-                    s.act_x[o * t_len + t] = b.lut[u as i8 as u8 as usize];
-                }
+            causal_conv(&conv2, &b.conv2, &s.act_h, ZeroPoints::Uniform(z1), &mut s.col, &mut s.acc)?;
+            mults.fill(co, |o| b.conv2.mult(o));
+            let out = &mut s.act_x[..n_out];
+            relu_requant_add_rows(&s.acc[..n_out], &s.resid[..n_out], &mults, b.conv2.out.zero_point, out);
+            for v in out.iter_mut() {
+                *v = b.lut[*v as u8 as usize];
             }
             in_zp_uniform = Some(b.out.zero_point);
         }
@@ -1085,15 +1103,25 @@ impl<'a> Model<'a> {
             }
         }
         attention_softmax(&s.logits, na, MAX_AGENTS, layer.softmax, self.config.softmax, &mut s.probs);
-        for i in 0..na {
-            for fi in 0..width {
-                let mut acc = 0i32;
-                for j in 0..na {
-                    acc += s.probs[i * MAX_AGENTS + j] * s.wide2.as_flattened()[j * width + fi] as i32;
+        // h'_i = sum_j p_ij h_j, row by row (vectorisable), into `dacc` (free here)
+        let n = na * width;
+        let agg = s.dacc.as_flattened_mut().get_mut(..n).ok_or(ModelError::Shape)?;
+        let h = s.wide2.as_flattened().get(..n).ok_or(ModelError::Shape)?;
+        agg.fill(0);
+        for (i, row) in agg.chunks_exact_mut(width).enumerate() {
+            for (j, hj) in h.chunks_exact(width).enumerate() {
+                let p = s.probs[i * MAX_AGENTS + j];
+                for (a, x) in row.iter_mut().zip(hj) {
+                    *a += p * *x as i32;
                 }
-                let q = requant8(acc, layer.aggregate, layer.pre.zero_point, false);
-                s.codes.as_flattened_mut()[i * width + fi] = layer.lut[q as u8 as usize];
             }
+        }
+        let mut m: ChannelMultipliers<8> = ChannelMultipliers::new();
+        m.fill(8, |_| layer.aggregate);
+        let codes = s.codes.as_flattened_mut().get_mut(..n).ok_or(ModelError::Shape)?;
+        requant8_rows(agg, &m, layer.pre.zero_point, false, codes);
+        for v in codes.iter_mut() {
+            *v = layer.lut[*v as u8 as usize];
         }
         Ok(())
     }
@@ -1162,6 +1190,24 @@ impl<'a> Model<'a> {
         }
         Ok(())
     }
+}
+
+/// `acc = bias + conv(x)` for a time-major input: through u8 columns and `vpdpbusd` when
+/// the matrix path has it and the zero point is uniform, else through int16 columns. Both
+/// are exact, so the choice does not change a bit.
+fn causal_conv(conv: &CausalConv, layer: &Dense<'_>, x: &[i8], zp: ZeroPoints<'_>, col: &mut [i16], acc: &mut [i32]) -> Result<(), ModelError> {
+    if let (Some(_), ZeroPoints::Uniform(z)) = (gemm::u8_path(), zp) {
+        // the int16 column buffer holds the u8 columns (half its bytes)
+        // SAFETY: u8 has alignment 1 and every bit pattern is valid; same allocation, twice
+        // the length in bytes, borrowed exclusively for this call.
+        let col8 = unsafe { core::slice::from_raw_parts_mut(col.as_mut_ptr() as *mut u8, col.len() * 2) };
+        conv.im2col_time_major_u8(x, z, col8)?;
+        conv.accumulate_u8(layer.w, |o| layer.bias.get(o), col8, z, acc)?;
+    } else {
+        conv.im2col_time_major(x, zp, col)?;
+        conv.accumulate(layer.w, |o| layer.bias.get(o), col, acc)?;
+    }
+    Ok(())
 }
 
 fn round_mm(km: f64) -> i32 {

@@ -9,6 +9,10 @@
 //! each output is one row of the weight matrix times one column ([`super::gemm`]).
 use super::gemm::{self, ShapeError};
 
+/// Input channels up to which the time-major unfoldings use a stack row of zero-point codes
+/// for the causal padding (the TCN's 256; wider inputs take a per-element path).
+const PAD_ROW_CODES: usize = 256;
+
 /// Zero points of an input: one for the whole tensor or one per channel.
 #[derive(Clone, Copy, Debug)]
 pub enum ZeroPoints<'a> {
@@ -48,18 +52,147 @@ impl CausalConv {
         if x.len() < self.c_in * self.t_len || col.len() < kl * self.t_len {
             return Err(ShapeError);
         }
+        let (k, d) = (self.kernel, self.dilation.max(1));
+        if k == 0 {
+            return Ok(());
+        }
         for t in 0..self.t_len {
+            // taps j < first look before t = 0: the causal padding, real zeros
+            let first = (k - 1).saturating_sub(t / d);
             let dst = &mut col[t * kl..(t + 1) * kl];
-            for c in 0..self.c_in {
+            for (c, (taps, xc)) in dst.chunks_exact_mut(k).zip(x.chunks_exact(self.t_len)).enumerate() {
                 let z = zp.get(c);
-                let xc = &x[c * self.t_len..(c + 1) * self.t_len];
-                for j in 0..self.kernel {
-                    let back = (self.kernel - 1 - j) * self.dilation;
-                    dst[c * self.kernel + j] = if back <= t { (xc[t - back] as i32 - z) as i16 } else { 0 };
+                // (a select per tap: `fill` on a few elements becomes a memset call)
+                for (j, v) in taps.iter_mut().enumerate() {
+                    *v = if j < first { 0 } else { (xc[t - (k - 1 - j) * d] as i32 - z) as i16 };
                 }
             }
         }
         Ok(())
+    }
+
+    /// [`Self::im2col`] of a time-major input (`x[t * c_in + c]`, the layout the TCN keeps
+    /// between layers because the GEMM writes `acc[t * c_out + o]`): the same columns. Each
+    /// column is `kernel` whole input rows interleaved, so with a uniform zero point it is a
+    /// plain interleave of widened rows (vectorised), with a row of zero-point codes standing
+    /// in for the causal padding.
+    pub fn im2col_time_major(&self, x: &[i8], zp: ZeroPoints<'_>, col: &mut [i16]) -> Result<(), ShapeError> {
+        let kl = self.col_len();
+        let (k, d, c_in) = (self.kernel, self.dilation.max(1), self.c_in);
+        if x.len() < c_in * self.t_len || col.len() < kl * self.t_len {
+            return Err(ShapeError);
+        }
+        if k == 0 || c_in == 0 {
+            return Ok(());
+        }
+        const PAD_ROW: usize = PAD_ROW_CODES;
+        let uniform = match zp {
+            ZeroPoints::Uniform(z) if (-128..=127).contains(&z) && c_in <= PAD_ROW => Some(z),
+            _ => None,
+        };
+        let Some(z) = uniform else {
+            for t in 0..self.t_len {
+                let first = (k - 1).saturating_sub(t / d);
+                for (c, taps) in col[t * kl..(t + 1) * kl].chunks_exact_mut(k).enumerate() {
+                    let zc = zp.get(c);
+                    for (j, v) in taps.iter_mut().enumerate() {
+                        *v = if j < first { 0 } else { (x[(t - (k - 1 - j) * d) * c_in + c] as i32 - zc) as i16 };
+                    }
+                }
+            }
+            return Ok(());
+        };
+        let pad = [z as i8; PAD_ROW];
+        for t in 0..self.t_len {
+            let row = |j: usize| {
+                let back = (k - 1 - j) * d;
+                if back <= t {
+                    &x[(t - back) * c_in..(t - back + 1) * c_in]
+                } else {
+                    &pad[..c_in]
+                }
+            };
+            let dst = &mut col[t * kl..(t + 1) * kl];
+            match k {
+                1 => interleave::<1>([row(0)], z, dst),
+                2 => interleave::<2>([row(0), row(1)], z, dst),
+                3 => interleave::<3>([row(0), row(1), row(2)], z, dst),
+                4 => interleave::<4>([row(0), row(1), row(2), row(3)], z, dst),
+                _ => {
+                    for (c, taps) in dst.chunks_exact_mut(k).enumerate() {
+                        for (j, v) in taps.iter_mut().enumerate() {
+                            *v = (row(j)[c] as i32 - z) as i16;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// [`Self::im2col_time_major`] for a uniform zero point `zp`, as u8 codes `q + 128`
+    /// (the causal padding is `zp + 128`, i.e. real zero) for [`super::gemm::gemm_acc_u8`]
+    /// with offset `zp + 128`: no widening, half the bytes.
+    pub fn im2col_time_major_u8(&self, x: &[i8], zp: i32, col: &mut [u8]) -> Result<(), ShapeError> {
+        let kl = self.col_len();
+        let (k, d, c_in) = (self.kernel, self.dilation.max(1), self.c_in);
+        if x.len() < c_in * self.t_len || col.len() < kl * self.t_len || !(-128..=127).contains(&zp) {
+            return Err(ShapeError);
+        }
+        if k == 0 || c_in == 0 {
+            return Ok(());
+        }
+        const PAD_ROW: usize = PAD_ROW_CODES;
+        if c_in > PAD_ROW {
+            for t in 0..self.t_len {
+                for (c, taps) in col[t * kl..(t + 1) * kl].chunks_exact_mut(k).enumerate() {
+                    for (j, v) in taps.iter_mut().enumerate() {
+                        let back = (k - 1 - j) * d;
+                        let q = if back <= t { x[(t - back) * c_in + c] as i32 } else { zp };
+                        *v = (q + 128) as u8;
+                    }
+                }
+            }
+            return Ok(());
+        }
+        let pad = [zp as i8; PAD_ROW];
+        for t in 0..self.t_len {
+            let row = |j: usize| {
+                let back = (k - 1 - j) * d;
+                if back <= t {
+                    &x[(t - back) * c_in..(t - back + 1) * c_in]
+                } else {
+                    &pad[..c_in]
+                }
+            };
+            let dst = &mut col[t * kl..(t + 1) * kl];
+            match k {
+                1 => interleave_u8::<1>([row(0)], dst),
+                2 => interleave_u8::<2>([row(0), row(1)], dst),
+                3 => interleave_u8::<3>([row(0), row(1), row(2)], dst),
+                4 => interleave_u8::<4>([row(0), row(1), row(2), row(3)], dst),
+                _ => {
+                    for (c, taps) in dst.chunks_exact_mut(k).enumerate() {
+                        for (j, v) in taps.iter_mut().enumerate() {
+                            *v = (row(j)[c] as u8) ^ 0x80;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// [`Self::accumulate`] from u8 columns of [`Self::im2col_time_major_u8`] (`zp` the
+    /// input's zero point).
+    pub fn accumulate_u8(&self, w: &[i8], bias: impl Fn(usize) -> i32, col: &[u8], zp: i32, acc: &mut [i32]) -> Result<(), ShapeError> {
+        let n = self.c_out * self.t_len;
+        if acc.len() < n {
+            return Err(ShapeError);
+        }
+        bias_rows(self.c_out, bias, &mut acc[..n]);
+        let kl = self.col_len();
+        gemm::gemm_acc_u8(w, kl, self.c_out, kl, col, zp + 128, self.t_len, &mut acc[..n])
     }
 
     /// The int32 accumulators `acc[t * c_out + o]` (bias included) from unfolded columns.
@@ -68,13 +201,47 @@ impl CausalConv {
         if acc.len() < n {
             return Err(ShapeError);
         }
-        for t in 0..self.t_len {
-            for o in 0..self.c_out {
-                acc[t * self.c_out + o] = bias(o);
-            }
-        }
+        bias_rows(self.c_out, bias, &mut acc[..n]);
         let kl = self.col_len();
         gemm::gemm_acc(w, kl, self.c_out, kl, col, self.t_len, &mut acc[..n])
+    }
+}
+
+/// Every row of `c_out` accumulators set to the bias (the first row computed, then copied).
+fn bias_rows(c_out: usize, bias: impl Fn(usize) -> i32, acc: &mut [i32]) {
+    if c_out == 0 {
+        return;
+    }
+    let (first, rest) = acc.split_at_mut(c_out.min(acc.len()));
+    for (o, a) in first.iter_mut().enumerate() {
+        *a = bias(o);
+    }
+    for row in rest.chunks_mut(c_out) {
+        row.copy_from_slice(&first[..row.len()]);
+    }
+}
+
+/// `dst[c * K + j] = rows[j][c] - z`: `K` rows of codes interleaved and widened.
+#[inline(always)]
+fn interleave<const K: usize>(rows: [&[i8]; K], z: i32, dst: &mut [i16]) {
+    let n = rows.iter().map(|r| r.len()).min().unwrap_or(0).min(dst.len() / K);
+    let rows = rows.map(|r| &r[..n]);
+    for (c, taps) in dst[..n * K].chunks_exact_mut(K).enumerate() {
+        for j in 0..K {
+            taps[j] = (rows[j][c] as i32 - z) as i16;
+        }
+    }
+}
+
+/// `dst[c * K + j] = rows[j][c] + 128` as u8 (flipping the sign bit).
+#[inline(always)]
+fn interleave_u8<const K: usize>(rows: [&[i8]; K], dst: &mut [u8]) {
+    let n = rows.iter().map(|r| r.len()).min().unwrap_or(0).min(dst.len() / K);
+    let rows = rows.map(|r| &r[..n]);
+    for (c, taps) in dst[..n * K].chunks_exact_mut(K).enumerate() {
+        for j in 0..K {
+            taps[j] = (rows[j][c] as u8) ^ 0x80;
+        }
     }
 }
 

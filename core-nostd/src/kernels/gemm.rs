@@ -6,16 +6,30 @@
 //!
 //! with `w` int8 weights (row r = one output channel) and `x` int16 activation columns
 //! (`q - zero_point`, in [-255, 255]). The sums are exact in i32 for `k` up to 66,000, so
-//! every path below (portable, x86 AVX2 with runtime detection, Cortex-M4 SMLAD) gives the
-//! same bits; `tests/kernels_gemm.rs` checks that.
+//! every path below (portable; x86 AVX2, AVX-VNNI and AVX-512 VNNI, each detected at run
+//! time; Cortex-M4 SMLAD) gives the same bits; `tests/kernels_gemm.rs` checks that.
+//!
+//! The x86 paths tile 3 or 4 weight rows by 4 columns (12 or 16 accumulators in
+//! registers, each weight vector sign-extended once and used for 4 columns), rows outer so
+//! a weight strip stays in L1 while every column streams past it; a `k` that is not a
+//! multiple of the vector width ends with one step over zero-padded copies of the tails
+//! (staged once per call for the columns) instead of a scalar loop. `vpmaddubsw` (u8 x s8)
+//! is not used: its i16 pair sums saturate for full-range codes, so it would not be exact.
 
 /// Which implementation ran / should run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Path {
     /// Plain Rust, any target.
     Portable,
-    /// `vpmovsxbw` + `vpmaddwd` (x86_64 with AVX2, detected at run time; needs `std`).
+    /// `vpmovsxbw` + `vpmaddwd` + `vpaddd` (x86_64 with AVX2, detected at run time; needs
+    /// `std`).
     Avx2,
+    /// `vpmovsxbw` + AVX-VNNI `vpdpwssd` on ymm: the multiply and the accumulate fused
+    /// (x86_64 with AVX-VNNI, detected at run time; needs `std`).
+    AvxVnni,
+    /// `vpmovsxbw` + AVX-512 VNNI `vpdpwssd` on zmm, 32 MACs per instruction (x86_64 with
+    /// AVX-512 BW + VNNI, detected at run time; needs `std`).
+    Avx512Vnni,
     /// `sxtb16` + `smlad` (Armv7E-M DSP extension).
     ArmDsp,
 }
@@ -34,6 +48,8 @@ pub fn force_path(path: Option<Path>) {
         Some(Path::Portable) => 1,
         Some(Path::Avx2) => 2,
         Some(Path::ArmDsp) => 3,
+        Some(Path::AvxVnni) => 4,
+        Some(Path::Avx512Vnni) => 5,
     };
     FORCED.store(code, core::sync::atomic::Ordering::Relaxed);
 }
@@ -44,6 +60,8 @@ pub fn best_path() -> Path {
         1 => return Path::Portable,
         2 => return Path::Avx2,
         3 => return Path::ArmDsp,
+        4 => return Path::AvxVnni,
+        5 => return Path::Avx512Vnni,
         _ => {}
     }
     detected_path()
@@ -53,6 +71,12 @@ pub fn best_path() -> Path {
 pub fn detected_path() -> Path {
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     {
+        if has_avx512_vnni() {
+            return Path::Avx512Vnni;
+        }
+        if has_avx_vnni() {
+            return Path::AvxVnni;
+        }
         if std::is_x86_feature_detected!("avx2") {
             return Path::Avx2;
         }
@@ -65,14 +89,41 @@ pub fn detected_path() -> Path {
     Path::Portable
 }
 
-fn check(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &[i32]) -> Result<(), ShapeError> {
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+fn has_avx_vnni() -> bool {
+    std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("avxvnni")
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+fn has_avx512_vnni() -> bool {
+    std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512bw") && std::is_x86_feature_detected!("avx512vnni")
+}
+
+/// Whether this machine can run `path` (else [`gemm_acc_with`] falls back to portable).
+pub fn path_available(path: Path) -> bool {
+    match path {
+        Path::Portable => true,
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::Avx2 => std::is_x86_feature_detected!("avx2"),
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::AvxVnni => has_avx_vnni(),
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::Avx512Vnni => has_avx512_vnni(),
+        #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
+        Path::ArmDsp => true,
+        #[allow(unreachable_patterns)]
+        _ => false,
+    }
+}
+
+fn check(w: &[i8], w_stride: usize, rows: usize, k: usize, x_len: usize, cols: usize, out: &[i32]) -> Result<(), ShapeError> {
     if rows == 0 || cols == 0 {
         return Ok(());
     }
     let w_need = (rows - 1).checked_mul(w_stride).and_then(|v| v.checked_add(k)).ok_or(ShapeError)?;
     let x_need = cols.checked_mul(k).ok_or(ShapeError)?;
     let o_need = cols.checked_mul(rows).ok_or(ShapeError)?;
-    if w_stride < k || w.len() < w_need || x.len() < x_need || out.len() < o_need {
+    if w_stride < k || w.len() < w_need || x_len < x_need || out.len() < o_need {
         return Err(ShapeError);
     }
     Ok(())
@@ -87,7 +138,7 @@ pub fn gemm_acc(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], col
 /// The product on a chosen path; a path this machine lacks falls back to the portable one.
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_acc_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &mut [i32]) -> Result<(), ShapeError> {
-    check(w, w_stride, rows, k, x, cols, out)?;
+    check(w, w_stride, rows, k, x.len(), cols, out)?;
     if rows == 0 || cols == 0 || k == 0 {
         return Ok(());
     }
@@ -95,13 +146,80 @@ pub fn gemm_acc_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usiz
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
         Path::Avx2 if std::is_x86_feature_detected!("avx2") => {
             // SAFETY: AVX2 is present (checked just above); shapes checked by `check`.
-            unsafe { avx2::gemm(w, w_stride, rows, k, x, cols, out) };
+            unsafe { avx2::gemm(w, w_stride, rows, k, x, 0, cols, out) };
+        }
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::AvxVnni if has_avx_vnni() => {
+            // SAFETY: AVX2 and AVX-VNNI are present (checked just above); shapes checked.
+            unsafe { avx_vnni::gemm(w, w_stride, rows, k, x, 0, cols, out) };
+        }
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::Avx512Vnni if has_avx512_vnni() => {
+            if k < 32 {
+                // shorter than one zmm step: the ymm loop wastes less on padding
+                // SAFETY: AVX-512 F implies AVX2; shapes checked.
+                unsafe { avx2::gemm(w, w_stride, rows, k, x, 0, cols, out) };
+            } else {
+                // SAFETY: AVX-512 F/BW/VNNI are present (checked just above); shapes checked.
+                unsafe { avx512_vnni::gemm(w, w_stride, rows, k, x, 0, cols, out) };
+            }
         }
         #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
         Path::ArmDsp => arm_dsp::gemm(w, w_stride, rows, k, x, cols, out),
         _ => portable(w, w_stride, rows, k, x, cols, out),
     }
     Ok(())
+}
+
+/// The path of [`gemm_acc_u8`], when the [`best_path`] has an exact u8 x s8 product
+/// (`vpdpbusd`: AVX-VNNI, AVX-512 VNNI); `None` elsewhere (use [`gemm_acc`]).
+pub fn u8_path() -> Option<Path> {
+    match best_path() {
+        p @ (Path::AvxVnni | Path::Avx512Vnni) if path_available(p) => Some(p),
+        _ => None,
+    }
+}
+
+/// `out[c * rows + r] += Σ_{i < k} w[r * w_stride + i] * (u[c * k + i] - z)`: the same
+/// product with the activations as u8 codes offset by `z` (an int8 code `q` with zero point
+/// `zp` is `u = q + 128`, `z = zp + 128`). `vpdpbusd` multiplies u8 by s8 and adds groups of
+/// four into i32 without saturation (4 * 255 * 128 < 2^31), so this is exact too, with
+/// twice the MACs per instruction of the i16 form; `z` times the row's weight sum is taken
+/// off once per row. A path without that instruction computes it portably.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_acc_u8_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usize, u: &[u8], z: i32, cols: usize, out: &mut [i32]) -> Result<(), ShapeError> {
+    check(w, w_stride, rows, k, u.len(), cols, out)?;
+    if rows == 0 || cols == 0 || k == 0 {
+        return Ok(());
+    }
+    match path {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::AvxVnni if has_avx_vnni() => {
+            // SAFETY: AVX2 and AVX-VNNI are present (checked just above); shapes checked.
+            unsafe { avx_vnni_u8::gemm(w, w_stride, rows, k, u, z, cols, out) };
+        }
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::Avx512Vnni if has_avx512_vnni() => {
+            // SAFETY: AVX-512 F/BW/VNNI are present (checked just above); shapes checked.
+            unsafe { avx512_vnni_u8::gemm(w, w_stride, rows, k, u, z, cols, out) };
+        }
+        _ => {
+            for r in 0..rows {
+                let wr = &w[r * w_stride..r * w_stride + k];
+                for c in 0..cols {
+                    let s: i32 = wr.iter().zip(&u[c * k..c * k + k]).map(|(a, b)| *a as i32 * (*b as i32 - z)).sum();
+                    out[c * rows + r] = out[c * rows + r].wrapping_add(s);
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// [`gemm_acc_u8_with`] on the [`best_path`].
+#[allow(clippy::too_many_arguments)]
+pub fn gemm_acc_u8(w: &[i8], w_stride: usize, rows: usize, k: usize, u: &[u8], z: i32, cols: usize, out: &mut [i32]) -> Result<(), ShapeError> {
+    gemm_acc_u8_with(best_path(), w, w_stride, rows, k, u, z, cols, out)
 }
 
 #[inline(always)]
@@ -122,90 +240,408 @@ fn portable(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: u
     }
 }
 
+/// The x86 paths share one tiled loop ([`x86_tiled_gemm!`]); each module supplies its vector
+/// type and four primitives (load 16/32 weights sign-extended to i16, load as many
+/// activations, multiply-accumulate pairs into i32 lanes, horizontal sum). Every primitive is
+/// exact: `vpmaddwd` / `vpdpwssd` add two i16 products (|w x| <= 128 * 255) into i32 without
+/// saturation, so each path gives the portable path's bits.
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
-mod avx2 {
-    use core::arch::x86_64::*;
+macro_rules! x86_tiled_gemm {
+    ($feat:literal, $x:ty, $rows:literal, $cols:literal) => {
+        /// Columns whose k-tails are staged per pass (a stack buffer).
+        const TAIL_COLS: usize = 64;
 
-    #[inline(always)]
-    unsafe fn hsum(v: __m256i) -> i32 {
-        // SAFETY (whole fn): AVX2 enabled by the caller's target_feature.
-        unsafe {
-            let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
-            let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b01_00_11_10));
-            let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
-            _mm_cvtsi128_si32(s)
-        }
-    }
-
-    /// Two weight rows times four columns per pass: 2 weight and 4 activation loads per
-    /// 128 MACs, 8 accumulators in registers.
-    #[target_feature(enable = "avx2")]
-    pub unsafe fn gemm(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &mut [i32]) {
-        let k16 = k & !15;
-        let wp = w.as_ptr();
-        let xp = x.as_ptr();
-        // SAFETY: every index below is < the lengths checked by `super::check`
-        // (row r < rows reads w[r*w_stride .. r*w_stride+k], column c < cols reads
-        // x[c*k .. c*k+k], out[c*rows + r]).
-        unsafe {
-            let mut r = 0;
-            while r < rows {
-                let two = r + 1 < rows;
-                let w0 = wp.add(r * w_stride);
-                let w1 = if two { wp.add((r + 1) * w_stride) } else { w0 };
-                let mut c = 0;
-                while c < cols {
-                    let n = (cols - c).min(4);
-                    let xc = [
-                        xp.add(c * k),
-                        xp.add((c + 1).min(cols - 1) * k),
-                        xp.add((c + 2).min(cols - 1) * k),
-                        xp.add((c + 3).min(cols - 1) * k),
-                    ];
-                    let z = _mm256_setzero_si256();
-                    let (mut a00, mut a01, mut a02, mut a03) = (z, z, z, z);
-                    let (mut a10, mut a11, mut a12, mut a13) = (z, z, z, z);
-                    let mut i = 0;
-                    while i < k16 {
-                        let v0 = _mm256_cvtepi8_epi16(_mm_loadu_si128(w0.add(i) as *const __m128i));
-                        let v1 = _mm256_cvtepi8_epi16(_mm_loadu_si128(w1.add(i) as *const __m128i));
-                        let x0 = _mm256_loadu_si256(xc[0].add(i) as *const __m256i);
-                        let x1 = _mm256_loadu_si256(xc[1].add(i) as *const __m256i);
-                        let x2 = _mm256_loadu_si256(xc[2].add(i) as *const __m256i);
-                        let x3 = _mm256_loadu_si256(xc[3].add(i) as *const __m256i);
-                        a00 = _mm256_add_epi32(a00, _mm256_madd_epi16(v0, x0));
-                        a01 = _mm256_add_epi32(a01, _mm256_madd_epi16(v0, x1));
-                        a02 = _mm256_add_epi32(a02, _mm256_madd_epi16(v0, x2));
-                        a03 = _mm256_add_epi32(a03, _mm256_madd_epi16(v0, x3));
-                        a10 = _mm256_add_epi32(a10, _mm256_madd_epi16(v1, x0));
-                        a11 = _mm256_add_epi32(a11, _mm256_madd_epi16(v1, x1));
-                        a12 = _mm256_add_epi32(a12, _mm256_madd_epi16(v1, x2));
-                        a13 = _mm256_add_epi32(a13, _mm256_madd_epi16(v1, x3));
-                        i += 16;
+        /// `R` weight rows times `C` columns over `k_main` (a multiple of `STEP`), then one
+        /// step over the zero-padded tails when `k` is not a multiple of `STEP`.
+        #[target_feature(enable = $feat)]
+        #[inline]
+        unsafe fn block<const R: usize, const C: usize>(
+            w: &[*const i8; R],
+            w_tail: &[[i8; STEP]; R],
+            x: &[*const $x; C],
+            x_tail: &[*const $x; C],
+            k_main: usize,
+            has_tail: bool,
+        ) -> [[i32; C]; R] {
+            // SAFETY (whole fn): the caller's pointers are valid for `k_main` elements and the
+            // tail pointers for `STEP`; the ISA is enabled by this fn's target_feature.
+            unsafe {
+                let mut acc = [[zero(); C]; R];
+                let mut i = 0;
+                while i < k_main {
+                    let mut wv = [zero(); R];
+                    for r in 0..R {
+                        wv[r] = load_w(w[r].add(i));
                     }
-                    let mut s0 = [hsum(a00), hsum(a01), hsum(a02), hsum(a03)];
-                    let mut s1 = [hsum(a10), hsum(a11), hsum(a12), hsum(a13)];
-                    for i in k16..k {
-                        let ww0 = *w0.add(i) as i32;
-                        let ww1 = *w1.add(i) as i32;
-                        for j in 0..4 {
-                            let xv = *xc[j].add(i) as i32;
-                            s0[j] += ww0 * xv;
-                            s1[j] += ww1 * xv;
+                    for c in 0..C {
+                        let xv = load_x(x[c].add(i));
+                        for r in 0..R {
+                            acc[r][c] = mac(acc[r][c], wv[r], xv);
                         }
                     }
-                    for j in 0..n {
-                        *out.get_unchecked_mut((c + j) * rows + r) += s0[j];
-                        if two {
-                            *out.get_unchecked_mut((c + j) * rows + r + 1) += s1[j];
-                        }
-                    }
-                    c += 4;
+                    i += STEP;
                 }
-                r += 2;
+                if has_tail {
+                    let mut wv = [zero(); R];
+                    for r in 0..R {
+                        wv[r] = load_w(w_tail[r].as_ptr());
+                    }
+                    for c in 0..C {
+                        let xv = load_x(x_tail[c]);
+                        for r in 0..R {
+                            acc[r][c] = mac(acc[r][c], wv[r], xv);
+                        }
+                    }
+                }
+                let mut s = [[0i32; C]; R];
+                for r in 0..R {
+                    for c in 0..C {
+                        s[r][c] = hsum(acc[r][c]);
+                    }
+                }
+                s
             }
         }
+
+        /// One `R`-row strip against columns `c0 .. c0 + n` (`n <= TAIL_COLS`), `C` at a time.
+        #[target_feature(enable = $feat)]
+        #[inline]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn strip<const R: usize>(
+            w: &[i8],
+            w_stride: usize,
+            r0: usize,
+            rows: usize,
+            k: usize,
+            x: &[$x],
+            z: i32,
+            c0: usize,
+            n: usize,
+            x_tail: &[[$x; STEP]; TAIL_COLS],
+            out: &mut [i32],
+        ) {
+            let k_main = k - k % STEP;
+            let has_tail = k_main < k;
+            let mut w_rows = [w.as_ptr(); R];
+            let mut w_tail = [[0i8; STEP]; R];
+            for r in 0..R {
+                let row = &w[(r0 + r) * w_stride..(r0 + r) * w_stride + k];
+                w_rows[r] = row.as_ptr();
+                if has_tail {
+                    w_tail[r][..k - k_main].copy_from_slice(&row[k_main..]);
+                }
+            }
+            // offset activations (x = u - z): subtract z * the row's weight sum, itself one
+            // multiply-accumulate against a vector of ones per step
+            let mut offset = [0i32; R];
+            if z != 0 {
+                let one = [ones(); 1];
+                let one_p = [one.as_ptr() as *const $x; 1];
+                let mut i = 0;
+                let mut acc = [zero(); R];
+                while i < k_main {
+                    for r in 0..R {
+                        // SAFETY: row r has k >= i + STEP readable weights.
+                        acc[r] = mac(acc[r], unsafe { load_w(w_rows[r].add(i)) }, unsafe { load_x(one_p[0]) });
+                    }
+                    i += STEP;
+                }
+                for r in 0..R {
+                    if has_tail {
+                        // SAFETY: the tail copy holds STEP weights.
+                        acc[r] = mac(acc[r], unsafe { load_w(w_tail[r].as_ptr()) }, unsafe { load_x(one_p[0]) });
+                    }
+                    offset[r] = hsum(acc[r]).wrapping_mul(z);
+                }
+            }
+            macro_rules! run {
+                ($c:literal, $j:expr) => {{
+                    let j = $j;
+                    let mut xs = [x.as_ptr(); $c];
+                    let mut xt = [x.as_ptr(); $c];
+                    for q in 0..$c {
+                        xs[q] = x[(c0 + j + q) * k..].as_ptr();
+                        xt[q] = x_tail[j + q].as_ptr();
+                    }
+                    // SAFETY: every row pointer has k readable elements, every column
+                    // pointer k, every tail STEP (slices bounds-checked just above).
+                    let s = unsafe { block::<R, $c>(&w_rows, &w_tail, &xs, &xt, k_main, has_tail) };
+                    for q in 0..$c {
+                        let col = &mut out[(c0 + j + q) * rows + r0..(c0 + j + q) * rows + r0 + R];
+                        for r in 0..R {
+                            col[r] = col[r].wrapping_add(s[r][q].wrapping_sub(offset[r]));
+                        }
+                    }
+                }};
+            }
+            let mut j = 0;
+            while j + $cols <= n {
+                run!($cols, j);
+                j += $cols;
+            }
+            match n - j {
+                0 => {}
+                1 => run!(1, j),
+                2 => run!(2, j),
+                3 => run!(3, j),
+                4 => run!(4, j),
+                5 => run!(5, j),
+                _ => run!(6, j),
+            }
+        }
+
+        /// The product with activations `x - z` (shapes already checked by `super::check`,
+        /// `k > 0`).
+        #[target_feature(enable = $feat)]
+        #[allow(clippy::too_many_arguments)]
+        pub unsafe fn gemm(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[$x], z: i32, cols: usize, out: &mut [i32]) {
+            let k_main = k - k % STEP;
+            // zero-padded tails: the padding's products are 0 whatever the offset, because
+            // the weight tail is zero-padded too
+            let mut x_tail = [[0 as $x; STEP]; TAIL_COLS];
+            let mut c0 = 0;
+            while c0 < cols {
+                let n = (cols - c0).min(TAIL_COLS);
+                if k_main < k {
+                    for q in 0..n {
+                        let c = c0 + q;
+                        x_tail[q][..k - k_main].copy_from_slice(&x[c * k + k_main..c * k + k]);
+                    }
+                }
+                let mut r = 0;
+                while r + $rows <= rows {
+                    // SAFETY: ISA enabled here; bounds are slice-checked inside.
+                    unsafe { strip::<$rows>(w, w_stride, r, rows, k, x, z, c0, n, &x_tail, out) };
+                    r += $rows;
+                }
+                while r < rows {
+                    // SAFETY: as above.
+                    unsafe { strip::<1>(w, w_stride, r, rows, k, x, z, c0, n, &x_tail, out) };
+                    r += 1;
+                }
+                c0 += n;
+            }
+        }
+    };
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx2 {
+    //! `vpmovsxbw` + `vpmaddwd` + `vpaddd`, 16 MACs per multiply.
+    use core::arch::x86_64::*;
+    type V = __m256i;
+    const STEP: usize = 16;
+
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn zero() -> V {
+        _mm256_setzero_si256()
     }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn ones() -> V {
+        _mm256_set1_epi16(1)
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> V {
+        // SAFETY: the caller guarantees 16 readable bytes.
+        unsafe { _mm256_cvtepi8_epi16(_mm_loadu_si128(p as *const __m128i)) }
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn load_x(p: *const i16) -> V {
+        // SAFETY: the caller guarantees 16 readable i16.
+        unsafe { _mm256_loadu_si256(p as *const __m256i) }
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn mac(acc: V, w: V, x: V) -> V {
+        _mm256_add_epi32(acc, _mm256_madd_epi16(w, x))
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn hsum(v: V) -> i32 {
+        let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b01_00_11_10));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
+        _mm_cvtsi128_si32(s)
+    }
+    x86_tiled_gemm!("avx2", i16, 3, 4);
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx_vnni {
+    //! `vpmovsxbw` + `vpdpwssd` ymm (the non-saturating form), 16 MACs per instruction.
+    use core::arch::x86_64::*;
+    type V = __m256i;
+    const STEP: usize = 16;
+
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn zero() -> V {
+        _mm256_setzero_si256()
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn ones() -> V {
+        _mm256_set1_epi16(1)
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> V {
+        // SAFETY: the caller guarantees 16 readable bytes.
+        unsafe { _mm256_cvtepi8_epi16(_mm_loadu_si128(p as *const __m128i)) }
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    unsafe fn load_x(p: *const i16) -> V {
+        // SAFETY: the caller guarantees 16 readable i16.
+        unsafe { _mm256_loadu_si256(p as *const __m256i) }
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn mac(acc: V, w: V, x: V) -> V {
+        _mm256_dpwssd_avx_epi32(acc, w, x)
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn hsum(v: V) -> i32 {
+        let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b01_00_11_10));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
+        _mm_cvtsi128_si32(s)
+    }
+    x86_tiled_gemm!("avx2,avxvnni", i16, 3, 4);
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx512_vnni {
+    //! `vpmovsxbw` ymm -> zmm + `vpdpwssd` zmm, 32 MACs per instruction.
+    use core::arch::x86_64::*;
+    type V = __m512i;
+    const STEP: usize = 32;
+
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn zero() -> V {
+        _mm512_setzero_si512()
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn ones() -> V {
+        _mm512_set1_epi16(1)
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> V {
+        // SAFETY: the caller guarantees 32 readable bytes.
+        unsafe { _mm512_cvtepi8_epi16(_mm256_loadu_si256(p as *const __m256i)) }
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    unsafe fn load_x(p: *const i16) -> V {
+        // SAFETY: the caller guarantees 32 readable i16.
+        unsafe { _mm512_loadu_si512(p as *const __m512i) }
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn mac(acc: V, w: V, x: V) -> V {
+        _mm512_dpwssd_epi32(acc, w, x)
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn hsum(v: V) -> i32 {
+        _mm512_reduce_add_epi32(v)
+    }
+    x86_tiled_gemm!("avx512f,avx512bw,avx512vnni", i16, 4, 4);
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx_vnni_u8 {
+    //! `vpdpbusd` ymm on raw u8 activations and s8 weights, 32 MACs per instruction.
+    use core::arch::x86_64::*;
+    type V = __m256i;
+    const STEP: usize = 32;
+
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn zero() -> V {
+        _mm256_setzero_si256()
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn ones() -> V {
+        _mm256_set1_epi8(1)
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> V {
+        // SAFETY: the caller guarantees 32 readable bytes.
+        unsafe { _mm256_loadu_si256(p as *const __m256i) }
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    unsafe fn load_x(p: *const u8) -> V {
+        // SAFETY: the caller guarantees 32 readable bytes.
+        unsafe { _mm256_loadu_si256(p as *const __m256i) }
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn mac(acc: V, w: V, x: V) -> V {
+        _mm256_dpbusd_avx_epi32(acc, x, w)
+    }
+    #[target_feature(enable = "avx2,avxvnni")]
+    #[inline]
+    fn hsum(v: V) -> i32 {
+        let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b01_00_11_10));
+        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
+        _mm_cvtsi128_si32(s)
+    }
+    x86_tiled_gemm!("avx2,avxvnni", u8, 3, 4);
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+mod avx512_vnni_u8 {
+    //! `vpdpbusd` zmm on raw u8 activations and s8 weights, 64 MACs per instruction.
+    use core::arch::x86_64::*;
+    type V = __m512i;
+    const STEP: usize = 64;
+
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn zero() -> V {
+        _mm512_setzero_si512()
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn ones() -> V {
+        _mm512_set1_epi8(1)
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> V {
+        // SAFETY: the caller guarantees 64 readable bytes.
+        unsafe { _mm512_loadu_si512(p as *const __m512i) }
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    unsafe fn load_x(p: *const u8) -> V {
+        // SAFETY: the caller guarantees 64 readable bytes.
+        unsafe { _mm512_loadu_si512(p as *const __m512i) }
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn mac(acc: V, w: V, x: V) -> V {
+        _mm512_dpbusd_epi32(acc, x, w)
+    }
+    #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[inline]
+    fn hsum(v: V) -> i32 {
+        _mm512_reduce_add_epi32(v)
+    }
+    x86_tiled_gemm!("avx512f,avx512bw,avx512vnni", u8, 4, 4);
 }
 
 #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
