@@ -13,7 +13,8 @@ windows with that many agents) as best of 5 samples, each on one thread:
     forward as the reference's weight_norm hook does. **Autograd is on**, as in test.py (no
     `torch.no_grad()`; the weights are leaf tensors with `requires_grad=True`, like the
     reference's nn.Parameters), and the inputs are float32 as test.py's. Dropout is off
-    (eval semantics, as `train.py` runs `test()` after `model.eval()`).
+    (eval semantics, as `train.py` runs `test()` after `model.eval()`). (a') is the same
+    loop under `torch.no_grad()`, to show how much of (a) is autograd bookkeeping.
 (b) **optimised PyTorch** -- train/'s `TrajAirNet.samples` of the same weights: agents
     batched, encoder (TCN, wind, GAT) once per scene, decoder for 5 z, `torch.no_grad()`.
 (c) **Rust int8** -- `core-nostd/examples/bench_scene.rs` on the int8 export of the same
@@ -71,18 +72,20 @@ def minmed(ts):
     return ts[0], ts[len(ts) // 2]
 
 
-def time_reference(sd, x, ctx, reps, gen):
-    """test.py's loop for one scene: 5 x model.inference with a fresh z each, autograd on."""
+def time_reference(sd, x, ctx, reps, gen, grad=True):
+    """test.py's loop for one scene: 5 x model.inference with a fresh z each; autograd on as
+    in test.py, or (grad=False) the same loop under torch.no_grad()."""
     ts = []
-    for rep in range(reps + 2):
-        t0 = time.perf_counter()
-        for _ in range(5):
-            z = torch.randn([1, 1, 128], generator=gen)
-            out = ref.inference(sd, x, z, ctx)
-        dt = (time.perf_counter() - t0) * 1e3
-        assert out.requires_grad, "the reference run must record autograd as test.py does"
-        if rep >= 2:  # two warm-up repetitions
-            ts.append(dt)
+    with torch.set_grad_enabled(grad):
+        for rep in range(reps + 2):
+            t0 = time.perf_counter()
+            for _ in range(5):
+                z = torch.randn([1, 1, 128], generator=gen)
+                out = ref.inference(sd, x, z, ctx)
+            dt = (time.perf_counter() - t0) * 1e3
+            assert out.requires_grad == grad, "autograd recording is not what was asked"
+            if rep >= 2:  # two warm-up repetitions
+                ts.append(dt)
     return minmed(ts)
 
 
@@ -130,7 +133,7 @@ def main():
     assert model.cfg.frame == "absolute" and model.cfg.latent == "cvae", "not the paper configuration"
     sd = reference_weights(model)
 
-    scenes, ref_times, opt_times = [], [], []
+    scenes, ref_times, nograd_times, opt_times = [], [], [], []
     for n, w in zip(counts, chosen):
         obs, _, wind, mask = pad_windows(windows, [w], n)
         scenes.append({"obs": np.asarray(obs[0]).tolist(), "wind": np.asarray(wind[0]).tolist()})
@@ -148,6 +151,7 @@ def main():
             print(f"reference restatement == trajair_train model on the {n}-agent scene: max |diff| {diff:.2e} km")
         gen = torch.Generator().manual_seed(0)
         ref_times.append(time_reference(sd, x, ctx, args.reps, gen))
+        nograd_times.append(time_reference(sd, x, ctx, args.reps, gen, grad=False))
         opt_times.append(time_optimised(model, o, wd, m, args.reps, gen))
     scene_file = os.path.join(tmp, "scenes.json")
     with open(scene_file, "w") as f:
@@ -169,18 +173,20 @@ def main():
         f"load average {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min)"
     )
     print("(a) reference = castacks/trajairnet as test.py runs it (restatement, 5 full forwards, autograd on)")
+    print("(a') the same reference loop under torch.no_grad() (not how test.py runs it)")
     print("(b) optimised = train/ model: agents batched, encoder once, no_grad")
     print("(c) Rust int8 = core-nostd, encoder once, decoder 5x; one column per matrix path")
     names = list(rust)
-    head = "agents | (a) reference min / median ms | (b) optimised min / median ms | " + " | ".join(f"Rust {p} min / median ms" for p in names)
-    head += " | " + " | ".join(f"(a)/{p}" for p in names) + " | " + " | ".join(f"(b)/{p}" for p in names)
+    head = "agents | (a) reference min / median ms | (a') no_grad min / median ms | (b) optimised min / median ms | " + " | ".join(f"Rust {p} min / median ms" for p in names)
+    head += " | " + " | ".join(f"(a)/{p}" for p in names) + " | " + " | ".join(f"(a')/{p}" for p in names) + " | " + " | ".join(f"(b)/{p}" for p in names)
     print(head)
     result = []
     for i, n in enumerate(counts):
-        (rmin, rmed), (omin, omed) = ref_times[i], opt_times[i]
-        cells = [f"{n}", f"{rmin:.3f} / {rmed:.3f}", f"{omin:.3f} / {omed:.3f}"]
+        (rmin, rmed), (nmin, nmed), (omin, omed) = ref_times[i], nograd_times[i], opt_times[i]
+        cells = [f"{n}", f"{rmin:.3f} / {rmed:.3f}", f"{nmin:.3f} / {nmed:.3f}", f"{omin:.3f} / {omed:.3f}"]
         cells += [f"{rust[p][i]['min_ms']:.3f} / {rust[p][i]['median_ms']:.3f}" for p in names]
         cells += [f"{rmin / rust[p][i]['min_ms']:.1f}x" for p in names]
+        cells += [f"{nmin / rust[p][i]['min_ms']:.1f}x" for p in names]
         cells += [f"{omin / rust[p][i]['min_ms']:.1f}x" for p in names]
         print(" | ".join(cells))
         result.append(
@@ -188,10 +194,13 @@ def main():
                 "agents": n,
                 "reference_min_ms": rmin,
                 "reference_median_ms": rmed,
+                "reference_no_grad_min_ms": nmin,
+                "reference_no_grad_median_ms": nmed,
                 "optimised_min_ms": omin,
                 "optimised_median_ms": omed,
                 "rust": {p: {"min_ms": rust[p][i]["min_ms"], "median_ms": rust[p][i]["median_ms"]} for p in names},
                 "speedup_vs_reference": {p: rmin / rust[p][i]["min_ms"] for p in names},
+                "speedup_vs_reference_no_grad": {p: nmin / rust[p][i]["min_ms"] for p in names},
                 "speedup_vs_optimised": {p: omin / rust[p][i]["min_ms"] for p in names},
             }
         )
