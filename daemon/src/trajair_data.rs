@@ -161,24 +161,10 @@ pub fn scene_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, DataError> {
     Ok(v)
 }
 
-/// Mean over the points of the 3-D error, and the last point's error (km).
-pub fn ade_fde(pred: &[[f64; 3]], target: &[[f64; 3]]) -> (f64, f64) {
-    let d: Vec<f64> = pred.iter().zip(target).map(|(p, t)| ((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2) + (p[2] - t[2]).powi(2)).sqrt()).collect();
-    let n = d.len().max(1) as f64;
-    (d.iter().sum::<f64>() / n, d.last().copied().unwrap_or(0.0))
-}
-
-/// The paper's constant-velocity baseline: zero-acceleration Verlet from obs 0 and 10,
-/// `p_k = x10 + k (x10 - x0)`.
+/// The paper's constant-velocity baseline (the live loop's `ConstantVelocity`): zero-
+/// acceleration Verlet from obs 0 and 10, `p_k = x10 + k (x10 - x0)`.
 pub fn constant_velocity(a: &WindowAgent) -> [[f64; 3]; PRED_POINTS] {
-    let (f, l) = (a.obs[0], a.obs[OBS_LEN - 1]);
-    let mut out = [[0.0; 3]; PRED_POINTS];
-    for (k, p) in out.iter_mut().enumerate() {
-        for d in 0..3 {
-            p[d] = l[d] + (k + 1) as f64 * (l[d] - f[d]);
-        }
-    }
-    out
+    crate::predict::model::constant_velocity(&a.obs)
 }
 
 #[cfg(test)]

@@ -26,7 +26,8 @@ use trajair_core::model::{AgentInput, AgentPrediction, LatentKind, Latent, Model
 pub mod db;
 #[path = "../trajair_data.rs"]
 pub mod trajair_data;
-use trajair_data::{ade_fde, constant_velocity, scene_files, SceneFile, WindowAgent, OBS_LEN, PRED_POINTS};
+use crate::predict::accuracy::ade_fde;
+use trajair_data::{constant_velocity, scene_files, SceneFile, WindowAgent, OBS_LEN, PRED_POINTS};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -95,17 +96,15 @@ fn to_input(a: &WindowAgent) -> AgentInput {
     i
 }
 
-fn eval_window(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, window: &[WindowAgent], samples: usize, seed: u64) -> anyhow::Result<WindowResult> {
-    let inputs: Vec<AgentInput> = window.iter().map(to_input).collect();
-    model.encode(&inputs, scratch)?;
-    let na = window.len();
-    let mut best = (f64::INFINITY, 0.0);
-    let mut min_ade = vec![f64::INFINITY; na];
-    let mut min_fde = vec![f64::INFINITY; na];
+/// Best-of-N as the paper does it: TCN, wind and GAT once (`encode`), then the decoder once
+/// per latent sample (`latent=cvae`: z from `ZGenerator(seed)`, shared by the agents;
+/// `latent=modes`: the first `samples` modes). Returns `[sample]` predictions.
+pub(crate) fn sample_scene(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, inputs: &[AgentInput], samples: usize, seed: u64) -> anyhow::Result<Vec<[AgentPrediction; MAX_AGENTS]>> {
+    model.encode(inputs, scratch)?;
     let mut gen = ZGenerator::new(seed);
     let mut z = [0i8; trajair_core::model::MAX_LATENT];
     let zl = model.config().latent_size;
-    let q = model.config().pred_len.min(PRED_POINTS);
+    let mut out = Vec::with_capacity(samples);
     for k in 0..samples {
         let latent = match model.config().latent {
             LatentKind::Modes => Latent::Mode(k),
@@ -114,8 +113,21 @@ fn eval_window(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, window: &[W
                 Latent::Codes(&z[..zl])
             }
         };
-        let mut out = [AgentPrediction::default(); MAX_AGENTS];
-        model.decode(latent, scratch, &mut out)?;
+        let mut pred = [AgentPrediction::default(); MAX_AGENTS];
+        model.decode(latent, scratch, &mut pred)?;
+        out.push(pred);
+    }
+    Ok(out)
+}
+
+fn eval_window(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, window: &[WindowAgent], samples: usize, seed: u64) -> anyhow::Result<WindowResult> {
+    let inputs: Vec<AgentInput> = window.iter().map(to_input).collect();
+    let na = window.len();
+    let mut best = (f64::INFINITY, 0.0);
+    let mut min_ade = vec![f64::INFINITY; na];
+    let mut min_fde = vec![f64::INFINITY; na];
+    let q = model.config().pred_len.min(PRED_POINTS);
+    for out in sample_scene(model, scratch, &inputs, samples, seed)? {
         let (mut sa, mut sf) = (0.0, 0.0);
         for (a, agent) in window.iter().enumerate() {
             let (ade, fde) = ade_fde(&out[a].points[..q], &agent.target[..q]);

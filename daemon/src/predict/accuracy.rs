@@ -7,7 +7,7 @@
 //! An agent is scored only if its track is present over every second of the 120 s that
 //! followed (TrajAir keeps an agent only when present over all 131 frames of a window);
 //! a scene with no such agent is counted as unscorable.
-use super::model::{Track12, PRED_POINTS};
+use super::model::Track12;
 use crate::live::{AccuracyBucket, AccuracyReport};
 use std::collections::BTreeMap;
 
@@ -16,14 +16,19 @@ pub const DAY_S: i64 = 86_400;
 const KEEP_HOURS: usize = 48;
 const KEEP_DAYS: usize = 14;
 
-/// ADE and FDE (km) of one predicted track against the truth at the same 12 points.
-pub fn ade_fde(pred: &Track12, truth: &Track12) -> (f64, f64) {
-    let err = |k: usize| {
-        let d = [pred[k][0] - truth[k][0], pred[k][1] - truth[k][1], pred[k][2] - truth[k][2]];
+/// ADE and FDE (km) of a predicted track against the truth at the same points: the mean
+/// 3-D error and the last point's (also `trajaird eval`'s, over its model's points).
+pub fn ade_fde(pred: &[[f64; 3]], truth: &[[f64; 3]]) -> (f64, f64) {
+    let err = |(p, t): (&[f64; 3], &[f64; 3])| {
+        let d = [p[0] - t[0], p[1] - t[1], p[2] - t[2]];
         (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
     };
-    let ade = (0..PRED_POINTS).map(err).sum::<f64>() / PRED_POINTS as f64;
-    (ade, err(PRED_POINTS - 1))
+    let n = pred.len().min(truth.len());
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    let ade = pred.iter().zip(truth).map(err).sum::<f64>() / n as f64;
+    (ade, err((&pred[n - 1], &truth[n - 1])))
 }
 
 /// Scene-level best-of-N: `samples[s][a]` against `truth[a]` (None = agent not scorable).
@@ -101,6 +106,7 @@ impl Accuracy {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::predict::model::PRED_POINTS;
 
     fn line(dx: f64) -> Track12 {
         let mut t = [[0.0; 3]; PRED_POINTS];

@@ -12,8 +12,9 @@
 //!    tracks: the 11 points `t0-10 ..= t0` of each of its aircraft and the wind stored with
 //!    it, run through eval's own int8 loop (encode once, `samples` decoder passes, z from
 //!    `ZGenerator(seed)`);
-//! 3. each scene scored as the live loop does (trajairnet.md 1.6, joint best-of-N over the
-//!    agents whose 120 s afterwards were all observed), averaged per UTC hour and day.
+//! 3. each scene scored with the paper's metric (`predict::accuracy::best_of_n`,
+//!    trajairnet.md 1.6: joint best-of-N over the agents whose 120 s afterwards were all
+//!    known), averaged per UTC hour and day.
 //!
 //! The report counts how many stored predictions and scores the offline results equal bit
 //! for bit (points compared as the f32 the store keeps, scores as f64).
@@ -23,10 +24,10 @@ use std::path::Path;
 use anyhow::{bail, Context};
 use rusqlite::{Connection, OpenFlags};
 use serde::Serialize;
-use trajair_core::model::{AgentInput, AgentPrediction, Latent, LatentKind, Model, Scratch, ZGenerator, MAX_AGENTS, MAX_LATENT};
+use trajair_core::model::{AgentInput, Model, Scratch, MAX_AGENTS};
 
-use super::trajair_data::{ade_fde, OBS_LEN, PRED_POINTS};
-use crate::predict::{self, store::encode_points};
+use super::trajair_data::{OBS_LEN, PRED_POINTS};
+use crate::predict::{self, accuracy::best_of_n, store::encode_points};
 use crate::store::FixRow;
 
 const PRED_STEP_S: i64 = 10;
@@ -201,7 +202,7 @@ fn truth(track: &Track, t0: i64) -> Option<[[f64; 3]; PRED_POINTS]> {
     Some(out)
 }
 
-/// `[sample][agent]` predictions of one scene, eval's way.
+/// `[sample][agent]` predictions of one scene through eval's loop ([`super::sample_scene`]).
 fn predict_scene(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, obs: &[[[f64; 3]; OBS_LEN]], wind: [f64; 2], samples: usize, seed: u64) -> anyhow::Result<Vec<Vec<[[f64; 3]; PRED_POINTS]>>> {
     let inputs: Vec<AgentInput> = obs
         .iter()
@@ -214,22 +215,10 @@ fn predict_scene(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, obs: &[[[
             i
         })
         .collect();
-    model.encode(&inputs, scratch)?;
-    let mut gen = ZGenerator::new(seed);
-    let mut z = [0i8; MAX_LATENT];
-    let zl = model.config().latent_size;
-    let mut out = Vec::with_capacity(samples);
-    for k in 0..samples {
-        let latent = match model.config().latent {
-            LatentKind::Modes => Latent::Mode(k),
-            LatentKind::Cvae => {
-                gen.fill(model, &mut z)?;
-                Latent::Codes(&z[..zl])
-            }
-        };
-        let mut pred = [AgentPrediction::default(); MAX_AGENTS];
-        model.decode(latent, scratch, &mut pred)?;
-        out.push(
+    let predictions = super::sample_scene(model, scratch, &inputs, samples, seed)?;
+    Ok(predictions
+        .iter()
+        .map(|pred| {
             pred[..obs.len()]
                 .iter()
                 .map(|p| {
@@ -237,35 +226,9 @@ fn predict_scene(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, obs: &[[[
                     t.copy_from_slice(&p.points[..PRED_POINTS]);
                     t
                 })
-                .collect(),
-        );
-    }
-    Ok(out)
-}
-
-/// Joint best-of-N over the scorable agents: (ADE, FDE) of the sample with the lowest
-/// agent-mean ADE (the first of equals).
-fn score(samples: &[Vec<[[f64; 3]; PRED_POINTS]>], truth: &[Option<[[f64; 3]; PRED_POINTS]>]) -> Option<(f64, f64)> {
-    let scored = truth.iter().flatten().count();
-    if scored == 0 {
-        return None;
-    }
-    let mut best: Option<(f64, f64)> = None;
-    for sample in samples {
-        let (mut sa, mut sf) = (0.0, 0.0);
-        for (pred, t) in sample.iter().zip(truth) {
-            if let Some(t) = t {
-                let (a, f) = ade_fde(pred, t);
-                sa += a;
-                sf += f;
-            }
-        }
-        let (ma, mf) = (sa / scored as f64, sf / scored as f64);
-        if best.is_none_or(|(b, _)| ma < b) {
-            best = Some((ma, mf));
-        }
-    }
-    best
+                .collect()
+        })
+        .collect())
 }
 
 fn max_diff(live: &[u8], offline: &[u8]) -> f64 {
@@ -344,8 +307,8 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         }
         let truth: Vec<Option<[[f64; 3]; PRED_POINTS]>> = agent_tracks.iter().map(|t| truth(t, scene.t0)).collect();
         let key = (scene.t0, scene.seed);
-        match (score(&predictions, &truth), live_scores.get(&key)) {
-            (Some((ade, fde)), live) => {
+        match (best_of_n(&predictions, &truth), live_scores.get(&key)) {
+            (Some((ade, fde, _)), live) => {
                 offline_scored.insert(key);
                 match live {
                     Some(&(la, lf)) if la == ade && lf == fde => agreement.scores_equal += 1,
