@@ -334,7 +334,8 @@ impl TrackStage {
                 }
             };
             let after = self.identity(address);
-            if let Some(dbfs) = frame_dbfs(row) {
+            let dbfs = frame_dbfs(row);
+            if let Some(dbfs) = dbfs {
                 if dbfs > -3.0 {
                     stats.strong_signals.fetch_add(1, Ordering::Relaxed);
                 }
@@ -343,7 +344,7 @@ impl TrackStage {
                 stats.signal_frames.fetch_add(1, Ordering::Relaxed);
             }
             if after.is_some() {
-                if let Some(dbfs) = frame_dbfs(row) {
+                if let Some(dbfs) = dbfs {
                     let r = self.rssi.entry(address).or_insert(dbfs);
                     *r = 0.875 * *r + 0.125 * dbfs;
                 }
