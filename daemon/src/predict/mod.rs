@@ -149,11 +149,6 @@ struct PendingScene {
     samples: Vec<Vec<Track12>>,
 }
 
-#[derive(Default)]
-struct Extra {
-    /// Earliest position frame not yet in a served prediction: (arrival, its second).
-    unserved: Option<(Instant, i64)>,
-}
 
 pub struct LivePipeline {
     config: PredictConfig,
@@ -163,7 +158,9 @@ pub struct LivePipeline {
     resampler: Box<Resampler<MAX_LIVE_AIRCRAFT>>,
     histories: Box<AgentHistories<MAX_LIVE_AIRCRAFT, OBS_LEN>>,
     tracks: HashMap<u32, VecDeque<(i64, RunwayPoint)>>,
-    extra: HashMap<u32, Extra>,
+    /// Per aircraft, the earliest position frame not yet in a served prediction:
+    /// (arrival, its second).
+    unserved: HashMap<u32, (Instant, i64)>,
     predictor: Box<dyn Predictor>,
     latest: HashMap<u32, AircraftPrediction>,
     pending: VecDeque<PendingScene>,
@@ -190,7 +187,7 @@ impl LivePipeline {
             resampler: resampler(),
             histories: Box::new(AgentHistories::new()),
             tracks: HashMap::new(),
-            extra: HashMap::new(),
+            unserved: HashMap::new(),
             predictor,
             latest: HashMap::new(),
             pending: VecDeque::new(),
@@ -234,10 +231,7 @@ impl LivePipeline {
         // aircraft has no prediction to update.
         let predicted = self.latest.contains_key(&sample.address);
         if self.resampler.push(&sample, |p| points.push(p)).is_ok() && predicted {
-            let e = self.extra.entry(sample.address).or_default();
-            if e.unserved.is_none() {
-                e.unserved = Some((arrival, fix.time.floor() as i64));
-            }
+            self.unserved.entry(sample.address).or_insert((arrival, fix.time.floor() as i64));
         }
         for p in points {
             self.store_point(p);
@@ -438,7 +432,7 @@ impl LivePipeline {
             !t.is_empty()
         });
         let aircraft = &self.aircraft;
-        self.extra.retain(|a, _| aircraft.contains_key(a));
+        self.unserved.retain(|a, _| aircraft.contains_key(a));
         let shown = self.config.prediction_shown_s;
         self.latest.retain(|_, p| now - p.t0 <= shown + 1.0);
     }
@@ -448,14 +442,14 @@ impl LivePipeline {
     pub fn snapshot(&mut self, now: f64, served_at: Instant) -> Snapshot {
         self.seq += 1;
         let end = self.last_scene_second;
-        for (address, e) in self.extra.iter_mut() {
-            if let Some((arrival, second)) = e.unserved {
-                if second <= end && self.latest.get(address).is_some_and(|p| p.t0 as i64 >= second) {
-                    self.telemetry.frame_to_prediction_latency.observe_duration(served_at.saturating_duration_since(arrival));
-                    e.unserved = None;
-                }
+        let (latest, telemetry) = (&self.latest, &self.telemetry);
+        self.unserved.retain(|address, (arrival, second)| {
+            let served = *second <= end && latest.get(address).is_some_and(|p| p.t0 as i64 >= *second);
+            if served {
+                telemetry.frame_to_prediction_latency.observe_duration(served_at.saturating_duration_since(*arrival));
             }
-        }
+            !served
+        });
         let mut aircraft: Vec<AircraftState> = self
             .aircraft
             .values()
