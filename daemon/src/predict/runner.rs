@@ -216,17 +216,15 @@ async fn predict_task(
                 // Whatever the ingest task sent before this tick belongs to the seconds it
                 // closes: take it first, so a busy scheduler does not make fixes late.
                 loop {
-                    match frames.try_recv() {
-                        Err(broadcast::error::TryRecvError::Empty) => break,
-                        Err(broadcast::error::TryRecvError::Closed) => return,
-                        Err(broadcast::error::TryRecvError::Lagged(n)) => {
-                            if !take_batch(Err(broadcast::error::RecvError::Lagged(n)), &mut pipeline, &hub, &telemetry) {
-                                return;
-                            }
-                        }
-                        Ok(batch) => {
-                            take_batch(Ok(batch), &mut pipeline, &hub, &telemetry);
-                        }
+                    use broadcast::error::{RecvError, TryRecvError};
+                    let batch = match frames.try_recv() {
+                        Err(TryRecvError::Empty) => break,
+                        Ok(batch) => Ok(batch),
+                        Err(TryRecvError::Lagged(n)) => Err(RecvError::Lagged(n)),
+                        Err(TryRecvError::Closed) => Err(RecvError::Closed),
+                    };
+                    if !take_batch(batch, &mut pipeline, &hub, &telemetry) {
+                        return;
                     }
                 }
                 let out = pipeline.tick(now);
