@@ -7,7 +7,7 @@
 use std::time::Instant;
 
 use trajair_core::kernels::gemm::{best_path, force_path, path_available, Path};
-use trajair_core::model::{AgentInput, AgentPrediction, Latent, LatentKind, Model, Scratch, ZGenerator};
+use trajair_core::model::{AgentInput, AgentPrediction, LatentKind, Model, Scratch, ZGenerator};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -27,7 +27,6 @@ fn main() {
     let scenes: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&args[2]).expect("scenes")).expect("json");
     let reps: usize = args[3].parse().expect("reps");
     let mut s: Box<Scratch<8>> = Box::new(Scratch::new());
-    let zl = model.config().latent_size;
     let samples = match model.config().latent {
         LatentKind::Modes => 5.min(model.config().modes),
         LatentKind::Cvae => 5,
@@ -59,13 +58,7 @@ fn main() {
             let mut gen = ZGenerator::new(7);
             let mut z = [0i8; 256];
             for k in 0..samples {
-                let latent = match model.config().latent {
-                    LatentKind::Modes => Latent::Mode(k),
-                    LatentKind::Cvae => {
-                        gen.fill(&model, &mut z).unwrap();
-                        Latent::Codes(&z[..zl])
-                    }
-                };
+                let latent = gen.latent(&model, k, &mut z).unwrap();
                 model.decode(latent, &mut s, &mut out).unwrap();
             }
             times.push(t0.elapsed().as_secs_f64() * 1e3);

@@ -1310,4 +1310,16 @@ impl ZGenerator {
         }
         Ok(())
     }
+
+    /// The latent of best-of-N sample `k`: mode `k` for a `latent=modes` model, else the
+    /// next z drawn into `buf` (one z per sample, shared by the scene's agents).
+    pub fn latent<'z>(&mut self, model: &Model<'_>, k: usize, buf: &'z mut [i8]) -> Result<Latent<'z>, ModelError> {
+        match model.config.latent {
+            LatentKind::Modes => Ok(Latent::Mode(k)),
+            LatentKind::Cvae => {
+                self.fill(model, buf)?;
+                Ok(Latent::Codes(&buf[..model.config.latent_size]))
+            }
+        }
+    }
 }

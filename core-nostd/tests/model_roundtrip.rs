@@ -140,6 +140,33 @@ fn encode_once_decode_per_sample_equals_fresh_runs() {
     }
     // different samples differ
     assert_ne!(once[0], once[1]);
+    // `ZGenerator::latent` draws the same z sequence for a cvae model
+    let mut gen = ZGenerator::new(42);
+    for want in &once {
+        let mut buf = [0i8; 8];
+        let latent = gen.latent(&model, 0, &mut buf).unwrap();
+        let mut out = [AgentPrediction::default(); 3];
+        model.decode(latent, &mut s, &mut out).unwrap();
+        assert_eq!(&out, want);
+    }
+}
+
+#[test]
+fn latent_of_a_modes_model_is_mode_k_and_draws_nothing() {
+    let mut fam = Family::small();
+    fam.modes = 3;
+    let mut rng = Rng::new(4);
+    let scenes: Vec<_> = [1usize, 3].iter().map(|&n| random_scene(&mut rng, n)).collect();
+    let zs: Vec<Vec<f64>> = (0..2).map(|_| (0..8).map(|_| rng.normal()).collect()).collect();
+    let bytes = build(&Case { fam, seed: 4 }, &scenes, &zs).1;
+    let model = Model::parse(&bytes).unwrap();
+    let mut gen = ZGenerator::new(1);
+    let mut buf = [7i8; 8];
+    for k in 0..3 {
+        assert!(matches!(gen.latent(&model, k, &mut buf).unwrap(), Latent::Mode(m) if m == k));
+    }
+    assert_eq!(buf, [7; 8], "no z drawn");
+    assert_eq!(gen.next_u32(), ZGenerator::new(1).next_u32(), "generator not advanced");
 }
 
 #[test]

@@ -6,7 +6,7 @@ use core::fmt::Write;
 
 use trajair_core::kernels::conv1d::{CausalConv, ZeroPoints};
 use trajair_core::kernels::gemm::{gemm_acc, ShapeError};
-use trajair_core::model::{AgentInput, AgentPrediction, Latent, LatentKind, Model, Scratch, ZGenerator, MAX_LATENT};
+use trajair_core::model::{AgentInput, AgentPrediction, LatentKind, Model, Scratch, ZGenerator, MAX_LATENT};
 
 /// Three aircraft of a real 7days1 window (the 3-agent scene of models/test/tiny.golden.json):
 /// (x, y, z) km and (wx, wy) m/s at t-10 s .. t.
@@ -55,18 +55,12 @@ pub fn run<const N: usize>(model: &Model<'_>, scratch: &mut Scratch<N>, out: &mu
     };
     let mut gen = ZGenerator::new(2026);
     let mut z = [0i8; MAX_LATENT];
-    let zl = model.config().latent_size;
     let q = model.config().pred_len;
     let mut h = 0xcbf2_9ce4_8422_2325u64;
     for k in 0..samples {
-        let latent = match model.config().latent {
-            LatentKind::Modes => Latent::Mode(k),
-            LatentKind::Cvae => {
-                if let Err(e) = gen.fill(model, &mut z) {
-                    return writeln!(out, "error={e}");
-                }
-                Latent::Codes(&z[..zl])
-            }
+        let latent = match gen.latent(model, k, &mut z) {
+            Ok(l) => l,
+            Err(e) => return writeln!(out, "error={e}"),
         };
         let mut pred = [AgentPrediction::default(); 3];
         if let Err(e) = model.decode(latent, scratch, &mut pred) {

@@ -21,7 +21,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use serde::Serialize;
-use trajair_core::model::{AgentInput, AgentPrediction, LatentKind, Latent, Model, Scratch, ZGenerator, MAX_AGENTS};
+use trajair_core::model::{AgentInput, AgentPrediction, LatentKind, Model, Scratch, ZGenerator, MAX_AGENTS};
 
 pub mod db;
 #[path = "../trajair_data.rs"]
@@ -103,16 +103,9 @@ pub(crate) fn sample_scene(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>,
     model.encode(inputs, scratch)?;
     let mut gen = ZGenerator::new(seed);
     let mut z = [0i8; trajair_core::model::MAX_LATENT];
-    let zl = model.config().latent_size;
     let mut out = Vec::with_capacity(samples);
     for k in 0..samples {
-        let latent = match model.config().latent {
-            LatentKind::Modes => Latent::Mode(k),
-            LatentKind::Cvae => {
-                gen.fill(model, &mut z)?;
-                Latent::Codes(&z[..zl])
-            }
-        };
+        let latent = gen.latent(model, k, &mut z)?;
         let mut pred = [AgentPrediction::default(); MAX_AGENTS];
         model.decode(latent, scratch, &mut pred)?;
         out.push(pred);

@@ -3,7 +3,7 @@
 //! latent sample, one z shared by all agents; docs/model-format.md section 7 for the seeded
 //! z), and the paper's constant-velocity baseline (zero-acceleration Verlet, trajairnet.md
 //! 1.7) for when no model is wanted.
-use trajair_core::model::{AgentInput, AgentPrediction, Latent, LatentKind, Model, ModelError, Scratch, ZGenerator, MAX_AGENTS, MAX_LATENT};
+use trajair_core::model::{AgentInput, AgentPrediction, LatentKind, Model, ModelError, Scratch, ZGenerator, MAX_AGENTS, MAX_LATENT};
 
 /// Observed points per agent (t-10 s ... t at 1 Hz).
 pub const OBS_LEN: usize = 11;
@@ -123,16 +123,9 @@ impl Predictor for Int8Predictor {
         self.model.encode(&inputs, &mut self.scratch)?;
         let mut gen = ZGenerator::new(seed);
         let mut z = [0i8; MAX_LATENT];
-        let zl = self.model.config().latent_size;
         let mut out = Vec::with_capacity(samples);
         for k in 0..self.samples(samples) {
-            let latent = match self.model.config().latent {
-                LatentKind::Modes => Latent::Mode(k),
-                LatentKind::Cvae => {
-                    gen.fill(&self.model, &mut z)?;
-                    Latent::Codes(&z[..zl])
-                }
-            };
+            let latent = gen.latent(&self.model, k, &mut z)?;
             let mut pred = [AgentPrediction::default(); MAX_AGENTS];
             self.model.decode(latent, &mut self.scratch, &mut pred)?;
             out.push(
