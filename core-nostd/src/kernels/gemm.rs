@@ -434,23 +434,23 @@ mod avx2 {
 
     #[target_feature(enable = "avx2")]
     #[inline]
-    fn zero() -> V {
+    pub(super) fn zero() -> V {
         _mm256_setzero_si256()
     }
     #[target_feature(enable = "avx2")]
     #[inline]
-    fn ones() -> V {
+    pub(super) fn ones() -> V {
         _mm256_set1_epi16(1)
     }
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn load_w(p: *const i8) -> V {
+    pub(super) unsafe fn load_w(p: *const i8) -> V {
         // SAFETY: the caller guarantees 16 readable bytes.
         unsafe { _mm256_cvtepi8_epi16(_mm_loadu_si128(p as *const __m128i)) }
     }
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn load_x(p: *const i16) -> V {
+    pub(super) unsafe fn load_x(p: *const i16) -> V {
         // SAFETY: the caller guarantees 16 readable i16.
         unsafe { _mm256_loadu_si256(p as *const __m256i) }
     }
@@ -461,7 +461,7 @@ mod avx2 {
     }
     #[target_feature(enable = "avx2")]
     #[inline]
-    fn hsum(v: V) -> i32 {
+    pub(super) fn hsum(v: V) -> i32 {
         let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
         let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b01_00_11_10));
         let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
@@ -472,45 +472,17 @@ mod avx2 {
 
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 mod avx_vnni {
-    //! `vpmovsxbw` + `vpdpwssd` ymm (the non-saturating form), 16 MACs per instruction.
+    //! `vpmovsxbw` + `vpdpwssd` ymm (the non-saturating form), 16 MACs per instruction;
+    //! loads, zero and the horizontal sum are AVX2's.
+    use super::avx2::{hsum, load_w, load_x, ones, zero};
     use core::arch::x86_64::*;
     type V = __m256i;
     const STEP: usize = 16;
 
     #[target_feature(enable = "avx2,avxvnni")]
     #[inline]
-    fn zero() -> V {
-        _mm256_setzero_si256()
-    }
-    #[target_feature(enable = "avx2,avxvnni")]
-    #[inline]
-    fn ones() -> V {
-        _mm256_set1_epi16(1)
-    }
-    #[target_feature(enable = "avx2,avxvnni")]
-    #[inline]
-    unsafe fn load_w(p: *const i8) -> V {
-        // SAFETY: the caller guarantees 16 readable bytes.
-        unsafe { _mm256_cvtepi8_epi16(_mm_loadu_si128(p as *const __m128i)) }
-    }
-    #[target_feature(enable = "avx2,avxvnni")]
-    #[inline]
-    unsafe fn load_x(p: *const i16) -> V {
-        // SAFETY: the caller guarantees 16 readable i16.
-        unsafe { _mm256_loadu_si256(p as *const __m256i) }
-    }
-    #[target_feature(enable = "avx2,avxvnni")]
-    #[inline]
     fn mac(acc: V, w: V, x: V) -> V {
         _mm256_dpwssd_avx_epi32(acc, w, x)
-    }
-    #[target_feature(enable = "avx2,avxvnni")]
-    #[inline]
-    fn hsum(v: V) -> i32 {
-        let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
-        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b01_00_11_10));
-        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
-        _mm_cvtsi128_si32(s)
     }
     x86_tiled_gemm!("avx2,avxvnni", i16, 3, 4);
 }
@@ -560,15 +532,11 @@ mod avx512_vnni {
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 mod avx_vnni_u8 {
     //! `vpdpbusd` ymm on raw u8 activations and s8 weights, 32 MACs per instruction.
+    use super::avx2::{hsum, zero};
     use core::arch::x86_64::*;
     type V = __m256i;
     const STEP: usize = 32;
 
-    #[target_feature(enable = "avx2,avxvnni")]
-    #[inline]
-    fn zero() -> V {
-        _mm256_setzero_si256()
-    }
     #[target_feature(enable = "avx2,avxvnni")]
     #[inline]
     fn ones() -> V {
@@ -590,14 +558,6 @@ mod avx_vnni_u8 {
     #[inline]
     fn mac(acc: V, w: V, x: V) -> V {
         _mm256_dpbusd_avx_epi32(acc, x, w)
-    }
-    #[target_feature(enable = "avx2,avxvnni")]
-    #[inline]
-    fn hsum(v: V) -> i32 {
-        let s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
-        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b01_00_11_10));
-        let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
-        _mm_cvtsi128_si32(s)
     }
     x86_tiled_gemm!("avx2,avxvnni", u8, 3, 4);
 }
