@@ -23,9 +23,16 @@ def main(argv=None) -> int:
     fit.add_argument("--clip", type=float, default=1.0, help="gradient norm clip (0 = off)")
     fit.add_argument("--wta-relax", type=float, default=0.05)
     fit.add_argument("--seed", type=int, default=0)
+    fit.add_argument("--val-seed", type=int, default=None,
+                     help="seed of the validation scene split (default: --seed); fix it to compare seeds")
     fit.add_argument("--threads", type=int, default=1)
     fit.add_argument("--time-budget", type=float, default=0, help="stop after the epoch that passes N minutes")
     fit.add_argument("--resume", action="store_true", help="continue from <out>/checkpoint.pt")
+    fit.add_argument("--checkpoint-minutes", type=float, default=10, help="write checkpoint.pt at least this often")
+    fit.add_argument("--stop-after", type=float, default=0,
+                     help="end this chunk after N minutes with a checkpoint (resume later with --resume)")
+    fit.add_argument("--select", choices=["paper", "ascent"], default="paper",
+                     help="best.pt by validation paper ADE, or ASCENT-reading ADE + FDE")
 
     ev = sub.add_parser("eval", help="paper protocol + ASCENT reading + baselines")
     ev.add_argument("--test", nargs="+", required=True)

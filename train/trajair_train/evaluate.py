@@ -53,7 +53,7 @@ def evaluate_baseline(windows, predict, batch: int = 4096) -> Scores:
 
 
 def run_eval(args) -> None:
-    from .fit import load_model
+    from .checkpoint import load_model
 
     torch.set_num_threads(args.threads)
     windows = load_windows(args.test, stride=args.stride)

@@ -670,7 +670,7 @@ def calibration_ranges(model, windows, n_windows, seed, k=5):
 
 def run_export(args) -> None:
     from .data import load_windows
-    from .fit import load_model
+    from .checkpoint import load_model
     from .metrics import pad_windows
 
     torch.set_num_threads(1)

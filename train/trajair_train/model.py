@@ -95,6 +95,19 @@ CONFIGS = {
         mlp_p=32,
         frame="agent",
     ),
+    # m4 with a wider decoder: the long stride-1 run on all train parts (issue 17).
+    "edge": ModelConfig(
+        tcn_channels=[96, 96, 12],
+        gat_heads=4,
+        gat_hidden=64,
+        softmax="row",
+        latent="modes",
+        z_dim=16,
+        n_modes=5,
+        decoder_hidden=[256, 256],
+        mlp_p=32,
+        frame="agent",
+    ),
     # Tiny configuration for tests, golden vectors and the CI smoke run.
     "tiny": ModelConfig(
         tcn_channels=[8, 8, 4],
@@ -363,6 +376,13 @@ class TrajAirNet(nn.Module):
         origin, cos, sin, local = frame
         pred_local = verlet(acc, local[..., 0, :], local[..., 10, :])
         return rotate_xy(pred_local, cos, sin, inverse=True) + origin[..., None, :]
+
+    def forward(self, obs, wind, mask, pred=None):
+        """The training pass (what DistributedDataParallel wraps): every mode's futures
+        (K, B, A, 12, 3) for latent = modes; (recon, mu, logvar) from the posterior for cvae."""
+        if self.cfg.latent == "modes":
+            return self.predict(obs, wind, mask, self.modes)
+        return self.cvae_forward(obs, wind, pred, mask)
 
     def predict(self, obs, wind, mask, z: torch.Tensor) -> torch.Tensor:
         """z (K, Z): one z per sample shared by every agent -> (K, B, A, 12, 3)."""

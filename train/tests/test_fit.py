@@ -1,0 +1,91 @@
+"""fit resumes exactly: a run stopped mid-epoch and resumed ends with the same weights, bit for
+bit, as one that ran through; DDP with 2 processes follows the 1-process loss curve."""
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from conftest import SAMPLE
+
+TRAIN = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def fit(out, *extra, env=None, launcher=None):
+    cmd = (launcher or [sys.executable, "-m"]) + [
+        "trajair_train" if launcher is None else os.path.join(TRAIN, "trajair_train", "__main__.py"),
+    ]
+    if launcher is None:
+        cmd = [sys.executable, "-m", "trajair_train"]
+    cmd += ["fit", "--config", "tiny", "--train", SAMPLE, "--out", str(out), "--stride", "2",
+            "--epochs", "2", "--batch", "8", "--val-stride", "5", "--seed", "3", *extra]
+    full_env = {**os.environ, "PYTHONPATH": TRAIN, **(env or {})}
+    done = subprocess.run(cmd, capture_output=True, text=True, env=full_env, cwd=TRAIN, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done.stdout
+
+
+def weights(path):
+    return torch.load(path, map_location="cpu", weights_only=False)["model_state_dict"]
+
+
+def test_stopped_and_resumed_equals_straight_through(tmp_path):
+    straight = tmp_path / "straight"
+    fit(straight)
+    chunked = tmp_path / "chunked"
+    # --stop-after 0 minutes stops at the first synchronised check: step 20 of epoch 0.
+    out = fit(chunked, "--stop-after", "1e-6")
+    assert "stopped at epoch 0 step 20" in out
+    ckpt = torch.load(chunked / "checkpoint.pt", map_location="cpu", weights_only=False)
+    assert (ckpt["epoch"], ckpt["step_in_epoch"]) == (0, 20)
+    out = fit(chunked, "--resume", "--stop-after", "1e-6")
+    assert "resumed at epoch 0 step 20" in out and "stopped at epoch 0 step 40" in out
+    out = fit(chunked, "--resume")
+    assert "done; best" in out
+    a, b = weights(straight / "checkpoint.pt"), weights(chunked / "checkpoint.pt")
+    assert a.keys() == b.keys()
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    # The epoch lines (loss, validation) are the same too.
+    epoch_lines = lambda p: [re.sub(r" \d+s( \*best\*)?$", "", l) for l in open(p / "log.txt") if l.startswith("epoch")]  # noqa: E731
+    assert epoch_lines(straight) == epoch_lines(chunked)
+    # And a different seed really trains differently (the comparison above can fail).
+    other = tmp_path / "other"
+    fit(other, "--seed", "4")
+    assert any(not torch.equal(a[k], weights(other / "checkpoint.pt")[k]) for k in a)
+
+
+def epoch_losses(path):
+    return [float(m.group(1)) for m in re.finditer(r"^epoch \d+ loss ([0-9.]+)", open(path).read(), re.M)]
+
+
+@pytest.mark.skipif(shutil.which("torchrun") is None and not os.path.exists(os.path.join(os.path.dirname(sys.executable), "torchrun")),
+                    reason="torchrun not installed")
+def test_ddp_two_processes_follow_one(tmp_path):
+    one = tmp_path / "one"
+    fit(one)
+    two = tmp_path / "two"
+    torchrun = os.path.join(os.path.dirname(sys.executable), "torchrun")
+    cmd = [torchrun, "--standalone", "--nproc-per-node", "2", "-m", "trajair_train",
+           "fit", "--config", "tiny", "--train", SAMPLE, "--out", str(two), "--stride", "2",
+           "--epochs", "2", "--batch", "8", "--val-stride", "5", "--seed", "3"]
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=TRAIN, timeout=900,
+                          env={**os.environ, "PYTHONPATH": TRAIN, "OMP_NUM_THREADS": "1"})
+    assert done.returncode == 0, done.stderr[-3000:]
+    log = open(two / "log.txt").read()
+    assert "2 processes" in log
+    l1, l2 = epoch_losses(one / "log.txt"), epoch_losses(two / "log.txt")
+    assert len(l1) == len(l2) == 2
+    # Same global batches, same gradients up to dropout masks and float order.
+    for a, b in zip(l1, l2):
+        assert abs(a - b) <= 0.05 * a, (l1, l2)
+    print("epoch losses, 1 process:", l1, "2 processes:", l2)
+    # The checkpoint format is the one-process format: it loads into a plain model.
+    from trajair_train.checkpoint import load_model
+
+    model = load_model(str(two / "best.pt"))
+    assert set(model.state_dict()) == set(weights(one / "best.pt"))
