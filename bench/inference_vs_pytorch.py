@@ -119,7 +119,7 @@ def main():
     chosen = pick_scenes(windows, counts)
     tmp = tempfile.mkdtemp(prefix="trajair-bench-")
     if args.model_pt:
-        from trajair_train.fit import load_model
+        from trajair_train.checkpoint import load_model
 
         model = load_model(args.model_pt)
         q8 = args.model_q8

@@ -400,6 +400,8 @@ pub struct Telemetry {
     /// Fixes the 1 Hz resampler refused because their second had already closed (they
     /// reached the predict loop after its tick): recorded, but not in the live windows.
     pub fixes_late: AtomicU64,
+    /// Ticks not run because the watermark jumped further than the catch-up range.
+    pub ticks_skipped: AtomicU64,
     /// Model inference per scene (all N samples).
     pub inference_latency: Histogram,
     /// One store transaction (BEGIN..COMMIT) in the writer task (the store's own histogram).

@@ -37,11 +37,23 @@ use crate::store::{
     StoreStats, StoredKind,
 };
 
-/// What one read turned into, as broadcast to in-process consumers.
+/// What one input event turned into, as broadcast to in-process consumers, in stream
+/// order. Every batch is also a watermark: the source had sent everything it read before
+/// `watermark` (event time, the `rx_time` the recorder stores) when it sent this.
 #[derive(Debug, Clone)]
 pub struct LiveBatch {
     /// When the ingest task had the bytes (for frame-to-prediction latency).
     pub arrived: std::time::Instant,
+    /// The event's stamp (UTC Unix s): the frames' `rx_time`, or a silent line's watermark.
+    pub watermark: f64,
+    /// Whether these frames and fixes were sent to the store (inside the window). The
+    /// predict loop uses recorded fixes only, so what it stores can be recomputed from the
+    /// database (`trajaird eval --db`).
+    pub recorded: bool,
+    /// Increases each time recording starts afresh (daemon start, window open, the clock
+    /// stepped back): the predict loop then starts from empty state, as `eval --db` does at
+    /// the `stream_start` event the ingest task stores with it.
+    pub epoch: u64,
     pub frames: Vec<RawFrameRow>,
     /// The fixes the tracker made of these frames, in order (also what the recorder stores).
     pub fixes: Vec<FixRow>,
@@ -419,6 +431,12 @@ struct Ingest {
     tracker: TrackStage,
     /// When the event being processed reached this task.
     arrived: std::time::Instant,
+    /// Stamp of the event being processed, and of the one before.
+    watermark: f64,
+    last_watermark: f64,
+    /// Recording state of the last event, and the epoch counter (see [`LiveBatch::epoch`]).
+    was_recording: bool,
+    epoch: u64,
 }
 
 impl Ingest {
@@ -505,15 +523,29 @@ impl Ingest {
             .await;
     }
 
-    async fn deliver(&mut self, mut rows: Vec<RawFrameRow>) -> bool {
-        if rows.is_empty() {
-            return true;
+    /// The recording state for this event; a start of recording (or a clock that went
+    /// back) opens a new epoch, stored as a `stream_start` event at this event's time.
+    async fn recording_state(&mut self) -> bool {
+        let recording = self.recording.load(Ordering::Relaxed);
+        let stepped_back = self.watermark < self.last_watermark;
+        if recording && (!self.was_recording || stepped_back) {
+            self.epoch += 1;
+            let reason = if stepped_back { "the clock stepped back" } else if self.epoch == 1 { "recording started" } else { "recording resumed" };
+            self.event(self.watermark, "stream_start", format!("epoch {}: {reason}", self.epoch)).await;
         }
+        self.was_recording = recording;
+        self.last_watermark = self.watermark;
+        recording
+    }
+
+    async fn deliver(&mut self, mut rows: Vec<RawFrameRow>) -> bool {
+        let recording = self.recording_state().await;
         let n = rows.len() as u64;
         let (mut fixes, mut identities, mut touched) = (Vec::new(), Vec::new(), Vec::new());
-        self.tracker
-            .process(&rows, &self.stats, &mut fixes, &mut identities, &mut touched);
-        let recording = self.recording.load(Ordering::Relaxed);
+        if !rows.is_empty() {
+            self.tracker
+                .process(&rows, &self.stats, &mut fixes, &mut identities, &mut touched);
+        }
         if self.frames.receiver_count() > 0 {
             let aircraft = touched
                 .iter()
@@ -524,11 +556,17 @@ impl Ingest {
                 .collect();
             let batch = LiveBatch {
                 arrived: self.arrived,
+                watermark: self.watermark,
+                recorded: recording,
+                epoch: self.epoch,
                 frames: if recording { rows.clone() } else { std::mem::take(&mut rows) },
                 fixes: fixes.clone(),
                 aircraft,
             };
             let _ = self.frames.send(Arc::new(batch));
+        }
+        if rows.is_empty() {
+            return true;
         }
         if recording {
             if self.store.send(StoreCommand::Frames(rows)).await.is_err() {
@@ -556,6 +594,7 @@ impl Ingest {
     async fn run(mut self, mut events: mpsc::Receiver<InputEvent>) {
         while let Some(event) = events.recv().await {
             self.arrived = std::time::Instant::now();
+            self.watermark = event.rx_time();
             let mut rows = Vec::new();
             match event {
                 InputEvent::Connected { connection, rx_time, source } => {
@@ -563,6 +602,7 @@ impl Ingest {
                         .await;
                 }
                 InputEvent::Data { rx_time, bytes, .. } => self.push(&bytes, rx_time, &mut rows),
+                InputEvent::Watermark { .. } => {}
                 InputEvent::Disconnected {
                     connection,
                     rx_time,
@@ -579,7 +619,7 @@ impl Ingest {
             }
         }
         let mut rows = Vec::new();
-        self.end_connection(&mut rows, 0.0);
+        self.end_connection(&mut rows, self.watermark);
         self.publish_stats();
         self.deliver(rows).await;
     }
@@ -812,7 +852,9 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
         },
         (None, None) => anyhow::bail!("no input configured"),
     };
-    let (frames_tx, _) = broadcast::channel(1024);
+    // Deep enough that a predict loop busy for seconds catches up instead of skipping
+    // (a skip is counted and makes the live picture differ from `eval --db`).
+    let (frames_tx, _) = broadcast::channel(16 * 1024);
     let (metar_tx, metar_rx) = watch::channel(None);
     let shared = Arc::new(Shared {
         input: Arc::new(InputStats::default()),
@@ -830,6 +872,13 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
         source: source.describe(),
     });
 
+    // The window's state before the first byte is read, so the first frames are recorded
+    // (the window task keeps it up to date from here on).
+    let clock_ok = !config.window.wait_for_clock_sync || schedule::clock_synchronised().unwrap_or(true);
+    if clock_ok {
+        let open = shared.window.as_ref().is_none_or(|w| w.contains(clock.now()));
+        shared.recording.store(open, Ordering::Relaxed);
+    }
     let (events_tx, events_rx) = mpsc::channel(1024);
     let mut background = Vec::new();
     background.push(tokio::spawn(serial::run_source(
@@ -857,6 +906,10 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
             // --lat/--lon); without one, global pairs only.
             tracker: TrackStage::new(config.site.receiver()),
             arrived: std::time::Instant::now(),
+            watermark: f64::NEG_INFINITY,
+            last_watermark: f64::NEG_INFINITY,
+            was_recording: false,
+            epoch: 0,
         }
         .run(events_rx),
     );

@@ -49,7 +49,9 @@ pub fn beast_option_bytes(letters: &str) -> Vec<u8> {
         .collect()
 }
 
-/// What the source tells the pipeline.
+/// What the source tells the pipeline, in the order it happened. Every event carries the
+/// time the source stamped it (UTC Unix seconds, never decreasing within a run), and each
+/// one is also a watermark: everything read before that time has been sent before it.
 #[derive(Debug)]
 pub enum InputEvent {
     /// A new connection: framer state starts afresh.
@@ -60,12 +62,59 @@ pub enum InputEvent {
     },
     /// Bytes read, stamped with the read time (UTC Unix seconds).
     Data { rx_time: f64, bytes: Vec<u8> },
+    /// Nothing was read since the last event until `rx_time`: sent while the line is
+    /// silent (or unplugged), so the predict loop's seconds close on event time.
+    Watermark { rx_time: f64 },
     /// The connection ended (unplug, EOF, I/O error).
     Disconnected {
         connection: u64,
         rx_time: f64,
         reason: String,
     },
+}
+
+impl InputEvent {
+    /// The event's stamp: its watermark.
+    pub fn rx_time(&self) -> f64 {
+        match self {
+            InputEvent::Connected { rx_time, .. }
+            | InputEvent::Data { rx_time, .. }
+            | InputEvent::Watermark { rx_time }
+            | InputEvent::Disconnected { rx_time, .. } => *rx_time,
+        }
+    }
+}
+
+/// How often a silent source sends a [`InputEvent::Watermark`] (real time).
+pub const WATERMARK_EVERY: Duration = Duration::from_millis(50);
+
+/// Read stamps that never go backwards. A wall clock stepped back (NTP) by less than
+/// [`Stamper::STEP_BACK_LIMIT_S`] is held at the last stamp until it catches up; a larger
+/// step is believed (a clock that was badly wrong) and counted.
+pub struct Stamper {
+    clock: Arc<dyn Clock>,
+    last: f64,
+    pub steps_back: u64,
+}
+
+impl Stamper {
+    pub const STEP_BACK_LIMIT_S: f64 = 5.0;
+
+    pub fn new(clock: Arc<dyn Clock>) -> Self {
+        Stamper { clock, last: f64::NEG_INFINITY, steps_back: 0 }
+    }
+
+    pub fn stamp(&mut self) -> f64 {
+        let now = self.clock.now_unix();
+        if now >= self.last {
+            self.last = now;
+        } else if now < self.last - Self::STEP_BACK_LIMIT_S {
+            self.steps_back += 1;
+            tracing::warn!(from = self.last, to = now, "the clock stepped back; stamping from the new time");
+            self.last = now;
+        }
+        self.last
+    }
 }
 
 /// Source counters.
@@ -135,6 +184,7 @@ pub async fn run_source(
     let mut connection = 0u64;
     let mut buffer = vec![0u8; READ_BUFFER];
     let mut failures_logged = 0u64;
+    let mut stamper = Stamper::new(clock);
     loop {
         let mut stream = match open(&spec, &stats).await {
             Ok(s) => s,
@@ -146,11 +196,10 @@ pub async fn run_source(
                     tracing::warn!(source = %spec.describe(), %error, failures = n,
                         retry_ms = backoff.as_millis() as u64, "cannot open input");
                 }
-                tokio::time::sleep(backoff).await;
-                backoff = (backoff * 2).min(backoff_max);
-                if events.is_closed() {
+                if !sleep_with_watermarks(backoff, &mut stamper, &events).await {
                     return;
                 }
+                backoff = (backoff * 2).min(backoff_max);
                 continue;
             }
         };
@@ -160,26 +209,39 @@ pub async fn run_source(
         tracing::info!(source = %spec.describe(), connection, "input connected");
         let connected = InputEvent::Connected {
             connection,
-            rx_time: clock.now_unix(),
+            rx_time: stamper.stamp(),
             source: spec.describe(),
         };
         if events.send(connected).await.is_err() {
             return;
         }
         let opened = Instant::now();
+        let mut silence = tokio::time::interval(WATERMARK_EVERY);
+        silence.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let reason = loop {
-            match stream.read(&mut buffer).await {
+            // `read` is cancel-safe: a watermark tick that wins the race loses no bytes.
+            let read = tokio::select! {
+                read = stream.read(&mut buffer) => read,
+                _ = silence.tick() => {
+                    if events.send(InputEvent::Watermark { rx_time: stamper.stamp() }).await.is_err() {
+                        return;
+                    }
+                    continue;
+                }
+            };
+            match read {
                 Ok(0) => break "end of stream (unplugged or closed)".to_string(),
                 Ok(n) => {
                     stats.bytes.fetch_add(n as u64, Ordering::Relaxed);
                     stats.reads.fetch_add(1, Ordering::Relaxed);
                     let event = InputEvent::Data {
-                        rx_time: clock.now_unix(),
+                        rx_time: stamper.stamp(),
                         bytes: buffer[..n].to_vec(),
                     };
                     if events.send(event).await.is_err() {
                         return;
                     }
+                    silence.reset();
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
                 Err(e) => {
@@ -196,7 +258,7 @@ pub async fn run_source(
         if events
             .send(InputEvent::Disconnected {
                 connection,
-                rx_time: clock.now_unix(),
+                rx_time: stamper.stamp(),
                 reason,
             })
             .await
@@ -208,8 +270,26 @@ pub async fn run_source(
         if opened.elapsed() > Duration::from_secs(10) {
             backoff = backoff_min;
         }
-        tokio::time::sleep(backoff).await;
+        if !sleep_with_watermarks(backoff, &mut stamper, &events).await {
+            return;
+        }
         backoff = (backoff * 2).min(backoff_max);
+    }
+}
+
+/// Sleeps `total` while sending a watermark every [`WATERMARK_EVERY`]: an unplugged dongle
+/// stops the data, not the clock of the predict loop. False once the receiver is gone.
+async fn sleep_with_watermarks(total: Duration, stamper: &mut Stamper, events: &mpsc::Sender<InputEvent>) -> bool {
+    let until = Instant::now() + total;
+    loop {
+        if events.send(InputEvent::Watermark { rx_time: stamper.stamp() }).await.is_err() {
+            return false;
+        }
+        let left = until.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return true;
+        }
+        tokio::time::sleep(left.min(WATERMARK_EVERY)).await;
     }
 }
 

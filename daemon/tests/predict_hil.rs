@@ -6,32 +6,15 @@
 //! frames, prediction rows in SQLite, and (with chromium) a screenshot of the live page.
 mod hil_support;
 
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
 use hil_support::*;
 use trajair_core::framing::BeastFramer;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
-fn http_get(port: u16, path: &str) -> Option<(u16, String)> {
-    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
-    s.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
-    write!(s, "GET {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n").ok()?;
-    let mut raw = String::new();
-    s.read_to_string(&mut raw).ok()?;
-    let (head, body) = raw.split_once("\r\n\r\n")?;
-    let status = head.split_whitespace().nth(1)?.parse().ok()?;
-    Some((status, body.to_string()))
-}
-
-fn get_json(port: u16, path: &str) -> serde_json::Value {
-    let (status, body) = http_get(port, path).unwrap_or_else(|| panic!("GET {path}"));
-    assert_eq!(status, 200, "{path}: {body}");
-    serde_json::from_str(&body).unwrap()
+fn get_json_ok(port: u16, path: &str) -> serde_json::Value {
+    get_json(port, path).unwrap_or_else(|| panic!("GET {path}"))
 }
 
 /// Scene rows per aircraft: (frame, x, y, z) km.
@@ -107,9 +90,10 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
     let scene = scene(&root.join("tests/captures/7days1-test-139.txt"));
     assert_eq!(scene.len(), 3);
     let dir = scratch("predict-hil");
+    let _load = Load::from_env(&dir);
     let cable = Cable::new(&dir);
     let (http, beast) = (free_port(), free_port());
-    let speed = 5;
+    let speed = test_speed(5);
     let clock = format!("{}@{speed}", jiff::Timestamp::now());
     let http_arg = format!("127.0.0.1:{http}");
     let beast_arg = format!("127.0.0.1:{beast}");
@@ -126,6 +110,9 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
     };
     let mut beast_bytes = Vec::new();
     let mut predicted = std::collections::BTreeSet::new();
+    // hex -> second -> runway point, as served while the replay runs (at 20x a track scrolls
+    // out of the page's 120 s within 6 s of real time, so it is read as it goes).
+    let mut served: std::collections::HashMap<String, std::collections::BTreeMap<i64, [f64; 3]>> = Default::default();
     let mut buf = vec![0u8; 65536];
     let mut shot = false;
     while started.elapsed() < Duration::from_secs(150) {
@@ -144,13 +131,28 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
                 break;
             }
         }
+        if let Some(t) = get_json(http, "/api/aircraft") {
+            for t in t["tracks"].as_array().unwrap() {
+                let m = served.entry(t["hex"].as_str().unwrap().to_string()).or_default();
+                for p in t["points"].as_array().unwrap() {
+                    m.insert(p["t"].as_f64().unwrap() as i64, [p["x_km"].as_f64().unwrap(), p["y_km"].as_f64().unwrap(), p["z_km"].as_f64().unwrap()]);
+                }
+            }
+        }
         if predicted.len() == 3 && !shot {
             shot = true;
-            page_in_chromium(http);
+            // The page while the aircraft are live: at 20x they leave within seconds of
+            // real time, quicker than a loaded machine starts Chromium, so the page is
+            // checked at the default speed (and by tests/ci.d/50-browser.sh).
+            if speed <= 5 {
+                page_in_chromium(http);
+            } else {
+                eprintln!("page check not run at {speed}x (the aircraft leave before Chromium renders)");
+            }
         }
         // Mid-replay: the tar1090 contract and the tracks, while aircraft are live.
         if predicted.len() == 3 && started.elapsed().as_secs().is_multiple_of(10) {
-            let a = get_json(http, "/data/aircraft.json");
+            let a = get_json_ok(http, "/data/aircraft.json");
             for ac in a["aircraft"].as_array().unwrap() {
                 for key in ["hex", "seen", "messages", "mlat", "tisb", "type"] {
                     assert!(ac.get(key).is_some(), "{key} missing in {ac}");
@@ -178,12 +180,9 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
 
     // Tracks in the runway frame follow the scene within CPR/altitude quanta plus 1 s of
     // motion (the daemon's 1 Hz bins are on its own clock, not the scene's).
-    let tracks = get_json(http, "/api/aircraft");
     let mut checked = 0;
-    for t in tracks["tracks"].as_array().unwrap() {
-        let hex = t["hex"].as_str().unwrap();
-        for p in t["points"].as_array().unwrap() {
-            let pt = [p["x_km"].as_f64().unwrap(), p["y_km"].as_f64().unwrap(), p["z_km"].as_f64().unwrap()];
+    for (hex, points) in &served {
+        for pt in points.values().copied() {
             let d = distance_to_track(pt, &scene[hex]);
             assert!(d < 0.1, "{hex}: {pt:?} is {d} km from the scene track");
             checked += 1;
@@ -208,4 +207,11 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
         .unwrap();
     assert_eq!(aircraft, 3);
     assert!(rows > 100, "{rows} prediction rows");
+    drop(conn);
+    // Every prediction the live loop stored is what `eval --db` recomputes from the stored
+    // fixes, bit for bit, whatever the load and the speed.
+    let report = eval_db(&dir.join("trajaird.sqlite"));
+    assert_eq!(report["scenes_incomplete_offline"], 0, "{report}");
+    assert_eq!(report["live"]["predictions_equal"], rows, "{report}");
+    assert_eq!(report["live"]["scores_differ"], 0, "{report}");
 }

@@ -10,7 +10,6 @@
 mod hil_support;
 
 use std::collections::{BTreeMap, HashMap};
-use std::io::{Read, Write};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -21,32 +20,6 @@ use hil_support::*;
 const HORIZONTAL_KM: f64 = 0.005;
 /// Half the 25 ft altitude step.
 const VERTICAL_KM: f64 = 12.5 * 0.3048 / 1000.0 + 1e-6;
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
-
-fn http_get(port: u16, path: &str) -> Option<String> {
-    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
-    s.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
-    write!(s, "GET {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n").ok()?;
-    let mut raw = String::new();
-    s.read_to_string(&mut raw).ok()?;
-    let (head, body) = raw.split_once("\r\n\r\n")?;
-    (head.split_whitespace().nth(1)? == "200").then(|| body.to_string())
-}
-
-fn get_json(port: u16, path: &str) -> Option<serde_json::Value> {
-    serde_json::from_str(&http_get(port, path)?).ok()
-}
-
-fn metric(port: u16, name: &str) -> f64 {
-    let text = http_get(port, "/metrics").expect("/metrics");
-    text.lines()
-        .filter(|l| l.starts_with(name) && l[name.len()..].starts_with([' ', '{']))
-        .map(|l| l.rsplit_once(' ').unwrap().1.parse::<f64>().unwrap())
-        .sum()
-}
 
 /// One aircraft's 1 Hz track: second -> (x, y, z) km.
 type Track = BTreeMap<i64, [f64; 3]>;
@@ -91,6 +64,7 @@ struct Run {
 /// from /api/aircraft while it runs, waits until its last windows are scored, stops it.
 fn run_capture(name: &str, capture: &Path, format: &str, speed: u32) -> Run {
     let dir = scratch(name);
+    let _load = Load::from_env(&dir);
     let cable = Cable::new(&dir);
     let http = free_port();
     let clock = format!("{}@{speed}", jiff::Timestamp::now());
@@ -131,23 +105,12 @@ fn run_capture(name: &str, capture: &Path, format: &str, speed: u32) -> Run {
     replay_thread.join().unwrap();
     let accuracy = get_json(http, "/api/accuracy").expect("/api/accuracy")["accuracy"].clone();
     let fixes_late = metric(http, "trajaird_fixes_late_total");
+    let skipped = metric(http, "trajaird_live_batches_skipped_total");
+    assert_eq!(skipped, 0.0, "the predict loop fell behind the input");
     let stats = get_json(http, "/data/stats.json").expect("/data/stats.json");
     let status = daemon.stop();
     assert!(status.success(), "{status:?}");
     Run { tracks, predicted, accuracy, fixes_late, stats, db: dir.join("trajaird.sqlite") }
-}
-
-fn eval_db(db: &Path) -> serde_json::Value {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let out = std::process::Command::new(BIN)
-        .args(["eval", "--model"])
-        .arg(root.join("models/m4-all.tjq8"))
-        .arg("--db")
-        .arg(db)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "eval --db: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
 }
 
 fn count(db: &Path, sql: &str) -> u64 {
@@ -192,6 +155,12 @@ fn assert_live_equals_offline(run: &Run) -> serde_json::Value {
 /// of them; the count is printed); every one lies on the scene's track, within the quanta,
 /// within half a second of that offset.
 fn assert_positions_follow_the_scene(run: &Run, scene: &HashMap<String, Track>) {
+    if std::env::var("TRAJAIRD_TEST_LOAD").is_ok_and(|v| !v.is_empty() && v != "0") {
+        // Under load the replay itself stalls (at 20x a 50 ms stall moves messages a whole
+        // second of event time), so which messages share a 1 Hz bin depends on the load:
+        // check what does not, every recorded fix against the scene's rows.
+        return assert_fixes_are_scene_rows(run, scene);
+    }
     let points: Vec<(&Track, i64, [f64; 3])> = run
         .tracks
         .iter()
@@ -220,11 +189,36 @@ fn assert_positions_follow_the_scene(run: &Run, scene: &HashMap<String, Track>) 
     }
 }
 
+/// Every recorded fix is one of the scene's rows within the CPR and altitude quanta (the
+/// replay's timing does not enter: a fix is one message, or one even/odd pair).
+fn assert_fixes_are_scene_rows(run: &Run, scene: &HashMap<String, Track>) {
+    let conn = rusqlite::Connection::open(&run.db).unwrap();
+    let mut st = conn.prepare("SELECT address, lat, lon, alt_baro_ft FROM fixes").unwrap();
+    let frame = trajair_core::frame::RunwayFrame::kbtp();
+    let fixes: Vec<(String, [f64; 3])> = st
+        .query_map([], |r| {
+            let (a, lat, lon, alt): (i64, f64, f64, i64) = (r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?);
+            let p = frame.to_runway(trajair_core::frame::LatLon::new(lat, lon), alt as f64).unwrap();
+            Ok((format!("{a:06x}"), [p.x_km, p.y_km, p.z_km]))
+        })
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
+    assert!(fixes.len() > 300, "{} fixes", fixes.len());
+    for (hex, p) in &fixes {
+        let rows = scene.get(hex).unwrap_or_else(|| panic!("{hex} is not in the scene"));
+        // A global CPR fix is the later message of its pair: one row.
+        let ok = rows.values().any(|q| within_quanta(p, q));
+        assert!(ok, "fix {p:?} of {hex} is no scene row within the quanta");
+    }
+    eprintln!("{} recorded fixes are scene rows within the quanta", fixes.len());
+}
+
 #[test]
 fn beast_capture_live_predictions_and_scores_equal_eval_offline() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let scene = scene(&root.join("tests/captures/7days1-test-139.txt"));
-    let run = run_capture("predict-offline-beast", &root.join("tests/captures/7days1-test-139.beast"), "beast", 5);
+    let run = run_capture("predict-offline-beast", &root.join("tests/captures/7days1-test-139.beast"), "beast", test_speed(5));
     let scene_hex: std::collections::BTreeSet<String> = scene.keys().cloned().collect();
     assert_eq!(run.predicted, scene_hex, "every aircraft with 11 s of history was predicted");
     assert_live_equals_offline(&run);
@@ -259,7 +253,7 @@ fn beast_capture_live_predictions_and_scores_equal_eval_offline() {
 fn uat_capture_is_predicted_and_equals_eval_offline() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let scene = scene(&root.join("tests/captures/7days1-test-139.txt"));
-    let run = run_capture("predict-offline-uat", &root.join("tests/captures/7days1-test-139.uat"), "uat", 5);
+    let run = run_capture("predict-offline-uat", &root.join("tests/captures/7days1-test-139.uat"), "uat", test_speed(5));
     let scene_hex: std::collections::BTreeSet<String> = scene.keys().cloned().collect();
     assert_eq!(run.predicted, scene_hex, "978 MHz traffic reaches the predict loop through the recorder's tracker");
     assert_live_equals_offline(&run);

@@ -45,8 +45,12 @@ pub const TRACK_KEEP_S: i64 = 250;
 pub const PAGE_TRACK_S: i64 = 120;
 /// Seconds after t0 at which a scene is scored.
 pub const HORIZON_S: i64 = PRED_STEP_S * PRED_POINTS as i64;
-/// The 1 Hz tick runs this long after each whole second (then closes the second before).
-pub const TICK_AFTER_SECOND_S: f64 = 0.05;
+/// The tick of second T acts at event time T + this (then closes every second before T),
+/// once the input stream's watermark has reached it.
+pub const TICK_AFTER_SECOND_S: f64 = 0.0;
+/// A watermark further ahead than this of the next due tick skips the ticks in between
+/// (counted): a clock that jumped, not traffic to catch up on.
+pub const MAX_CATCH_UP_TICKS: i64 = 300;
 /// TrajAir's gap filling (pandas `interpolate(limit=60)`), live and in `trajaird eval --db`.
 pub const GAP_FILL: GapFill = GapFill::PandasLimit(60);
 
@@ -171,6 +175,10 @@ pub struct LivePipeline {
     last_scene_second: i64,
     seq: u64,
     telemetry: Arc<Telemetry>,
+    /// The whole second whose tick is due next (at event time `T + TICK_AFTER_SECOND_S`).
+    next_tick: Option<i64>,
+    /// The input epoch the state was built from ([`LiveBatch::epoch`]).
+    epoch: u64,
 }
 
 fn point_array(p: &RunwayPoint) -> [f64; 3] {
@@ -197,7 +205,46 @@ impl LivePipeline {
             last_scene_second: i64::MIN,
             seq: 0,
             telemetry,
+            next_tick: None,
+            epoch: 0,
         }
+    }
+
+    /// Runs every tick due by event time `t` (the stream's watermark), in order, and returns
+    /// their outputs. The live loop calls it before each batch's fixes, so a tick sees exactly
+    /// the fixes stamped before it, whatever the load: the same sequence `eval --db` replays.
+    pub fn advance_to(&mut self, t: f64) -> Vec<TickOutput> {
+        let mut outputs = Vec::new();
+        if !t.is_finite() {
+            return outputs;
+        }
+        let latest_due = (t - TICK_AFTER_SECOND_S).floor() as i64;
+        let next = match self.next_tick {
+            // A clock stepped back by more than the catch-up range: start from it.
+            Some(n) if latest_due < n - MAX_CATCH_UP_TICKS => latest_due + 1,
+            Some(n) if latest_due - n > MAX_CATCH_UP_TICKS => {
+                self.telemetry.ticks_skipped.fetch_add((latest_due - n - MAX_CATCH_UP_TICKS) as u64, Ordering::Relaxed);
+                latest_due - MAX_CATCH_UP_TICKS
+            }
+            Some(n) => n,
+            None => latest_due + 1,
+        };
+        let mut second = next;
+        while second <= latest_due {
+            outputs.push(self.tick(second as f64 + TICK_AFTER_SECOND_S));
+            second += 1;
+        }
+        self.next_tick = Some(second);
+        outputs
+    }
+
+    /// Back to empty state (a new input epoch): what `eval --db` does at a `stream_start`.
+    fn reset(&mut self) {
+        self.resampler = resampler();
+        *self.histories = AgentHistories::new();
+        self.tracks.clear();
+        self.unserved.clear();
+        self.pending.clear();
     }
 
     fn store_point(&mut self, p: Point1Hz) {
@@ -218,8 +265,15 @@ impl LivePipeline {
         for update in &batch.aircraft {
             self.aircraft.insert(update.state.address, *update);
         }
-        for fix in &batch.fixes {
-            self.on_fix(fix, batch.arrived);
+        if batch.epoch != self.epoch {
+            self.reset();
+            self.epoch = batch.epoch;
+        }
+        // Only what the store keeps: a prediction must be recomputable from the database.
+        if batch.recorded {
+            for fix in &batch.fixes {
+                self.on_fix(fix, batch.arrived);
+            }
         }
     }
 

@@ -189,13 +189,42 @@ async fn predict_task(
     let frames_gauge = telemetry.queue_gauge("frames");
     let beast_gauge = telemetry.queue_gauge("beast_clients");
     let mut metar_open = true;
-    let mut next_tick = next_second(shared.clock.now_unix());
     loop {
-        // Short real-time naps: a test clock may run faster than real time.
-        let wait = Duration::from_secs_f64((next_tick - shared.clock.now_unix()).clamp(0.0, 0.1));
         tokio::select! {
-            batch = frames.recv() => if !take_batch(batch, &mut pipeline, &hub, &telemetry) {
-                return;
+            batch = frames.recv() => {
+                let batch = match batch {
+                    Ok(batch) => batch,
+                    Err(broadcast::error::RecvError::Lagged(n)) => {
+                        // The recorder still stored them; only the live picture missed them.
+                        telemetry.live_batches_skipped.fetch_add(n, Ordering::Relaxed);
+                        tracing::warn!(batches = n, "predict loop fell behind the input; batches skipped");
+                        continue;
+                    }
+                    Err(broadcast::error::RecvError::Closed) => return,
+                };
+                // Event time: the ticks this batch's stamp has passed act first, on exactly
+                // the fixes stamped before them; then the batch's own fixes go in.
+                let outputs = pipeline.advance_to(batch.watermark);
+                let ticked = !outputs.is_empty();
+                for out in outputs {
+                    if (!out.predictions.is_empty() || !out.scores.is_empty())
+                        && store.send(StoreCommand::Predictions(out.predictions, out.scores)).await.is_err()
+                    {
+                        return;
+                    }
+                }
+                take_batch(&batch, &mut pipeline, &hub);
+                if ticked {
+                    copy_ingest_counters(&shared, &telemetry);
+                    let framer = shared.ingest.framer.lock().map(|f| f.clone()).unwrap_or_default();
+                    telemetry.resyncs.store(framer.resyncs, Ordering::Relaxed);
+                    telemetry.garbage_bytes.store(framer.garbage_bytes, Ordering::Relaxed);
+                    store_gauge.store((store.max_capacity() - store.capacity()) as u64, Ordering::Relaxed);
+                    frames_gauge.store(frames.len() as u64, Ordering::Relaxed);
+                    beast_gauge.store(hub.clients() as u64, Ordering::Relaxed);
+                    let snapshot = pipeline.snapshot(shared.clock.now_unix(), Instant::now());
+                    publisher.publish(snapshot);
+                }
             },
             changed = metar.changed(), if metar_open => {
                 if changed.is_err() {
@@ -207,72 +236,18 @@ async fn predict_task(
                     pipeline.on_wind(wind_report(m));
                 }
             }
-            _ = tokio::time::sleep(wait) => {
-                let now = shared.clock.now_unix();
-                if now + 0.001 < next_tick {
-                    continue;
-                }
-                next_tick = next_second(now);
-                // Whatever the ingest task sent before this tick belongs to the seconds it
-                // closes: take it first, so a busy scheduler does not make fixes late.
-                loop {
-                    use broadcast::error::{RecvError, TryRecvError};
-                    let batch = match frames.try_recv() {
-                        Err(TryRecvError::Empty) => break,
-                        Ok(batch) => Ok(batch),
-                        Err(TryRecvError::Lagged(n)) => Err(RecvError::Lagged(n)),
-                        Err(TryRecvError::Closed) => Err(RecvError::Closed),
-                    };
-                    if !take_batch(batch, &mut pipeline, &hub, &telemetry) {
-                        return;
-                    }
-                }
-                let out = pipeline.tick(now);
-                copy_ingest_counters(&shared, &telemetry);
-                let framer = shared.ingest.framer.lock().map(|f| f.clone()).unwrap_or_default();
-                telemetry.resyncs.store(framer.resyncs, Ordering::Relaxed);
-                telemetry.garbage_bytes.store(framer.garbage_bytes, Ordering::Relaxed);
-                store_gauge.store((store.max_capacity() - store.capacity()) as u64, Ordering::Relaxed);
-                frames_gauge.store(frames.len() as u64, Ordering::Relaxed);
-                beast_gauge.store(hub.clients() as u64, Ordering::Relaxed);
-                let snapshot = pipeline.snapshot(now, Instant::now());
-                publisher.publish(snapshot);
-                if (!out.predictions.is_empty() || !out.scores.is_empty())
-                    && store.send(StoreCommand::Predictions(out.predictions, out.scores)).await.is_err()
-                {
-                    return;
-                }
-            }
         }
     }
 }
 
-/// One batch from the ingest broadcast into the Beast output and the pipeline; false once
-/// the ingest task is gone.
-fn take_batch(
-    batch: Result<crate::pipeline::FrameBatch, broadcast::error::RecvError>,
-    pipeline: &mut LivePipeline,
-    hub: &BeastHub,
-    telemetry: &Telemetry,
-) -> bool {
-    match batch {
-        Ok(batch) => {
-            for row in &batch.frames {
-                if matches!(frame_kind(row.kind), FrameKind::ModeAc | FrameKind::ModeSShort | FrameKind::ModeSLong) {
-                    let _ = hub.send(row.device_ticks, row.signal, &row.bytes);
-                }
-            }
-            pipeline.on_batch(&batch);
-            true
+/// One batch from the ingest broadcast into the Beast output and the pipeline.
+fn take_batch(batch: &crate::pipeline::LiveBatch, pipeline: &mut LivePipeline, hub: &BeastHub) {
+    for row in &batch.frames {
+        if matches!(frame_kind(row.kind), FrameKind::ModeAc | FrameKind::ModeSShort | FrameKind::ModeSLong) {
+            let _ = hub.send(row.device_ticks, row.signal, &row.bytes);
         }
-        Err(broadcast::error::RecvError::Lagged(n)) => {
-            // The recorder still stored them; only the live picture missed them.
-            telemetry.live_batches_skipped.fetch_add(n, Ordering::Relaxed);
-            tracing::warn!(frames_batches = n, "predict loop fell behind the input; batches skipped");
-            true
-        }
-        Err(broadcast::error::RecvError::Closed) => false,
     }
+    pipeline.on_batch(batch);
 }
 
 /// The decode and tracker counters belong to the ingest task (the only decoder); /metrics
@@ -301,9 +276,4 @@ fn copy_ingest_counters(shared: &Shared, telemetry: &Telemetry) {
         telemetry.unknown_icao.store(t.unknown_parity_address, Ordering::Relaxed);
         telemetry.tracks_single_message.store(t.evicted_single_message, Ordering::Relaxed);
     }
-}
-
-/// Just after the next whole second: the resampler closes a second once the clock passed it.
-fn next_second(now: f64) -> f64 {
-    now.floor() + 1.0 + super::TICK_AFTER_SECOND_S
 }

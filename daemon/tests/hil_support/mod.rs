@@ -454,3 +454,133 @@ pub fn n(v: &serde_json::Value, path: &str) -> u64 {
     }
     cur.as_u64().unwrap_or(0)
 }
+
+/// Other work on the machine beside a test, as on a Raspberry Pi that also runs readsb, a
+/// browser client and a backup: two busy processes per core and a writer doing fsync'd
+/// 64 KiB writes, until dropped. The live path must give the same results with it as
+/// without (issue 11); `TRAJAIRD_TEST_LOAD=1` turns it on for the HIL tests
+/// (`tests/ci.d/45-live-under-load.sh`, `tests/soak-live`).
+pub struct Load {
+    busy: Vec<Child>,
+    stop: Arc<AtomicBool>,
+    writer: Option<std::thread::JoinHandle<u64>>,
+}
+
+impl Load {
+    /// The load when `TRAJAIRD_TEST_LOAD` is set to anything but `0` or empty.
+    pub fn from_env(dir: &Path) -> Option<Load> {
+        let on = std::env::var("TRAJAIRD_TEST_LOAD").is_ok_and(|v| !v.is_empty() && v != "0");
+        on.then(|| Load::start(dir))
+    }
+
+    pub fn start(dir: &Path) -> Load {
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+        let busy = (0..2 * cores)
+            .map(|_| {
+                Command::new("sh")
+                    .args(["-c", "while :; do :; done"])
+                    .stdin(Stdio::null())
+                    .spawn()
+                    .expect("start a busy process")
+            })
+            .collect();
+        let stop = Arc::new(AtomicBool::new(false));
+        let path = dir.join("load-writer.bin");
+        let writer = {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let mut f = File::create(&path).expect("load writer file");
+                let block = vec![0x5au8; 64 * 1024];
+                let mut written = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    if f.write_all(&block).is_err() || f.sync_data().is_err() {
+                        break;
+                    }
+                    written += block.len() as u64;
+                    // Keep the file at 64 MiB at most.
+                    if written.is_multiple_of(64 << 20) {
+                        let _ = f.set_len(0);
+                        let _ = std::io::Seek::seek(&mut f, std::io::SeekFrom::Start(0));
+                    }
+                }
+                written
+            })
+        };
+        eprintln!("load: {} busy processes and an fsync writer", 2 * cores);
+        Load { busy, stop, writer: Some(writer) }
+    }
+}
+
+impl Drop for Load {
+    fn drop(&mut self) {
+        for c in &mut self.busy {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(w) = self.writer.take() {
+            if let Ok(bytes) = w.join() {
+                eprintln!("load: the writer synced {} MiB", bytes >> 20);
+            }
+        }
+    }
+}
+
+/// The replay speed of the HIL prediction tests (`TRAJAIRD_TEST_SPEED`, default `default`).
+pub fn test_speed(default: u32) -> u32 {
+    std::env::var("TRAJAIRD_TEST_SPEED").ok().and_then(|s| s.parse().ok()).filter(|s| (1..=100).contains(s)).unwrap_or(default)
+}
+
+/// A TCP port free on loopback now (bound and released; the daemon binds it next).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// `GET path` on the daemon's HTTP server: (status, body), None if it did not answer.
+pub fn http_get(port: u16, path: &str) -> Option<(u16, String)> {
+    http_request(port, &format!("GET {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n"))
+}
+
+/// One raw HTTP/1.1 request; the response's status and body.
+pub fn http_request(port: u16, request: &str) -> Option<(u16, String)> {
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
+    s.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    s.write_all(request.as_bytes()).ok()?;
+    let mut raw = String::new();
+    s.read_to_string(&mut raw).ok()?;
+    let (head, body) = raw.split_once("\r\n\r\n")?;
+    let status = head.split_whitespace().nth(1)?.parse().ok()?;
+    Some((status, body.to_string()))
+}
+
+/// The body of a 200 response as JSON.
+pub fn get_json(port: u16, path: &str) -> Option<serde_json::Value> {
+    match http_get(port, path)? {
+        (200, body) => serde_json::from_str(&body).ok(),
+        _ => None,
+    }
+}
+
+/// The sum of a metric's samples (all label sets) on `/metrics`.
+pub fn metric(port: u16, name: &str) -> f64 {
+    let (_, text) = http_get(port, "/metrics").expect("/metrics");
+    text.lines()
+        .filter(|l| l.starts_with(name) && l[name.len()..].starts_with([' ', '{']))
+        .map(|l| l.rsplit_once(' ').unwrap().1.parse::<f64>().unwrap())
+        .sum()
+}
+
+/// `trajaird eval --model models/m4-all.tjq8 --db DB`: the offline recomputation of what the
+/// live loop stored, as JSON.
+pub fn eval_db(db: &Path) -> serde_json::Value {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let out = Command::new(BIN)
+        .args(["eval", "--model"])
+        .arg(root.join("models/m4-all.tjq8"))
+        .arg("--db")
+        .arg(db)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "eval --db: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}

@@ -4,10 +4,12 @@
 //! From the recorder's database (schema: `store::schema`, migration 2 for predictions):
 //! 1. the recorded fixes, in the order they were stored, through the 1 Hz resampler the
 //!    live loop uses (`predict::resampler`: TrajAir's filters, gap fill, runway frame),
-//!    with the live loop's tick schedule (every second closed at `+1 s +
-//!    TICK_AFTER_SECOND_S`), noting when each 1 Hz point became known: a gap is filled only
-//!    when the aircraft is seen again, so the live loop, scoring at +120 s, cannot use a
-//!    fill that comes later, and neither does this;
+//!    with the live loop's tick schedule in event time (the tick of second T closes every
+//!    second before T and acts after every fix stamped before `T + TICK_AFTER_SECOND_S`,
+//!    before any later one), from empty state at each `stream_start` event (the live loop
+//!    starts afresh there: daemon start, window open), noting when each 1 Hz point became
+//!    known: a gap is filled only when the aircraft is seen again, so the live loop,
+//!    scoring at +120 s, cannot use a fill that comes later, and neither does this;
 //! 2. every stored scene (rows sharing `t0` and `seed`, in address order) rebuilt from those
 //!    tracks: the 11 points `t0-10 ..= t0` of each of its aircraft and the wind stored with
 //!    it, run through eval's own int8 loop (encode once, `samples` decoder passes, z from
@@ -142,6 +144,15 @@ fn read_scenes(conn: &Connection, model_id: &str) -> anyhow::Result<(Vec<StoredS
     Ok((scenes, n))
 }
 
+/// The times of the live loop's fresh starts (`stream_start` events, written by the ingest
+/// task with the first item of each epoch). Databases from before they existed have none:
+/// one epoch then.
+fn read_stream_starts(conn: &Connection) -> anyhow::Result<Vec<f64>> {
+    let mut st = conn.prepare("SELECT time FROM events WHERE kind = 'stream_start' ORDER BY id")?;
+    let rows = st.query_map([], |r| r.get::<_, f64>(0))?;
+    rows.collect::<Result<Vec<_>, _>>().context("reading stream_start events")
+}
+
 fn read_scores(conn: &Connection, model_id: &str) -> anyhow::Result<HashMap<(i64, u64), (f64, f64)>> {
     let mut st = conn.prepare("SELECT t0, seed, ade_km, fde_km FROM prediction_scores WHERE model_id = ?1")?;
     let rows = st.query_map([model_id], |r| Ok(((r.get::<_, f64>(0)? as i64, r.get::<_, i64>(1)? as u64), (r.get(2)?, r.get(3)?))))?;
@@ -157,26 +168,73 @@ struct Known {
 
 type Track = BTreeMap<i64, Known>;
 
-/// The 1 Hz tracks the resampler makes of the fixes: address -> second -> point.
-fn tracks(fixes: &[FixRow]) -> HashMap<u32, Track> {
+/// When the 1 Hz tick of second `second` acts (event time), as the live loop runs it.
+fn tick_time(second: i64) -> f64 {
+    second as f64 + predict::TICK_AFTER_SECOND_S
+}
+
+/// The 1 Hz tracks of one input epoch: address -> second -> point.
+struct Epoch {
+    /// The `stream_start` time (event time of its first item); scenes the live loop
+    /// predicted at a tick after it belong to it.
+    start: f64,
+    tracks: HashMap<u32, Track>,
+}
+
+/// The live loop's epochs: the resampler run over each epoch's fixes with the live tick
+/// schedule. A tick acts once the stream has passed it: the ticks up to a fix's stamp come
+/// before the fix, as in the live loop, which runs them before each batch (event time). An
+/// epoch ends where the next starts (the live loop resets then), the last runs on.
+fn epochs(fixes: &[FixRow], starts: &[f64]) -> Vec<Epoch> {
+    let mut out: Vec<Epoch> = Vec::new();
+    let mut begin = 0usize;
+    let bounds: Vec<f64> = starts.iter().copied().filter(|s| s.is_finite()).collect();
+    // Epoch k holds the fixes stamped from starts[k] (inclusive) to starts[k + 1].
+    let mut k = 0usize;
+    let first_start = bounds.first().copied().unwrap_or(f64::NEG_INFINITY);
+    let mut epoch_start = first_start.min(fixes.first().map_or(f64::INFINITY, |f| f.time));
+    loop {
+        while k < bounds.len() && bounds[k] <= epoch_start {
+            k += 1;
+        }
+        let end_time = bounds.get(k).copied().unwrap_or(f64::INFINITY);
+        let end = begin + fixes[begin..].iter().take_while(|f| f.time < end_time).count();
+        out.push(Epoch { start: epoch_start, tracks: epoch_tracks(&fixes[begin..end], end_time) });
+        if end_time == f64::INFINITY {
+            break;
+        }
+        begin = end;
+        epoch_start = end_time;
+    }
+    out
+}
+
+/// One epoch's tracks, noting when the live loop had each point (its tick, or the fix that
+/// closed its second), up to `end` (event time of the next epoch's start).
+fn epoch_tracks(fixes: &[FixRow], end: f64) -> HashMap<u32, Track> {
     let mut resampler = predict::resampler();
     let mut out: HashMap<u32, Track> = HashMap::new();
     let mut keep = |p: trajair_core::resample::TrackPoint, at: f64| {
         out.entry(p.address).or_default().insert(p.second, Known { point: [p.point.x_km, p.point.y_km, p.point.z_km], at });
     };
-    let tick = |second: i64| second as f64 + 1.0 + predict::TICK_AFTER_SECOND_S;
-    let mut next = fixes.first().map_or(0, |f| f.time.floor() as i64);
+    let Some(first) = fixes.first() else { return out };
+    let mut next = first.time.floor() as i64;
     for fix in fixes {
-        while tick(next) <= fix.time {
-            resampler.advance(tick(next), |p| keep(p, tick(next)));
+        while tick_time(next) <= fix.time {
+            resampler.advance(tick_time(next), |p| keep(p, tick_time(next)));
             next += 1;
         }
         if let Some(sample) = predict::sample_of(fix) {
             let _ = resampler.push(&sample, |p| keep(p, fix.time));
         }
     }
-    // The live loop goes on ticking after the last fix.
-    resampler.advance(tick(next), |p| keep(p, tick(next)));
+    // The live loop goes on ticking after the last fix: until the next epoch starts (the
+    // ticks up to its first stamp still run in this one), or for ever.
+    let last = if end.is_finite() { (end - predict::TICK_AFTER_SECOND_S).floor() as i64 } else { next + 1 };
+    while next <= last {
+        resampler.advance(tick_time(next), |p| keep(p, tick_time(next)));
+        next += 1;
+    }
     out
 }
 
@@ -191,7 +249,7 @@ fn observed(track: &Track, t0: i64) -> Option<[[f64; 3]; OBS_LEN]> {
 /// The 12 points after `t0` if every second of the 120 s was known at the tick that closes
 /// `t0 + 120` (when the live loop scores).
 fn truth(track: &Track, t0: i64) -> Option<[[f64; 3]; PRED_POINTS]> {
-    let scored_at = (t0 + HORIZON_S) as f64 + 1.0 + predict::TICK_AFTER_SECOND_S;
+    let scored_at = tick_time(t0 + HORIZON_S + 1);
     if track.range(t0 + 1..=t0 + HORIZON_S).filter(|(_, k)| k.at <= scored_at).count() != HORIZON_S as usize {
         return None;
     }
@@ -270,8 +328,8 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         bail!("{}: no predictions by model {model_id:?} (see `SELECT DISTINCT model_id FROM predictions`)", db.display());
     }
     let live_scores = read_scores(&conn, model_id)?;
-    let tracks = tracks(&fixes);
-    tracing::info!(fixes = fixes.len(), aircraft = tracks.len(), scenes = scenes.len(), "recomputing the live scenes");
+    let epochs = epochs(&fixes, &read_stream_starts(&conn)?);
+    tracing::info!(fixes = fixes.len(), epochs = epochs.len(), scenes = scenes.len(), "recomputing the live scenes");
     let mut scratch: Box<Scratch<MAX_AGENTS>> = Box::new(Scratch::new());
     let mut agreement = Agreement::default();
     let (mut incomplete, mut unscorable) = (0, 0);
@@ -284,7 +342,11 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
             tracing::info!("{}/{} scenes", i + 1, scenes.len());
         }
         let empty = Track::new();
-        let agent_tracks: Vec<&Track> = scene.rows.iter().map(|r| tracks.get(&r.address).unwrap_or(&empty)).collect();
+        // Predicted at the tick of second t0 + 1, in the epoch that had started before it.
+        let predicted_at = tick_time(scene.t0 + 1);
+        let epoch = epochs.iter().rev().find(|e| e.start < predicted_at).or(epochs.first());
+        let agent_tracks: Vec<&Track> =
+            scene.rows.iter().map(|r| epoch.and_then(|e| e.tracks.get(&r.address)).unwrap_or(&empty)).collect();
         let Some(obs) = agent_tracks.iter().map(|t| observed(t, scene.t0)).collect::<Option<Vec<_>>>() else {
             incomplete += 1;
             agreement.predictions_differ += scene.rows.len();
