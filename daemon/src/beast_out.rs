@@ -136,18 +136,18 @@ impl BeastHub {
     }
 }
 
-/// Accepts Beast clients on `listener` until the task is dropped.
-pub async fn serve_on(listener: tokio::net::TcpListener, hub: BeastHub, heartbeat_every: Duration, write_stall_limit: Duration) {
+/// Accepts Beast clients on `listener` until the task is dropped; at most `max_clients` at
+/// once (more are closed at accept and counted), backing off when descriptors run out.
+pub async fn serve_on(listener: tokio::net::TcpListener, hub: BeastHub, max_clients: usize, heartbeat_every: Duration, write_stall_limit: Duration) {
+    let mut acceptor = crate::listener::Acceptor::new(listener, "Beast output", hub.telemetry.beast_accept.clone());
     loop {
-        let (socket, peer) = match listener.accept().await {
-            Ok(c) => c,
-            Err(e) => {
-                // Out of file descriptors and the like: back off, keep the listener.
-                tracing::warn!(error = %e, "Beast output accept failed");
-                tokio::time::sleep(Duration::from_millis(200)).await;
-                continue;
-            }
-        };
+        let (socket, peer) = acceptor.accept(|| {}).await;
+        if hub.telemetry.beast_clients.load(Ordering::Relaxed) as usize >= max_clients {
+            acceptor.stats.refused_at_cap.fetch_add(1, Ordering::Relaxed);
+            tracing::debug!(%peer, max_clients, "Beast output at its client cap: connection closed");
+            drop(socket);
+            continue;
+        }
         let rx = hub.tx.subscribe();
         let telemetry = hub.telemetry.clone();
         telemetry.beast_clients.fetch_add(1, Ordering::Relaxed);
@@ -294,7 +294,7 @@ mod tests {
         let hub = BeastHub::new(queue, telemetry.clone());
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
-        tokio::spawn(serve_on(listener, hub.clone(), heartbeat_every, Duration::from_millis(300)));
+        tokio::spawn(serve_on(listener, hub.clone(), 64, heartbeat_every, Duration::from_millis(300)));
         (addr, hub, telemetry)
     }
 

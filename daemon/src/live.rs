@@ -395,6 +395,11 @@ pub struct Telemetry {
     pub beast_clients_dropped: AtomicU64,
     pub beast_frames_sent: AtomicU64,
     pub http_requests: AtomicU64,
+    /// HTTP connections open now, and the accept loop's failures and sheddings.
+    pub http_connections: Arc<AtomicU64>,
+    pub http_accept: Arc<crate::listener::AcceptStats>,
+    /// The Beast output's accept loop.
+    pub beast_accept: Arc<crate::listener::AcceptStats>,
     /// Frame batches the predict loop missed because it fell behind (still recorded).
     pub live_batches_skipped: AtomicU64,
     /// Fixes the 1 Hz resampler refused because their second had already closed (they

@@ -8,6 +8,7 @@ mod commands;
 // Serving side (issue 7), started by `run` (predict::runner).
 mod beast_out;
 mod http;
+mod listener;
 mod live;
 mod predict;
 // Recorder (issue 6) modules: `run` is built from these.

@@ -83,6 +83,16 @@ pub fn render(t: &Telemetry, snap: &Snapshot, now: f64) -> String {
     o.gauge("trajaird_beast_clients", "Beast output clients connected.", t.beast_clients.load(Ordering::Relaxed) as f64);
     o.counter("trajaird_live_batches_skipped_total", "Frame batches the predict loop missed (still recorded).", &t.live_batches_skipped);
     o.counter("trajaird_http_requests_total", "HTTP requests served.", &t.http_requests);
+    o.gauge("trajaird_http_connections", "HTTP connections open.", t.http_connections.load(Ordering::Relaxed) as f64);
+    o.head("trajaird_accept_resource_errors_total", "counter", "Accepts that failed for want of file descriptors or memory (the loop backs off).");
+    for (server, a) in [("http", &t.http_accept), ("beast", &t.beast_accept)] {
+        o.sample("trajaird_accept_resource_errors_total", &format!("server=\"{server}\""), a.resource_errors.load(Ordering::Relaxed) as f64);
+    }
+    o.head("trajaird_connections_refused_total", "counter", "Connections closed at accept because the server was at its cap.");
+    for (server, a) in [("http", &t.http_accept), ("beast", &t.beast_accept)] {
+        o.sample("trajaird_connections_refused_total", &format!("server=\"{server}\""), a.refused_at_cap.load(Ordering::Relaxed) as f64);
+    }
+    o.counter("trajaird_http_connections_evicted_total", "Idle HTTP connections (no request yet) closed to make room at the cap.", &t.http_accept.evicted);
 
     o.head("trajaird_queue_depth", "gauge", "Items waiting in each internal queue.");
     for (name, depth) in t.queue_depths() {

@@ -15,6 +15,14 @@
 //!
 //! Every handler reads the shared [`crate::live`] snapshot or telemetry; none can write or
 //! block the pipeline. Unknown paths are 404, other methods 405 (axum's routing).
+//!
+//! Every request passes [`guard`] first: a `Host` that is not an IP literal, a localhost
+//! name or a name in `serve.allowed_hosts` gets 403 (a DNS-rebinding page in a visitor's
+//! browser cannot read the API), and every response carries `X-Content-Type-Options:
+//! nosniff`, `X-Frame-Options: DENY`, `Referrer-Policy: no-referrer` and a
+//! `Content-Security-Policy` that allows only the page's own script, style and API (the
+//! page has no inline script). Connection limits and timeouts: [`connections`].
+pub mod connections;
 pub mod metrics;
 pub mod stats;
 pub mod tar1090;
@@ -67,6 +75,76 @@ pub struct AppState {
     pub site: Arc<SiteInfo>,
 }
 
+/// Which `Host` headers the server answers (DNS rebinding: a hostile name resolving to the
+/// box must not read its API from a visitor's browser).
+#[derive(Debug, Clone, Default)]
+pub struct HostPolicy {
+    /// Extra names (lower case, no port), from `serve.allowed_hosts`.
+    pub names: Vec<String>,
+}
+
+impl HostPolicy {
+    pub fn new(names: &[String]) -> Self {
+        HostPolicy { names: names.iter().map(|n| n.trim().trim_end_matches('.').to_ascii_lowercase()).collect() }
+    }
+
+    /// An IP literal (a rebinding attack needs a name), `localhost` and `*.localhost`, or a
+    /// configured name; with or without a port. A request without `Host` (HTTP/1.0) passes.
+    pub fn allows(&self, host: Option<&str>) -> bool {
+        let Some(host) = host else { return true };
+        let host = host.trim();
+        let name = if let Some(rest) = host.strip_prefix('[') {
+            // [v6]:port
+            match rest.split_once(']') {
+                Some((v6, _)) => return v6.parse::<std::net::Ipv6Addr>().is_ok(),
+                None => return false,
+            }
+        } else {
+            match host.rsplit_once(':') {
+                Some((name, port)) if port.parse::<u16>().is_ok() => name,
+                Some(_) => return false,
+                None => host,
+            }
+        };
+        let name = name.trim_end_matches('.').to_ascii_lowercase();
+        if name.is_empty() {
+            return false;
+        }
+        name.parse::<std::net::Ipv4Addr>().is_ok()
+            || name == "localhost"
+            || name.ends_with(".localhost")
+            || self.names.iter().any(|n| *n == name)
+    }
+}
+
+/// The page's Content-Security-Policy: its own script, style, images and API only.
+pub const CONTENT_SECURITY_POLICY: &str =
+    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; form-action 'none'";
+
+/// Host check and security headers, around every route.
+async fn guard(
+    State(policy): State<Arc<HostPolicy>>,
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let host = request.headers().get(header::HOST).map(|h| h.to_str().unwrap_or("\u{fffd}"));
+    let mut response = if policy.allows(host) {
+        next.run(request).await
+    } else {
+        (
+            StatusCode::FORBIDDEN,
+            "this server answers to its address, localhost and the names in serve.allowed_hosts\n",
+        )
+            .into_response()
+    };
+    let h = response.headers_mut();
+    h.insert("x-content-type-options", HeaderValue::from_static("nosniff"));
+    h.insert("x-frame-options", HeaderValue::from_static("DENY"));
+    h.insert("referrer-policy", HeaderValue::from_static("no-referrer"));
+    h.insert("content-security-policy", HeaderValue::from_static(CONTENT_SECURITY_POLICY));
+    response
+}
+
 impl AppState {
     pub fn new(live: Subscriber, telemetry: Arc<Telemetry>, site: SiteInfo) -> Self {
         let stats = Arc::new(stats::StatsHistory::new(unix_now(), &telemetry));
@@ -78,7 +156,7 @@ impl AppState {
     }
 }
 
-pub fn router(state: AppState) -> Router {
+pub fn router(state: AppState, hosts: HostPolicy) -> Router {
     Router::new()
         .route("/", get(page_index))
         .route("/index.html", get(page_index))
@@ -95,14 +173,17 @@ pub fn router(state: AppState) -> Router {
         .route("/metrics", get(metrics_text))
         .route("/healthz", get(healthz))
         .with_state(state)
+        .layer(axum::middleware::from_fn_with_state(Arc::new(hosts), guard))
 }
 
-/// Serves on an already bound listener (tests bind port 0 and read the address back).
-pub async fn serve_on(
+/// Serves until `shutdown`, then closes gracefully (see [`connections`]).
+pub async fn serve_with(
     listener: tokio::net::TcpListener,
     state: AppState,
+    hosts: HostPolicy,
+    limits: connections::Limits,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
-) -> std::io::Result<()> {
+) {
     let sampler = {
         let stats = state.stats.clone();
         let telemetry = state.telemetry.clone();
@@ -114,9 +195,10 @@ pub async fn serve_on(
             }
         })
     };
-    let result = axum::serve(listener, router(state)).with_graceful_shutdown(shutdown).await;
+    let acceptor = crate::listener::Acceptor::new(listener, "HTTP", state.telemetry.http_accept.clone());
+    let open = state.telemetry.http_connections.clone();
+    connections::serve(acceptor, router(state, hosts), limits, open, shutdown).await;
     sampler.abort();
-    result
 }
 
 fn with_type(body: impl IntoResponse, content_type: &'static str) -> Response {

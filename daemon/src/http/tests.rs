@@ -76,6 +76,10 @@ struct Server {
 }
 
 async fn start(snapshot: Snapshot) -> Server {
+    start_with(snapshot, HostPolicy::default(), connections::Limits::default()).await
+}
+
+async fn start_with(snapshot: Snapshot, hosts: HostPolicy, limits: connections::Limits) -> Server {
     let (publisher, rx) = channel(snapshot.now);
     publisher.publish(snapshot);
     let telemetry = Arc::new(Telemetry::default());
@@ -83,10 +87,113 @@ async fn start(snapshot: Snapshot) -> Server {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    tokio::spawn(serve_on(listener, state, async move {
+    tokio::spawn(serve_with(listener, state, hosts, limits, async move {
         let _ = stopped.await;
     }));
     Server { addr, publisher, telemetry, stop: Some(stop) }
+}
+
+/// One raw request; (status, head) of the response.
+async fn raw_request(addr: SocketAddr, request: &str) -> (u16, String) {
+    let mut stream = tokio::net::TcpStream::connect(addr).await.unwrap();
+    stream.write_all(request.as_bytes()).await.unwrap();
+    let mut raw = Vec::new();
+    tokio::time::timeout(Duration::from_secs(10), stream.read_to_end(&mut raw)).await.unwrap().unwrap();
+    let text = String::from_utf8_lossy(&raw).into_owned();
+    let head = text.split_once("\r\n\r\n").map_or(text.as_str(), |(h, _)| h).to_string();
+    (head.split_whitespace().nth(1).unwrap_or("0").parse().unwrap_or(0), head)
+}
+
+#[test]
+fn host_policy_takes_ip_literals_localhost_and_configured_names_only() {
+    let p = HostPolicy::new(&["Adsb-Box.local".to_string()]);
+    for ok in ["127.0.0.1", "127.0.0.1:8080", "192.168.1.20:80", "[::1]:8080", "[fe80::1]", "localhost", "LOCALHOST:8080", "box.localhost", "adsb-box.local", "adsb-box.local.:8080"] {
+        assert!(p.allows(Some(ok)), "{ok}");
+    }
+    for bad in ["attacker.example", "attacker.example:8080", "127.0.0.1.attacker.example", "localhost.attacker.example", "", ":8080", "[::1", "host:port", "adsb-box.local.evil"] {
+        assert!(!p.allows(Some(bad)), "{bad}");
+    }
+    assert!(p.allows(None), "HTTP/1.0 without Host");
+}
+
+#[tokio::test]
+async fn foreign_host_headers_are_refused_and_every_response_has_the_security_headers() {
+    let server = start(fixture_snapshot(unix_now())).await;
+    let get = |host: &str, path: &str| format!("GET {path} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n");
+    // DNS rebinding: a hostile name resolving to the box.
+    let (status, head) = raw_request(server.addr, &get("attacker.example", "/api/snapshot")).await;
+    assert_eq!(status, 403, "{head}");
+    let (status, _) = raw_request(server.addr, &get("attacker.example:8080", "/data/aircraft.json")).await;
+    assert_eq!(status, 403);
+    for (host, path, want) in [("localhost:8080", "/api/snapshot", 200), ("127.0.0.1", "/", 200), ("[::1]:8080", "/nope", 404), ("attacker.example", "/", 403)] {
+        let (status, head) = raw_request(server.addr, &get(host, path)).await;
+        assert_eq!(status, want, "{host} {path}: {head}");
+        let head = head.to_ascii_lowercase();
+        for h in ["x-content-type-options: nosniff", "x-frame-options: deny", "referrer-policy: no-referrer", "content-security-policy: default-src 'self'; script-src 'self'"] {
+            assert!(head.contains(h), "{h} missing for {host} {path}: {head}");
+        }
+    }
+}
+
+#[tokio::test]
+async fn the_page_has_no_inline_script_or_style_the_policy_would_block() {
+    let server = start(fixture_snapshot(unix_now())).await;
+    let (_, _, page) = http_get(server.addr, "/").await;
+    let lower = page.to_ascii_lowercase();
+    let scripts: Vec<&str> = lower.split("<script").skip(1).collect();
+    assert!(!scripts.is_empty());
+    for s in scripts {
+        let tag_end = s.find('>').unwrap();
+        assert!(s[..tag_end].contains("src="), "inline <script>: {s}");
+        assert!(s[tag_end + 1..].trim_start().starts_with("</script"), "inline script body: {s}");
+    }
+    assert!(!lower.contains("<style"), "inline <style>");
+    assert!(!lower.contains(" style=\""), "inline style attribute");
+    assert!(!lower.split_whitespace().any(|w| w.starts_with("on") && w.contains("=\"")), "inline event handler");
+}
+
+#[tokio::test]
+async fn silent_connections_are_closed_and_the_cap_keeps_room_for_real_requests() {
+    let limits = connections::Limits { max_connections: 8, header_timeout: Duration::from_millis(800), write_timeout: Duration::from_secs(5) };
+    let server = start_with(fixture_snapshot(unix_now()), HostPolicy::default(), limits).await;
+    // 40 sockets that never send a byte: far over the cap.
+    let mut silent = Vec::new();
+    for _ in 0..40 {
+        silent.push(tokio::net::TcpStream::connect(server.addr).await.unwrap());
+    }
+    // A real request still gets its answer: the oldest silent socket made room for it.
+    let started = std::time::Instant::now();
+    let (status, _, _) = http_get(server.addr, "/healthz").await;
+    assert_eq!(status, 200);
+    assert!(started.elapsed() < Duration::from_secs(5), "{:?}", started.elapsed());
+    let open = server.telemetry.http_connections.load(Ordering::Relaxed);
+    assert!(open <= 9, "{open} connections open over a cap of 8");
+    let shed = server.telemetry.http_accept.evicted.load(Ordering::Relaxed) + server.telemetry.http_accept.refused_at_cap.load(Ordering::Relaxed);
+    assert!(shed >= 30, "{shed} shed");
+    // After the header timeout every silent socket is closed by the server (EOF).
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    for mut s in silent {
+        let mut buf = [0u8; 16];
+        let n = tokio::time::timeout(Duration::from_secs(3), s.read(&mut buf)).await.expect("closed by the server");
+        assert!(matches!(n, Ok(0) | Err(_)), "{n:?}");
+    }
+    // A slowloris client (a header trickling in) is cut at the timeout too.
+    let mut slow = tokio::net::TcpStream::connect(server.addr).await.unwrap();
+    let started = std::time::Instant::now();
+    let mut closed = false;
+    for b in b"GET /healthz HTTP/1.1\r\nHost: localhost\r\nX-Slow: aaaaaaaaaaaaaaaaaaaaaaaaaaaa" {
+        if slow.write_all(&[*b]).await.is_err() {
+            closed = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let mut buf = Vec::new();
+    let _ = tokio::time::timeout(Duration::from_secs(3), slow.read_to_end(&mut buf)).await;
+    assert!(closed || started.elapsed() < Duration::from_secs(6), "slowloris held the connection");
+    assert!(!String::from_utf8_lossy(&buf).contains(" 200 "), "a trickled head must not be served");
+    let (status, _, _) = http_get(server.addr, "/healthz").await;
+    assert_eq!(status, 200);
 }
 
 impl Drop for Server {
@@ -393,7 +500,7 @@ async fn unknown_paths_and_methods_are_refused() {
     let (status, _, _) = http_get(server.addr, "/nope").await;
     assert_eq!(status, 404);
     let mut stream = tokio::net::TcpStream::connect(server.addr).await.unwrap();
-    stream.write_all(b"POST /data/aircraft.json HTTP/1.1\r\nHost: x\r\nContent-Length: 0\r\nConnection: close\r\n\r\n").await.unwrap();
+    stream.write_all(b"POST /data/aircraft.json HTTP/1.1\r\nHost: localhost\r\nContent-Length: 0\r\nConnection: close\r\n\r\n").await.unwrap();
     let mut raw = String::new();
     stream.read_to_string(&mut raw).await.unwrap();
     assert!(raw.starts_with("HTTP/1.1 405"), "{raw}");
@@ -449,7 +556,7 @@ async fn read_event(stream: &mut tokio::net::TcpStream, buf: &mut Vec<u8>, needl
 async fn sse_stream_sends_the_current_then_each_new_snapshot() {
     let server = start(fixture_snapshot(unix_now())).await;
     let mut stream = tokio::net::TcpStream::connect(server.addr).await.unwrap();
-    stream.write_all(b"GET /api/stream HTTP/1.1\r\nHost: x\r\n\r\n").await.unwrap();
+    stream.write_all(b"GET /api/stream HTTP/1.1\r\nHost: localhost\r\n\r\n").await.unwrap();
     let mut buf = Vec::new();
     let body = read_event(&mut stream, &mut buf, "id: 3").await;
     assert!(String::from_utf8_lossy(&buf).contains("text/event-stream"));

@@ -45,6 +45,20 @@ pub struct ServeConfig {
     pub seed: u64,
     /// Encoded frames a Beast client may lag before it is dropped.
     pub beast_client_queue: usize,
+    /// HTTP connections open at once; at the cap the oldest that has not sent a request
+    /// is closed for a new one. With the Beast clients, the serial port, the database and
+    /// METAR this stays well inside systemd's `LimitNOFILE` and a default 1024.
+    pub http_max_connections: usize,
+    /// Seconds a client has to send a request's head, and an idle keep-alive connection
+    /// stays open (slowloris, silent sockets).
+    pub http_header_timeout_s: u64,
+    /// Seconds a response write may make no progress (a client that stopped reading).
+    pub http_write_timeout_s: u64,
+    /// Beast output clients at once; more are closed at accept.
+    pub beast_max_clients: usize,
+    /// Host names the HTTP server answers besides IP literals and localhost (the names
+    /// the box is reached by on the LAN, e.g. "adsb-box.local"); others get 403.
+    pub allowed_hosts: Vec<String>,
 }
 
 impl Default for ServeConfig {
@@ -57,6 +71,11 @@ impl Default for ServeConfig {
             samples: 5,
             seed: 0,
             beast_client_queue: beast_out::DEFAULT_CLIENT_QUEUE,
+            http_max_connections: 256,
+            http_header_timeout_s: 10,
+            http_write_timeout_s: 30,
+            beast_max_clients: 64,
+            allowed_hosts: Vec::new(),
         }
     }
 }
@@ -75,6 +94,13 @@ impl ServeConfig {
     pub fn validate(&self) -> anyhow::Result<(Option<SocketAddr>, Option<SocketAddr>)> {
         anyhow::ensure!((1..=16).contains(&self.samples), "serve.samples {} must be 1..=16", self.samples);
         anyhow::ensure!(self.beast_client_queue > 0, "serve.beast_client_queue must be > 0");
+        anyhow::ensure!((1..=4096).contains(&self.http_max_connections), "serve.http_max_connections {} must be 1..=4096", self.http_max_connections);
+        anyhow::ensure!((1..=3600).contains(&self.http_header_timeout_s), "serve.http_header_timeout_s {} must be 1..=3600", self.http_header_timeout_s);
+        anyhow::ensure!((1..=3600).contains(&self.http_write_timeout_s), "serve.http_write_timeout_s {} must be 1..=3600", self.http_write_timeout_s);
+        anyhow::ensure!((1..=1024).contains(&self.beast_max_clients), "serve.beast_max_clients {} must be 1..=1024", self.beast_max_clients);
+        if let Some(bad) = self.allowed_hosts.iter().find(|h| h.is_empty() || h.contains(['/', ' ', ':'])) {
+            anyhow::bail!("serve.allowed_hosts: {bad:?} is not a host name (no port, no scheme)");
+        }
         Ok((bind_address("http", &self.http)?, bind_address("beast_out", &self.beast_out)?))
     }
 
@@ -145,19 +171,24 @@ pub async fn spawn(
     let (publisher, subscriber) = live::channel(now);
     if let Some(addr) = http_addr {
         let state = AppState::new(subscriber.clone(), telemetry.clone(), SiteInfo::default());
+        let hosts = http::HostPolicy::new(&config.allowed_hosts);
+        let limits = http::connections::Limits {
+            max_connections: config.http_max_connections,
+            header_timeout: Duration::from_secs(config.http_header_timeout_s),
+            write_timeout: Duration::from_secs(config.http_write_timeout_s),
+        };
         tasks.push(tokio::spawn(async move {
             let listener = bind_with_retry("HTTP", addr).await;
-            if let Err(e) = http::serve_on(listener, state, std::future::pending()).await {
-                tracing::error!(error = %e, "HTTP server stopped");
-            }
+            http::serve_with(listener, state, hosts, limits, std::future::pending()).await;
         }));
     }
     let hub = BeastHub::new(config.beast_client_queue, telemetry.clone());
     if let Some(addr) = beast_addr {
         let hub = hub.clone();
+        let max_clients = config.beast_max_clients;
         tasks.push(tokio::spawn(async move {
             let listener = bind_with_retry("Beast output", addr).await;
-            beast_out::serve_on(listener, hub, beast_out::HEARTBEAT, beast_out::WRITE_STALL_LIMIT).await;
+            beast_out::serve_on(listener, hub, max_clients, beast_out::HEARTBEAT, beast_out::WRITE_STALL_LIMIT).await;
         }));
     }
     let predict_config = PredictConfig {

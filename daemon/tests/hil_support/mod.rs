@@ -262,6 +262,12 @@ impl Daemon {
 
     /// As [`Daemon::start`] with any input flags (`--tcp host:port`).
     pub fn start_with_input(dir: &Path, input: &[&str], extra: &[&str]) -> Daemon {
+        Self::start_limited(dir, input, extra, None)
+    }
+
+    /// As [`Daemon::start_with_input`], with the daemon's soft file-descriptor limit set to
+    /// `nofile` (as a systemd `LimitNOFILE=` or a shell's `ulimit -n` would).
+    pub fn start_limited(dir: &Path, input: &[&str], extra: &[&str], nofile: Option<u64>) -> Daemon {
         let db = dir.join("trajaird.sqlite");
         let status_file = dir.join("status.json");
         let log = (1..)
@@ -287,13 +293,26 @@ impl Daemon {
             args.push("--no-window".into());
         }
         args.extend(extra.iter().map(|s| s.to_string()));
-        let child = Command::new(BIN)
-            .args(&args)
-            .env("RUST_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(File::create(&log).unwrap())
-            .spawn()
-            .expect("start trajaird");
+        let mut command = Command::new(BIN);
+        command.args(&args).env("RUST_LOG", "info").stdout(Stdio::null()).stderr(File::create(&log).unwrap());
+        if let Some(limit) = nofile {
+            use std::os::unix::process::CommandExt;
+            // SAFETY: setrlimit is async-signal-safe; nothing else runs between fork and exec.
+            unsafe {
+                command.pre_exec(move || {
+                    let mut r = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+                    if libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    r.rlim_cur = limit.min(r.rlim_max);
+                    if libc::setrlimit(libc::RLIMIT_NOFILE, &r) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    Ok(())
+                });
+            }
+        }
+        let child = command.spawn().expect("start trajaird");
         let d = Daemon {
             child,
             status_file,
@@ -583,4 +602,17 @@ pub fn eval_db(db: &Path) -> serde_json::Value {
         .unwrap();
     assert!(out.status.success(), "eval --db: {}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Raises this process's soft file-descriptor limit to its hard limit (a test that holds
+/// more sockets than the usual 1024); returns the new soft limit.
+pub fn raise_own_nofile() -> u64 {
+    let mut r = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    // SAFETY: plain libc calls on a local struct.
+    unsafe {
+        assert_eq!(libc::getrlimit(libc::RLIMIT_NOFILE, &mut r), 0);
+        r.rlim_cur = r.rlim_max;
+        assert_eq!(libc::setrlimit(libc::RLIMIT_NOFILE, &r), 0);
+    }
+    r.rlim_cur
 }
