@@ -86,7 +86,8 @@ fn avr_lines_of_every_form() {
 
 #[test]
 fn avr_overlong_line_is_dropped_not_fatal() {
-    let mut text = std::vec![b'*'; 5000];
+    let mut text = std::vec![b'*'];
+    text.extend_from_slice(&[b'7'; 4999]);
     text.extend_from_slice(b"\n*7700;\n");
     for chunk in [1, 64, 10_000] {
         let mut framer = AvrFramer::new();
@@ -94,6 +95,31 @@ fn avr_overlong_line_is_dropped_not_fatal() {
         assert_eq!(got.len(), 1);
         assert_eq!(framer.stats().too_long, 1);
         assert_eq!(framer.stats().garbage_bytes, 5001);
+        accounted(&framer);
+    }
+}
+
+/// Junk with no line end (a glitch, a line cut by a reconnect) ends at the next frame's
+/// lead byte: the good line after it is kept, the junk counted, whatever the chunking.
+#[test]
+fn avr_junk_without_a_line_end_does_not_swallow_the_next_line() {
+    let mut text = b"\x00\x1a\xffjunk 8D4840;*8D4840D6202CC371C32CE0576098;\n".to_vec();
+    // An overlong junk line (past the 128-byte buffer) then a good one, no newline between.
+    text.extend_from_slice(&[b'z'; 300]);
+    text.extend_from_slice(b"@016CE3671C745DFFE7AB7BFCAB;\n");
+    // A frame cut short by the next one.
+    text.extend_from_slice(b"*8D4840D6202C<016CE3671C74A25DFFE7AB7BFCAB;\n*7700;\n");
+    for chunk in [1, 2, 7, 64, text.len()] {
+        let mut framer = AvrFramer::new();
+        let got = run(&mut framer, &text, chunk);
+        let kinds: std::vec::Vec<FrameKind> = got.iter().map(|g| g.kind).collect();
+        assert_eq!(kinds, [FrameKind::ModeSLong, FrameKind::ModeSShort, FrameKind::ModeSShort, FrameKind::ModeAc], "chunk {chunk}");
+        assert_eq!(got[1].ts, Some(0x016C_E367_1C74));
+        assert_eq!(got[2].signal, Some(0xA2));
+        let s = framer.stats();
+        assert_eq!(s.too_long, 1, "chunk {chunk}");
+        assert_eq!(s.malformed, 2, "chunk {chunk}: the junk and the cut frame");
+        assert_eq!(s.garbage_bytes, 15 + 300 + 13, "chunk {chunk}");
         accounted(&framer);
     }
 }

@@ -162,30 +162,58 @@ fn framer_for(format: InputFormat) -> Box<dyn Framer + Send + Sync> {
     }
 }
 
-const DETECT_MIN_FRAMES: u64 = 3;
+/// Frames in a row, with no byte of garbage between them, that identify a format.
+const DETECT_RUN: u32 = 4;
+/// Bytes kept while no format is recognised; past it the oldest half is dropped (counted).
 const DETECT_MAX_BYTES: usize = 64 * 1024;
 
-/// Picks the format whose framer explains most of `sample` (at least 3 frames and more
-/// than half of the bytes), or None if no framer does yet.
-pub fn detect_format(sample: &[u8]) -> Option<InputFormat> {
-    let mut best: Option<(InputFormat, u64)> = None;
-    for format in [
-        InputFormat::Beast,
-        InputFormat::Avr,
-        InputFormat::Uat,
-        InputFormat::Gdl90,
-    ] {
-        let mut framer = framer_for(format);
-        framer.push_bytes(sample, &mut |_| {});
-        let s = framer.stats();
-        if s.total_frames() >= DETECT_MIN_FRAMES
-            && s.frame_bytes * 2 > sample.len() as u64
-            && best.is_none_or(|(_, b)| s.frame_bytes > b)
-        {
-            best = Some((format, s.frame_bytes));
-        }
+/// Auto-detection of the input format. Every framer reads the bytes as they come; the first
+/// to frame [`DETECT_RUN`] frames back to back (no garbage between them) wins: random bytes
+/// hardly ever hold even one well-formed frame, never four adjacent ones, and a real stream
+/// is nothing else. Bytes before the run are not lost: the chosen framer is then given the
+/// whole kept sample, so a frame that came after garbage is kept as well.
+struct FormatDetector {
+    candidates: Vec<(InputFormat, Box<dyn Framer + Send + Sync>, u32, u64)>,
+}
+
+impl FormatDetector {
+    fn new() -> Self {
+        let candidates = [InputFormat::Beast, InputFormat::Avr, InputFormat::Uat, InputFormat::Gdl90]
+            .into_iter()
+            .map(|f| (f, framer_for(f), 0u32, 0u64))
+            .collect();
+        FormatDetector { candidates }
     }
-    best.map(|(f, _)| f)
+
+    /// Feeds bytes; the format once one has its run.
+    fn push(&mut self, bytes: &[u8]) -> Option<InputFormat> {
+        let mut winner: Option<(usize, InputFormat)> = None;
+        for (format, framer, run, garbage) in &mut self.candidates {
+            for (at, b) in bytes.iter().enumerate() {
+                let mut framed = 0u32;
+                framer.push_bytes(std::slice::from_ref(b), &mut |_| framed += 1);
+                let stats = framer.stats();
+                if stats.garbage_bytes != *garbage {
+                    *run = 0;
+                    *garbage = stats.garbage_bytes;
+                }
+                *run += framed;
+                if *run >= DETECT_RUN {
+                    if winner.is_none_or(|(w, _)| at < w) {
+                        winner = Some((at, *format));
+                    }
+                    break;
+                }
+            }
+        }
+        winner.map(|(_, f)| f)
+    }
+}
+
+/// Picks the format of `sample` (see [`FormatDetector`]), or None if no framer has its run.
+#[cfg(test)]
+pub fn detect_format(sample: &[u8]) -> Option<InputFormat> {
+    FormatDetector::new().push(sample)
 }
 
 fn add_stats(total: &mut FramerStats, s: &FramerStats) {
@@ -413,12 +441,74 @@ impl TrackStage {
 }
 
 /// Framing state of one connection.
+#[derive(Default)]
 struct Connection {
     format: Option<InputFormat>,
     framer: Option<Box<dyn Framer + Send + Sync>>,
-    sample: Vec<u8>,
+    /// While auto-detecting: the reads kept (each with its stamp), their total size, and the
+    /// framers reading them.
+    sample: std::collections::VecDeque<(f64, Vec<u8>)>,
+    sample_bytes: usize,
+    detector: Option<FormatDetector>,
+    warned_undetected: bool,
     /// Totals of the closed connections; the live framer's are added on top.
     closed: FramerStats,
+}
+
+impl Connection {
+    /// Frames `bytes` (read at `rx_time`) with the configured format, or once auto-detection
+    /// has found one; the reads kept while detecting are framed then, each with its own stamp.
+    fn push(&mut self, fixed: Option<InputFormat>, bytes: &[u8], rx_time: f64, stats: &IngestStats, rows: &mut Vec<RawFrameRow>) {
+        if let (Some(framer), Some(format)) = (self.framer.as_mut(), self.format) {
+            framer.push_bytes(bytes, &mut |f| rows.push(row(f, format, rx_time)));
+            return;
+        }
+        let format = match fixed {
+            Some(f) => f,
+            None => {
+                self.sample.push_back((rx_time, bytes.to_vec()));
+                self.sample_bytes += bytes.len();
+                match self.detector.get_or_insert_with(FormatDetector::new).push(bytes) {
+                    Some(f) => {
+                        tracing::info!(format = ?f, "input format detected");
+                        self.detector = None;
+                        f
+                    }
+                    None => {
+                        // Keep the newer half: a stream that starts after garbage is
+                        // recognised within a few frames, long before this.
+                        let mut dropped = 0usize;
+                        while self.sample_bytes > DETECT_MAX_BYTES && self.sample.len() > 1 {
+                            if let Some((_, old)) = self.sample.pop_front() {
+                                self.sample_bytes -= old.len();
+                                dropped += old.len();
+                            }
+                        }
+                        if dropped > 0 {
+                            stats.undetected_bytes.fetch_add(dropped as u64, Ordering::Relaxed);
+                            if !std::mem::replace(&mut self.warned_undetected, true) {
+                                tracing::warn!(bytes = dropped, "no input format recognised yet; oldest bytes discarded (counted in undetected_bytes)");
+                            }
+                        }
+                        return;
+                    }
+                }
+            }
+        };
+        self.format = Some(format);
+        if let Ok(mut f) = stats.format.lock() {
+            *f = Some(format);
+        }
+        let mut framer = framer_for(format);
+        if self.sample.is_empty() {
+            framer.push_bytes(bytes, &mut |f| rows.push(row(f, format, rx_time)));
+        }
+        for (time, chunk) in self.sample.drain(..) {
+            framer.push_bytes(&chunk, &mut |f| rows.push(row(f, format, time)));
+        }
+        self.sample_bytes = 0;
+        self.framer = Some(framer);
+    }
 }
 
 struct Ingest {
@@ -465,51 +555,19 @@ impl Ingest {
             framer.finish_input(&mut |f| rows.push(row(f, format, rx_time)));
             add_stats(&mut self.conn.closed, framer.stats());
         }
-        let undetected = std::mem::take(&mut self.conn.sample).len() as u64;
+        let undetected = std::mem::take(&mut self.conn.sample_bytes) as u64;
+        self.conn.sample.clear();
         self.stats
             .undetected_bytes
             .fetch_add(undetected, Ordering::Relaxed);
         self.conn.format = None;
+        self.conn.detector = None;
+        self.conn.warned_undetected = false;
     }
 
     fn push(&mut self, bytes: &[u8], rx_time: f64, rows: &mut Vec<RawFrameRow>) {
-        if self.conn.framer.is_none() {
-            let format = match self.fixed_format() {
-                Some(f) => f,
-                None => {
-                    self.conn.sample.extend_from_slice(bytes);
-                    match detect_format(&self.conn.sample) {
-                        Some(f) => {
-                            tracing::info!(format = ?f, "input format detected");
-                            f
-                        }
-                        None => {
-                            if self.conn.sample.len() > DETECT_MAX_BYTES {
-                                let n = std::mem::take(&mut self.conn.sample).len();
-                                self.stats
-                                    .undetected_bytes
-                                    .fetch_add(n as u64, Ordering::Relaxed);
-                                tracing::warn!(bytes = n, "no input format recognised; discarded");
-                            }
-                            return;
-                        }
-                    }
-                }
-            };
-            self.conn.format = Some(format);
-            if let Ok(mut f) = self.stats.format.lock() {
-                *f = Some(format);
-            }
-            let mut framer = framer_for(format);
-            let sample = std::mem::take(&mut self.conn.sample);
-            let input: &[u8] = if sample.is_empty() { bytes } else { &sample };
-            framer.push_bytes(input, &mut |f| rows.push(row(f, format, rx_time)));
-            self.conn.framer = Some(framer);
-            return;
-        }
-        if let (Some(framer), Some(format)) = (self.conn.framer.as_mut(), self.conn.format) {
-            framer.push_bytes(bytes, &mut |f| rows.push(row(f, format, rx_time)));
-        }
+        let fixed = self.fixed_format();
+        self.conn.push(fixed, bytes, rx_time, &self.stats, rows);
     }
 
     async fn event(&self, time: f64, kind: &str, detail: String) {
@@ -892,12 +950,7 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
     let ingest = tokio::spawn(
         Ingest {
             configured: config.input.format,
-            conn: Connection {
-                format: None,
-                framer: None,
-                sample: Vec::new(),
-                closed: FramerStats::default(),
-            },
+            conn: Connection::default(),
             stats: shared.ingest.clone(),
             recording: shared.recording.clone(),
             store: store.sender.clone(),
@@ -1030,6 +1083,56 @@ mod tests {
         let uat = b"-00a66ef135445d525a0c0519119021204800;\n".repeat(4);
         assert_eq!(detect_format(&uat), Some(InputFormat::Uat));
         assert_eq!(detect_format(b"hello world, this is not a receiver"), None);
+    }
+
+    /// 2 MB of random bytes before a real capture: auto-detection finds Beast and every
+    /// frame of the capture is kept (before: the 64 KiB sample holding the first frames was
+    /// thrown away with the garbage), whatever the read sizes.
+    #[test]
+    fn auto_detection_after_garbage_keeps_every_frame() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/captures/7days1-test-139.beast");
+        let capture = std::fs::read(path).unwrap();
+        let mut want = 0;
+        BeastFramer::new().push_bytes(&capture, &mut |_| want += 1);
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut garbage = vec![0u8; 2 << 20];
+        for b in garbage.iter_mut() {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            *b = (state >> 24) as u8;
+        }
+        for read in [4096usize, 977, 65536] {
+            let mut input = garbage.clone();
+            input.extend_from_slice(&capture);
+            let (mut conn, stats, mut rows) = (Connection::default(), IngestStats::default(), Vec::new());
+            for (i, chunk) in input.chunks(read).enumerate() {
+                conn.push(None, chunk, i as f64, &stats, &mut rows);
+            }
+            assert_eq!(conn.format, Some(InputFormat::Beast), "read {read}");
+            let capture_rows: Vec<_> = rows.iter().filter(|r| r.rx_time >= ((2 << 20) / read) as f64).collect();
+            // Every frame of the capture, in order (the garbage may add a few false ones
+            // before it, which the Mode S CRC then rejects).
+            assert!(capture_rows.len() >= want, "read {read}: {} of {want} frames", capture_rows.len());
+            let mut framer = BeastFramer::new();
+            let mut expect = Vec::new();
+            framer.push_bytes(&capture, &mut |f| expect.push(f.data.to_vec()));
+            let got: Vec<Vec<u8>> = rows.iter().map(|r| r.bytes.clone()).collect();
+            let tail = &got[got.len() - expect.len()..];
+            assert_eq!(tail, &expect[..], "read {read}");
+            assert!(stats.undetected_bytes.load(Ordering::Relaxed) > 1 << 20, "read {read}");
+        }
+    }
+
+    /// An AVR stream with a junk line without its end is detected and its next line kept.
+    #[test]
+    fn detection_needs_adjacent_frames_and_finds_each_format() {
+        assert_eq!(detect_format(b"*8D4840D6202CC371C32CE0576098;\n*5D4CA2152B3F7E;\n*02E99619FACDAE;\n"), None, "3 frames are not a run");
+        let avr = b"junk without end*8D4840D6202CC371C32CE0576098;\n*5D4CA2152B3F7E;\n*02E99619FACDAE;\n*7700;\n".to_vec();
+        assert_eq!(detect_format(&avr), Some(InputFormat::Avr));
+        // Frames separated by garbage never make a run.
+        let spaced: Vec<u8> = (0..50).flat_map(|_| b"x*8D4840D6202CC371C32CE0576098;\n".to_vec()).collect();
+        assert_eq!(detect_format(&spaced), None);
     }
 
     /// The first airborne position squitter of a KBTP capture alone: a position with the

@@ -8,7 +8,9 @@
 //!
 //! `<hex>` is 4 (Mode A/C), 14 (Mode S short) or 28 (Mode S long) digits. After the first `;`
 //! any `key=value;` suffixes may follow: `rs=<decimal>` (corrected errors) and `ss=<hex byte>`
-//! (signal, as pingEFB/Pong print it) are read, others ignored. CR, LF and CR LF all end a line.
+//! (signal, as pingEFB/Pong print it) are read, others ignored. CR, LF and CR LF all end a line,
+//! and so does the next `*`, `@` or `<` (they only ever begin a line): junk without a line end
+//! is dropped as garbage up to the next frame's lead, never with it.
 
 use super::text::{dec_u64, decode_hex, hex_u64, suffix_pairs, LineSplitter, LineVerdict};
 use super::{Frame, FrameKind, FramerStats, MODE_S_LONG_LEN};
@@ -32,7 +34,8 @@ impl Default for AvrFramer {
 impl AvrFramer {
     pub const fn new() -> Self {
         AvrFramer {
-            lines: LineSplitter::new(),
+            // `*`, `@` and `<` only ever begin an AVR line.
+            lines: LineSplitter::with_line_starts(b"*@<"),
             stats: FramerStats::new(),
         }
     }

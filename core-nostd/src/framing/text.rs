@@ -19,15 +19,28 @@ pub(crate) struct LineSplitter<const N: usize> {
     len: usize,
     /// The line in progress grew past `N`: drop it up to its terminator.
     overflow: bool,
+    /// Bytes that only ever begin a line (AVR's `*`, `@`, `<`): one met inside a line ends
+    /// that line as junk and starts the next, so junk without a terminator (a glitch, a
+    /// truncated line) never swallows the good line after it. Empty: none.
+    starts: &'static [u8],
 }
 
 impl<const N: usize> LineSplitter<N> {
     pub(crate) const fn new() -> Self {
+        Self::with_line_starts(&[])
+    }
+
+    pub(crate) const fn with_line_starts(starts: &'static [u8]) -> Self {
         LineSplitter {
             buf: [0; N],
             len: 0,
             overflow: false,
+            starts,
         }
+    }
+
+    fn is_start(&self, b: u8) -> bool {
+        self.starts.contains(&b)
     }
 
     pub(crate) fn pending_bytes(&self) -> usize {
@@ -45,7 +58,35 @@ impl<const N: usize> LineSplitter<N> {
         stats.bytes = stats.bytes.saturating_add(input.len() as u64);
         let mut rest = input;
         while !rest.is_empty() {
-            match rest.iter().position(|&b| b == b'\n' || b == b'\r') {
+            // A start byte that opens this very line is its own first byte, not a cut.
+            let own = usize::from(self.len == 0 && !self.overflow && rest.first().is_some_and(|&b| self.is_start(b)));
+            let stop = rest
+                .iter()
+                .skip(own)
+                .position(|&b| b == b'\n' || b == b'\r' || self.is_start(b))
+                .map(|p| p + own);
+            match stop {
+                Some(end) if rest.get(end).is_some_and(|&b| self.is_start(b)) => {
+                    // Another line begins before this one ended: what came before is junk.
+                    let (head, tail) = rest.split_at(end);
+                    let junk = self.len + head.len();
+                    if self.overflow {
+                        // Too long already (counted); what overflowed the buffer is counted too.
+                        stats.garbage(junk);
+                    } else if junk > N {
+                        // As long a line in one chunk: the same verdict as byte by byte.
+                        bump(&mut stats.too_long);
+                        stats.garbage(junk);
+                    } else if self.buf.get(..self.len).unwrap_or(&[]).iter().chain(head).any(|b| !b.is_ascii_whitespace()) {
+                        bump(&mut stats.malformed);
+                        stats.garbage(junk);
+                    } else {
+                        stats.accepted(junk);
+                    }
+                    self.len = 0;
+                    self.overflow = false;
+                    rest = tail;
+                }
                 Some(end) => {
                     let (head, tail) = rest.split_at(end);
                     // `tail[0]` is the terminator.

@@ -4,8 +4,11 @@
 //! The bytes written are the capture's own bytes, unchanged (Beast escapes and noise
 //! included), except that a Stratux log's `<monotonic ns>,` prefixes and `START,` header
 //! are removed, since a dongle never sends them. Timing comes from the capture itself:
-//! - Beast binary: each frame's 12 MHz counter (a backwards step or a gap over 60 s is
-//!   taken as a counter reset and replayed without delay);
+//! - Beast binary: each frame's 12 MHz counter. A step back of at most `--reset-after`
+//!   seconds (default 10) is jitter (frames of one receiver arrive slightly out of counter
+//!   order: ulss7 has 1,355): such a frame goes out at once and the clock keeps its place.
+//!   A larger step back (a counter reset, the 48-bit wrap) or a gap over 60 s continues
+//!   from where the replay is, without delay;
 //! - AVR text: `@`/`<` 12 MHz counters;
 //! - dump978 text: `t=` Unix times; Stratux logs: the monotonic ns prefix;
 //! - TRJCAP1 containers (`docs/capture-format.md`, e.g. GDL 90): each record's `time_us`;
@@ -56,6 +59,10 @@ pub struct Args {
     /// Wait this long after opening the device before the first byte (seconds).
     #[arg(long, default_value_t = 0.0)]
     start_delay: f64,
+    /// A capture timestamp that goes back by more than this many seconds is a counter reset;
+    /// smaller steps back are jitter and keep the replay's clock.
+    #[arg(long, default_value_t = 10.0)]
+    reset_after: f64,
 }
 
 /// One piece of the capture to write: its bytes and, when the capture says, its time.
@@ -282,6 +289,8 @@ struct Pacer {
     last_time: Option<f64>,
     offset_s: f64,
     bytes: u64,
+    /// Largest step back taken as jitter (s).
+    reset_after_s: f64,
 }
 
 impl Pacer {
@@ -298,6 +307,10 @@ impl Pacer {
                 (Some(first), Some(last)) if t >= last && t - last <= 60.0 => {
                     self.last_time = Some(t);
                     return (self.offset_s + t - first) / self.speed;
+                }
+                // Jitter: out of order by a little; send it now, keep the clock.
+                (Some(first), Some(last)) if t < last && last - t <= self.reset_after_s => {
+                    return (self.offset_s + last - first) / self.speed;
                 }
                 (Some(first), Some(last)) => {
                     // Counter reset or long gap: continue from where we are.
@@ -320,6 +333,7 @@ impl Pacer {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.speed >= 0.0 && args.speed.is_finite(), "--speed must be >= 0");
+    anyhow::ensure!(args.reset_after >= 0.0 && args.reset_after.is_finite(), "--reset-after must be >= 0 seconds");
     if let Some(rate) = args.line_rate {
         anyhow::ensure!(rate >= 10, "--line-rate must be at least 10 bit/s");
     }
@@ -353,6 +367,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             last_time: None,
             offset_s: 0.0,
             bytes: 0,
+            reset_after_s: args.reset_after,
         };
         for unit in &units {
             let due = pass_start + pacer.due(unit);
@@ -438,13 +453,17 @@ mod tests {
             last_time: None,
             offset_s: 0.0,
             bytes: 0,
+            reset_after_s: 1.0,
         };
         assert_eq!(p.due(&unit(Some(10.0))), 0.0);
         assert_eq!(p.due(&unit(Some(12.0))), 1.0);
         assert_eq!(p.due(&unit(None)), 1.0);
-        // Counter reset: no delay, continues from 1.0.
-        assert_eq!(p.due(&unit(Some(3.0))), 1.0);
-        assert_eq!(p.due(&unit(Some(5.0))), 2.0);
+        // Jitter (0.4 s back): sent now, and the clock keeps its place (no added delay).
+        assert_eq!(p.due(&unit(Some(11.6))), 1.0);
+        assert_eq!(p.due(&unit(Some(14.0))), 2.0);
+        // Counter reset (more than 1 s back): no delay, continues from 2.0.
+        assert_eq!(p.due(&unit(Some(3.0))), 2.0);
+        assert_eq!(p.due(&unit(Some(5.0))), 3.0);
         let mut p = Pacer {
             speed: 1.0,
             bytes_per_s: Some(300_000.0),
@@ -452,7 +471,26 @@ mod tests {
             last_time: None,
             offset_s: 0.0,
             bytes: 0,
+            reset_after_s: 1.0,
         };
         assert!((p.due(&unit(None)) - 100.0 / 300_000.0).abs() < 1e-12);
+    }
+
+    /// ulss7 (60.9 s of Beast with 1,355 frames out of counter order) is paced over its own
+    /// span: at --speed 10 the last frame is due at 6.09 s, not 14.9 s as when every step
+    /// back was taken for a counter reset.
+    #[test]
+    #[ignore = "needs ../shared"]
+    fn ulss7_jitter_does_not_stretch_the_replay() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/captures/beast/ulss7-2018-04-03.beast");
+        let (units, _) = load(&path, Some("beast")).unwrap();
+        let times: Vec<f64> = units.iter().filter_map(|u| u.time_s).collect();
+        let backwards = times.windows(2).filter(|w| w[1] < w[0]).count();
+        assert!(backwards > 1000, "{backwards} steps back");
+        let span = times.iter().cloned().fold(f64::MIN, f64::max) - times[0];
+        let mut p = Pacer { speed: 10.0, bytes_per_s: None, first_time: None, last_time: None, offset_s: 0.0, bytes: 0, reset_after_s: 10.0 };
+        let last_due = units.iter().map(|u| p.due(u)).fold(0.0, f64::max);
+        eprintln!("{} units, {backwards} steps back, span {span:.2} s, last due {last_due:.3} s at 10x", units.len());
+        assert!((last_due - span / 10.0).abs() < 0.01, "{last_due} vs {}", span / 10.0);
     }
 }
