@@ -873,6 +873,8 @@ pub struct Settings {
     pub config: Config,
     pub window: Window,
     pub clock: Arc<dyn Clock>,
+    /// The model, loaded and checked before anything else was opened (None: record only).
+    pub predictor: Option<Box<dyn crate::predict::model::Predictor>>,
 }
 
 /// Runs until SIGTERM / SIGINT, then commits everything and returns.
@@ -881,6 +883,7 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
         config,
         window,
         clock,
+        predictor,
     } = settings;
     let store = store::spawn_writer(
         StoreSettings {
@@ -1020,7 +1023,7 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
         }
     }));
 
-    if config.serve.enabled {
+    if let Some(predictor) = predictor.filter(|_| config.serve.enabled) {
         // Issue 7: predict loop, HTTP server and Beast output (crate::predict::runner).
         let telemetry = Arc::new(crate::live::Telemetry::with_db_commit_latency(
             store.stats.commit_latency.clone(),
@@ -1028,6 +1031,7 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
         background.extend(
             crate::predict::runner::spawn(
                 &config.serve,
+                predictor,
                 shared.clone(),
                 store.sender.clone(),
                 config.metar.stale_after_s as f64,

@@ -49,8 +49,8 @@ pub struct Args {
     /// Latent samples per window (best of N); modes models use min(N, K) modes.
     #[arg(long, default_value_t = 5)]
     pub samples: usize,
-    /// Window stride in frames (the reference's `skip`).
-    #[arg(long, default_value_t = 1)]
+    /// Window stride in frames (the reference's `skip`), at least 1.
+    #[arg(long, default_value_t = 1, value_parser = parse_stride)]
     pub stride: usize,
     /// Base seed of the latent generator.
     #[arg(long, default_value_t = 0)]
@@ -153,7 +153,7 @@ fn eval_window(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, window: &[W
 
 /// Evaluates; the library form of the command (used by tests through the binary).
 pub fn evaluate(args: &Args, data: &std::path::Path) -> anyhow::Result<Report> {
-    let bytes = std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
+    let bytes = crate::predict::model::read_model_file(&args.model)?;
     let model = Model::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args.model.display()))?;
     let samples = match model.config().latent {
         LatentKind::Modes => args.samples.min(model.config().modes),
@@ -237,7 +237,7 @@ pub fn evaluate(args: &Args, data: &std::path::Path) -> anyhow::Result<Report> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(db) = &args.db {
-        let bytes = std::fs::read(&args.model).with_context(|| format!("reading {}", args.model.display()))?;
+        let bytes = crate::predict::model::read_model_file(&args.model)?;
         let model = Model::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args.model.display()))?;
         let report = db::evaluate(&model, args.model_id.as_deref(), db)?;
         println!("{}", serde_json::to_string(&report)?);
@@ -247,4 +247,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let report = evaluate(&args, data)?;
     println!("{}", serde_json::to_string(&report)?);
     Ok(())
+}
+
+fn parse_stride(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("the stride must be at least 1 frame".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("{s:?}: {e}")),
+    }
 }

@@ -56,7 +56,7 @@ pub struct Args {
     #[arg(long)]
     no_clock_sync_wait: bool,
     /// Status JSON file, replaced every half second ("" for none).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_optional_path)]
     status_file: Option<PathBuf>,
     /// Batch period of the database writer, milliseconds.
     #[arg(long)]
@@ -86,6 +86,11 @@ pub struct Args {
     /// Check the configuration, print it as the daemon sees it, and exit.
     #[arg(long)]
     check_config: bool,
+}
+
+/// A path, where "" (none) is a value too (clap's PathBuf parser refuses it).
+fn parse_optional_path(s: &str) -> Result<PathBuf, String> {
+    Ok(PathBuf::from(s))
 }
 
 fn parse_format(s: &str) -> Result<FormatChoice, String> {
@@ -185,11 +190,19 @@ fn effective_config(args: &Args) -> anyhow::Result<Config> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = effective_config(&args)?;
     let window = config.validate()?;
-    if config.serve.enabled {
+    // The model too is read and checked (size, magic, layout, CRC) before the database or
+    // the device is touched, and by --check-config.
+    let predictor = if config.serve.enabled {
         config.serve.validate()?;
-    }
+        Some(config.serve.predictor()?)
+    } else {
+        None
+    };
     if args.check_config {
         println!("{config:#?}");
+        if let Some(p) = &predictor {
+            println!("model: {} ({} samples per prediction)", p.id(), p.samples(config.serve.samples));
+        }
         return Ok(());
     }
     let clock: Arc<dyn Clock> = match &args.debug_clock {
@@ -208,5 +221,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         config,
         window,
         clock,
+        predictor,
     }))
 }

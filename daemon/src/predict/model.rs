@@ -20,6 +20,31 @@ pub type Track12 = [[f64; 3]; PRED_POINTS];
 pub static DEFAULT_MODEL: &[u8] = include_bytes!("../../../models/m4-all.tjq8");
 pub const DEFAULT_MODEL_ID: &str = "models/m4-all.tjq8";
 
+/// The largest model file read (the paper configuration is 2.1 MB, the M4 ones a third of
+/// a megabyte): a wrong path to a huge or sparse file is refused before it is read.
+pub const MAX_MODEL_BYTES: u64 = 16 << 20;
+
+/// Reads a model file, refusing what cannot be one (not a regular file, larger than
+/// [`MAX_MODEL_BYTES`]) before reading it; the format itself is checked by `Model::parse`.
+pub fn read_model_file(path: &std::path::Path) -> anyhow::Result<Vec<u8>> {
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| anyhow::anyhow!("model {}: {e}", path.display()))?;
+    let meta = file.metadata().map_err(|e| anyhow::anyhow!("model {}: {e}", path.display()))?;
+    anyhow::ensure!(meta.is_file(), "model {}: not a regular file", path.display());
+    anyhow::ensure!(
+        meta.len() <= MAX_MODEL_BYTES,
+        "model {}: {} bytes, more than any model file ({} MiB at most); is this the right file?",
+        path.display(),
+        meta.len(),
+        MAX_MODEL_BYTES >> 20
+    );
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    // `take`: a file that grows while read cannot get past the bound either.
+    file.take(MAX_MODEL_BYTES + 1).read_to_end(&mut bytes).map_err(|e| anyhow::anyhow!("model {}: {e}", path.display()))?;
+    anyhow::ensure!(bytes.len() as u64 <= MAX_MODEL_BYTES, "model {}: grew past {} MiB while read", path.display(), MAX_MODEL_BYTES >> 20);
+    Ok(bytes)
+}
+
 /// One agent of a scene: its 11 observed runway-frame points and the wind it flew in.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SceneAgent {
@@ -89,7 +114,7 @@ impl Int8Predictor {
     /// A model file named in the configuration. Its bytes live as long as the process
     /// (the model borrows them in place), so they are leaked once on purpose.
     pub fn from_file(path: &std::path::Path) -> anyhow::Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("reading model {}: {e}", path.display()))?;
+        let bytes = read_model_file(path)?;
         let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
         Self::new(bytes, path.display().to_string()).map_err(|e| anyhow::anyhow!("model {}: {e}", path.display()))
     }

@@ -158,13 +158,13 @@ async fn bind_with_retry(what: &'static str, addr: SocketAddr) -> tokio::net::Tc
 /// fails fast with a clear message); a busy port is retried in the background.
 pub async fn spawn(
     config: &ServeConfig,
+    predictor: Box<dyn Predictor>,
     shared: Arc<Shared>,
     store: mpsc::Sender<StoreCommand>,
     metar_stale_after_s: f64,
     telemetry: Arc<Telemetry>,
 ) -> anyhow::Result<Vec<tokio::task::JoinHandle<()>>> {
     let (http_addr, beast_addr) = config.validate()?;
-    let predictor = config.predictor()?;
     tracing::info!(model = predictor.id(), samples = config.samples, "predictor ready");
     let mut tasks = Vec::new();
     let now = shared.clock.now_unix();
