@@ -406,3 +406,59 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         live: agreement,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fix(address: u32, time: f64, x_m: f64) -> FixRow {
+        // KBTP's receiver, moving east along the runway a few metres a second.
+        FixRow {
+            time,
+            address,
+            non_icao: false,
+            lat: 40.777888,
+            lon: -79.949864 + x_m / 84_300.0,
+            alt_baro_ft: Some(2000),
+            alt_geom_ft: None,
+            gs_kt: None,
+            track_deg: None,
+            vert_rate_fpm: None,
+            on_ground: false,
+            source_kind: None,
+        }
+    }
+
+    /// The live loop closes the last fix's second at the next tick whatever the fix's phase
+    /// in its second; so must the offline schedule. (Today's failure under load: the offline
+    /// schedule stopped one tick short, so a last fix in the first 50 ms of its second left
+    /// that second out, and the live loop's last scene could not be rebuilt.)
+    #[test]
+    fn the_last_fix_second_is_closed_whatever_its_phase() {
+        for phase in [0.0, 0.001, 0.01, 0.049, 0.05, 0.5, 0.999] {
+            let fixes: Vec<FixRow> = (0..20).map(|k| fix(0xABCDEF, 1_797_493_300.0 + k as f64 + phase, 60.0 * k as f64)).collect();
+            let e = epochs(&fixes, &[]);
+            assert_eq!(e.len(), 1);
+            let track = &e[0].tracks[&0xABCDEF];
+            assert_eq!(track.keys().copied().collect::<Vec<_>>(), (1_797_493_300..1_797_493_320).collect::<Vec<_>>(), "phase {phase}");
+        }
+    }
+
+    /// A `stream_start` begins a fresh epoch: the tracks of one never hold the other's
+    /// points, and a gap across it is not filled (the live loop starts from empty state).
+    #[test]
+    fn stream_starts_split_the_fixes_into_epochs() {
+        let t0 = 1_797_493_300.0;
+        let mut fixes: Vec<FixRow> = (0..10).map(|k| fix(1, t0 + k as f64 + 0.3, 60.0 * k as f64)).collect();
+        fixes.extend((20..30).map(|k| fix(1, t0 + k as f64 + 0.3, 60.0 * k as f64)));
+        let e = epochs(&fixes, &[t0 + 0.3, t0 + 20.3]);
+        assert_eq!(e.len(), 2);
+        assert_eq!(e[0].tracks[&1].len(), 10);
+        assert_eq!(e[1].tracks[&1].len(), 10, "no gap fill across the restart");
+        assert_eq!(e[1].tracks[&1].keys().next(), Some(&(t0 as i64 + 20)));
+        // Without the events (an old database): one epoch, the 10 s gap filled.
+        let one = epochs(&fixes, &[]);
+        assert_eq!(one.len(), 1);
+        assert_eq!(one[0].tracks[&1].len(), 30);
+    }
+}
