@@ -4,7 +4,6 @@
 set -euo pipefail
 if ! command -v systemd-analyze >/dev/null 2>&1; then
     if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
-        apt-get install -y --no-install-recommends systemd >/dev/null || \
-            echo "systemd-analyze unavailable: the unit check will be skipped"
+        apt-get install -y --no-install-recommends systemd >/dev/null
     fi
 fi

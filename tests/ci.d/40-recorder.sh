@@ -4,8 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 if ! command -v systemd-analyze >/dev/null 2>&1; then
-    echo "systemd-analyze not installed: unit not verified"
-    exit 0
+    echo "systemd-analyze not installed (.ci/install.d/40-daemon.sh installs it): the unit cannot be verified"
+    exit 1
 fi
 cargo build -q -p trajaird --release
 tmp=$(mktemp -d)
