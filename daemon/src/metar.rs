@@ -50,8 +50,36 @@ fn parse_problem(report: &MetarReport) -> Option<String> {
     Some(text.join("; "))
 }
 
+/// Longest report kept: a METAR is a few hundred characters (FMH-1 caps a line at 80 in
+/// the teletype days, remarks included a real report stays under 512). Anything longer is
+/// not a report: it is stored cut at this length with a parse error, counted, and only the
+/// cut text is ever served (status, snapshot, SSE).
+pub const MAX_REPORT_BYTES: usize = 1024;
+
+/// `raw` cut to at most `MAX_REPORT_BYTES` on a character boundary.
+fn cut(raw: &str) -> &str {
+    let mut end = raw.len().min(MAX_REPORT_BYTES);
+    while !raw.is_char_boundary(end) {
+        end -= 1;
+    }
+    &raw[..end]
+}
+
 /// Builds the stored row for one report.
 pub fn to_row(raw: &str, station: &str, fetch_unix: f64) -> MetarRow {
+    if raw.len() > MAX_REPORT_BYTES {
+        return MetarRow {
+            fetch_time: fetch_unix,
+            station: station.to_string(),
+            raw: cut(raw).to_string(),
+            parse_error: Some(format!("report of {} bytes, longer than any METAR ({MAX_REPORT_BYTES}): stored cut, not parsed", raw.len())),
+            obs_time: None,
+            wind_dir_deg: None,
+            wind_speed_kt: None,
+            wind_gust_kt: None,
+            wind_variable: false,
+        };
+    }
     let report = trajair_core::metar::parse(raw.as_bytes());
     let (wind_dir_deg, wind_speed_kt, wind_gust_kt, wind_variable) = match report.wind {
         Wind::NotReported | Wind::Missing { .. } => (None, None, None, false),
@@ -100,6 +128,8 @@ pub struct MetarStats {
     pub timeouts: AtomicU64,
     pub transport_errors: AtomicU64,
     pub parse_errors: AtomicU64,
+    /// Of those, "reports" longer than [`MAX_REPORT_BYTES`] (stored cut).
+    pub too_long: AtomicU64,
     pub empty_bodies: AtomicU64,
     /// f64 bits of the newest observation (or fetch, if unparsed) time; 0 = none yet.
     pub latest_unix_bits: AtomicU64,
@@ -186,9 +216,12 @@ pub async fn poll(
                 Some(raw) => {
                     let fetched = clock.now_unix();
                     let row = to_row(raw, &station, fetched);
+                    if raw.len() > MAX_REPORT_BYTES {
+                        stats.too_long.fetch_add(1, Ordering::Relaxed);
+                    }
                     if let Some(e) = &row.parse_error {
                         stats.parse_errors.fetch_add(1, Ordering::Relaxed);
-                        tracing::warn!(raw, error = %e, "METAR did not parse; stored raw");
+                        tracing::warn!(raw = row.raw, error = %e, "METAR did not parse; stored raw");
                     } else {
                         tracing::info!(raw, "new METAR");
                     }
@@ -253,6 +286,22 @@ mod tests {
         assert_eq!((mps.station.as_str(), mps.wind_speed_kt), ("UUEE", Some(8)));
         let calm = to_row("KBTP 140053Z AUTO 00000KT 10SM CLR", "KBTP", FETCH);
         assert_eq!((calm.wind_dir_deg, calm.wind_speed_kt), (None, Some(0)));
+    }
+
+    #[test]
+    fn an_overlong_report_is_cut_counted_as_an_error_and_never_parsed() {
+        let huge = format!("KBTP 151953Z 27012G20KT {}", "RMK ".repeat(62_500));
+        assert!(huge.len() > 250_000);
+        let row = to_row(&huge, "KBTP", 1_700_000_000.0);
+        assert_eq!(row.raw.len(), MAX_REPORT_BYTES);
+        assert!(huge.starts_with(&row.raw));
+        assert!(row.parse_error.as_deref().unwrap().contains("longer than any METAR"));
+        assert_eq!((row.obs_time, row.wind_dir_deg), (None, None));
+        // Multi-byte text is cut on a character boundary.
+        let row = to_row(&"é".repeat(2000), "KBTP", 0.0);
+        assert!(row.raw.len() <= MAX_REPORT_BYTES && row.raw.chars().all(|c| c == 'é'));
+        // A report of normal length is parsed as before.
+        assert!(to_row("KBTP 151953Z 27012G20KT 10SM CLR 05/M03 A3012", "KBTP", 1_700_000_000.0).parse_error.is_none());
     }
 
     #[test]

@@ -784,6 +784,7 @@ pub fn status_json(shared: &Shared) -> serde_json::Value {
             "timeouts": r(&m.timeouts),
             "transport_errors": r(&m.transport_errors),
             "parse_errors": r(&m.parse_errors),
+            "too_long": r(&m.too_long),
             "empty_bodies": r(&m.empty_bodies),
             "age_s": metar_age,
             "latest_raw": shared.latest_metar.borrow().as_ref().map(|m| m.raw.clone()),

@@ -108,10 +108,13 @@ fn metar_500_hang_and_malformed_are_counted_and_never_fatal() {
         obs.minute()
     );
     let good = good.as_str();
+    // A 250 KB "report" (one line) is stored cut, counted, and never served whole.
+    let huge = format!("KBTP {}", "X".repeat(250_000));
     let server = MetarServer::start(vec![
         MetarReply::Status(500),
         MetarReply::Hang(Duration::from_secs(5)),
         MetarReply::Ok("<html>maintenance</html>\n".into()),
+        MetarReply::Ok(format!("{huge}\n")),
         MetarReply::Ok(format!("{good}\n")),
     ]);
     let cable = Cable::new(&dir);
@@ -123,12 +126,13 @@ fn metar_500_hang_and_malformed_are_counted_and_never_fatal() {
     let s = daemon.wait_for("all four replies", LONG, |s| {
         n(s, "metar.http_errors") >= 1
             && n(s, "metar.timeouts") >= 1
-            && n(s, "metar.parse_errors") >= 1
-            && n(s, "metar.reports_stored") >= 2
+            && n(s, "metar.parse_errors") >= 2
+            && n(s, "metar.reports_stored") >= 3
     });
+    assert_eq!(n(&s, "metar.too_long"), 1);
     assert_eq!(s["metar"]["latest_raw"], good);
     assert_eq!(s["metar"]["stale"], false, "report of the fetch time is fresh: {s:#}");
-    daemon.wait_for("the METAR rows", LONG, |s| n(s, "store.metar_committed") >= 2);
+    daemon.wait_for("the METAR rows", LONG, |s| n(s, "store.metar_committed") >= 3);
     assert!(daemon.alive());
     assert!(daemon.stop().success());
 
@@ -144,6 +148,7 @@ fn metar_500_hang_and_malformed_are_counted_and_never_fatal() {
         rows,
         vec![
             ("<html>maintenance</html>".to_string(), 0, None, None),
+            (huge[..1024].to_string(), 0, None, None),
             (good.to_string(), 1, Some(270), Some(20)),
         ]
     );
