@@ -102,6 +102,9 @@ pub struct InputConfig {
     /// First reopen delay after an unplug, milliseconds; doubles up to `reopen_max_ms`.
     pub reopen_min_ms: u64,
     pub reopen_max_ms: u64,
+    /// No byte for this long (unplugged, or a dongle gone quiet) makes the box "degraded":
+    /// `/healthz` answers 503 with the reason, `/metrics` and the page say so.
+    pub lost_after_s: u64,
 }
 
 impl Default for InputConfig {
@@ -117,6 +120,7 @@ impl Default for InputConfig {
             beast_options: "CdEfghiJ".into(),
             reopen_min_ms: 250,
             reopen_max_ms: 30_000,
+            lost_after_s: 60,
         }
     }
 }
@@ -217,6 +221,8 @@ pub enum ConfigError {
     BeastOption(char),
     #[error("input.reopen_min_ms must be >= 10 and <= reopen_max_ms")]
     Backoff,
+    #[error("input.lost_after_s must be between 1 and 86400 (got {0})")]
+    LostAfter(u64),
     #[error("input.format: a TCP source carries Beast; use format = \"beast\" or \"auto\"")]
     TcpFormat,
     #[error("metar.url {0:?} must start with http:// or https://")]
@@ -283,6 +289,9 @@ impl Config {
         }
         if input.reopen_min_ms < 10 || input.reopen_min_ms > input.reopen_max_ms {
             return Err(ConfigError::Backoff);
+        }
+        if !(1..=86_400).contains(&input.lost_after_s) {
+            return Err(ConfigError::LostAfter(input.lost_after_s));
         }
         let m = &self.metar;
         if m.enabled {

@@ -179,6 +179,47 @@ pub struct AccuracyReport {
     pub pending: u64,
 }
 
+/// Whether the box is doing its job, for `/healthz`, `/metrics` and the page's banner.
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct Health {
+    /// True when something a site must fix is wrong (the reasons say what).
+    pub degraded: bool,
+    pub reasons: Vec<String>,
+    /// The store refuses rows: the disk (or `store.max_bytes`) is full.
+    pub disk_full: bool,
+    /// Seconds since the input last delivered a byte (None: never yet).
+    pub input_silent_s: Option<f64>,
+    /// No byte from the input for longer than the configured limit.
+    pub input_lost: bool,
+}
+
+impl Health {
+    /// `last_read_unix`: the last time the input delivered bytes (None: never); `started`:
+    /// when the daemon started (an input silent since then counts from there).
+    pub fn assess(now: f64, started: f64, last_read_unix: Option<f64>, connected: bool, disk_full: bool, lost_after_s: f64) -> Health {
+        let silent = now - last_read_unix.unwrap_or(started);
+        let input_lost = silent > lost_after_s;
+        let mut reasons = Vec::new();
+        if disk_full {
+            reasons.push("store full: new rows are being dropped (free disk space or raise store.max_bytes)".to_string());
+        }
+        if input_lost {
+            reasons.push(format!(
+                "input lost: no byte for {silent:.0} s ({}; limit input.lost_after_s = {lost_after_s:.0})",
+                if connected { "connected but silent" } else { "not connected" }
+            ));
+        }
+        Health { degraded: !reasons.is_empty(), reasons, disk_full, input_silent_s: last_read_unix.map(|t| (now - t).max(0.0)), input_lost }
+    }
+}
+
+/// Where the HTTP server and the predict loop read the box's health from (implemented by the
+/// task wiring, which owns the input and store counters).
+pub trait HealthSource: Send + Sync {
+    /// The health now (on the daemon's clock).
+    fn health(&self) -> Health;
+}
+
 /// The whole live picture, rebuilt and published once a second.
 #[derive(Debug, Clone, Serialize)]
 pub struct Snapshot {
@@ -196,6 +237,8 @@ pub struct Snapshot {
     pub accuracy: AccuracyReport,
     /// Aircraft older than this (s) are shown as stale by the page.
     pub stale_after_s: f64,
+    /// Disk and input state at this snapshot (the page's banner).
+    pub health: Health,
 }
 
 impl Snapshot {
@@ -212,6 +255,7 @@ impl Snapshot {
             wind: WindState::missing(),
             accuracy: AccuracyReport::default(),
             stale_after_s: 15.0,
+            health: Health::default(),
         }
     }
 }
@@ -233,6 +277,11 @@ impl Publisher {
     /// Replaces the shared snapshot; never blocks, even with no reader left.
     pub fn publish(&self, snapshot: Snapshot) {
         self.tx.send_replace(Arc::new(snapshot));
+    }
+
+    #[cfg(test)]
+    pub fn latest(&self) -> Arc<Snapshot> {
+        self.tx.borrow().clone()
     }
 }
 
@@ -471,6 +520,20 @@ pub(crate) mod tests {
         assert_eq!(at(0.005), 3);
         assert_eq!(at(10.0), 3);
         assert!((r.sum_s - 42.0032).abs() < 1e-6, "{}", r.sum_s);
+    }
+
+    #[test]
+    fn health_is_degraded_by_a_full_store_or_a_silent_input_and_says_why() {
+        let ok = Health::assess(1000.0, 0.0, Some(995.0), true, false, 60.0);
+        assert!(!ok.degraded && ok.reasons.is_empty());
+        assert_eq!(ok.input_silent_s, Some(5.0));
+        let full = Health::assess(1000.0, 0.0, Some(999.0), true, true, 60.0);
+        assert!(full.degraded && full.disk_full && full.reasons[0].contains("store full"));
+        let lost = Health::assess(1000.0, 0.0, Some(900.0), false, false, 60.0);
+        assert!(lost.degraded && lost.input_lost && lost.reasons[0].contains("not connected"), "{lost:?}");
+        // Never a byte: counted from the start of the daemon.
+        assert!(!Health::assess(30.0, 0.0, None, false, false, 60.0).degraded);
+        assert!(Health::assess(61.0, 0.0, None, false, false, 60.0).input_lost);
     }
 
     #[test]

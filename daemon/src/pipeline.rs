@@ -125,6 +125,28 @@ pub struct IngestStats {
     pub tracker: Mutex<tracks::TrackStats>,
 }
 
+/// The box's health from the input's and the store's own counters.
+pub struct HealthProbe {
+    pub clock: Arc<dyn Clock>,
+    pub input: Arc<InputStats>,
+    pub store: Arc<StoreStats>,
+    pub started_unix: f64,
+    pub lost_after_s: f64,
+}
+
+impl crate::live::HealthSource for HealthProbe {
+    fn health(&self) -> crate::live::Health {
+        crate::live::Health::assess(
+            self.clock.now_unix(),
+            self.started_unix,
+            self.input.last_read_unix(),
+            self.input.connected.load(Ordering::Relaxed),
+            self.store.disk_full.load(Ordering::Relaxed),
+            self.lost_after_s,
+        )
+    }
+}
+
 /// The read-only view of the running daemon.
 pub struct Shared {
     pub input: Arc<InputStats>,
@@ -140,6 +162,7 @@ pub struct Shared {
     pub metar_stale_after_s: u64,
     pub started_unix: f64,
     pub source: String,
+    pub health: Arc<HealthProbe>,
 }
 
 fn stored_kind(kind: FrameKind) -> StoredKind {
@@ -713,10 +736,12 @@ pub fn status_json(shared: &Shared) -> serde_json::Value {
         .iter()
         .map(|k| (k.name().to_string(), json!(framer.count(*k))))
         .collect();
+    let health = crate::live::HealthSource::health(shared.health.as_ref());
     json!({
         "now": now,
         "uptime_s": now - shared.started_unix,
         "source": shared.source,
+        "health": health,
         "input": {
             "connected": i.connected.load(Ordering::Relaxed),
             "connects": r(&i.connects),
@@ -918,8 +943,9 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
     // (a skip is counted and makes the live picture differ from `eval --db`).
     let (frames_tx, _) = broadcast::channel(16 * 1024);
     let (metar_tx, metar_rx) = watch::channel(None);
+    let input_stats = Arc::new(InputStats::default());
     let shared = Arc::new(Shared {
-        input: Arc::new(InputStats::default()),
+        input: input_stats.clone(),
         ingest: Arc::new(IngestStats::default()),
         store: store.stats.clone(),
         metar: Arc::new(MetarStats::default()),
@@ -932,6 +958,13 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
         metar_stale_after_s: config.metar.stale_after_s,
         started_unix: clock.now_unix(),
         source: source.describe(),
+        health: Arc::new(HealthProbe {
+            clock: clock.clone(),
+            input: input_stats.clone(),
+            store: store.stats.clone(),
+            started_unix: clock.now_unix(),
+            lost_after_s: config.input.lost_after_s as f64,
+        }),
     });
 
     // The window's state before the first byte is read, so the first frames are recorded
@@ -1006,12 +1039,20 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
     background.push(tokio::spawn(async move {
         let watchdog = sd_notify::watchdog_enabled();
         let mut last_ticks = 0u64;
+        let mut last_status_warning = None;
         let mut interval = tokio::time::interval(Duration::from_millis(500));
         loop {
             interval.tick().await;
             if let Some(path) = &status_file {
-                if let Err(error) = write_atomically(path, &status_json(&status_shared)) {
-                    tracing::debug!(%error, path = %path.display(), "cannot write the status file");
+                match write_atomically(path, &status_json(&status_shared)) {
+                    // A warning, once a minute while it lasts: monitoring that reads the file
+                    // would otherwise see a frozen status and no reason.
+                    Err(error) if last_status_warning.is_none_or(|t: std::time::Instant| t.elapsed() >= Duration::from_secs(60)) => {
+                        tracing::warn!(%error, path = %path.display(), "cannot write the status file");
+                        last_status_warning = Some(std::time::Instant::now());
+                    }
+                    Err(_) => {}
+                    Ok(()) => last_status_warning = None,
                 }
             }
             // Pet the watchdog only while the writer thread keeps taking ticks: a wedged

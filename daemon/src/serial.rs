@@ -128,6 +128,16 @@ pub struct InputStats {
     pub bytes: AtomicU64,
     pub reads: AtomicU64,
     pub init_bytes_sent: AtomicU64,
+    /// f64 bits of the stamp of the last read that delivered bytes; 0 = none yet.
+    pub last_read_unix_bits: AtomicU64,
+}
+
+impl InputStats {
+    /// The stamp of the last read that delivered bytes.
+    pub fn last_read_unix(&self) -> Option<f64> {
+        let t = f64::from_bits(self.last_read_unix_bits.load(Ordering::Relaxed));
+        (t != 0.0).then_some(t)
+    }
 }
 
 const READ_BUFFER: usize = 64 * 1024;
@@ -234,8 +244,10 @@ pub async fn run_source(
                 Ok(n) => {
                     stats.bytes.fetch_add(n as u64, Ordering::Relaxed);
                     stats.reads.fetch_add(1, Ordering::Relaxed);
+                    let rx_time = stamper.stamp();
+                    stats.last_read_unix_bits.store(rx_time.to_bits(), Ordering::Relaxed);
                     let event = InputEvent::Data {
-                        rx_time: stamper.stamp(),
+                        rx_time,
                         bytes: buffer[..n].to_vec(),
                     };
                     if events.send(event).await.is_err() {

@@ -43,7 +43,9 @@ fn pty_closed_and_reopened_mid_stream_loses_nothing() {
     std::fs::write(&second, &stream[cut..]).unwrap();
 
     let cable = Cable::new(&dir);
-    let daemon = Daemon::start(&dir, &cable.dongle, &["--format", "beast"]);
+    let http = free_port();
+    let http_arg = format!("127.0.0.1:{http}");
+    let daemon = Daemon::start(&dir, &cable.dongle, &["--format", "beast", "--input-lost-after", "2", "--http", &http_arg, "--beast-out", ""]);
     connected(&daemon, 1);
     replay(&first, &cable.replay_tty, &["--speed", "0"]);
     daemon.wait_for("the first half", LONG, |s| n(s, "store.frames_committed") >= 2000);
@@ -54,10 +56,22 @@ fn pty_closed_and_reopened_mid_stream_loses_nothing() {
     });
     // While unplugged the device node is gone: reopen attempts fail and are counted.
     daemon.wait_for("failed reopens", LONG, |s| n(s, "input.open_failures") >= 1);
+    // Past input.lost_after_s the box says it is degraded: status, /healthz, /metrics.
+    let s = daemon.wait_for("input lost", LONG, |s| s["health"]["input_lost"] == true);
+    assert_eq!(s["health"]["degraded"], true);
+    assert!(s["health"]["reasons"][0].as_str().unwrap().contains("input lost"), "{s:#}");
+    let (status, body) = http_get(http, "/healthz").expect("/healthz");
+    assert_eq!(status, 503, "{body}");
+    assert!(body.contains("degraded: input lost") && body.contains("not connected"), "{body}");
+    assert_eq!(metric(http, "trajaird_input_lost"), 1.0);
+    assert_eq!(metric(http, "trajaird_degraded"), 1.0);
     cable.replug();
     connected(&daemon, 2);
     replay(&second, &cable.replay_tty, &["--speed", "0"]);
     daemon.wait_for("everything", LONG, |s| n(s, "store.frames_committed") >= 4000);
+    daemon.wait_for("health back", LONG, |s| s["health"]["degraded"] == false);
+    let (status, body) = http_get(http, "/healthz").expect("/healthz");
+    assert_eq!(status, 200, "{body}");
     assert!(daemon.log_text().contains("input lost; reopening with backoff"));
     assert!(daemon.stop().success());
 
@@ -162,10 +176,12 @@ fn full_database_keeps_running_says_so_and_keeps_what_was_committed() {
     let capture = dir.join("many.beast");
     std::fs::write(&capture, synthetic_beast(20_000, 3)).unwrap();
     let cable = Cable::new(&dir);
+    let http = free_port();
+    let http_arg = format!("127.0.0.1:{http}");
     let mut daemon = Daemon::start(
         &dir,
         &cable.dongle,
-        &["--format", "beast", "--max-db-bytes", "600000"],
+        &["--format", "beast", "--max-db-bytes", "600000", "--http", &http_arg, "--beast-out", ""],
     );
     connected(&daemon, 1);
     replay(&small, &cable.replay_tty, &["--speed", "0"]);
@@ -178,6 +194,16 @@ fn full_database_keeps_running_says_so_and_keeps_what_was_committed() {
     assert!(n(&s, "store.rows_dropped_full") > 0);
     assert!(n(&s, "store.frames_committed") >= 1000);
     assert!(daemon.log_text().contains("database is full"));
+    // Monitoring sees it: /healthz is 503 with the reason, /metrics has the flag, and the
+    // snapshot the page draws carries the banner's text.
+    assert_eq!(s["health"]["disk_full"], true, "{s:#}");
+    let (status, body) = http_get(http, "/healthz").expect("/healthz");
+    assert_eq!(status, 503, "{body}");
+    assert!(body.contains("degraded: store full"), "{body}");
+    assert_eq!(metric(http, "trajaird_store_disk_full"), 1.0);
+    let snap = get_json(http, "/api/snapshot").expect("/api/snapshot");
+    assert_eq!(snap["health"]["degraded"], true);
+    assert!(snap["health"]["reasons"][0].as_str().unwrap().contains("store full"));
     // Still alive and still reading: more input is counted, not fatal.
     replay(&capture, &cable.replay_tty, &["--speed", "0"]);
     daemon.wait_for("more drops", LONG, |s| {

@@ -197,6 +197,15 @@ function fillTables(snap, drawn) {
   }
 }
 
+// The box's own state: a full store or a lost input is something the site must fix.
+function showHealth(h) {
+  const el = document.getElementById("health");
+  const degraded = !!(h && h.degraded);
+  el.hidden = !degraded;
+  document.body.dataset.degraded = degraded ? "1" : "0";
+  el.textContent = degraded ? "Degraded: " + h.reasons.join("; ") : "";
+}
+
 let lastOk = 0;
 async function refresh() {
   try {
@@ -210,6 +219,7 @@ async function refresh() {
     const st = document.getElementById("status");
     st.textContent = "model " + (snap.model_id || "none") + ", snapshot " + snap.seq + ", " + drawn.aircraftDrawn + " aircraft, " + drawn.predictionsDrawn + " predicted" + (age > 5 ? " (snapshot " + fmtAge(age) + " old)" : "");
     st.className = age > 5 ? "stale" : "";
+    showHealth(snap.health);
   } catch (e) {
     const st = document.getElementById("status");
     st.textContent = "daemon unreachable (" + e.message + ")" + (lastOk ? ", last update " + fmtAge((Date.now() - lastOk) / 1000) + " ago" : "");

@@ -49,6 +49,10 @@ pub struct Args {
     /// Do not poll METAR.
     #[arg(long)]
     no_metar: bool,
+    /// Seconds without a byte from the input before the box reports itself degraded
+    /// (input.lost_after_s).
+    #[arg(long)]
+    input_lost_after: Option<u64>,
     /// Record around the clock (ignore the collection window).
     #[arg(long)]
     no_window: bool,
@@ -153,6 +157,9 @@ fn effective_config(args: &Args) -> anyhow::Result<Config> {
     }
     if args.no_metar {
         config.metar.enabled = false;
+    }
+    if let Some(s) = args.input_lost_after {
+        config.input.lost_after_s = s;
     }
     if args.no_window {
         config.window.enabled = false;

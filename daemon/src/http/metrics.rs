@@ -5,7 +5,7 @@
 //! plus samples; the `prometheus` crate would add a second registry (and protobuf) for
 //! nothing. Names use the `trajaird_` prefix and readsb's suffixes where the meaning matches
 //! (daemon.md section 1.6); counters end in `_total`, latencies are histograms in seconds.
-use crate::live::{FrameType, HistogramReading, Snapshot, Telemetry, WindStatus};
+use crate::live::{FrameType, Health, HistogramReading, Snapshot, Telemetry, WindStatus};
 use std::fmt::Write;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -61,8 +61,12 @@ fn escape_label(v: &str) -> String {
     v.replace('\\', "\\\\").replace('"', "\\\"").replace('\n', "\\n")
 }
 
-pub fn render(t: &Telemetry, snap: &Snapshot, now: f64) -> String {
+pub fn render(t: &Telemetry, snap: &Snapshot, health: &Health, now: f64) -> String {
     let mut o = Out(String::with_capacity(8192));
+    o.gauge("trajaird_degraded", "1 while /healthz reports degraded (store full or input lost).", health.degraded as u8 as f64);
+    o.gauge("trajaird_store_disk_full", "1 while the store refuses rows because the disk or store.max_bytes is full.", health.disk_full as u8 as f64);
+    o.gauge("trajaird_input_lost", "1 while the input has sent nothing for longer than input.lost_after_s.", health.input_lost as u8 as f64);
+    o.gauge("trajaird_input_silent_seconds", "Seconds since the input last delivered a byte (NaN before the first).", health.input_silent_s.unwrap_or(f64::NAN));
     o.head("trajaird_frames_total", "counter", "Frames received from the input, by type.");
     for kind in FrameType::ALL {
         o.sample("trajaird_frames_total", &format!("type=\"{}\"", kind.label()), t.frames_of(kind) as f64);

@@ -10,8 +10,9 @@
 //!   tracks), `/api/accuracy` (live ADE/FDE per hour and day), `/api/stream` (server-sent
 //!   events: one `snapshot` event per published snapshot).
 //! - `/metrics`: Prometheus text exposition format 0.0.4 ([`metrics`]).
-//! - `/healthz`: 200 while the pipeline publishes, 503 once its snapshot is older than
-//!   [`HEALTHY_SNAPSHOT_AGE_S`].
+//! - `/healthz`: 200 while the pipeline publishes and the box is healthy; 503 with the
+//!   reason once its snapshot is older than [`HEALTHY_SNAPSHOT_AGE_S`], while the store is
+//!   full, or while the input has been silent past `input.lost_after_s` (degraded).
 //!
 //! Every handler reads the shared [`crate::live`] snapshot or telemetry; none can write or
 //! block the pipeline. Unknown paths are 404, other methods 405 (axum's routing).
@@ -73,6 +74,8 @@ pub struct AppState {
     pub telemetry: Arc<Telemetry>,
     pub stats: Arc<stats::StatsHistory>,
     pub site: Arc<SiteInfo>,
+    /// Disk and input health (None: not known here, e.g. in unit tests of the routes).
+    pub health: Option<Arc<dyn crate::live::HealthSource>>,
 }
 
 /// Which `Host` headers the server answers (DNS rebinding: a hostile name resolving to the
@@ -148,7 +151,16 @@ async fn guard(
 impl AppState {
     pub fn new(live: Subscriber, telemetry: Arc<Telemetry>, site: SiteInfo) -> Self {
         let stats = Arc::new(stats::StatsHistory::new(unix_now(), &telemetry));
-        AppState { live, telemetry, stats, site: Arc::new(site) }
+        AppState { live, telemetry, stats, site: Arc::new(site), health: None }
+    }
+
+    pub fn with_health(mut self, health: Arc<dyn crate::live::HealthSource>) -> Self {
+        self.health = Some(health);
+        self
+    }
+
+    fn health(&self) -> crate::live::Health {
+        self.health.as_ref().map(|h| h.health()).unwrap_or_default()
     }
     fn snapshot(&self) -> Arc<Snapshot> {
         self.telemetry.http_requests.fetch_add(1, Ordering::Relaxed);
@@ -276,21 +288,26 @@ async fn api_stream(State(s): State<AppState>) -> Sse<impl Stream<Item = Result<
 
 async fn metrics_text(State(s): State<AppState>) -> Response {
     let snap = s.snapshot();
-    with_type(metrics::render(&s.telemetry, &snap, unix_now()), metrics::CONTENT_TYPE)
+    let now = unix_now();
+    with_type(metrics::render(&s.telemetry, &snap, &s.health(), now), metrics::CONTENT_TYPE)
 }
 
 async fn healthz(State(s): State<AppState>) -> Response {
     let snap = s.snapshot();
-    let age = unix_now() - snap.now;
-    if snap.seq > 0 && age <= HEALTHY_SNAPSHOT_AGE_S {
-        (StatusCode::OK, format!("ok: snapshot {} is {:.1} s old\n", snap.seq, age)).into_response()
-    } else {
-        (
+    let now = unix_now();
+    let age = now - snap.now;
+    if !(snap.seq > 0 && age <= HEALTHY_SNAPSHOT_AGE_S) {
+        return (
             StatusCode::SERVICE_UNAVAILABLE,
             format!("stale: snapshot {} is {:.1} s old (limit {HEALTHY_SNAPSHOT_AGE_S} s)\n", snap.seq, age),
         )
-            .into_response()
+            .into_response();
     }
+    let health = s.health();
+    if health.degraded {
+        return (StatusCode::SERVICE_UNAVAILABLE, format!("degraded: {}\n", health.reasons.join("; "))).into_response();
+    }
+    (StatusCode::OK, format!("ok: snapshot {} is {:.1} s old\n", snap.seq, age)).into_response()
 }
 
 #[cfg(test)]

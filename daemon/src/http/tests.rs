@@ -196,6 +196,12 @@ async fn silent_connections_are_closed_and_the_cap_keeps_room_for_real_requests(
     assert_eq!(status, 200);
 }
 
+impl Server {
+    fn publisher_snapshot(&self) -> Snapshot {
+        (*self.publisher.latest()).clone()
+    }
+}
+
 impl Drop for Server {
     fn drop(&mut self) {
         if let Some(s) = self.stop.take() {
@@ -691,4 +697,14 @@ async fn browser_draws_known_aircraft_and_their_predicted_tracks() {
     assert!(dom.contains("from 250° at 9 kt"), "wind shown");
     let bytes = std::fs::read(&png).expect("screenshot written");
     assert!(bytes.len() > 10_000 && bytes.starts_with(b"\x89PNG"), "screenshot is a real PNG");
+    assert_eq!(dom_count(&dom, "data-degraded"), 0, "no banner on a healthy box");
+    // A degraded box shows the banner with its reasons.
+    let mut sick = server.publisher_snapshot();
+    sick.seq += 1;
+    sick.health = crate::live::Health::assess(now, now - 600.0, Some(now - 300.0), false, true, 60.0);
+    server.publisher.publish(sick);
+    let png = artifact_dir().join("page-degraded.png");
+    let dom = load_page(format!("http://{}/", server.addr), png).await;
+    assert_eq!(dom_count(&dom, "data-degraded"), 1, "{dom}");
+    assert!(dom.contains("Degraded: store full") && dom.contains("input lost"), "banner text: {dom}");
 }

@@ -567,6 +567,7 @@ impl LivePipeline {
             wind: self.wind_state(now),
             accuracy: self.accuracy.report(self.pending.len() as u64),
             stale_after_s: self.config.aircraft_stale_after_s,
+            health: crate::live::Health::default(),
         }
     }
 }

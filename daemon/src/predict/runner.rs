@@ -170,7 +170,7 @@ pub async fn spawn(
     let now = shared.clock.now_unix();
     let (publisher, subscriber) = live::channel(now);
     if let Some(addr) = http_addr {
-        let state = AppState::new(subscriber.clone(), telemetry.clone(), SiteInfo::default());
+        let state = AppState::new(subscriber.clone(), telemetry.clone(), SiteInfo::default()).with_health(shared.health.clone());
         let hosts = http::HostPolicy::new(&config.allowed_hosts);
         let limits = http::connections::Limits {
             max_connections: config.http_max_connections,
@@ -253,7 +253,9 @@ async fn predict_task(
                     store_gauge.store((store.max_capacity() - store.capacity()) as u64, Ordering::Relaxed);
                     frames_gauge.store(frames.len() as u64, Ordering::Relaxed);
                     beast_gauge.store(hub.clients() as u64, Ordering::Relaxed);
-                    let snapshot = pipeline.snapshot(shared.clock.now_unix(), Instant::now());
+                    let now = shared.clock.now_unix();
+                    let mut snapshot = pipeline.snapshot(now, Instant::now());
+                    snapshot.health = crate::live::HealthSource::health(shared.health.as_ref());
                     publisher.publish(snapshot);
                 }
             },
