@@ -19,7 +19,8 @@ windows with that many agents) as best of 5 samples, each on one thread:
     batched, encoder (TCN, wind, GAT) once per scene, decoder for 5 z, `torch.no_grad()`.
 (c) **Rust int8** -- `core-nostd/examples/bench_scene.rs` on the int8 export of the same
     weights: encoder once, decoder 5 times, one run per matrix path this CPU has (AVX2,
-    AVX-VNNI, AVX-512 VNNI; the portable path with --portable).
+    AVX-VNNI, AVX-512 VNNI, NEON, NEON + sdot, each when the CPU has it; the portable path
+    with --portable).
 
 Before timing, (a) is checked against trajair_train's model on the first scene (same z):
 both must give the same positions (max difference asserted below 1e-4 km), which proves
@@ -54,7 +55,7 @@ from trajair_train.data import load_windows  # noqa: E402
 from trajair_train.metrics import pad_windows  # noqa: E402
 from trajair_train.model import CONFIGS, build  # noqa: E402
 
-RUST_PATHS = ["avx2", "avx-vnni", "avx512-vnni"]
+RUST_PATHS = ["avx2", "avx-vnni", "avx512-vnni", "neon", "neon-dot"]
 
 
 def pick_scenes(windows, counts):
@@ -162,10 +163,13 @@ def main():
     exe = os.path.join(ROOT, "target", "release", "examples", "bench_scene")
     rust = {}
     for p in (["portable"] if args.portable else []) + RUST_PATHS:
-        out = subprocess.run([exe, q8, scene_file, str(args.reps * 4), p], cwd=ROOT, check=True, capture_output=True, text=True).stdout
-        rows = [json.loads(line) for line in out.splitlines()]
-        if rows and rows[0]["path"].lower().replace("_", "-") != "portable" or p == "portable":
-            rust[rows[0]["path"]] = rows  # a path this CPU lacks reports Portable: skipped
+        run = subprocess.run([exe, q8, scene_file, str(args.reps * 4), p], cwd=ROOT, capture_output=True, text=True)
+        if run.returncode == 3:  # bench_scene refuses a path this CPU lacks
+            print(f"Rust path {p}: not run ({run.stderr.strip()})")
+            continue
+        run.check_returncode()
+        rows = [json.loads(line) for line in run.stdout.splitlines()]
+        rust[rows[0]["path"]] = rows
 
     load = os.getloadavg()
     print(

@@ -1,8 +1,8 @@
 //! Inference benchmark (criterion): one scene of 1, 3 and 5 agents, best of 5 (TCN + wind +
 //! GAT once, decoder 5 times), for the `paper` configuration and the small one, on every
-//! matrix path the CPU has: portable, AVX2, AVX-VNNI, AVX-512 VNNI (results are
-//! bit-identical; checked here before timing). Weights are random (the speed does not
-//! depend on them).
+//! matrix path the CPU has: portable, AVX2, AVX-VNNI, AVX-512 VNNI, NEON, NEON + `sdot`
+//! (results are bit-identical; checked here before timing; the paths not run are listed
+//! on stderr). Weights are random (the speed does not depend on them).
 //!
 //! `cargo bench -p trajair-core --features std --bench inference`
 #[allow(dead_code, clippy::all)]
@@ -10,7 +10,7 @@
 mod common;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use trajair_core::kernels::gemm::{force_path, path_available, Path};
+use trajair_core::kernels::gemm::{force_path, Path};
 use trajair_core::model::{AgentInput, AgentPrediction, Latent, Model, Scratch, ZGenerator};
 
 fn model_bytes(fam: common::Family) -> Vec<u8> {
@@ -45,7 +45,7 @@ fn bench(c: &mut Criterion) {
     small.mlp = 16;
     let configs = [("paper", model_bytes(common::Family::paper())), ("small", model_bytes(small))];
     // every matrix path this CPU has (each tier is detected at run time)
-    let paths: Vec<Path> = [Path::Portable, Path::Avx2, Path::AvxVnni, Path::Avx512Vnni].into_iter().filter(|&p| path_available(p)).collect();
+    let paths: Vec<Path> = common::paths_to_run("inference bench");
     let mut rng = common::Rng::new(8);
     let mut s: Box<Scratch<8>> = Box::new(Scratch::new());
     let mut out = [AgentPrediction::default(); 8];
@@ -60,7 +60,7 @@ fn bench(c: &mut Criterion) {
             // bit-identical across paths
             let mut first: Option<[AgentPrediction; 8]> = None;
             for &p in &paths {
-                force_path(Some(p));
+                force_path(Some(p)).unwrap();
                 best_of_5(&model, &scene, &mut s, &mut out);
                 match &first {
                     None => first = Some(out),
@@ -68,14 +68,14 @@ fn bench(c: &mut Criterion) {
                 }
             }
             for &p in &paths {
-                force_path(Some(p));
+                force_path(Some(p)).unwrap();
                 group.bench_with_input(BenchmarkId::new(format!("{name}/{p:?}"), agents), &agents, |b, _| {
                     b.iter(|| best_of_5(&model, &scene, &mut s, &mut out))
                 });
             }
         }
     }
-    force_path(None);
+    force_path(None).unwrap();
     group.finish();
 }
 

@@ -2,25 +2,36 @@
 //! int8 model on given inputs, for `bench/inference_vs_pytorch.py` (which times the PyTorch
 //! model on the same inputs in the same run). Prints one JSON line per scene.
 //!
-//! `cargo run --release -p trajair-core --features std --example bench_scene -- MODEL SCENES.json REPS [portable|avx2|avx-vnni|avx512-vnni]`
+//! `cargo run --release -p trajair-core --features std --example bench_scene -- MODEL SCENES.json REPS [portable|avx2|avx-vnni|avx512-vnni|neon|neon-dot]`
 //! SCENES.json: `[{"obs": [[[x,y,z] x11] per agent], "wind": [[[wx,wy] x11] per agent]}, ...]`
 use std::time::Instant;
 
-use trajair_core::kernels::gemm::{best_path, force_path, path_available, Path};
+use trajair_core::kernels::gemm::{best_path, force_path, Path};
 use trajair_core::model::{AgentInput, AgentPrediction, LatentKind, Model, Scratch, ZGenerator};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 4 {
-        eprintln!("usage: bench_scene MODEL SCENES.json REPS [portable|avx2|avx-vnni|avx512-vnni]");
+        eprintln!("usage: bench_scene MODEL SCENES.json REPS [portable|avx2|avx-vnni|avx512-vnni|neon|neon-dot]");
         std::process::exit(2);
     }
-    match args.get(4).map(String::as_str) {
-        Some("portable") => force_path(Some(Path::Portable)),
-        Some("avx2") => force_path(Some(Path::Avx2)),
-        Some("avx-vnni") => force_path(Some(Path::AvxVnni)),
-        Some("avx512-vnni") => force_path(Some(Path::Avx512Vnni)),
-        _ => {}
+    let forced = match args.get(4).map(String::as_str) {
+        Some("portable") => Some(Path::Portable),
+        Some("avx2") => Some(Path::Avx2),
+        Some("avx-vnni") => Some(Path::AvxVnni),
+        Some("avx512-vnni") => Some(Path::Avx512Vnni),
+        Some("neon") => Some(Path::Neon),
+        Some("neon-dot") => Some(Path::NeonDot),
+        Some(other) => {
+            eprintln!("bench_scene: unknown path {other}");
+            std::process::exit(2);
+        }
+        None => None,
+    };
+    if let Err(e) = force_path(forced) {
+        // not run as another path under this one's name
+        eprintln!("bench_scene: {e}");
+        std::process::exit(3);
     }
     let bytes = std::fs::read(&args[1]).expect("model file");
     let model = Model::parse(&bytes).unwrap_or_else(|e| panic!("{}: {e}", args[1]));
@@ -69,8 +80,7 @@ fn main() {
             "{{\"agents\": {}, \"samples\": {}, \"path\": \"{:?}\", \"min_ms\": {:.4}, \"median_ms\": {:.4}, \"reps\": {}}}",
             agents.len(),
             samples,
-            // a forced path this CPU lacks runs the portable one
-            if path_available(best_path()) { best_path() } else { Path::Portable },
+            best_path(),
             times[0],
             times[times.len() / 2],
             reps

@@ -92,7 +92,7 @@ fn row_kernels_equal_the_scalar_formulas() {
         _ => (rng.next_u64() % 200_001) as i32 - 100_000,
     };
     for forced in [None, Some(Path::Portable)] {
-        force_path(forced);
+        force_path(forced).unwrap();
         for _ in 0..300 {
             let ch = 1 + rng.below(300);
             let n = ch * rng.below(4) + rng.below(ch);
@@ -128,5 +128,5 @@ fn row_kernels_equal_the_scalar_formulas() {
             assert_eq!(got, want, "relu_requant_add_rows ch {ch} zp {zp} {forced:?}");
         }
     }
-    force_path(None);
+    force_path(None).unwrap();
 }

@@ -1,13 +1,15 @@
-//! End to end, every matrix path this CPU has (portable, AVX2, AVX-VNNI, AVX-512 VNNI;
-//! with the AVX2 row kernels of the requantisation whenever a SIMD path is active) gives
-//! the same predictions bit for bit on the shipped models (`models/paper-7days1.tjq8`, the
-//! paper configuration, and `models/m4-all.tjq8`, the default) for scenes of 1 to 8
-//! agents, each with 5 latent samples or modes. The Cortex-M4 path is compared with the
-//! host's output by `tests/ci.d/30-firmware-predict.sh`.
+//! End to end, every matrix path this build and CPU can run (portable; x86 AVX2, AVX-VNNI,
+//! AVX-512 VNNI; AArch64 NEON, NEON + `sdot`; with the SIMD row kernels of the
+//! requantisation whenever a SIMD path is active, and the `sdot` / `vpdpbusd` code form of
+//! the TCN convolutions on the paths that have it) gives the same predictions bit for bit
+//! on the shipped models (`models/paper-7days1.tjq8`, the paper configuration, and
+//! `models/m4-all.tjq8`, the default) for scenes of 1 to 8 agents, each with 5 latent
+//! samples or modes. Paths this CPU lacks are reported as not run. The Cortex-M4 path is
+//! compared with the host's output by `tests/ci.d/30-firmware-predict.sh`.
 //!
 //! One test in this binary: it switches the process-wide path with `force_path`.
 mod common;
-use trajair_core::kernels::gemm::{force_path, path_available, Path};
+use trajair_core::kernels::gemm::{best_path, force_path, Path};
 use trajair_core::model::{AgentPrediction, Latent, LatentKind, Model, Scratch, ZGenerator};
 
 fn predict(model: &Model<'_>, scene: &[trajair_core::model::AgentInput], s: &mut Scratch<8>) -> Vec<AgentPrediction> {
@@ -33,7 +35,8 @@ fn predict(model: &Model<'_>, scene: &[trajair_core::model::AgentInput], s: &mut
 
 #[test]
 fn every_path_predicts_the_same_bits() {
-    let paths: Vec<Path> = [Path::Portable, Path::Avx2, Path::AvxVnni, Path::Avx512Vnni].into_iter().filter(|&p| path_available(p)).collect();
+    let paths: Vec<Path> = common::paths_to_run("every_path_predicts_the_same_bits");
+    assert_eq!(paths[0], Path::Portable);
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/");
     let mut s: Box<Scratch<8>> = Box::new(Scratch::new());
     let mut rng = common::Rng::new(77);
@@ -44,7 +47,8 @@ fn every_path_predicts_the_same_bits() {
             let scene = common::random_scene(&mut rng, agents);
             let mut first: Option<Vec<AgentPrediction>> = None;
             for &p in &paths {
-                force_path(Some(p));
+                force_path(Some(p)).unwrap();
+                assert_eq!(best_path(), p);
                 let got = predict(&model, &scene, &mut s);
                 assert!(got.iter().all(|a| a.points.iter().all(|q| q.iter().all(|v| v.is_finite()))));
                 match &first {
@@ -54,6 +58,6 @@ fn every_path_predicts_the_same_bits() {
             }
         }
     }
-    force_path(None);
-    eprintln!("paths compared: {paths:?}");
+    force_path(None).unwrap();
+    eprintln!("paths compared with {:?}, bit for bit: {:?}", paths[0], &paths[1..]);
 }

@@ -6,15 +6,23 @@
 //!
 //! with `w` int8 weights (row r = one output channel) and `x` int16 activation columns
 //! (`q - zero_point`, in [-255, 255]). The sums are exact in i32 for `k` up to 66,000, so
-//! every path below (portable; x86 AVX2, AVX-VNNI and AVX-512 VNNI, each detected at run
-//! time; Cortex-M4 SMLAD) gives the same bits; `tests/kernels_gemm.rs` checks that.
+//! every path below gives the same bits (`tests/kernels_gemm.rs` checks that): portable;
+//! x86 AVX2, AVX-VNNI and AVX-512 VNNI (each detected at run time); AArch64 NEON (always
+//! present there) and NEON with `sdot` (FEAT_DotProd, detected at run time); Cortex-M4
+//! SMLAD. A second form, [`gemm_acc_u8`], takes the activations as u8 codes with an offset
+//! (exact products of the codes, the offset taken off through the row's weight sum); it has
+//! its own kernels on the paths with an 8-bit dot product (AVX-VNNI, AVX-512 VNNI,
+//! NeonDot) and is computed portably elsewhere.
 //!
-//! The x86 paths tile 3 or 4 weight rows by 4 columns (12 or 16 accumulators in
+//! The x86 and NEON paths tile 3 or 4 weight rows by 4 columns (12 or 16 accumulators in
 //! registers, each weight vector sign-extended once and used for 4 columns), rows outer so
 //! a weight strip stays in L1 while every column streams past it; a `k` that is not a
 //! multiple of the vector width ends with one step over zero-padded copies of the tails
 //! (staged once per call for the columns) instead of a scalar loop. `vpmaddubsw` (u8 x s8)
 //! is not used: its i16 pair sums saturate for full-range codes, so it would not be exact.
+//! `sdot` multiplies s8 by s8, so it serves only the code form (a code `u = q + 128` is the
+//! s8 `q` after flipping its top bit); the int16 form's activations span [-255, 255] and run
+//! on `smlal` on both NEON paths.
 
 /// Which implementation ran / should run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -32,39 +40,64 @@ pub enum Path {
     Avx512Vnni,
     /// `sxtb16` + `smlad` (Armv7E-M DSP extension).
     ArmDsp,
+    /// `sxtl` + `smlal` / `smlal2`, 4 MACs per instruction (AArch64 Advanced SIMD, part of
+    /// every aarch64 CPU: Raspberry Pi 3/4, Cortex-A53/A72).
+    Neon,
+    /// [`Path::Neon`] plus `sdot` for [`gemm_acc_u8`], 16 MACs per instruction (FEAT_DotProd:
+    /// Raspberry Pi 5, Cortex-A76; detected at run time with `std`, or enabled at compile
+    /// time with `-C target-feature=+dotprod`).
+    NeonDot,
+}
+
+impl Path {
+    /// Every path, in declaration order.
+    pub const ALL: [Path; 7] = [Path::Portable, Path::Avx2, Path::AvxVnni, Path::Avx512Vnni, Path::ArmDsp, Path::Neon, Path::NeonDot];
 }
 
 /// Slices too short for the stated shape.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ShapeError;
 
-static FORCED: core::sync::atomic::AtomicU8 = core::sync::atomic::AtomicU8::new(0);
-
-/// Makes [`gemm_acc`] use `path` (or, with `None`, the detected best again): for
-/// benchmarks and tests comparing paths. A path this machine lacks falls back to portable.
-pub fn force_path(path: Option<Path>) {
-    let code = match path {
-        None => 0,
-        Some(Path::Portable) => 1,
-        Some(Path::Avx2) => 2,
-        Some(Path::ArmDsp) => 3,
-        Some(Path::AvxVnni) => 4,
-        Some(Path::Avx512Vnni) => 5,
-    };
-    FORCED.store(code, core::sync::atomic::Ordering::Relaxed);
+/// [`force_path`] was asked for a path this build or CPU cannot run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PathUnavailable {
+    pub path: Path,
+    /// Why, as [`unavailable_reason`] says it.
+    pub reason: &'static str,
 }
 
-/// The path [`gemm_acc`] uses: the forced one, else the fastest available here.
+impl core::fmt::Display for PathUnavailable {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "path {:?} unavailable: {}", self.path, self.reason)
+    }
+}
+
+static FORCED: core::sync::atomic::AtomicU8 = core::sync::atomic::AtomicU8::new(0);
+
+/// Makes [`gemm_acc`] (and the row kernels that follow its choice) use `path`, or with
+/// `None` the detected best again: for benchmarks and tests comparing paths. A path this
+/// machine lacks is refused (the forced path stays as it was), never run as another.
+pub fn force_path(path: Option<Path>) -> Result<(), PathUnavailable> {
+    let code = match path {
+        None => 0,
+        Some(p) => {
+            if let Some(reason) = unavailable_reason(p) {
+                return Err(PathUnavailable { path: p, reason });
+            }
+            1 + Path::ALL.iter().position(|&q| q == p).unwrap_or(0) as u8
+        }
+    };
+    FORCED.store(code, core::sync::atomic::Ordering::Relaxed);
+    Ok(())
+}
+
+/// The path [`gemm_acc`] uses: the forced one, else the fastest available here. Always one
+/// this machine has.
 pub fn best_path() -> Path {
     match FORCED.load(core::sync::atomic::Ordering::Relaxed) {
-        1 => return Path::Portable,
-        2 => return Path::Avx2,
-        3 => return Path::ArmDsp,
-        4 => return Path::AvxVnni,
-        5 => return Path::Avx512Vnni,
-        _ => {}
+        0 => detected_path(),
+        code => Path::ALL.get(code as usize - 1).copied().unwrap_or(Path::Portable),
     }
-    detected_path()
 }
 
 /// The fastest path available on this machine.
@@ -80,6 +113,10 @@ pub fn detected_path() -> Path {
         if std::is_x86_feature_detected!("avx2") {
             return Path::Avx2;
         }
+    }
+    #[cfg(target_arch = "aarch64")]
+    {
+        return if has_dotprod() { Path::NeonDot } else { Path::Neon };
     }
     #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
     {
@@ -99,21 +136,58 @@ fn has_avx512_vnni() -> bool {
     std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512bw") && std::is_x86_feature_detected!("avx512vnni")
 }
 
-/// Whether this machine can run `path` (else [`gemm_acc_with`] falls back to portable).
-pub fn path_available(path: Path) -> bool {
+#[cfg(target_arch = "aarch64")]
+fn has_dotprod() -> bool {
+    #[cfg(target_feature = "dotprod")]
+    return true;
+    #[cfg(all(not(target_feature = "dotprod"), feature = "std"))]
+    return std::arch::is_aarch64_feature_detected!("dotprod");
+    #[allow(unreachable_code)]
+    false
+}
+
+/// Why this machine cannot run `path` (`None`: it can), e.g. "CPU lacks avx_vnni".
+pub fn unavailable_reason(path: Path) -> Option<&'static str> {
     match path {
-        Path::Portable => true,
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        Path::Avx2 => std::is_x86_feature_detected!("avx2"),
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        Path::AvxVnni => has_avx_vnni(),
-        #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        Path::Avx512Vnni => has_avx512_vnni(),
-        #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
-        Path::ArmDsp => true,
-        #[allow(unreachable_patterns)]
-        _ => false,
+        Path::Portable => None,
+        Path::Avx2 | Path::AvxVnni | Path::Avx512Vnni => x86_missing(path),
+        Path::Neon if cfg!(target_arch = "aarch64") => None,
+        Path::NeonDot if cfg!(target_arch = "aarch64") => {
+            #[cfg(target_arch = "aarch64")]
+            if has_dotprod() {
+                return None;
+            }
+            Some(if cfg!(feature = "std") { "CPU lacks dotprod" } else { "built without std or +dotprod: no CPU detection" })
+        }
+        Path::Neon | Path::NeonDot => Some("not an aarch64 build"),
+        Path::ArmDsp if cfg!(all(target_arch = "arm", feature = "arm-dsp")) => None,
+        Path::ArmDsp => Some("not an Armv7E-M build with the arm-dsp feature"),
     }
+}
+
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+fn x86_missing(path: Path) -> Option<&'static str> {
+    let need: &[(bool, &'static str)] = match path {
+        Path::Avx2 => &[(std::is_x86_feature_detected!("avx2"), "CPU lacks avx2")],
+        Path::AvxVnni => &[(std::is_x86_feature_detected!("avx2"), "CPU lacks avx2"), (std::is_x86_feature_detected!("avxvnni"), "CPU lacks avx_vnni")],
+        _ => &[
+            (std::is_x86_feature_detected!("avx512f"), "CPU lacks avx512f"),
+            (std::is_x86_feature_detected!("avx512bw"), "CPU lacks avx512bw"),
+            (std::is_x86_feature_detected!("avx512vnni"), "CPU lacks avx512_vnni"),
+        ],
+    };
+    need.iter().find(|(has, _)| !has).map(|(_, why)| *why)
+}
+
+#[cfg(not(all(feature = "std", target_arch = "x86_64")))]
+fn x86_missing(_: Path) -> Option<&'static str> {
+    Some(if cfg!(target_arch = "x86_64") { "built without std: no CPU detection" } else { "not an x86_64 build" })
+}
+
+/// Whether this machine can run `path` (else [`gemm_acc_with`] runs the portable code and
+/// says so).
+pub fn path_available(path: Path) -> bool {
+    unavailable_reason(path).is_none()
 }
 
 fn check(w: &[i8], w_stride: usize, rows: usize, k: usize, x_len: usize, cols: usize, out: &[i32]) -> Result<(), ShapeError> {
@@ -132,50 +206,46 @@ fn check(w: &[i8], w_stride: usize, rows: usize, k: usize, x_len: usize, cols: u
 /// The product on the [`best_path`].
 #[inline]
 pub fn gemm_acc(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &mut [i32]) -> Result<(), ShapeError> {
-    gemm_acc_with(best_path(), w, w_stride, rows, k, x, cols, out)
+    gemm_acc_with(best_path(), w, w_stride, rows, k, x, cols, out).map(|_| ())
 }
 
-/// The product on a chosen path; a path this machine lacks falls back to the portable one.
+/// The product on a chosen path. Returns the path whose kernels ran: `path`, or
+/// [`Path::Portable`] when this machine lacks `path`.
 #[allow(clippy::too_many_arguments)]
-pub fn gemm_acc_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &mut [i32]) -> Result<(), ShapeError> {
+pub fn gemm_acc_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: usize, out: &mut [i32]) -> Result<Path, ShapeError> {
     check(w, w_stride, rows, k, x.len(), cols, out)?;
+    let path = if path_available(path) { path } else { Path::Portable };
     if rows == 0 || cols == 0 || k == 0 {
-        return Ok(());
+        return Ok(path);
     }
+    // SAFETY (every arm): the path's ISA is present (`path_available` just above); the
+    // shapes were checked by `check`.
     match path {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        Path::Avx2 if std::is_x86_feature_detected!("avx2") => {
-            // SAFETY: AVX2 is present (checked just above); shapes checked by `check`.
-            unsafe { avx2::gemm(w, w_stride, rows, k, x, 0, cols, out) };
-        }
+        Path::Avx2 => unsafe { avx2::gemm(w, w_stride, rows, k, x, 0, cols, out) },
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        Path::AvxVnni if has_avx_vnni() => {
-            // SAFETY: AVX2 and AVX-VNNI are present (checked just above); shapes checked.
-            unsafe { avx_vnni::gemm(w, w_stride, rows, k, x, 0, cols, out) };
-        }
+        Path::AvxVnni => unsafe { avx_vnni::gemm(w, w_stride, rows, k, x, 0, cols, out) },
+        // shorter than one zmm step: the ymm loop wastes less on padding (AVX-512 F implies
+        // AVX2)
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        Path::Avx512Vnni if has_avx512_vnni() => {
-            if k < 32 {
-                // shorter than one zmm step: the ymm loop wastes less on padding
-                // SAFETY: AVX-512 F implies AVX2; shapes checked.
-                unsafe { avx2::gemm(w, w_stride, rows, k, x, 0, cols, out) };
-            } else {
-                // SAFETY: AVX-512 F/BW/VNNI are present (checked just above); shapes checked.
-                unsafe { avx512_vnni::gemm(w, w_stride, rows, k, x, 0, cols, out) };
-            }
-        }
+        Path::Avx512Vnni if k < 32 => unsafe { avx2::gemm(w, w_stride, rows, k, x, 0, cols, out) },
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        Path::Avx512Vnni => unsafe { avx512_vnni::gemm(w, w_stride, rows, k, x, 0, cols, out) },
+        #[cfg(target_arch = "aarch64")]
+        Path::Neon | Path::NeonDot => unsafe { neon::gemm(w, w_stride, rows, k, x, 0, cols, out) },
         #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]
         Path::ArmDsp => arm_dsp::gemm(w, w_stride, rows, k, x, cols, out),
         _ => portable(w, w_stride, rows, k, x, cols, out),
     }
-    Ok(())
+    Ok(path)
 }
 
-/// The path of [`gemm_acc_u8`], when the [`best_path`] has an exact u8 x s8 product
-/// (`vpdpbusd`: AVX-VNNI, AVX-512 VNNI); `None` elsewhere (use [`gemm_acc`]).
+/// The path of [`gemm_acc_u8`], when the [`best_path`] has an exact 8-bit product
+/// (`vpdpbusd`: AVX-VNNI, AVX-512 VNNI; `sdot`: NeonDot); `None` elsewhere (use
+/// [`gemm_acc`]).
 pub fn u8_path() -> Option<Path> {
     match best_path() {
-        p @ (Path::AvxVnni | Path::Avx512Vnni) if path_available(p) => Some(p),
+        p @ (Path::AvxVnni | Path::Avx512Vnni | Path::NeonDot) => Some(p),
         _ => None,
     }
 }
@@ -185,24 +255,29 @@ pub fn u8_path() -> Option<Path> {
 /// `zp` is `u = q + 128`, `z = zp + 128`). `vpdpbusd` multiplies u8 by s8 and adds groups of
 /// four into i32 without saturation (4 * 255 * 128 < 2^31), so this is exact too, with
 /// twice the MACs per instruction of the i16 form; `z` times the row's weight sum is taken
-/// off once per row. A path without that instruction computes it portably.
+/// off once per row. `sdot` multiplies s8 by s8: it takes the codes as `u - 128` (the top bit
+/// flipped) and the offset as `z - 128` (4 * 128 * 128 per lane and step, exact likewise).
+/// Returns the path whose kernels ran: `path` when it has such an instruction and this
+/// machine has `path`, else [`Path::Portable`] (computed portably).
 #[allow(clippy::too_many_arguments)]
-pub fn gemm_acc_u8_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usize, u: &[u8], z: i32, cols: usize, out: &mut [i32]) -> Result<(), ShapeError> {
+pub fn gemm_acc_u8_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: usize, u: &[u8], z: i32, cols: usize, out: &mut [i32]) -> Result<Path, ShapeError> {
     check(w, w_stride, rows, k, u.len(), cols, out)?;
+    let path = match path {
+        Path::AvxVnni | Path::Avx512Vnni | Path::NeonDot if path_available(path) => path,
+        _ => Path::Portable,
+    };
     if rows == 0 || cols == 0 || k == 0 {
-        return Ok(());
+        return Ok(path);
     }
+    // SAFETY (every arm): the path's ISA is present (`path_available` just above); the
+    // shapes were checked by `check`.
     match path {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        Path::AvxVnni if has_avx_vnni() => {
-            // SAFETY: AVX2 and AVX-VNNI are present (checked just above); shapes checked.
-            unsafe { avx_vnni_u8::gemm(w, w_stride, rows, k, u, z, cols, out) };
-        }
+        Path::AvxVnni => unsafe { avx_vnni_u8::gemm(w, w_stride, rows, k, u, z, cols, out) },
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        Path::Avx512Vnni if has_avx512_vnni() => {
-            // SAFETY: AVX-512 F/BW/VNNI are present (checked just above); shapes checked.
-            unsafe { avx512_vnni_u8::gemm(w, w_stride, rows, k, u, z, cols, out) };
-        }
+        Path::Avx512Vnni => unsafe { avx512_vnni_u8::gemm(w, w_stride, rows, k, u, z, cols, out) },
+        #[cfg(target_arch = "aarch64")]
+        Path::NeonDot => unsafe { neon_dot_u8::gemm(w, w_stride, rows, k, u, z - 128, cols, out) },
         _ => {
             for r in 0..rows {
                 let wr = &w[r * w_stride..r * w_stride + k];
@@ -213,13 +288,13 @@ pub fn gemm_acc_u8_with(path: Path, w: &[i8], w_stride: usize, rows: usize, k: u
             }
         }
     }
-    Ok(())
+    Ok(path)
 }
 
 /// [`gemm_acc_u8_with`] on the [`best_path`].
 #[allow(clippy::too_many_arguments)]
 pub fn gemm_acc_u8(w: &[i8], w_stride: usize, rows: usize, k: usize, u: &[u8], z: i32, cols: usize, out: &mut [i32]) -> Result<(), ShapeError> {
-    gemm_acc_u8_with(best_path(), w, w_stride, rows, k, u, z, cols, out)
+    gemm_acc_u8_with(best_path(), w, w_stride, rows, k, u, z, cols, out).map(|_| ())
 }
 
 #[inline(always)]
@@ -240,13 +315,15 @@ fn portable(w: &[i8], w_stride: usize, rows: usize, k: usize, x: &[i16], cols: u
     }
 }
 
-/// The x86 paths share one tiled loop ([`x86_tiled_gemm!`]); each module supplies its vector
-/// type and four primitives (load 16/32 weights sign-extended to i16, load as many
-/// activations, multiply-accumulate pairs into i32 lanes, horizontal sum). Every primitive is
-/// exact: `vpmaddwd` / `vpdpwssd` add two i16 products (|w x| <= 128 * 255) into i32 without
-/// saturation, so each path gives the portable path's bits.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-macro_rules! x86_tiled_gemm {
+/// The x86 and NEON paths share one tiled loop ([`tiled_gemm!`]); each module supplies its
+/// accumulator type `V`, `STEP` and the primitives (`zero` accumulator, `ones` whose
+/// loaded form is a vector of 1, `load_w` of `STEP` weights in the form `mac` takes,
+/// `load_x` of as many activations, `mac` multiplying and adding into i32 lanes, `hsum`).
+/// Every primitive is exact: `vpmaddwd` / `vpdpwssd` add two i16 products
+/// (|w x| <= 128 * 255) into i32 without saturation, `smlal` adds one, `vpdpbusd` / `sdot`
+/// four 8-bit ones, so each path gives the portable path's bits.
+#[cfg(any(all(feature = "std", target_arch = "x86_64"), target_arch = "aarch64"))]
+macro_rules! tiled_gemm {
     ($feat:literal, $x:ty, $rows:literal, $cols:literal) => {
         /// Columns whose k-tails are staged per pass (a stack buffer).
         const TAIL_COLS: usize = 64;
@@ -269,7 +346,8 @@ macro_rules! x86_tiled_gemm {
                 let mut acc = [[zero(); C]; R];
                 let mut i = 0;
                 while i < k_main {
-                    let mut wv = [zero(); R];
+                    // all-zero is a valid SIMD vector (plain integer lanes)
+                    let mut wv = [core::mem::zeroed(); R];
                     for r in 0..R {
                         wv[r] = load_w(w[r].add(i));
                     }
@@ -282,7 +360,7 @@ macro_rules! x86_tiled_gemm {
                     i += STEP;
                 }
                 if has_tail {
-                    let mut wv = [zero(); R];
+                    let mut wv = [core::mem::zeroed(); R];
                     for r in 0..R {
                         wv[r] = load_w(w_tail[r].as_ptr());
                     }
@@ -335,21 +413,22 @@ macro_rules! x86_tiled_gemm {
             // multiply-accumulate against a vector of ones per step
             let mut offset = [0i32; R];
             if z != 0 {
-                let one = [ones(); 1];
-                let one_p = [one.as_ptr() as *const $x; 1];
+                let one = ones();
+                let one_p = &one as *const _ as *const $x;
                 let mut i = 0;
                 let mut acc = [zero(); R];
                 while i < k_main {
                     for r in 0..R {
-                        // SAFETY: row r has k >= i + STEP readable weights.
-                        acc[r] = mac(acc[r], unsafe { load_w(w_rows[r].add(i)) }, unsafe { load_x(one_p[0]) });
+                        // SAFETY: row r has k >= i + STEP readable weights; `one` is a
+                        // vector of STEP elements.
+                        acc[r] = mac(acc[r], unsafe { load_w(w_rows[r].add(i)) }, unsafe { load_x(one_p) });
                     }
                     i += STEP;
                 }
                 for r in 0..R {
                     if has_tail {
                         // SAFETY: the tail copy holds STEP weights.
-                        acc[r] = mac(acc[r], unsafe { load_w(w_tail[r].as_ptr()) }, unsafe { load_x(one_p[0]) });
+                        acc[r] = mac(acc[r], unsafe { load_w(w_tail[r].as_ptr()) }, unsafe { load_x(one_p) });
                     }
                     offset[r] = hsum(acc[r]).wrapping_mul(z);
                 }
@@ -467,7 +546,7 @@ mod avx2 {
         let s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0b10_11_00_01));
         _mm_cvtsi128_si32(s)
     }
-    x86_tiled_gemm!("avx2", i16, 3, 4);
+    tiled_gemm!("avx2", i16, 3, 4);
 }
 
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -484,7 +563,7 @@ mod avx_vnni {
     fn mac(acc: V, w: V, x: V) -> V {
         _mm256_dpwssd_avx_epi32(acc, w, x)
     }
-    x86_tiled_gemm!("avx2,avxvnni", i16, 3, 4);
+    tiled_gemm!("avx2,avxvnni", i16, 3, 4);
 }
 
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -526,7 +605,7 @@ mod avx512_vnni {
     fn hsum(v: V) -> i32 {
         _mm512_reduce_add_epi32(v)
     }
-    x86_tiled_gemm!("avx512f,avx512bw,avx512vnni", i16, 4, 4);
+    tiled_gemm!("avx512f,avx512bw,avx512vnni", i16, 4, 4);
 }
 
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -559,7 +638,7 @@ mod avx_vnni_u8 {
     fn mac(acc: V, w: V, x: V) -> V {
         _mm256_dpbusd_avx_epi32(acc, x, w)
     }
-    x86_tiled_gemm!("avx2,avxvnni", u8, 3, 4);
+    tiled_gemm!("avx2,avxvnni", u8, 3, 4);
 }
 
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -601,7 +680,98 @@ mod avx512_vnni_u8 {
     fn hsum(v: V) -> i32 {
         _mm512_reduce_add_epi32(v)
     }
-    x86_tiled_gemm!("avx512f,avx512bw,avx512vnni", u8, 4, 4);
+    tiled_gemm!("avx512f,avx512bw,avx512vnni", u8, 4, 4);
+}
+
+#[cfg(target_arch = "aarch64")]
+mod neon {
+    //! `sxtl` (8 weights to i16) + `smlal` / `smlal2` (4 i16 products each into i32 lanes),
+    //! 4 x 4 tiles: 16 accumulators, 4 weight vectors and a column in 32 registers.
+    use core::arch::aarch64::*;
+    type V = int32x4_t;
+    const STEP: usize = 8;
+
+    #[target_feature(enable = "neon")]
+    #[inline]
+    pub(super) fn zero() -> V {
+        vdupq_n_s32(0)
+    }
+    #[target_feature(enable = "neon")]
+    #[inline]
+    fn ones() -> int16x8_t {
+        vdupq_n_s16(1)
+    }
+    #[target_feature(enable = "neon")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> int16x8_t {
+        // SAFETY: the caller guarantees 8 readable bytes.
+        vmovl_s8(unsafe { vld1_s8(p) })
+    }
+    #[target_feature(enable = "neon")]
+    #[inline]
+    unsafe fn load_x(p: *const i16) -> int16x8_t {
+        // SAFETY: the caller guarantees 8 readable i16.
+        unsafe { vld1q_s16(p) }
+    }
+    #[target_feature(enable = "neon")]
+    #[inline]
+    fn mac(acc: V, w: int16x8_t, x: int16x8_t) -> V {
+        vmlal_high_s16(vmlal_s16(acc, vget_low_s16(w), vget_low_s16(x)), w, x)
+    }
+    #[target_feature(enable = "neon")]
+    #[inline]
+    pub(super) fn hsum(v: V) -> i32 {
+        vaddvq_s32(v)
+    }
+    tiled_gemm!("neon", i16, 4, 4);
+}
+
+#[cfg(target_arch = "aarch64")]
+mod neon_dot_u8 {
+    //! `sdot` (16 s8 x s8 products into four i32 lanes) on the codes with their top bit
+    //! flipped (`u ^ 0x80` read as s8 is `u - 128`, one `eor` per 16 codes loaded, shared by
+    //! the tile's 4 rows); the caller passes the offset as `z - 128`. `sdot` is written as
+    //! `asm!` because its intrinsic (`vdotq_s32`) is not stable Rust.
+    use super::neon::{hsum, zero};
+    use core::arch::aarch64::*;
+    type V = int32x4_t;
+    const STEP: usize = 16;
+
+    /// Codes whose s8 form (after the flip in `load_x`) is 1.
+    #[target_feature(enable = "neon,dotprod")]
+    #[inline]
+    fn ones() -> uint8x16_t {
+        vdupq_n_u8(0x81)
+    }
+    #[target_feature(enable = "neon,dotprod")]
+    #[inline]
+    unsafe fn load_w(p: *const i8) -> int8x16_t {
+        // SAFETY: the caller guarantees 16 readable bytes.
+        unsafe { vld1q_s8(p) }
+    }
+    #[target_feature(enable = "neon,dotprod")]
+    #[inline]
+    unsafe fn load_x(p: *const u8) -> int8x16_t {
+        // SAFETY: the caller guarantees 16 readable bytes.
+        vreinterpretq_s8_u8(veorq_u8(unsafe { vld1q_u8(p) }, vdupq_n_u8(0x80)))
+    }
+    #[target_feature(enable = "neon,dotprod")]
+    #[inline]
+    fn mac(mut acc: V, w: int8x16_t, x: int8x16_t) -> V {
+        // SAFETY: `sdot` only reads and writes these registers; FEAT_DotProd is enabled for
+        // this function (and checked at run time by every caller of `gemm`).
+        unsafe {
+            core::arch::asm!(
+                "sdot {acc:v}.4s, {w:v}.16b, {x:v}.16b",
+                acc = inout(vreg) acc,
+                w = in(vreg) w,
+                x = in(vreg) x,
+                options(pure, nomem, nostack, preserves_flags),
+            );
+        }
+        acc
+    }
+    tiled_gemm!("neon,dotprod", u8, 4, 4);
 }
 
 #[cfg(all(target_arch = "arm", feature = "arm-dsp"))]

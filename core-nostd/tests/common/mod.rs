@@ -4,8 +4,24 @@
 //! trip tests both the parser and the integer forward pass against the float model.
 #![allow(dead_code, clippy::needless_range_loop, clippy::type_complexity)]
 
+use trajair_core::kernels::gemm::{unavailable_reason, Path};
 use trajair_core::kernels::requant::Multiplier;
 use trajair_core::model::{crc32, AgentInput, MAX_T};
+
+/// The matrix paths this build and CPU can run, in [`Path::ALL`] order, saying on stderr
+/// which ones `what` runs and why each other one is not run (e.g. `path AvxVnni: not run
+/// (CPU lacks avx_vnni)`), so a test's output (`-- --nocapture`) says what it tested.
+pub fn paths_to_run(what: &str) -> Vec<Path> {
+    let mut run = vec![];
+    for p in Path::ALL {
+        match unavailable_reason(p) {
+            None => run.push(p),
+            Some(why) => eprintln!("{what}: path {p:?}: not run ({why})"),
+        }
+    }
+    eprintln!("{what}: paths run: {run:?}");
+    run
+}
 
 pub struct Rng(u64);
 
