@@ -77,22 +77,33 @@ fn input_quantisation_rounds_half_away_and_clamps() {
     assert_eq!(quantize_input(1.0, 0.0, 9), 9);
 }
 
-/// The row kernels (SIMD on x86_64 with AVX2, scalar when the portable path is forced)
-/// give exactly the scalar formulas' bits, for random and extreme accumulators, residuals,
+/// The row kernels (AVX2 under the x86 matrix paths, NEON under the aarch64 ones, scalar
+/// when the portable path is forced), under every matrix path this machine can run, give
+/// exactly the scalar formulas' bits, for random and extreme accumulators, residuals,
 /// multipliers (including 0 and the shift extremes) and zero points, with partial rows.
 #[test]
 fn row_kernels_equal_the_scalar_formulas() {
     use trajair_core::kernels::gemm::{force_path, Path};
-    use trajair_core::kernels::requant::{apply_rows, relu_requant_add_rows, requant8_rows, ChannelMultipliers};
+    use trajair_core::kernels::requant::{apply_rows, relu_requant_add_rows, requant8_rows, row_kernels, ChannelMultipliers, RowKernels};
     let mut rng = Rng::new(21);
+    let paths = common::paths_to_run("row_kernels_equal_the_scalar_formulas");
+    let mut kinds = vec![];
     let extreme = [i32::MIN, i32::MIN + 1, -1, 0, 1, i32::MAX - 1, i32::MAX];
     let value = |rng: &mut Rng| match rng.below(4) {
         0 => extreme[rng.below(extreme.len())],
         1 => rng.next_u64() as i32,
         _ => (rng.next_u64() % 200_001) as i32 - 100_000,
     };
-    for forced in [None, Some(Path::Portable)] {
-        force_path(forced).unwrap();
+    for forced in paths {
+        force_path(Some(forced)).unwrap();
+        let kind = row_kernels();
+        let want_kind = match forced {
+            Path::Avx2 | Path::AvxVnni | Path::Avx512Vnni => RowKernels::Avx2,
+            Path::Neon | Path::NeonDot => RowKernels::Neon,
+            _ => RowKernels::Scalar,
+        };
+        assert_eq!(kind, want_kind, "{forced:?}");
+        kinds.push((forced, kind));
         for _ in 0..300 {
             let ch = 1 + rng.below(300);
             let n = ch * rng.below(4) + rng.below(ch);
@@ -129,4 +140,5 @@ fn row_kernels_equal_the_scalar_formulas() {
         }
     }
     force_path(None).unwrap();
+    eprintln!("row kernels run (matrix path, rows): {kinds:?}");
 }

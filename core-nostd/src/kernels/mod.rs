@@ -3,8 +3,9 @@
 //!
 //! One module per operation, each stating its integer semantics at its top. Every kernel is
 //! exact integer arithmetic, so the paths of [`gemm`] (portable; x86 AVX2, AVX-VNNI,
-//! AVX-512 VNNI; AArch64 NEON and NEON + `sdot`; Cortex-M4 DSP) give bit-identical
-//! results (the sums cannot overflow i32 within the model's capacities).
+//! AVX-512 VNNI; AArch64 NEON and NEON + `sdot`; Cortex-M4 DSP) and the row kernels of
+//! [`requant`] (scalar, AVX2, NEON) give bit-identical results (the sums cannot overflow i32
+//! within the model's capacities).
 pub mod activation;
 pub mod conv1d;
 pub mod gemm;

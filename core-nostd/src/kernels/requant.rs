@@ -4,6 +4,11 @@
 //! (`TFLITE_SINGLE_ROUNDING`, CMSIS-NN `CMSIS_NN_USE_SINGLE_ROUNDING`):
 //! `R(x) = (x * m + 2^(30-shift)) >> (31-shift)` evaluated exactly in i64 (round half towards
 //! +infinity), saturated to i32. `docs/model-format.md` section 4.1.
+//!
+//! The per-channel row kernels ([`apply_rows`], [`requant8_rows`],
+//! [`relu_requant_add_rows`]) have three forms, chosen with the matrix path
+//! ([`row_kernels`]): the scalar formulas, x86 AVX2 (four i64 lanes) and AArch64 NEON (four
+//! lanes, i64 products), all giving the scalar formulas' bits.
 
 /// A validated (multiplier, shift) pair: `m == 0 && shift == 0` or
 /// `2^30 <= m < 2^31` and `-31 <= shift <= 30`.
@@ -143,13 +148,30 @@ impl<const C: usize> Default for ChannelMultipliers<C> {
     }
 }
 
-/// Row kernels: the values form rows of `m.len()` channels (`x[row * channels + c]`, how
-/// the TCN keeps its accumulators), channel `c` scaled by its own multiplier. Each gives
-/// exactly the scalar formula's bits; on x86_64 with `std` and AVX2 (unless the portable
-/// matrix path is forced, see [`super::gemm::force_path`]) four lanes at a time in i64.
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-fn rows_simd() -> bool {
-    std::is_x86_feature_detected!("avx2") && super::gemm::best_path() != super::gemm::Path::Portable
+/// Which row kernels [`apply_rows`], [`requant8_rows`] and [`relu_requant_add_rows`] run.
+/// The values form rows of `m.len()` channels (`x[row * channels + c]`, how the TCN keeps
+/// its accumulators), channel `c` scaled by its own multiplier; every kind gives exactly the
+/// scalar formulas' bits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RowKernels {
+    /// The scalar formulas (under the portable matrix path, and on targets without SIMD rows).
+    Scalar,
+    /// Four lanes at a time in i64 (x86_64 with `std`, under every x86 matrix path).
+    Avx2,
+    /// Four lanes at a time (aarch64, under both NEON matrix paths).
+    Neon,
+}
+
+/// The row kernels in use: they follow [`super::gemm::best_path`], so forcing the portable
+/// matrix path (see [`super::gemm::force_path`]) gives the scalar formulas.
+pub fn row_kernels() -> RowKernels {
+    use super::gemm::{best_path, Path};
+    match best_path() {
+        // every x86 SIMD path implies AVX2, and `best_path` is always one this CPU has
+        Path::Avx2 | Path::AvxVnni | Path::Avx512Vnni if cfg!(all(feature = "std", target_arch = "x86_64")) => RowKernels::Avx2,
+        Path::Neon | Path::NeonDot if cfg!(target_arch = "aarch64") => RowKernels::Neon,
+        _ => RowKernels::Scalar,
+    }
 }
 
 /// `x[i] = R_c(x[i])`.
@@ -158,15 +180,20 @@ pub fn apply_rows<const C: usize>(x: &mut [i32], m: &ChannelMultipliers<C>) {
     if ch == 0 {
         return;
     }
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    if rows_simd() {
-        // SAFETY: AVX2 present (checked); the kernel bounds itself by the slice lengths.
-        unsafe { rows_avx2::apply(x, &m.mantissa[..ch], &m.total[..ch]) };
-        return;
-    }
-    for row in x.chunks_mut(ch) {
-        for (c, v) in row.iter_mut().enumerate() {
-            *v = m.get(c).apply(*v);
+    match row_kernels() {
+        // SAFETY: AVX2 present (`row_kernels` says so only then); the kernel bounds itself
+        // by the slice lengths.
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        RowKernels::Avx2 => unsafe { rows_avx2::apply(x, &m.mantissa[..ch], &m.total[..ch]) },
+        // SAFETY: NEON is part of every aarch64 CPU; bounded by the slice lengths.
+        #[cfg(target_arch = "aarch64")]
+        RowKernels::Neon => x.chunks_mut(ch).for_each(|row| unsafe { rows_neon::apply_row(row, &m.mantissa[..ch], &m.total[..ch]) }),
+        _ => {
+            for row in x.chunks_mut(ch) {
+                for (c, v) in row.iter_mut().enumerate() {
+                    *v = m.get(c).apply(*v);
+                }
+            }
         }
     }
 }
@@ -177,15 +204,19 @@ pub fn requant8_rows<const C: usize>(acc: &[i32], m: &ChannelMultipliers<C>, zer
     if ch == 0 {
         return;
     }
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    if rows_simd() && (-128..=127).contains(&zero_point) {
-        // SAFETY: AVX2 present (checked); the kernel bounds itself by the slice lengths.
-        unsafe { rows_avx2::requant8(acc, &m.mantissa[..ch], &m.total[..ch], zero_point, relu, out) };
-        return;
-    }
-    for (a, o) in acc.chunks(ch).zip(out.chunks_mut(ch)) {
-        for (c, (av, ov)) in a.iter().zip(o.iter_mut()).enumerate() {
-            *ov = requant8(*av, m.get(c), zero_point, relu);
+    match row_kernels() {
+        // SAFETY: AVX2 present (`row_kernels` says so only then); bounded by the slices.
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        RowKernels::Avx2 if (-128..=127).contains(&zero_point) => unsafe { rows_avx2::requant8(acc, &m.mantissa[..ch], &m.total[..ch], zero_point, relu, out) },
+        // SAFETY: NEON is part of every aarch64 CPU; bounded by the slice lengths.
+        #[cfg(target_arch = "aarch64")]
+        RowKernels::Neon => acc.chunks(ch).zip(out.chunks_mut(ch)).for_each(|(a, o)| unsafe { rows_neon::requant8_row(a, &m.mantissa[..ch], &m.total[..ch], zero_point, relu, o) }),
+        _ => {
+            for (a, o) in acc.chunks(ch).zip(out.chunks_mut(ch)) {
+                for (c, (av, ov)) in a.iter().zip(o.iter_mut()).enumerate() {
+                    *ov = requant8(*av, m.get(c), zero_point, relu);
+                }
+            }
         }
     }
 }
@@ -198,18 +229,31 @@ pub fn relu_requant_add_rows<const C: usize>(acc: &[i32], add: &[i32], m: &Chann
     if ch == 0 {
         return;
     }
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    if rows_simd() && (-128..=127).contains(&zero_point) {
-        // SAFETY: AVX2 present (checked); the kernel bounds itself by the slice lengths.
-        unsafe { rows_avx2::relu_requant_add(acc, add, &m.mantissa[..ch], &m.total[..ch], zero_point, out) };
-        return;
-    }
-    for ((a, r), o) in acc.chunks(ch).zip(add.chunks(ch)).zip(out.chunks_mut(ch)) {
-        for (c, ((av, rv), ov)) in a.iter().zip(r).zip(o.iter_mut()).enumerate() {
-            let u = zero_point.saturating_add(m.get(c).apply((*av).max(0))).saturating_add(*rv);
-            *ov = u.clamp(-128, 127) as i8;
+    match row_kernels() {
+        // SAFETY: AVX2 present (`row_kernels` says so only then); bounded by the slices.
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        RowKernels::Avx2 if (-128..=127).contains(&zero_point) => unsafe { rows_avx2::relu_requant_add(acc, add, &m.mantissa[..ch], &m.total[..ch], zero_point, out) },
+        // SAFETY: NEON is part of every aarch64 CPU; bounded by the slice lengths.
+        #[cfg(target_arch = "aarch64")]
+        RowKernels::Neon => acc
+            .chunks(ch)
+            .zip(add.chunks(ch))
+            .zip(out.chunks_mut(ch))
+            .for_each(|((a, r), o)| unsafe { rows_neon::relu_requant_add_row(a, r, &m.mantissa[..ch], &m.total[..ch], zero_point, o) }),
+        _ => {
+            for ((a, r), o) in acc.chunks(ch).zip(add.chunks(ch)).zip(out.chunks_mut(ch)) {
+                for (c, ((av, rv), ov)) in a.iter().zip(r).zip(o.iter_mut()).enumerate() {
+                    *ov = relu_requant_add(*av, *rv, m.get(c), zero_point);
+                }
+            }
         }
     }
+}
+
+/// The scalar formula of [`relu_requant_add_rows`] for one value.
+#[inline(always)]
+fn relu_requant_add(acc: i32, add: i32, m: Multiplier, zero_point: i32) -> i8 {
+    zero_point.saturating_add(m.apply(acc.max(0))).saturating_add(add).clamp(-128, 127) as i8
 }
 
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -349,8 +393,100 @@ mod rows_avx2 {
             c += 4;
         }
         for c in c..n {
-            let u = zp.saturating_add(mult(m, t, c).apply(acc[c].max(0))).saturating_add(add[c]);
-            out[c] = u.clamp(-128, 127) as i8;
+            out[c] = super::relu_requant_add(acc[c], add[c], mult(m, t, c), zp);
+        }
+    }
+}
+
+#[cfg(target_arch = "aarch64")]
+#[allow(clippy::needless_range_loop)] // the scalar tails index several parallel slices
+mod rows_neon {
+    //! One row, four channels per step: `smull` / `smull2` for the exact i64 products,
+    //! `sshl` by `-(31 - shift)` for the arithmetic shift (a negative count shifts right,
+    //! truncating towards -inf as `>>` does), `sqxtn` for the saturation to i32 and `sqadd`
+    //! for the saturating sums of the scalar formulas, `smax` / `smin` for the clamps.
+    use super::Multiplier;
+    use core::arch::aarch64::*;
+
+    /// `sat32(R(x))` of four lanes (|x * m| < 2^62, the rounding term < 2^62: no overflow).
+    #[target_feature(enable = "neon")]
+    #[inline]
+    fn apply4(x: int32x4_t, m: int32x4_t, t: int32x4_t) -> int32x4_t {
+        let one = vdupq_n_s64(1);
+        let (tl, th) = (vmovl_s32(vget_low_s32(t)), vmovl_high_s32(t));
+        let lo = vaddq_s64(vmull_s32(vget_low_s32(x), vget_low_s32(m)), vshlq_s64(one, vsubq_s64(tl, one)));
+        let hi = vaddq_s64(vmull_high_s32(x, m), vshlq_s64(one, vsubq_s64(th, one)));
+        vqmovn_high_s64(vqmovn_s64(vshlq_s64(lo, vnegq_s64(tl))), vshlq_s64(hi, vnegq_s64(th)))
+    }
+
+    #[target_feature(enable = "neon")]
+    #[inline]
+    fn load4(s: &[i32]) -> int32x4_t {
+        let a: &[i32; 4] = s[..4].try_into().unwrap_or(&[0; 4]);
+        // SAFETY: `a` is four readable i32.
+        unsafe { vld1q_s32(a.as_ptr()) }
+    }
+
+    /// Four i32 lanes already within [-128, 127] -> four bytes.
+    #[target_feature(enable = "neon")]
+    #[inline]
+    fn narrow8(v: int32x4_t) -> [i8; 4] {
+        let h = vmovn_s32(v);
+        let b = vmovn_s16(vcombine_s16(h, h));
+        let mut out = [0i8; 8];
+        // SAFETY: `out` holds 8 bytes.
+        unsafe { vst1_s8(out.as_mut_ptr(), b) };
+        [out[0], out[1], out[2], out[3]]
+    }
+
+    fn mult(m: &[i32], t: &[i32], c: usize) -> Multiplier {
+        Multiplier { mantissa: m[c], shift: 31 - t[c] }
+    }
+
+    #[target_feature(enable = "neon")]
+    pub fn apply_row(x: &mut [i32], m: &[i32], t: &[i32]) {
+        let n = x.len().min(m.len()).min(t.len());
+        let mut c = 0;
+        while c + 4 <= n {
+            let v = apply4(load4(&x[c..]), load4(&m[c..]), load4(&t[c..]));
+            // SAFETY: x[c..c + 4] is in bounds (c + 4 <= n <= x.len()).
+            unsafe { vst1q_s32(x[c..c + 4].as_mut_ptr(), v) };
+            c += 4;
+        }
+        for c in c..n {
+            x[c] = mult(m, t, c).apply(x[c]);
+        }
+    }
+
+    #[target_feature(enable = "neon")]
+    pub fn requant8_row(acc: &[i32], m: &[i32], t: &[i32], zp: i32, relu: bool, out: &mut [i8]) {
+        let n = acc.len().min(out.len()).min(m.len()).min(t.len());
+        let lo = vdupq_n_s32(if relu { zp.max(-128) } else { -128 });
+        let (zv, hi) = (vdupq_n_s32(zp), vdupq_n_s32(127));
+        let mut c = 0;
+        while c + 4 <= n {
+            let v = vqaddq_s32(zv, apply4(load4(&acc[c..]), load4(&m[c..]), load4(&t[c..])));
+            out[c..c + 4].copy_from_slice(&narrow8(vminq_s32(vmaxq_s32(v, lo), hi)));
+            c += 4;
+        }
+        for c in c..n {
+            out[c] = super::requant8(acc[c], mult(m, t, c), zp, relu);
+        }
+    }
+
+    #[target_feature(enable = "neon")]
+    pub fn relu_requant_add_row(acc: &[i32], add: &[i32], m: &[i32], t: &[i32], zp: i32, out: &mut [i8]) {
+        let n = acc.len().min(add.len()).min(out.len()).min(m.len()).min(t.len());
+        let (zv, lo, hi, zero) = (vdupq_n_s32(zp), vdupq_n_s32(-128), vdupq_n_s32(127), vdupq_n_s32(0));
+        let mut c = 0;
+        while c + 4 <= n {
+            let v = apply4(vmaxq_s32(load4(&acc[c..]), zero), load4(&m[c..]), load4(&t[c..]));
+            let v = vqaddq_s32(vqaddq_s32(zv, v), load4(&add[c..]));
+            out[c..c + 4].copy_from_slice(&narrow8(vminq_s32(vmaxq_s32(v, lo), hi)));
+            c += 4;
+        }
+        for c in c..n {
+            out[c] = super::relu_requant_add(acc[c], add[c], mult(m, t, c), zp);
         }
     }
 }
