@@ -104,7 +104,15 @@ async fn open(spec: &SourceSpec, stats: &InputStats) -> std::io::Result<Box<dyn 
                 .parity(tokio_serial::Parity::None)
                 .stop_bits(tokio_serial::StopBits::One)
                 .flow_control(flow);
-            let mut port = tokio_serial::SerialStream::open(&builder).map_err(std::io::Error::from)?;
+            let mut port = match tokio_serial::SerialStream::open(&builder) {
+                // serialport sets the line with the termios2 ioctls, which qemu-user (up to at
+                // least 7.2) and some sandboxes do not implement (ENOSYS)
+                Err(e) if termios2_unsupported(path) => {
+                    tracing::debug!(source = %spec.describe(), error = %e, "termios2 unsupported: opening with classic termios");
+                    open_classic(path, *baud, *hardware_flow)?
+                }
+                other => other.map_err(std::io::Error::from)?,
+            };
             if !init.is_empty() {
                 port.write_all(init).await?;
                 port.flush().await?;
@@ -120,6 +128,90 @@ async fn open(spec: &SourceSpec, stats: &InputStats) -> std::io::Result<Box<dyn 
             Ok(Box::new(stream))
         }
     }
+}
+
+/// Whether `path` opens as a terminal whose `TCGETS2` ioctl fails with ENOSYS.
+fn termios2_unsupported(path: &std::path::Path) -> bool {
+    use std::os::fd::AsRawFd;
+    use std::os::unix::fs::OpenOptionsExt;
+    let Ok(file) = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
+        .open(path)
+    else {
+        return false;
+    };
+    // SAFETY: all-zero is a valid termios2, and TCGETS2 only writes one into it.
+    let mut t2: libc::termios2 = unsafe { std::mem::zeroed() };
+    // SAFETY: `file` is open; `t2` is a termios2 we own.
+    let rc = unsafe { libc::ioctl(file.as_raw_fd(), libc::TCGETS2, &mut t2) };
+    rc != 0 && std::io::Error::last_os_error().raw_os_error() == Some(libc::ENOSYS)
+}
+
+/// The classic termios constant of a standard rate (the only rates `cfsetspeed` takes).
+fn classic_speed(baud: u32) -> Option<libc::speed_t> {
+    Some(match baud {
+        1200 => libc::B1200,
+        2400 => libc::B2400,
+        4800 => libc::B4800,
+        9600 => libc::B9600,
+        19200 => libc::B19200,
+        38400 => libc::B38400,
+        57600 => libc::B57600,
+        115_200 => libc::B115200,
+        230_400 => libc::B230400,
+        460_800 => libc::B460800,
+        500_000 => libc::B500000,
+        576_000 => libc::B576000,
+        921_600 => libc::B921600,
+        1_000_000 => libc::B1000000,
+        1_152_000 => libc::B1152000,
+        1_500_000 => libc::B1500000,
+        2_000_000 => libc::B2000000,
+        2_500_000 => libc::B2500000,
+        3_000_000 => libc::B3000000,
+        3_500_000 => libc::B3500000,
+        4_000_000 => libc::B4000000,
+        _ => return None,
+    })
+}
+
+/// The port opened and set to 8N1 raw at `baud` with the classic termios calls
+/// (`tcsetattr` + `cfsetspeed`), then handed to tokio-serial: what serialport does with
+/// termios2, for the standard rates only.
+fn open_classic(path: &std::path::Path, baud: u32, hardware_flow: bool) -> std::io::Result<tokio_serial::SerialStream> {
+    use std::os::fd::{AsRawFd, FromRawFd, IntoRawFd};
+    use std::os::unix::fs::OpenOptionsExt;
+    let speed = classic_speed(baud).ok_or_else(|| {
+        std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("{baud} baud is not a standard termios rate (termios2 unsupported here)"))
+    })?;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
+        .open(path)?;
+    let fd = file.as_raw_fd();
+    // SAFETY: all-zero is a valid termios, filled by tcgetattr before use.
+    let mut tio: libc::termios = unsafe { std::mem::zeroed() };
+    // SAFETY: `fd` is open (owned by `file`) and `tio` is a termios we own.
+    if unsafe { libc::tcgetattr(fd, &mut tio) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    // SAFETY: `tio` is a valid termios.
+    unsafe { libc::cfmakeraw(&mut tio) };
+    tio.c_cflag &= !(libc::CSTOPB | libc::PARENB | libc::CRTSCTS);
+    tio.c_cflag |= libc::CS8 | libc::CLOCAL | libc::CREAD;
+    if hardware_flow {
+        tio.c_cflag |= libc::CRTSCTS;
+    }
+    // SAFETY: as above; `fd` stays open.
+    if unsafe { libc::cfsetspeed(&mut tio, speed) } != 0 || unsafe { libc::tcsetattr(fd, libc::TCSANOW, &tio) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    // SAFETY: the descriptor is open and handed over whole: the TTYPort owns and closes it.
+    let port = unsafe { serialport::TTYPort::from_raw_fd(file.into_raw_fd()) };
+    tokio_serial::SerialStream::try_from(port).map_err(std::io::Error::from)
 }
 
 /// Reads `spec` until `events` closes, reconnecting with backoff.
@@ -216,6 +308,44 @@ pub async fn run_source(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The classic-termios open (used where termios2 is not implemented) sets a pty to raw
+    /// 8N1 at the asked standard rate and reads what the other side writes; a non-standard
+    /// rate is an error, not a silently different one.
+    #[tokio::test]
+    async fn classic_termios_open_reads_a_raw_pty_at_the_rate() {
+        let (mut controller, mut device) = (0, 0);
+        let mut name = [0 as libc::c_char; 128];
+        // SAFETY: openpty writes two descriptors and a NUL-terminated name into our buffers.
+        let rc = unsafe { libc::openpty(&mut controller, &mut device, name.as_mut_ptr(), std::ptr::null(), std::ptr::null()) };
+        assert_eq!(rc, 0);
+        // SAFETY: openpty NUL-terminated the name.
+        let path = PathBuf::from(unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }.to_str().unwrap());
+        let mut port = open_classic(&path, 3_000_000, false).unwrap();
+        let mut tio: libc::termios = unsafe { std::mem::zeroed() };
+        // SAFETY: `device` is open; `tio` is ours.
+        assert_eq!(unsafe { libc::tcgetattr(device, &mut tio) }, 0);
+        assert_eq!(unsafe { libc::cfgetospeed(&tio) }, libc::B3000000);
+        assert_eq!(tio.c_lflag & (libc::ICANON | libc::ECHO), 0);
+        assert_eq!(tio.c_cflag & libc::CSIZE, libc::CS8);
+        let bytes = [0x1a, b'3', 0x00, 0x0d, b'\n', 0xff];
+        // SAFETY: writes our six bytes to the open controller descriptor.
+        assert_eq!(unsafe { libc::write(controller, bytes.as_ptr().cast(), bytes.len()) }, 6);
+        let mut got = [0u8; 6];
+        tokio::time::timeout(Duration::from_secs(5), port.read_exact(&mut got)).await.unwrap().unwrap();
+        assert_eq!(got, bytes);
+        // a path that does not open is not taken for a missing termios2 (tests/ci.d/35-arm64.sh
+        // runs the probe's positive case: `trajaird run` on a pty under qemu-user)
+        assert!(!termios2_unsupported(std::path::Path::new("/nonexistent/tty")));
+        let err = open_classic(&path, 1234, false).unwrap_err();
+        assert_eq!(err.kind(), std::io::ErrorKind::InvalidInput);
+        drop(port);
+        // SAFETY: both descriptors are ours and closed once.
+        unsafe {
+            libc::close(controller);
+            libc::close(device);
+        }
+    }
 
     #[test]
     fn beast_options_are_escape_one_letter() {
