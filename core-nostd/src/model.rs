@@ -1192,8 +1192,9 @@ impl<'a> Model<'a> {
     }
 }
 
-/// `acc = bias + conv(x)` for a time-major input: through u8 columns and `vpdpbusd` when
-/// the matrix path has it and the zero point is uniform, else through int16 columns. Both
+/// `acc = bias + conv(x)` for a time-major input: through u8 columns and `vpdpbusd` /
+/// `sdot` when the matrix path has it ([`gemm::u8_path`]) and the zero point is uniform,
+/// else through int16 columns. Both
 /// are exact, so the choice does not change a bit.
 fn causal_conv(conv: &CausalConv, layer: &Dense<'_>, x: &[i8], zp: ZeroPoints<'_>, col: &mut [i16], acc: &mut [i32]) -> Result<(), ModelError> {
     if let (Some(_), ZeroPoints::Uniform(z)) = (gemm::u8_path(), zp) {

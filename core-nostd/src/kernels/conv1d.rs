@@ -6,7 +6,10 @@
 //! where a tap with a negative time index contributes 0. Weights are PyTorch's
 //! `[C_out, C_in, k]`; activations are channel-major `x[c * t_len + t]`. The input is first
 //! unfolded ("im2col") into int16 columns `col[t][c*k + j]` with the zero point removed, so
-//! each output is one row of the weight matrix times one column ([`super::gemm`]).
+//! each output is one row of the weight matrix times one column ([`super::gemm`], on its
+//! paths). The unfoldings are plain Rust on every path: the time-major interleaves are
+//! vectorised by the compiler (`st2`/`st3`/`st4` on AArch64), and unfolding costs about
+//! 1/`c_out` of the product it feeds, so they have no hand-written SIMD variants.
 use super::gemm::{self, ShapeError};
 
 /// Input channels up to which the time-major unfoldings use a stack row of zero-point codes
