@@ -1,6 +1,7 @@
 //! Times one scene prediction (TCN + wind + GAT once, then `samples` decoder passes) of an
 //! int8 model on given inputs, for `bench/inference_vs_pytorch.py` (which times the PyTorch
-//! model on the same inputs in the same run). Prints one JSON line per scene.
+//! model on the same inputs in the same run). Prints one JSON line per scene (with the
+//! multiply-accumulates of one prediction, for `bench/qemu_insn_count.py`).
 //!
 //! `cargo run --release -p trajair-core --features std --example bench_scene -- MODEL SCENES.json REPS [portable|avx2|avx-vnni|avx512-vnni|neon|neon-dot]`
 //! SCENES.json: `[{"obs": [[[x,y,z] x11] per agent], "wind": [[[wx,wy] x11] per agent]}, ...]`
@@ -76,10 +77,12 @@ fn main() {
             std::hint::black_box(&out);
         }
         times.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        let (enc, dec) = model.config().macs(agents.len());
         println!(
-            "{{\"agents\": {}, \"samples\": {}, \"path\": \"{:?}\", \"min_ms\": {:.4}, \"median_ms\": {:.4}, \"reps\": {}}}",
+            "{{\"agents\": {}, \"samples\": {}, \"macs\": {}, \"path\": \"{:?}\", \"min_ms\": {:.4}, \"median_ms\": {:.4}, \"reps\": {}}}",
             agents.len(),
             samples,
+            enc + samples as u64 * dec,
             best_path(),
             times[0],
             times[times.len() / 2],
