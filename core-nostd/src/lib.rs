@@ -21,6 +21,7 @@ pub mod kernels;
 pub mod metar;
 pub mod model;
 pub mod modes;
+pub mod protocol;
 pub mod resample;
 pub mod scene;
 pub mod tracks;

@@ -67,7 +67,7 @@ impl Default for TrackerConfig {
             surface_pair_window_s: 25.0,
             surface_slow_pair_window_s: 50.0,
             aircraft_relative_max_age_s: 600.0,
-            eviction_timeout_s: 300.0,
+            eviction_timeout_s: crate::protocol::AIRCRAFT_GONE_AFTER_S,
         }
     }
 }

@@ -10,20 +10,18 @@
 //! Fan-out: frames are encoded once and put on a `tokio::sync::broadcast` channel whose
 //! capacity is the per-client queue bound. A client that falls that far behind (its socket
 //! is not draining) gets `Lagged`: it is disconnected and counted in
-//! `Telemetry::beast_clients_dropped`, so one slow consumer never holds up the pipeline or
+//! `trajaird_beast_clients_dropped_total`, so one slow consumer never holds up the pipeline or
 //! the other clients. UAT and GDL 90 frames have no Beast type and are not forwarded.
-use crate::live::Telemetry;
+use crate::listener::AcceptStats;
+use crate::telemetry::{Counter, Gauge, Registry};
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::io::AsyncWriteExt;
 use tokio::sync::broadcast;
 
-pub const DEFAULT_BIND: &str = "127.0.0.1:30005";
 /// readsb `--net-heartbeat` default.
 pub const HEARTBEAT: Duration = Duration::from_secs(60);
-/// Encoded frames a client may be behind before it is dropped.
-pub const DEFAULT_CLIENT_QUEUE: usize = 4096;
 /// A write that cannot complete this long means the client stopped reading: drop it
 /// (while blocked in a write, a client would never see that its queue overflowed).
 pub const WRITE_STALL_LIMIT: Duration = Duration::from_secs(10);
@@ -107,17 +105,37 @@ pub fn heartbeat() -> Vec<u8> {
     out
 }
 
+/// The Beast output's counters, registered in the daemon's registry.
+#[derive(Debug, Clone)]
+pub struct BeastCounters {
+    pub clients: Gauge,
+    pub clients_dropped: Counter,
+    pub frames_sent: Counter,
+    pub accept: Arc<AcceptStats>,
+}
+
+impl BeastCounters {
+    pub fn register(r: &Registry) -> Self {
+        BeastCounters {
+            clients: r.gauge("trajaird_beast_clients", "Beast output clients connected.", Some(("beast_out", "clients"))),
+            clients_dropped: r.counter("trajaird_beast_clients_dropped_total", "Beast output clients dropped for being too slow.", Some(("beast_out", "dropped"))),
+            frames_sent: r.counter("trajaird_beast_frames_sent_total", "Frames written to Beast output clients.", Some(("beast_out", "frames_sent"))),
+            accept: AcceptStats::register(r, "beast"),
+        }
+    }
+}
+
 /// The sending side that the pipeline holds: cheap to clone, never blocks.
 #[derive(Clone)]
 pub struct BeastHub {
     tx: broadcast::Sender<Arc<[u8]>>,
-    telemetry: Arc<Telemetry>,
+    counters: BeastCounters,
 }
 
 impl BeastHub {
-    pub fn new(client_queue: usize, telemetry: Arc<Telemetry>) -> Self {
+    pub fn new(client_queue: usize, counters: BeastCounters) -> Self {
         let (tx, _) = broadcast::channel(client_queue.max(1));
-        BeastHub { tx, telemetry }
+        BeastHub { tx, counters }
     }
 
     /// Encodes a frame and queues it for every connected client. Frames without a Beast
@@ -139,22 +157,22 @@ impl BeastHub {
 /// Accepts Beast clients on `listener` until the task is dropped; at most `max_clients` at
 /// once (more are closed at accept and counted), backing off when descriptors run out.
 pub async fn serve_on(listener: tokio::net::TcpListener, hub: BeastHub, max_clients: usize, heartbeat_every: Duration, write_stall_limit: Duration) {
-    let mut acceptor = crate::listener::Acceptor::new(listener, "Beast output", hub.telemetry.beast_accept.clone());
+    let mut acceptor = crate::listener::Acceptor::new(listener, "Beast output", hub.counters.accept.clone());
     loop {
         let (socket, peer) = acceptor.accept(|| {}).await;
-        if hub.telemetry.beast_clients.load(Ordering::Relaxed) as usize >= max_clients {
-            acceptor.stats.refused_at_cap.fetch_add(1, Ordering::Relaxed);
+        if hub.counters.clients.get() as usize >= max_clients {
+            acceptor.stats.refused_at_cap.inc();
             tracing::debug!(%peer, max_clients, "Beast output at its client cap: connection closed");
             drop(socket);
             continue;
         }
         let rx = hub.tx.subscribe();
-        let telemetry = hub.telemetry.clone();
-        telemetry.beast_clients.fetch_add(1, Ordering::Relaxed);
+        let counters = hub.counters.clone();
+        counters.clients.add(1.0);
         tracing::info!(%peer, "Beast output client connected");
         tokio::spawn(async move {
-            let reason = run_client(socket, rx, &telemetry, heartbeat_every, write_stall_limit).await;
-            telemetry.beast_clients.fetch_sub(1, Ordering::Relaxed);
+            let reason = run_client(socket, rx, &counters, heartbeat_every, write_stall_limit).await;
+            counters.clients.add(-1.0);
             tracing::info!(%peer, reason, "Beast output client gone");
         });
     }
@@ -164,7 +182,7 @@ pub async fn serve_on(listener: tokio::net::TcpListener, hub: BeastHub, max_clie
 async fn run_client(
     mut socket: tokio::net::TcpStream,
     mut rx: broadcast::Receiver<Arc<[u8]>>,
-    telemetry: &Telemetry,
+    counters: &BeastCounters,
     heartbeat_every: Duration,
     write_stall_limit: Duration,
 ) -> &'static str {
@@ -180,7 +198,7 @@ async fn run_client(
                 continue;
             }
             Ok(Err(broadcast::error::RecvError::Lagged(_))) => {
-                telemetry.beast_clients_dropped.fetch_add(1, Ordering::Relaxed);
+                counters.clients_dropped.inc();
                 return "too slow: queue overflowed";
             }
             Ok(Err(broadcast::error::RecvError::Closed)) => return "output closed",
@@ -197,7 +215,7 @@ async fn run_client(
                     frames += 1;
                 }
                 Err(broadcast::error::TryRecvError::Lagged(_)) => {
-                    telemetry.beast_clients_dropped.fetch_add(1, Ordering::Relaxed);
+                    counters.clients_dropped.inc();
                     return "too slow: queue overflowed";
                 }
                 Err(_) => break,
@@ -207,11 +225,11 @@ async fn run_client(
             Ok(Ok(())) => {}
             Ok(Err(_)) => return "write failed",
             Err(_) => {
-                telemetry.beast_clients_dropped.fetch_add(1, Ordering::Relaxed);
+                counters.clients_dropped.inc();
                 return "too slow: write stalled";
             }
         }
-        telemetry.beast_frames_sent.fetch_add(frames, Ordering::Relaxed);
+        counters.frames_sent.fetch_add(frames, Ordering::Relaxed);
     }
 }
 
@@ -289,8 +307,8 @@ mod tests {
             .collect()
     }
 
-    async fn start(queue: usize, heartbeat_every: Duration) -> (SocketAddr, BeastHub, Arc<Telemetry>) {
-        let telemetry = Arc::new(Telemetry::default());
+    async fn start(queue: usize, heartbeat_every: Duration) -> (SocketAddr, BeastHub, BeastCounters) {
+        let telemetry = BeastCounters::register(&Registry::new());
         let hub = BeastHub::new(queue, telemetry.clone());
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
@@ -310,7 +328,7 @@ mod tests {
 
     #[tokio::test]
     async fn every_client_re_decodes_to_the_input_frames() {
-        let (addr, hub, telemetry) = start(DEFAULT_CLIENT_QUEUE, HEARTBEAT).await;
+        let (addr, hub, telemetry) = start(crate::config::DEFAULT_BEAST_CLIENT_QUEUE, HEARTBEAT).await;
         let mut a = tokio::net::TcpStream::connect(addr).await.unwrap();
         let b = tokio::net::TcpStream::connect(addr).await.unwrap();
         wait_for_clients(&hub, 2).await;
@@ -336,8 +354,8 @@ mod tests {
                 assert_eq!(*kind, BeastType::for_len(d.len()).unwrap().type_byte());
             }
         }
-        assert_eq!(telemetry.beast_clients_dropped.load(Ordering::Relaxed), 0);
-        assert_eq!(telemetry.beast_frames_sent.load(Ordering::Relaxed), 2 * input.len() as u64);
+        assert_eq!(telemetry.clients_dropped.get(), 0);
+        assert_eq!(telemetry.frames_sent.get(), 2 * input.len() as u64);
         a = tokio::net::TcpStream::connect(addr).await.unwrap();
         drop(a);
     }
@@ -372,11 +390,11 @@ mod tests {
                 sent += 1;
             }
             tokio::time::sleep(Duration::from_millis(1)).await;
-            if telemetry.beast_clients_dropped.load(Ordering::Relaxed) == 1 {
+            if telemetry.clients_dropped.get() == 1 {
                 break;
             }
         }
-        assert_eq!(telemetry.beast_clients_dropped.load(Ordering::Relaxed), 1, "stalled client not dropped after {sent} frames");
+        assert_eq!(telemetry.clients_dropped.get(), 1, "stalled client not dropped after {sent} frames");
         wait_for_clients(&hub, 1).await;
         // The reading client got (eventually) every frame.
         let frame_len = { let mut v = Vec::new(); encode(Some(0), Some(0x40), &payload, &mut v).unwrap(); v.len() };
@@ -385,7 +403,7 @@ mod tests {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
         assert!(total.load(Ordering::Relaxed) >= sent * frame_len, "good client starved: {} of {}", total.load(Ordering::Relaxed), sent * frame_len);
-        assert_eq!(telemetry.beast_clients.load(Ordering::Relaxed), 1);
+        assert_eq!(telemetry.clients.get() as u64, 1);
         drop(stalled);
         reader.abort();
     }
@@ -395,7 +413,7 @@ mod tests {
     #[tokio::test]
     async fn the_core_beast_framer_re_decodes_the_tcp_output() {
         use trajair_core::framing::{BeastFramer, FrameKind};
-        let (addr, hub, _) = start(DEFAULT_CLIENT_QUEUE, HEARTBEAT).await;
+        let (addr, hub, _) = start(crate::config::DEFAULT_BEAST_CLIENT_QUEUE, HEARTBEAT).await;
         let mut c = tokio::net::TcpStream::connect(addr).await.unwrap();
         wait_for_clients(&hub, 1).await;
         let input = frames(2000, 0xbea57);

@@ -3,23 +3,15 @@
 //! everything, validated into typed errors before anything is opened.
 //!
 //! Unknown keys are errors (a typo must not silently fall back to a default).
+//!
+//! Layer: data (every configuration type of the daemon, and its validation).
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::input_format::{self, InputFormat};
 use crate::schedule::{Window, WindowError};
-
-/// Stream format of the input.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum FormatChoice {
-    /// Decide from the first bytes (Beast 0x1a, AVR `*`/`@`, dump978 `-`/`+`, GDL 90 0x7e).
-    Auto,
-    Beast,
-    Avr,
-    Uat,
-    Gdl90,
-}
 
 /// Serial flow control.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
@@ -94,7 +86,9 @@ pub struct InputConfig {
     /// A Beast TCP source instead of a serial device, `host:port` (readsb/dump1090 30005).
     pub tcp: Option<String>,
     pub baud: u32,
-    pub format: FormatChoice,
+    /// A format, or "auto": decided from the first bytes (four frames back to back).
+    #[serde(with = "input_format::setting")]
+    pub format: Option<InputFormat>,
     pub flow_control: FlowChoice,
     /// Beast option letters sent as `0x1a '1' <c>` on open (adsb.md 4; upper case = on).
     /// Empty: send nothing. Only sent to a serial Beast.
@@ -113,7 +107,7 @@ impl Default for InputConfig {
             device: None,
             tcp: None,
             baud: 3_000_000,
-            format: FormatChoice::Auto,
+            format: None,
             flow_control: FlowChoice::None,
             // Binary format, DF filter off, MLAT timestamps on, CRC check on, no DF0/4/5
             // filter, RTS handshake off, FEC on, Mode A/C on: everything, timestamped.
@@ -201,7 +195,106 @@ pub struct Config {
     pub store: StoreConfig,
     pub status: StatusConfig,
     /// Predict loop, HTTP server and Beast output (issue 7).
-    pub serve: crate::predict::runner::ServeConfig,
+    pub serve: ServeConfig,
+}
+
+/// Loopback by default: the page and the API are for the site, not the internet.
+pub const DEFAULT_HTTP_BIND: &str = "127.0.0.1:8080";
+/// readsb/dump1090's Beast output port, on loopback by default.
+pub const DEFAULT_BEAST_BIND: &str = "127.0.0.1:30005";
+/// Encoded frames a Beast client may be behind before it is dropped.
+pub const DEFAULT_BEAST_CLIENT_QUEUE: usize = 4096;
+
+/// `[serve]` of the configuration file.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServeConfig {
+    /// Run the predict loop and the servers at all.
+    pub enabled: bool,
+    /// HTTP bind address ("" for none). Loopback by default.
+    pub http: String,
+    /// Beast output bind address ("" for none). Loopback by default; 0.0.0.0:30005 to feed
+    /// other machines.
+    pub beast_out: String,
+    /// Model file; none = the model compiled into the binary; "constant-velocity" = the
+    /// paper's baseline instead of a network.
+    pub model: Option<PathBuf>,
+    /// Best-of-N samples per scene.
+    pub samples: usize,
+    /// Base seed of the latent generator.
+    pub seed: u64,
+    /// Encoded frames a Beast client may lag before it is dropped.
+    pub beast_client_queue: usize,
+    /// HTTP connections open at once; at the cap the oldest that has not sent a request
+    /// is closed for a new one. With the Beast clients, the serial port, the database and
+    /// METAR this stays well inside systemd's `LimitNOFILE` and a default 1024.
+    pub http_max_connections: usize,
+    /// Seconds a client has to send a request's head, and an idle keep-alive connection
+    /// stays open (slowloris, silent sockets).
+    pub http_header_timeout_s: u64,
+    /// Seconds a response write may make no progress (a client that stopped reading).
+    pub http_write_timeout_s: u64,
+    /// Beast output clients at once; more are closed at accept.
+    pub beast_max_clients: usize,
+    /// Host names the HTTP server answers besides IP literals and localhost (the names
+    /// the box is reached by on the LAN, e.g. "adsb-box.local"); others get 403.
+    pub allowed_hosts: Vec<String>,
+}
+
+impl Default for ServeConfig {
+    fn default() -> Self {
+        ServeConfig {
+            enabled: true,
+            http: DEFAULT_HTTP_BIND.into(),
+            beast_out: DEFAULT_BEAST_BIND.into(),
+            model: None,
+            samples: 5,
+            seed: 0,
+            beast_client_queue: DEFAULT_BEAST_CLIENT_QUEUE,
+            http_max_connections: 256,
+            http_header_timeout_s: 10,
+            http_write_timeout_s: 30,
+            beast_max_clients: 64,
+            allowed_hosts: Vec::new(),
+        }
+    }
+}
+
+/// `[serve]`'s bind addresses, checked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ServeAddresses {
+    pub http: Option<SocketAddr>,
+    pub beast_out: Option<SocketAddr>,
+}
+
+fn bind_address(key: &'static str, s: &str) -> Result<Option<SocketAddr>, ConfigError> {
+    if s.is_empty() {
+        return Ok(None);
+    }
+    s.parse().map(Some).map_err(|_| ConfigError::BindAddress { key, value: s.to_string() })
+}
+
+impl ServeConfig {
+    /// Checks `[serve]`; returns the bind addresses.
+    pub fn validate(&self) -> Result<ServeAddresses, ConfigError> {
+        let range = |key: &'static str, v: u64, lo: u64, hi: u64| {
+            if (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(ConfigError::Range { key, value: v, lo, hi })
+            }
+        };
+        range("serve.samples", self.samples as u64, 1, 16)?;
+        range("serve.beast_client_queue", self.beast_client_queue as u64, 1, 1 << 20)?;
+        range("serve.http_max_connections", self.http_max_connections as u64, 1, 4096)?;
+        range("serve.http_header_timeout_s", self.http_header_timeout_s, 1, 3600)?;
+        range("serve.http_write_timeout_s", self.http_write_timeout_s, 1, 3600)?;
+        range("serve.beast_max_clients", self.beast_max_clients as u64, 1, 1024)?;
+        if let Some(bad) = self.allowed_hosts.iter().find(|h| h.is_empty() || h.contains(['/', ' ', ':'])) {
+            return Err(ConfigError::AllowedHost(bad.clone()));
+        }
+        Ok(ServeAddresses { http: bind_address("serve.http", &self.http)?, beast_out: bind_address("serve.beast_out", &self.beast_out)? })
+    }
 }
 
 /// Why a configuration was refused.
@@ -237,6 +330,12 @@ pub enum ConfigError {
     Window(#[from] WindowError),
     #[error("site.receiver_lat and site.receiver_lon go together, within -90..90 and -180..180")]
     Receiver,
+    #[error("{key} {value:?} is not an address:port (e.g. 127.0.0.1:8080), or \"\" for none")]
+    BindAddress { key: &'static str, value: String },
+    #[error("{key} {value} must be {lo}..={hi}")]
+    Range { key: &'static str, value: u64, lo: u64, hi: u64 },
+    #[error("serve.allowed_hosts: {0:?} is not a host name (no port, no scheme)")]
+    AllowedHost(String),
 }
 
 impl Config {
@@ -271,7 +370,7 @@ impl Config {
                 if !ok {
                     return Err(ConfigError::TcpAddress(addr.clone()));
                 }
-                if !matches!(input.format, FormatChoice::Beast | FormatChoice::Auto) {
+                if !matches!(input.format, Some(InputFormat::Beast) | None) {
                     return Err(ConfigError::TcpFormat);
                 }
             }
@@ -312,6 +411,9 @@ impl Config {
             (None, None) => {}
             (Some(lat), Some(lon)) if (-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon) => {}
             _ => return Err(ConfigError::Receiver),
+        }
+        if self.serve.enabled {
+            self.serve.validate()?;
         }
         Ok(Window::new(
             &self.site.time_zone,
@@ -394,5 +496,13 @@ mod tests {
         let tcp = parse("[input]\ntcp = \"localhost\"\n").unwrap();
         assert!(matches!(tcp.validate(), Err(ConfigError::TcpAddress(_))));
         assert!(matches!(parse("").unwrap().validate(), Err(ConfigError::Input("neither"))));
+        assert!(matches!(check("[serve]\nsamples = 0\n"), Err(ConfigError::Range { key: "serve.samples", .. })));
+        assert!(matches!(check("[serve]\nhttp = \"localhost\"\n"), Err(ConfigError::BindAddress { key: "serve.http", .. })));
+        assert!(matches!(check("[serve]\nallowed_hosts = [\"box:8080\"]\n"), Err(ConfigError::AllowedHost(_))));
+        assert!(check("[serve]\nenabled = false\nsamples = 0\n").is_ok(), "[serve] is checked only when serving");
+        let auto = parse(&format!("{base}format = \"auto\"\n")).unwrap();
+        assert_eq!(auto.input.format, None);
+        let beast = parse(&format!("{base}format = \"beast\"\n")).unwrap();
+        assert_eq!(beast.input.format, Some(InputFormat::Beast));
     }
 }

@@ -8,27 +8,40 @@
 //! backs off and retries instead of spinning, counting every failure and logging it once
 //! per [`LOG_EVERY`] (the pattern of nginx's "accept() failed (24: Too many open files)"
 //! with its `accept_mutex_delay`).
+//!
+//! Layer: mechanism below the servers (http, beast_out).
 use std::net::SocketAddr;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use tokio::net::{TcpListener, TcpStream};
+
+use crate::telemetry::{Counter, Registry};
 
 /// How long the accept loop sleeps after running out of descriptors.
 pub const BACKOFF: Duration = Duration::from_millis(100);
 /// At most one log line per this interval about failing accepts.
 pub const LOG_EVERY: Duration = Duration::from_secs(10);
 
-/// Accept failures, counted (shared with `/metrics`).
+/// Accept failures and sheddings of one server, registered (label `server`).
 #[derive(Debug, Default)]
 pub struct AcceptStats {
     /// `accept` failed for want of file descriptors or memory.
-    pub resource_errors: AtomicU64,
+    pub resource_errors: Counter,
     /// Connections closed at once because the server was at its cap.
-    pub refused_at_cap: AtomicU64,
+    pub refused_at_cap: Counter,
     /// Connections closed to make room (the oldest that had not sent a request yet).
-    pub evicted: AtomicU64,
+    pub evicted: Counter,
+}
+
+impl AcceptStats {
+    pub fn register(r: &Registry, server: &'static str) -> Arc<Self> {
+        Arc::new(AcceptStats {
+            resource_errors: r.counter_with("trajaird_accept_resource_errors_total", "Accepts that failed for want of file descriptors or memory (the loop backs off).", &[("server", server)], None),
+            refused_at_cap: r.counter_with("trajaird_connections_refused_total", "Connections closed at accept because the server was at its cap.", &[("server", server)], None),
+            evicted: r.counter_with("trajaird_connections_evicted_total", "Idle connections (no request yet) closed to make room at the cap.", &[("server", server)], None),
+        })
+    }
 }
 
 /// Whether an accept error means "out of descriptors or memory" (back off) rather than a
@@ -58,7 +71,7 @@ impl Acceptor {
             match self.listener.accept().await {
                 Ok(c) => return c,
                 Err(e) if is_resource_error(&e) => {
-                    self.stats.resource_errors.fetch_add(1, Ordering::Relaxed);
+                    self.stats.resource_errors.inc();
                     self.since_log += 1;
                     if self.last_log.is_none_or(|t| t.elapsed() >= LOG_EVERY) {
                         tracing::warn!(server = self.what, error = %e, failures = self.since_log,

@@ -1,24 +1,6 @@
-//! trajaird: the trajair-edge appliance daemon and its tools.
-//!
-//! Each subcommand lives in its own module under `commands/`; `anyhow` is used only here at
-//! the binary's edge, the library crates return typed errors.
+//! trajaird: parses the command line and runs the subcommand (the library does the work).
 use clap::{Parser, Subcommand};
-
-mod commands;
-// Serving side (issue 7), started by `run` (predict::runner).
-mod beast_out;
-mod http;
-mod listener;
-mod live;
-mod predict;
-// Recorder (issue 6) modules: `run` is built from these.
-mod config;
-mod metar;
-mod pipeline;
-mod schedule;
-mod serial;
-mod store;
-mod synth;
+use trajaird::commands;
 
 #[derive(Parser)]
 #[command(name = "trajaird", version, about = "trajair-edge: ADS-B recorder and TrajAirNet predictor")]
@@ -49,14 +31,10 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")))
         .with_writer(std::io::stderr)
         .init();
-    let cli = Cli::parse();
-    match cli.command {
+    match Cli::parse().command {
         Command::Decode(args) => commands::decode::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Metar(args) => commands::metar::run(args),

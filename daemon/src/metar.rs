@@ -10,7 +10,7 @@
 //! No. 306 FM 15 / FMH-1 groups; never panics, lists what it could not read): a report
 //! with any issue, or a NIL report, is stored with `parse_ok = 0` and the issues in
 //! `parse_error`, and counted; never fatal.
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -18,8 +18,10 @@ use tokio::sync::{mpsc, watch};
 use trajair_core::metar::{MetarReport, SpeedUnit, Wind};
 
 use crate::config::MetarConfig;
+use crate::records::MetarRow;
 use crate::schedule::Clock;
-use crate::store::{MetarRow, StoreCommand};
+use crate::stream::StoreCommand;
+use crate::telemetry::{Counter, Gauge, Registry};
 
 fn knots(value: u16, unit: SpeedUnit) -> i32 {
     let v = f64::from(value);
@@ -118,28 +120,45 @@ pub fn to_row(raw: &str, station: &str, fetch_unix: f64) -> MetarRow {
     }
 }
 
-/// Poller counters.
-#[derive(Debug, Default)]
-pub struct MetarStats {
-    pub fetches: AtomicU64,
-    pub reports_stored: AtomicU64,
-    pub unchanged: AtomicU64,
-    pub http_errors: AtomicU64,
-    pub timeouts: AtomicU64,
-    pub transport_errors: AtomicU64,
-    pub parse_errors: AtomicU64,
+/// Poller counters, registered in the daemon's registry.
+#[derive(Debug, Clone)]
+pub struct MetarCounters {
+    pub fetches: Counter,
+    pub reports_stored: Counter,
+    pub unchanged: Counter,
+    pub http_errors: Counter,
+    pub timeouts: Counter,
+    pub transport_errors: Counter,
+    pub parse_errors: Counter,
     /// Of those, "reports" longer than [`MAX_REPORT_BYTES`] (stored cut).
-    pub too_long: AtomicU64,
-    pub empty_bodies: AtomicU64,
-    /// f64 bits of the newest observation (or fetch, if unparsed) time; 0 = none yet.
-    pub latest_unix_bits: AtomicU64,
+    pub too_long: Counter,
+    pub empty_bodies: Counter,
+    /// The newest report's observation (or fetch, if unparsed) time; NaN: none yet.
+    pub latest: Gauge,
 }
 
-impl MetarStats {
+impl MetarCounters {
+    pub fn register(r: &Registry) -> Self {
+        let latest = r.gauge("trajaird_metar_latest_timestamp_seconds", "Observation time of the newest METAR fetched (Unix s).", None);
+        latest.set(f64::NAN);
+        MetarCounters {
+            fetches: r.counter("trajaird_metar_fetches_total", "METAR requests made.", Some(("metar", "fetches"))),
+            reports_stored: r.counter("trajaird_metar_reports_total", "New METAR reports stored.", Some(("metar", "reports_stored"))),
+            unchanged: r.counter("trajaird_metar_unchanged_total", "Fetches that returned the report already stored.", Some(("metar", "unchanged"))),
+            http_errors: r.counter("trajaird_metar_http_errors_total", "METAR fetches answered with an HTTP error.", Some(("metar", "http_errors"))),
+            timeouts: r.counter("trajaird_metar_timeouts_total", "METAR fetches that timed out.", Some(("metar", "timeouts"))),
+            transport_errors: r.counter("trajaird_metar_transport_errors_total", "METAR fetches that failed below HTTP.", Some(("metar", "transport_errors"))),
+            parse_errors: r.counter("trajaird_metar_parse_errors_total", "METAR reports stored unparsed.", Some(("metar", "parse_errors"))),
+            too_long: r.counter("trajaird_metar_too_long_total", "METAR 'reports' longer than any real one (stored cut).", Some(("metar", "too_long"))),
+            empty_bodies: r.counter("trajaird_metar_empty_bodies_total", "METAR fetches with an empty body.", Some(("metar", "empty_bodies"))),
+            latest,
+        }
+    }
+
     /// Age of the newest report, seconds; None before the first.
     pub fn age_s(&self, now_unix: f64) -> Option<f64> {
-        let t = f64::from_bits(self.latest_unix_bits.load(Ordering::Relaxed));
-        (t > 0.0).then(|| (now_unix - t).max(0.0))
+        let t = self.latest.get();
+        t.is_finite().then(|| (now_unix - t).max(0.0))
     }
 }
 
@@ -184,7 +203,7 @@ pub async fn poll(
     clock: Arc<dyn Clock>,
     recording: Arc<AtomicBool>,
     store: mpsc::Sender<StoreCommand>,
-    stats: Arc<MetarStats>,
+    stats: MetarCounters,
     latest: watch::Sender<Option<MetarRow>>,
 ) {
     let agent: ureq::Agent = ureq::Agent::config_builder()
@@ -226,7 +245,7 @@ pub async fn poll(
                         tracing::info!(raw, "new METAR");
                     }
                     let t = row.obs_time.unwrap_or(fetched);
-                    stats.latest_unix_bits.store(t.to_bits(), Ordering::Relaxed);
+                    stats.latest.set(t);
                     last_raw = Some(raw.to_string());
                     if recording.load(Ordering::Relaxed) {
                         if store.send(StoreCommand::Metar(row.clone())).await.is_err() {

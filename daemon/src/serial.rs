@@ -8,7 +8,7 @@
 //! serial Beast. Reads use a 64 KiB buffer, so a 3 Mbaud line (300 kB/s) needs only a
 //! few reads per second to keep the kernel's tty buffer from overflowing.
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -16,6 +16,8 @@ use tokio::io::{AsyncRead, AsyncReadExt, AsyncWriteExt};
 use tokio::sync::mpsc;
 
 use crate::schedule::Clock;
+use crate::stream::InputEvent;
+use crate::telemetry::{Counter, Gauge, Registry};
 
 /// Where the bytes come from.
 #[derive(Clone, Debug)]
@@ -49,42 +51,6 @@ pub fn beast_option_bytes(letters: &str) -> Vec<u8> {
         .collect()
 }
 
-/// What the source tells the pipeline, in the order it happened. Every event carries the
-/// time the source stamped it (UTC Unix seconds, never decreasing within a run), and each
-/// one is also a watermark: everything read before that time has been sent before it.
-#[derive(Debug)]
-pub enum InputEvent {
-    /// A new connection: framer state starts afresh.
-    Connected {
-        connection: u64,
-        rx_time: f64,
-        source: String,
-    },
-    /// Bytes read, stamped with the read time (UTC Unix seconds).
-    Data { rx_time: f64, bytes: Vec<u8> },
-    /// Nothing was read since the last event until `rx_time`: sent while the line is
-    /// silent (or unplugged), so the predict loop's seconds close on event time.
-    Watermark { rx_time: f64 },
-    /// The connection ended (unplug, EOF, I/O error).
-    Disconnected {
-        connection: u64,
-        rx_time: f64,
-        reason: String,
-    },
-}
-
-impl InputEvent {
-    /// The event's stamp: its watermark.
-    pub fn rx_time(&self) -> f64 {
-        match self {
-            InputEvent::Connected { rx_time, .. }
-            | InputEvent::Data { rx_time, .. }
-            | InputEvent::Watermark { rx_time }
-            | InputEvent::Disconnected { rx_time, .. } => *rx_time,
-        }
-    }
-}
-
 /// How often a silent source sends a [`InputEvent::Watermark`] (real time).
 pub const WATERMARK_EVERY: Duration = Duration::from_millis(50);
 
@@ -94,14 +60,14 @@ pub const WATERMARK_EVERY: Duration = Duration::from_millis(50);
 pub struct Stamper {
     clock: Arc<dyn Clock>,
     last: f64,
-    pub steps_back: u64,
+    steps_back: Counter,
 }
 
 impl Stamper {
     pub const STEP_BACK_LIMIT_S: f64 = 5.0;
 
-    pub fn new(clock: Arc<dyn Clock>) -> Self {
-        Stamper { clock, last: f64::NEG_INFINITY, steps_back: 0 }
+    pub fn new(clock: Arc<dyn Clock>, steps_back: Counter) -> Self {
+        Stamper { clock, last: f64::NEG_INFINITY, steps_back }
     }
 
     pub fn stamp(&mut self) -> f64 {
@@ -109,7 +75,7 @@ impl Stamper {
         if now >= self.last {
             self.last = now;
         } else if now < self.last - Self::STEP_BACK_LIMIT_S {
-            self.steps_back += 1;
+            self.steps_back.inc();
             tracing::warn!(from = self.last, to = now, "the clock stepped back; stamping from the new time");
             self.last = now;
         }
@@ -117,26 +83,44 @@ impl Stamper {
     }
 }
 
-/// Source counters.
-#[derive(Debug, Default)]
-pub struct InputStats {
-    pub connected: AtomicBool,
-    pub connects: AtomicU64,
-    pub disconnects: AtomicU64,
-    pub open_failures: AtomicU64,
-    pub read_errors: AtomicU64,
-    pub bytes: AtomicU64,
-    pub reads: AtomicU64,
-    pub init_bytes_sent: AtomicU64,
-    /// f64 bits of the stamp of the last read that delivered bytes; 0 = none yet.
-    pub last_read_unix_bits: AtomicU64,
+/// Source counters, registered in the daemon's registry.
+#[derive(Debug, Clone)]
+pub struct InputCounters {
+    pub connected: Gauge,
+    pub connects: Counter,
+    pub disconnects: Counter,
+    pub open_failures: Counter,
+    pub read_errors: Counter,
+    pub bytes: Counter,
+    pub reads: Counter,
+    pub init_bytes_sent: Counter,
+    /// The stamp of the last read that delivered bytes (UTC Unix s; NaN: none yet).
+    pub last_read: Gauge,
+    pub clock_steps_back: Counter,
 }
 
-impl InputStats {
+impl InputCounters {
+    pub fn register(r: &Registry) -> Self {
+        let last_read = r.gauge("trajaird_input_last_read_timestamp_seconds", "When the input last delivered bytes (Unix s).", None);
+        last_read.set(f64::NAN);
+        InputCounters {
+            connected: r.gauge_flag("trajaird_input_connected", "1 while the input (serial device or TCP feed) is open.", Some(("input", "connected"))),
+            connects: r.counter("trajaird_input_connects_total", "Times the input was opened.", Some(("input", "connects"))),
+            disconnects: r.counter("trajaird_input_disconnects_total", "Times the input was lost (unplug, EOF, error).", Some(("input", "disconnects"))),
+            open_failures: r.counter("trajaird_input_open_failures_total", "Failed attempts to open the input.", Some(("input", "open_failures"))),
+            read_errors: r.counter("trajaird_input_read_errors_total", "Read errors on the input.", Some(("input", "read_errors"))),
+            bytes: r.counter("trajaird_input_bytes_total", "Bytes read from the input.", Some(("input", "bytes"))),
+            reads: r.counter("trajaird_input_reads_total", "Reads that delivered bytes.", Some(("input", "reads"))),
+            init_bytes_sent: r.counter("trajaird_input_init_bytes_total", "Beast option bytes written after opening.", Some(("input", "init_bytes_sent"))),
+            last_read,
+            clock_steps_back: r.counter("trajaird_input_clock_steps_back_total", "Times the wall clock stepped back by more than the jitter allowance.", None),
+        }
+    }
+
     /// The stamp of the last read that delivered bytes.
     pub fn last_read_unix(&self) -> Option<f64> {
-        let t = f64::from_bits(self.last_read_unix_bits.load(Ordering::Relaxed));
-        (t != 0.0).then_some(t)
+        let t = self.last_read.get();
+        t.is_finite().then_some(t)
     }
 }
 
@@ -145,7 +129,7 @@ const READ_BUFFER: usize = 64 * 1024;
 trait ByteStream: AsyncRead + Unpin + Send {}
 impl<T: AsyncRead + Unpin + Send> ByteStream for T {}
 
-async fn open(spec: &SourceSpec, stats: &InputStats) -> std::io::Result<Box<dyn ByteStream>> {
+async fn open(spec: &SourceSpec, stats: &InputCounters) -> std::io::Result<Box<dyn ByteStream>> {
     match spec {
         SourceSpec::Serial {
             path,
@@ -280,15 +264,23 @@ pub async fn run_source(
     backoff_max: Duration,
     clock: Arc<dyn Clock>,
     events: mpsc::Sender<InputEvent>,
-    stats: Arc<InputStats>,
+    stats: InputCounters,
+    mut stop: tokio::sync::watch::Receiver<bool>,
 ) {
+    if *stop.borrow() {
+        return;
+    }
     let mut backoff = backoff_min;
     let mut connection = 0u64;
     let mut buffer = vec![0u8; READ_BUFFER];
     let mut failures_logged = 0u64;
-    let mut stamper = Stamper::new(clock);
+    let mut stamper = Stamper::new(clock, stats.clock_steps_back.clone());
     loop {
-        let mut stream = match open(&spec, &stats).await {
+        let opened = tokio::select! {
+            o = open(&spec, &stats) => o,
+            _ = stop.changed() => return,
+        };
+        let mut stream = match opened {
             Ok(s) => s,
             Err(error) => {
                 let n = stats.open_failures.fetch_add(1, Ordering::Relaxed) + 1;
@@ -298,7 +290,7 @@ pub async fn run_source(
                     tracing::warn!(source = %spec.describe(), %error, failures = n,
                         retry_ms = backoff.as_millis() as u64, "cannot open input");
                 }
-                if !sleep_with_watermarks(backoff, &mut stamper, &events).await {
+                if !sleep_with_watermarks(backoff, &mut stamper, &events, &mut stop).await {
                     return;
                 }
                 backoff = (backoff * 2).min(backoff_max);
@@ -307,7 +299,7 @@ pub async fn run_source(
         };
         connection += 1;
         stats.connects.fetch_add(1, Ordering::Relaxed);
-        stats.connected.store(true, Ordering::Relaxed);
+        stats.connected.set_bool(true);
         tracing::info!(source = %spec.describe(), connection, "input connected");
         let connected = InputEvent::Connected {
             connection,
@@ -324,6 +316,8 @@ pub async fn run_source(
             // `read` is cancel-safe: a watermark tick that wins the race loses no bytes.
             let read = tokio::select! {
                 read = stream.read(&mut buffer) => read,
+                // Stop: what was read has been sent; the channel closes behind it.
+                _ = stop.changed() => return,
                 _ = silence.tick() => {
                     if events.send(InputEvent::Watermark { rx_time: stamper.stamp() }).await.is_err() {
                         return;
@@ -337,7 +331,7 @@ pub async fn run_source(
                     stats.bytes.fetch_add(n as u64, Ordering::Relaxed);
                     stats.reads.fetch_add(1, Ordering::Relaxed);
                     let rx_time = stamper.stamp();
-                    stats.last_read_unix_bits.store(rx_time.to_bits(), Ordering::Relaxed);
+                    stats.last_read.set(rx_time);
                     let event = InputEvent::Data {
                         rx_time,
                         bytes: buffer[..n].to_vec(),
@@ -355,7 +349,7 @@ pub async fn run_source(
             }
         };
         drop(stream);
-        stats.connected.store(false, Ordering::Relaxed);
+        stats.connected.set_bool(false);
         let n = stats.disconnects.fetch_add(1, Ordering::Relaxed) + 1;
         tracing::warn!(source = %spec.describe(), connection, disconnects = n, %reason,
             "input lost; reopening with backoff");
@@ -374,7 +368,7 @@ pub async fn run_source(
         if opened.elapsed() > Duration::from_secs(10) {
             backoff = backoff_min;
         }
-        if !sleep_with_watermarks(backoff, &mut stamper, &events).await {
+        if !sleep_with_watermarks(backoff, &mut stamper, &events, &mut stop).await {
             return;
         }
         backoff = (backoff * 2).min(backoff_max);
@@ -383,7 +377,8 @@ pub async fn run_source(
 
 /// Sleeps `total` while sending a watermark every [`WATERMARK_EVERY`]: an unplugged dongle
 /// stops the data, not the clock of the predict loop. False once the receiver is gone.
-async fn sleep_with_watermarks(total: Duration, stamper: &mut Stamper, events: &mpsc::Sender<InputEvent>) -> bool {
+/// False as well once a stop is asked.
+async fn sleep_with_watermarks(total: Duration, stamper: &mut Stamper, events: &mpsc::Sender<InputEvent>, stop: &mut tokio::sync::watch::Receiver<bool>) -> bool {
     let until = Instant::now() + total;
     loop {
         if events.send(InputEvent::Watermark { rx_time: stamper.stamp() }).await.is_err() {
@@ -393,7 +388,10 @@ async fn sleep_with_watermarks(total: Duration, stamper: &mut Stamper, events: &
         if left.is_zero() {
             return true;
         }
-        tokio::time::sleep(left.min(WATERMARK_EVERY)).await;
+        tokio::select! {
+            _ = tokio::time::sleep(left.min(WATERMARK_EVERY)) => {}
+            _ = stop.changed() => return false,
+        }
     }
 }
 

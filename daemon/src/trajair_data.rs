@@ -7,14 +7,14 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-/// Observed frames per window.
-pub const OBS_LEN: usize = 11;
+/// Observed frames per window (the core's protocol).
+pub const OBS_LEN: usize = trajair_core::protocol::OBSERVED_POINTS;
 /// Future frames per window.
-pub const PRED_LEN: usize = 120;
+pub const PRED_LEN: usize = trajair_core::protocol::HORIZON_S;
 /// Keep every `PRED_STEP`-th future frame.
-pub const PRED_STEP: usize = 10;
+pub const PRED_STEP: usize = trajair_core::protocol::PREDICTION_STEP_S;
 /// Target points per agent.
-pub const PRED_POINTS: usize = PRED_LEN / PRED_STEP;
+pub const PRED_POINTS: usize = trajair_core::protocol::PREDICTED_POINTS;
 const SEQ_LEN: usize = OBS_LEN + PRED_LEN;
 
 /// A scene file or directory could not be read.

@@ -1,5 +1,5 @@
 //! `trajaird export` end to end: a committed KBTP capture is decoded into a database with
-//! the recorder's schema (daemon/src/store/schema.rs), exported, and the processed scene file
+//! the recorder's schema (the library's `store::schema` migrations), exported, and the processed scene file
 //! must hold every row of the original TrajAir scene (x/y within 10 m, z within 25 ft) with
 //! the METAR wind; the raw CSV must carry TrajAir's recorder columns.
 use rusqlite::{params, Connection};
@@ -17,27 +17,19 @@ const CAPTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/captures")
 /// 2020-09-13T12:26:40Z: scene seconds are shifted onto a real date.
 const EPOCH: f64 = 1_600_000_000.0;
 
-/// The recorder's own migrations (daemon/src/store/schema.rs), applied in order, so this
-/// test breaks if export and the recorder's schema drift apart.
-const SCHEMA_RS: &str = include_str!("../src/store/schema.rs");
-
-fn apply_recorder_schema(conn: &Connection) {
-    let mut rest = SCHEMA_RS;
-    let mut applied = 0;
-    while let Some(start) = rest.find("sql: r#\"") {
-        let body = &rest[start + 8..];
-        let end = body.find("\"#").expect("end of migration SQL");
-        conn.execute_batch(&body[..end]).unwrap();
-        applied += 1;
-        rest = &body[end..];
-    }
-    assert!(applied >= 1, "no migrations found in schema.rs");
-    conn.pragma_update(None, "user_version", applied).unwrap();
+/// The recorder's own migrations (the library's `store::schema`, every one), so this test
+/// breaks if export and the recorder's schema drift apart.
+fn apply_recorder_schema(conn: &mut Connection) {
+    let found = trajaird::store::schema::migrate(conn).unwrap();
+    assert_eq!(found, 0);
+    let version: u32 = conn.pragma_query_value(None, "user_version", |r| r.get(0)).unwrap();
+    assert_eq!(version, trajaird::store::schema::current_version());
+    assert_eq!(version as usize, trajaird::store::schema::MIGRATIONS.len());
 }
 
 fn build_db(path: &std::path::Path) -> usize {
     let mut conn = Connection::open(path).unwrap();
-    apply_recorder_schema(&conn);
+    apply_recorder_schema(&mut conn);
     let conn = conn.transaction().unwrap();
     let r = SiteGeometry::KBTP.receiver;
     let mut table: AircraftTable<64> =

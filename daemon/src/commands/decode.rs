@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use trajair_core::cpr::LatLon;
-use trajair_core::framing::{AvrFramer, BeastFramer, Dump978Framer, Frame, FrameKind, FramerStats, Gdl90Framer, TICKS_PER_SECOND};
+use trajair_core::framing::{Frame, FrameKind, FramerStats, TICKS_PER_SECOND};
 use trajair_core::modes::{self, DecodeOptions, ModeSError};
 use trajair_core::tracks::{AircraftTable, TrackerConfig, NM_M};
 
@@ -28,17 +28,7 @@ mod other_links;
 /// Aircraft table capacity of the decode command (a power of two).
 pub const TABLE_CAPACITY: usize = 1024;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum InputFormat {
-    /// Mode-S Beast binary (0x1a framing).
-    Beast,
-    /// AVR text (`*hex;`, `@ts hex;`, `<ts sig hex;`).
-    Avr,
-    /// dump978 / pingEFB UAT text (`-hex;`, `+hex;`).
-    Uat,
-    /// GDL 90 binary (0x7e flags).
-    Gdl90,
-}
+pub use crate::input_format::InputFormat;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -98,47 +88,6 @@ pub struct DecodeCounts {
     pub gdl90_errors: u64,
 }
 
-enum AnyFramer {
-    Beast(Box<BeastFramer>),
-    Avr(Box<AvrFramer>),
-    Uat(Box<Dump978Framer>),
-    Gdl90(Box<Gdl90Framer>),
-}
-
-impl AnyFramer {
-    fn new(format: InputFormat) -> Self {
-        match format {
-            InputFormat::Beast => Self::Beast(Box::default()),
-            InputFormat::Avr => Self::Avr(Box::default()),
-            InputFormat::Uat => Self::Uat(Box::default()),
-            InputFormat::Gdl90 => Self::Gdl90(Box::default()),
-        }
-    }
-    fn push(&mut self, input: &[u8], sink: impl FnMut(Frame<'_>)) {
-        match self {
-            Self::Beast(f) => f.push(input, sink),
-            Self::Avr(f) => f.push(input, sink),
-            Self::Uat(f) => f.push(input, sink),
-            Self::Gdl90(f) => f.push(input, sink),
-        }
-    }
-    fn finish(&mut self, sink: impl FnMut(Frame<'_>)) {
-        match self {
-            Self::Beast(f) => f.finish(sink),
-            Self::Avr(f) => f.finish(sink),
-            Self::Uat(f) => f.finish(sink),
-            Self::Gdl90(f) => f.finish(sink),
-        }
-    }
-    fn stats(&self) -> &FramerStats {
-        match self {
-            Self::Beast(f) => f.stats(),
-            Self::Avr(f) => f.stats(),
-            Self::Uat(f) => f.stats(),
-            Self::Gdl90(f) => f.stats(),
-        }
-    }
-}
 
 /// Everything the per-frame sink needs, so the sink is one `&mut` borrow.
 pub struct Decoder<W: Write> {
@@ -261,7 +210,7 @@ pub fn decode_stream<R: Read, W: Write>(
     options: DecodeOptions,
     summary_only: bool,
 ) -> anyhow::Result<(W, FramerStats, DecodeCounts)> {
-    let mut framer = AnyFramer::new(format);
+    let mut framer = format.framer();
     let mut decoder = Decoder::new(out, config, options, summary_only);
     let mut chunk = vec![0u8; 64 * 1024];
     loop {
@@ -271,7 +220,7 @@ pub fn decode_stream<R: Read, W: Write>(
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
             Err(e) => return Err(e).context("reading input"),
         };
-        framer.push(&chunk[..n], |f| decoder.frame(f));
+        framer.push_bytes(&chunk[..n], &mut |f| decoder.frame(f));
         if let Some(e) = decoder.error.take() {
             // A closed pipe (`| head`) ends the run quietly; other errors are reported.
             if e.kind() == std::io::ErrorKind::BrokenPipe {
@@ -280,7 +229,7 @@ pub fn decode_stream<R: Read, W: Write>(
             return Err(e).context("writing decoded messages");
         }
     }
-    framer.finish(|f| decoder.frame(f));
+    framer.finish_input(&mut |f| decoder.frame(f));
     let stats = framer.stats().clone();
     let (out, counts) = decoder.finish_summary(&stats)?;
     Ok((out, stats, counts))

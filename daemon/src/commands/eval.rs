@@ -24,8 +24,7 @@ use serde::Serialize;
 use trajair_core::model::{AgentInput, AgentPrediction, LatentKind, Model, Scratch, ZGenerator, MAX_AGENTS};
 
 pub mod db;
-#[path = "../trajair_data.rs"]
-pub mod trajair_data;
+pub use crate::trajair_data;
 use crate::predict::accuracy::ade_fde;
 use trajair_data::{constant_velocity, scene_files, SceneFile, WindowAgent, OBS_LEN, PRED_POINTS};
 

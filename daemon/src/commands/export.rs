@@ -16,10 +16,10 @@
 //!   `trajair_core::scene` segmentation. The train/test split is left to the user (TrajAir's
 //!   code has none either).
 use anyhow::{bail, Context};
-use rusqlite::{Connection, OpenFlags};
+use crate::store::read::Reader;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use trajair_core::frame::{LatLon, RunwayFrame};
 use trajair_core::metar::{self, civil_from_days, days_from_civil, WindHistory, WindObservation};
 use trajair_core::resample::{FilterConfig, GapFill, Resampler, Sample, TrackPoint};
@@ -84,68 +84,10 @@ fn date_time_strings(t: f64) -> (String, String) {
     (format!("{m:02}/{d:02}/{y:04}"), format!("{:02}:{:02}:{:02}.{frac:06}", tod / 3600, tod / 60 % 60, tod % 60))
 }
 
-struct FixRecord {
-    time: f64,
-    address: u32,
-    lat: f64,
-    lon: f64,
-    alt_baro_ft: Option<i32>,
-    alt_geom_ft: Option<i32>,
-    gs_kt: Option<f64>,
-    track_deg: Option<f64>,
-    on_ground: bool,
-}
-
-fn open(db: &Path) -> anyhow::Result<Connection> {
-    let conn = Connection::open_with_flags(db, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
-        .with_context(|| format!("opening {} read-only", db.display()))?;
-    let version: u32 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
-    if version < 1 {
-        bail!("{}: not a trajaird recorder database (schema version {version})", db.display());
-    }
-    Ok(conn)
-}
-
-fn read_fixes(conn: &Connection, from: f64, to: f64) -> anyhow::Result<Vec<FixRecord>> {
-    let mut st = conn.prepare(
-        "SELECT time, address, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, on_ground
-         FROM fixes WHERE time >= ?1 AND time < ?2 ORDER BY time, id",
-    )?;
-    let rows = st.query_map([from, to], |r| {
-        Ok(FixRecord {
-            time: r.get(0)?,
-            address: r.get::<_, i64>(1)? as u32 & 0xFF_FFFF,
-            lat: r.get(2)?,
-            lon: r.get(3)?,
-            alt_baro_ft: r.get(4)?,
-            alt_geom_ft: r.get(5)?,
-            gs_kt: r.get(6)?,
-            track_deg: r.get(7)?,
-            on_ground: r.get::<_, i64>(8)? != 0,
-        })
-    })?;
-    rows.collect::<Result<Vec<_>, _>>().context("reading fixes")
-}
-
-/// Callsigns by address, in time order, for the raw `Tail` column.
-fn read_identities(conn: &Connection, to: f64) -> anyhow::Result<BTreeMap<u32, Vec<(f64, String)>>> {
-    let mut st = conn.prepare("SELECT time, address, callsign FROM identities WHERE time < ?1 AND callsign IS NOT NULL ORDER BY time")?;
-    let mut out: BTreeMap<u32, Vec<(f64, String)>> = BTreeMap::new();
-    let rows = st.query_map([to], |r| Ok((r.get::<_, f64>(0)?, r.get::<_, i64>(1)? as u32 & 0xFF_FFFF, r.get::<_, String>(2)?)))?;
-    for row in rows {
-        let (t, a, cs) = row?;
-        out.entry(a).or_default().push((t, cs.trim().to_string()));
-    }
-    Ok(out)
-}
-
 /// Wind observations from every stored METAR (re-parsed from `raw` with trajair_core).
-fn read_winds(conn: &Connection, frame: &RunwayFrame) -> anyhow::Result<Vec<WindObservation>> {
-    let mut st = conn.prepare("SELECT fetch_time, obs_time, raw FROM metar ORDER BY fetch_time")?;
-    let rows = st.query_map([], |r| Ok((r.get::<_, f64>(0)?, r.get::<_, Option<f64>>(1)?, r.get::<_, String>(2)?)))?;
+fn read_winds(reader: &Reader, frame: &RunwayFrame) -> anyhow::Result<Vec<WindObservation>> {
     let mut out = Vec::new();
-    for row in rows {
-        let (fetch, obs, raw) = row?;
+    for (fetch, obs, raw) in reader.metar_reports()? {
         let report = metar::parse(raw.as_bytes());
         if report.nil {
             continue;
@@ -187,11 +129,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if to <= from {
         bail!("--to ({}) must be after --from ({})", args.to, args.from);
     }
-    let conn = open(&args.db)?;
+    let reader = Reader::open(&args.db, 1, "recorded data")?;
     let frame = RunwayFrame::kbtp();
-    let fixes = read_fixes(&conn, from, to)?;
-    let identities = read_identities(&conn, to)?;
-    let mut winds = WindLookup { reports: read_winds(&conn, &frame)?, previous: (0.0, 0.0) };
+    let fixes = reader.fixes_between(from, to)?;
+    let identities = reader.callsigns_before(to)?;
+    let mut winds = WindLookup { reports: read_winds(&reader, &frame)?, previous: (0.0, 0.0) };
     tracing::info!(fixes = fixes.len(), metars = winds.reports.len(), "exporting {} .. {}", args.from, args.to);
 
     // Raw CSV.

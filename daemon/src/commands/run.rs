@@ -10,8 +10,9 @@ use std::sync::Arc;
 
 use anyhow::Context;
 
-use crate::config::{Config, FormatChoice};
-use crate::pipeline;
+use crate::config::Config;
+use crate::daemon;
+use crate::input_format::InputFormat;
 use crate::schedule::{Clock, ScaledClock, SystemClock};
 
 #[derive(clap::Args)]
@@ -29,8 +30,8 @@ pub struct Args {
     #[arg(long)]
     baud: Option<u32>,
     /// Input format: auto, beast, avr, uat or gdl90.
-    #[arg(long, value_parser = parse_format)]
-    format: Option<FormatChoice>,
+    #[arg(long, value_parser = check_format)]
+    format: Option<String>,
     /// SQLite database path (overrides store.path).
     #[arg(long)]
     db: Option<PathBuf>,
@@ -92,20 +93,14 @@ pub struct Args {
     check_config: bool,
 }
 
+/// `--format`: a format name or "auto" (checked here, applied in `effective_config`).
+fn check_format(s: &str) -> Result<String, String> {
+    InputFormat::parse_setting(s).map(|_| s.to_string())
+}
+
 /// A path, where "" (none) is a value too (clap's PathBuf parser refuses it).
 fn parse_optional_path(s: &str) -> Result<PathBuf, String> {
     Ok(PathBuf::from(s))
-}
-
-fn parse_format(s: &str) -> Result<FormatChoice, String> {
-    match s {
-        "auto" => Ok(FormatChoice::Auto),
-        "beast" => Ok(FormatChoice::Beast),
-        "avr" => Ok(FormatChoice::Avr),
-        "uat" => Ok(FormatChoice::Uat),
-        "gdl90" => Ok(FormatChoice::Gdl90),
-        _ => Err(format!("unknown format {s:?} (auto, beast, avr, uat, gdl90)")),
-    }
 }
 
 fn parse_debug_clock(s: &str) -> anyhow::Result<ScaledClock> {
@@ -137,8 +132,8 @@ fn effective_config(args: &Args) -> anyhow::Result<Config> {
     if let Some(baud) = args.baud {
         config.input.baud = baud;
     }
-    if let Some(format) = args.format {
-        config.input.format = format;
+    if let Some(format) = &args.format {
+        config.input.format = InputFormat::parse_setting(format).map_err(anyhow::Error::msg)?;
     }
     if let Some(db) = &args.db {
         config.store.path = db.clone();
@@ -199,12 +194,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let window = config.validate()?;
     // The model too is read and checked (size, magic, layout, CRC) before the database or
     // the device is touched, and by --check-config.
-    let predictor = if config.serve.enabled {
-        config.serve.validate()?;
-        Some(config.serve.predictor()?)
-    } else {
-        None
-    };
+    let predictor = if config.serve.enabled { Some(daemon::load_predictor(&config.serve)?) } else { None };
     if args.check_config {
         println!("{config:#?}");
         if let Some(p) = &predictor {
@@ -224,10 +214,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    runtime.block_on(pipeline::run(pipeline::Settings {
-        config,
-        window,
-        clock,
-        predictor,
-    }))
+    runtime.block_on(daemon::run(daemon::Settings { config, window, clock, predictor }, shutdown_signal()))
+}
+
+/// SIGTERM (systemd's stop) or SIGINT (Ctrl-C).
+async fn shutdown_signal() {
+    let mut terminate = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+        Ok(t) => t,
+        Err(error) => {
+            tracing::error!(%error, "cannot watch SIGTERM; stopping on SIGINT only");
+            let _ = tokio::signal::ctrl_c().await;
+            return;
+        }
+    };
+    tokio::select! {
+        _ = terminate.recv() => tracing::info!("SIGTERM: stopping"),
+        _ = tokio::signal::ctrl_c() => tracing::info!("SIGINT: stopping"),
+    }
 }

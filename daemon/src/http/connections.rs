@@ -29,6 +29,7 @@ use tokio::sync::{watch, Notify};
 use tower::ServiceExt;
 
 use crate::listener::Acceptor;
+use crate::telemetry::Gauge;
 
 /// Time given to open connections to finish at shutdown.
 pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
@@ -104,7 +105,7 @@ pub async fn serve(
     mut acceptor: Acceptor,
     router: Router,
     limits: Limits,
-    open_gauge: Arc<AtomicU64>,
+    open_gauge: Gauge,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) {
     let open = Arc::new(Open::default());
@@ -121,15 +122,15 @@ pub async fn serve(
         while tasks.try_join_next().is_some() {}
         if open.len() >= limits.max_connections.max(1) {
             if open.evict_idle() {
-                acceptor.stats.evicted.fetch_add(1, Ordering::Relaxed);
+                acceptor.stats.evicted.inc();
             } else {
-                acceptor.stats.refused_at_cap.fetch_add(1, Ordering::Relaxed);
+                acceptor.stats.refused_at_cap.inc();
                 drop(stream);
                 continue;
             }
         }
         let (id, served, close) = open.add();
-        open_gauge.store(open.len() as u64, Ordering::Relaxed);
+        open_gauge.set_u64(open.len() as u64);
         let (router, open, gauge, mut stop) = (router.clone(), open.clone(), open_gauge.clone(), stop_rx.clone());
         tasks.spawn(async move {
             let _ = stream.set_nodelay(true);
@@ -152,7 +153,7 @@ pub async fn serve(
                 }
             }
             open.remove(id);
-            gauge.store(open.len() as u64, Ordering::Relaxed);
+            gauge.set_u64(open.len() as u64);
         });
     }
     let _ = stop_tx.send(true);

@@ -28,7 +28,9 @@ pub mod metrics;
 pub mod stats;
 pub mod tar1090;
 
-use crate::live::{unix_now, Snapshot, Subscriber, Telemetry};
+use crate::listener::AcceptStats;
+use crate::live::{unix_now, Snapshot, Subscriber};
+use crate::telemetry::{Counter, Gauge, Registry};
 use axum::extract::State;
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::sse::{Event, KeepAlive, Sse};
@@ -36,7 +38,6 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
 use std::convert::Infallible;
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use tokio_stream::wrappers::WatchStream;
 use tokio_stream::{Stream, StreamExt};
@@ -44,8 +45,6 @@ use tokio_stream::{Stream, StreamExt};
 /// A snapshot older than this means the pipeline has stalled.
 pub const HEALTHY_SNAPSHOT_AGE_S: f64 = 5.0;
 
-/// Loopback by default: the page and the API are for the site, not the internet.
-pub const DEFAULT_BIND: &str = "127.0.0.1:8080";
 
 /// What the HTTP server needs to know about the site and the daemon.
 #[derive(Debug, Clone)]
@@ -68,10 +67,29 @@ impl Default for SiteInfo {
     }
 }
 
+/// The HTTP server's own counters.
+#[derive(Debug, Clone)]
+pub struct HttpCounters {
+    pub requests: Counter,
+    pub connections: Gauge,
+    pub accept: Arc<AcceptStats>,
+}
+
+impl HttpCounters {
+    pub fn register(r: &Registry) -> Self {
+        HttpCounters {
+            requests: r.counter("trajaird_http_requests_total", "HTTP requests served.", Some(("http", "requests"))),
+            connections: r.gauge("trajaird_http_connections", "HTTP connections open.", Some(("http", "connections"))),
+            accept: AcceptStats::register(r, "http"),
+        }
+    }
+}
+
 #[derive(Clone)]
 pub struct AppState {
     pub live: Subscriber,
-    pub telemetry: Arc<Telemetry>,
+    pub registry: Arc<Registry>,
+    pub counters: HttpCounters,
     pub stats: Arc<stats::StatsHistory>,
     pub site: Arc<SiteInfo>,
     /// Disk and input health (None: not known here, e.g. in unit tests of the routes).
@@ -149,9 +167,10 @@ async fn guard(
 }
 
 impl AppState {
-    pub fn new(live: Subscriber, telemetry: Arc<Telemetry>, site: SiteInfo) -> Self {
-        let stats = Arc::new(stats::StatsHistory::new(unix_now(), &telemetry));
-        AppState { live, telemetry, stats, site: Arc::new(site), health: None }
+    pub fn new(live: Subscriber, registry: Arc<Registry>, site: SiteInfo) -> Self {
+        let counters = HttpCounters::register(&registry);
+        let stats = Arc::new(stats::StatsHistory::new(unix_now(), &registry));
+        AppState { live, registry, counters, stats, site: Arc::new(site), health: None }
     }
 
     pub fn with_health(mut self, health: Arc<dyn crate::live::HealthSource>) -> Self {
@@ -163,7 +182,7 @@ impl AppState {
         self.health.as_ref().map(|h| h.health()).unwrap_or_default()
     }
     fn snapshot(&self) -> Arc<Snapshot> {
-        self.telemetry.http_requests.fetch_add(1, Ordering::Relaxed);
+        self.counters.requests.inc();
         self.live.borrow().clone()
     }
 }
@@ -198,17 +217,17 @@ pub async fn serve_with(
 ) {
     let sampler = {
         let stats = state.stats.clone();
-        let telemetry = state.telemetry.clone();
+        let registry = state.registry.clone();
         tokio::spawn(async move {
             let mut tick = tokio::time::interval(stats::SAMPLE_EVERY);
             loop {
                 tick.tick().await;
-                stats.sample(unix_now(), &telemetry);
+                stats.sample(unix_now(), &registry);
             }
         })
     };
-    let acceptor = crate::listener::Acceptor::new(listener, "HTTP", state.telemetry.http_accept.clone());
-    let open = state.telemetry.http_connections.clone();
+    let acceptor = crate::listener::Acceptor::new(listener, "HTTP", state.counters.accept.clone());
+    let open = state.counters.connections.clone();
     connections::serve(acceptor, router(state, hosts), limits, open, shutdown).await;
     sampler.abort();
 }
@@ -239,7 +258,7 @@ async fn receiver_json(State(s): State<AppState>) -> Response {
 }
 async fn stats_json(State(s): State<AppState>) -> Response {
     let snap = s.snapshot();
-    with_type(Json(s.stats.stats_json(unix_now(), &s.telemetry, &snap)), "application/json")
+    with_type(Json(s.stats.stats_json(unix_now(), &s.registry, &snap)), "application/json")
 }
 async fn api_snapshot(State(s): State<AppState>) -> Response {
     let snap = s.snapshot();
@@ -274,7 +293,7 @@ async fn api_accuracy(State(s): State<AppState>) -> Response {
 }
 
 async fn api_stream(State(s): State<AppState>) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {
-    s.telemetry.http_requests.fetch_add(1, Ordering::Relaxed);
+    s.counters.requests.inc();
     // WatchStream yields the current snapshot first, then each newer one; a slow client
     // simply skips intermediate snapshots (watch keeps only the latest).
     let stream = WatchStream::new(s.live.clone()).map(|snap| {
@@ -289,7 +308,7 @@ async fn api_stream(State(s): State<AppState>) -> Sse<impl Stream<Item = Result<
 async fn metrics_text(State(s): State<AppState>) -> Response {
     let snap = s.snapshot();
     let now = unix_now();
-    with_type(metrics::render(&s.telemetry, &snap, &s.health(), now), metrics::CONTENT_TYPE)
+    with_type(metrics::render(&s.registry, &snap, &s.health(), now), metrics::CONTENT_TYPE)
 }
 
 async fn healthz(State(s): State<AppState>) -> Response {

@@ -11,10 +11,11 @@
 //!
 //! Periods are differences of counter samples taken every [`SAMPLE_EVERY`]; `latest` is the
 //! last sampling interval, the others reach back as far as samples exist (at most 15 min).
-use crate::live::{Snapshot, Telemetry};
+use crate::live::Snapshot;
+use crate::telemetry::Registry;
 use serde_json::{json, Value};
 use std::collections::VecDeque;
-use std::sync::atomic::Ordering;
+
 use std::sync::Mutex;
 use std::time::Duration;
 
@@ -51,35 +52,36 @@ pub struct CounterValues {
 }
 
 impl CounterValues {
-    pub fn read(t: &Telemetry) -> Self {
-        use crate::live::FrameType as F;
-        let l = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
-        let accepted = l(&t.messages_accepted);
-        let repaired = l(&t.crc_repaired).min(accepted);
+    /// The counters, read from the registry by name.
+    pub fn read(r: &Registry) -> Self {
+        let c = |name: &str| r.value(name, &[]).unwrap_or(0.0) as u64;
+        let kind = |k: &str| r.value("trajaird_frames_total", &[("type", k)]).unwrap_or(0.0) as u64;
+        let accepted = c("trajaird_messages_valid_total");
+        let repaired = c("trajaird_crc_repaired_total").min(accepted);
         CounterValues {
-            modes: t.frames_of(F::ModeSShort) + t.frames_of(F::ModeSLong),
-            modeac: t.frames_of(F::ModeAc),
-            bad: l(&t.crc_rejected),
+            modes: kind("mode_s_short") + kind("mode_s_long"),
+            modeac: kind("mode_ac"),
+            bad: c("trajaird_crc_rejected_total"),
             accepted_clean: accepted - repaired,
             accepted_repaired: repaired,
-            strong_signals: l(&t.strong_signals),
-            cpr_airborne: l(&t.cpr_airborne),
-            cpr_surface: l(&t.cpr_surface),
-            cpr_global_ok: l(&t.cpr_global_ok),
-            cpr_global_bad: l(&t.cpr_global_bad),
-            cpr_local_ok: l(&t.cpr_local_ok),
-            tracks_all: l(&t.tracks_all),
-            tracks_single_message: l(&t.tracks_single_message),
-            http_requests: l(&t.http_requests),
+            strong_signals: c("trajaird_strong_signals_total"),
+            cpr_airborne: c("trajaird_cpr_airborne_total"),
+            cpr_surface: c("trajaird_cpr_surface_total"),
+            cpr_global_ok: c("trajaird_cpr_global_ok_total"),
+            cpr_global_bad: c("trajaird_cpr_global_bad_total"),
+            cpr_local_ok: c("trajaird_cpr_local_ok_total"),
+            tracks_all: c("trajaird_tracks_total"),
+            tracks_single_message: c("trajaird_tracks_single_message_total"),
+            http_requests: c("trajaird_http_requests_total"),
             cpu_ms: process_cpu_ms().unwrap_or(0),
-            unknown_icao: l(&t.unknown_icao),
-            cpr_range: l(&t.cpr_range),
-            cpr_speed: l(&t.cpr_speed),
-            cpr_skipped: l(&t.cpr_skipped),
-            cpr_local_aircraft: l(&t.cpr_local_aircraft),
-            cpr_local_receiver: l(&t.cpr_local_receiver),
-            signal_power_e9: l(&t.signal_power_e9),
-            signal_frames: l(&t.signal_frames),
+            unknown_icao: c("trajaird_unknown_icao_total"),
+            cpr_range: c("trajaird_cpr_range_total"),
+            cpr_speed: c("trajaird_cpr_speed_total"),
+            cpr_skipped: c("trajaird_cpr_skipped_total"),
+            cpr_local_aircraft: c("trajaird_cpr_local_aircraft_total"),
+            cpr_local_receiver: c("trajaird_cpr_local_receiver_total"),
+            signal_power_e9: c("trajaird_signal_power_nano_total"),
+            signal_frames: c("trajaird_signal_frames_total"),
         }
     }
     fn minus(&self, o: &Self) -> Self {
@@ -131,13 +133,13 @@ pub struct StatsHistory {
 }
 
 impl StatsHistory {
-    pub fn new(now: f64, t: &Telemetry) -> Self {
+    pub fn new(now: f64, t: &Registry) -> Self {
         let mut samples = VecDeque::with_capacity(KEEP_SAMPLES + 1);
         samples.push_back((now, CounterValues::read(t)));
         StatsHistory { start: now, samples: Mutex::new(samples) }
     }
 
-    pub fn sample(&self, now: f64, t: &Telemetry) {
+    pub fn sample(&self, now: f64, t: &Registry) {
         let mut s = self.samples.lock().unwrap_or_else(|e| e.into_inner());
         s.push_back((now, CounterValues::read(t)));
         while s.len() > KEEP_SAMPLES {
@@ -156,7 +158,7 @@ impl StatsHistory {
         s.back().copied().unwrap_or_default()
     }
 
-    pub fn stats_json(&self, now: f64, t: &Telemetry, snap: &Snapshot) -> Value {
+    pub fn stats_json(&self, now: f64, t: &Registry, snap: &Snapshot) -> Value {
         let current = CounterValues::read(t);
         let (latest_start, latest_values) = self.latest();
         let window = |seconds: f64| {

@@ -71,7 +71,11 @@ pub(crate) fn fixture_snapshot(now: f64) -> Snapshot {
 struct Server {
     addr: SocketAddr,
     publisher: Publisher,
-    telemetry: Arc<Telemetry>,
+    /// The components' counters, registered as the daemon registers them.
+    ingest: crate::ingest::IngestCounters,
+    store: crate::store::StoreCounters,
+    predict: crate::predict::PredictCounters,
+    http: HttpCounters,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
 }
 
@@ -82,15 +86,21 @@ async fn start(snapshot: Snapshot) -> Server {
 async fn start_with(snapshot: Snapshot, hosts: HostPolicy, limits: connections::Limits) -> Server {
     let (publisher, rx) = channel(snapshot.now);
     publisher.publish(snapshot);
-    let telemetry = Arc::new(Telemetry::default());
-    let state = AppState::new(rx, telemetry.clone(), SiteInfo::default());
+    let registry = crate::telemetry::Registry::new();
+    let (ingest, store, predict) = (
+        crate::ingest::IngestCounters::register(&registry),
+        crate::store::StoreCounters::register(&registry),
+        crate::predict::PredictCounters::register(&registry),
+    );
+    let state = AppState::new(rx, registry.clone(), SiteInfo::default());
+    let http = state.counters.clone();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     tokio::spawn(serve_with(listener, state, hosts, limits, async move {
         let _ = stopped.await;
     }));
-    Server { addr, publisher, telemetry, stop: Some(stop) }
+    Server { addr, publisher, ingest, store, predict, http, stop: Some(stop) }
 }
 
 /// One raw request; (status, head) of the response.
@@ -166,9 +176,9 @@ async fn silent_connections_are_closed_and_the_cap_keeps_room_for_real_requests(
     let (status, _, _) = http_get(server.addr, "/healthz").await;
     assert_eq!(status, 200);
     assert!(started.elapsed() < Duration::from_secs(5), "{:?}", started.elapsed());
-    let open = server.telemetry.http_connections.load(Ordering::Relaxed);
+    let open = server.http.connections.get() as u64;
     assert!(open <= 9, "{open} connections open over a cap of 8");
-    let shed = server.telemetry.http_accept.evicted.load(Ordering::Relaxed) + server.telemetry.http_accept.refused_at_cap.load(Ordering::Relaxed);
+    let shed = server.http.accept.evicted.get() + server.http.accept.refused_at_cap.get();
     assert!(shed >= 30, "{shed} shed");
     // After the header timeout every silent socket is closed by the server (EOF).
     tokio::time::sleep(Duration::from_millis(1500)).await;
@@ -315,16 +325,16 @@ async fn receiver_json_makes_tar1090_poll_plain_json() {
 async fn a_graphs1090_style_consumer_reads_stats_receiver_and_aircraft() {
     let now = unix_now();
     let server = start(fixture_snapshot(now)).await;
-    let t = &server.telemetry;
-    t.frames[FrameType::ModeSLong as usize].store(900, Ordering::Relaxed);
-    t.frames[FrameType::ModeSShort as usize].store(100, Ordering::Relaxed);
-    t.messages_accepted.store(950, Ordering::Relaxed);
-    t.crc_repaired.store(30, Ordering::Relaxed);
-    t.crc_rejected.store(50, Ordering::Relaxed);
-    t.cpr_global_ok.store(120, Ordering::Relaxed);
-    t.cpr_local_ok.store(80, Ordering::Relaxed);
-    t.tracks_all.store(3, Ordering::Relaxed);
-    t.tracks_single_message.store(1, Ordering::Relaxed);
+    let t = &server.ingest;
+    t.frames[trajair_core::framing::FrameKind::ModeSLong.index()].add(900);
+    t.frames[trajair_core::framing::FrameKind::ModeSShort.index()].add(100);
+    t.modes_decoded.add(950);
+    t.modes_crc_repaired.add(30);
+    t.modes_rejected.add(50);
+    t.cpr_global_ok.add(120);
+    t.cpr_local_ok.add(80);
+    t.aircraft_seen.add(3);
+    t.tracks_single_message.add(1);
 
     let stats = get_json(server.addr, "/data/stats.json").await;
     let receiver = get_json(server.addr, "/data/receiver.json").await;
@@ -370,13 +380,14 @@ async fn a_graphs1090_style_consumer_reads_stats_receiver_and_aircraft() {
 
 #[test]
 fn stats_periods_are_differences_of_samples() {
-    let t = Telemetry::default();
+    let t = crate::telemetry::Registry::new();
+    let c = crate::ingest::IngestCounters::register(&t);
     let h = stats::StatsHistory::new(1000.0, &t);
-    t.messages_accepted.store(100, Ordering::Relaxed);
+    c.modes_decoded.add(100);
     h.sample(1010.0, &t);
-    t.messages_accepted.store(130, Ordering::Relaxed);
+    c.modes_decoded.add(30);
     h.sample(1020.0, &t);
-    t.messages_accepted.store(135, Ordering::Relaxed);
+    c.modes_decoded.add(5);
     let v = h.stats_json(1025.0, &t, &Snapshot::empty(1025.0));
     assert_eq!(v["latest"]["messages"], 5);
     assert_eq!(v["latest"]["start"], 1020.0);
@@ -422,15 +433,15 @@ fn parse_exposition(text: &str) -> Vec<(String, String, f64)> {
 async fn metrics_are_valid_exposition_with_every_required_family() {
     let now = unix_now();
     let server = start(fixture_snapshot(now)).await;
-    let t = &server.telemetry;
-    t.frames[FrameType::ModeSLong as usize].store(12, Ordering::Relaxed);
-    t.crc_repaired.store(2, Ordering::Relaxed);
-    t.crc_rejected.store(5, Ordering::Relaxed);
-    t.resyncs.store(1, Ordering::Relaxed);
-    t.inference_latency.observe(0.004);
-    t.inference_latency.observe(0.020);
-    t.db_commit_latency.observe(0.0015);
-    t.queue_gauge("store").store(17, Ordering::Relaxed);
+    let t = &server.ingest;
+    t.frames[trajair_core::framing::FrameKind::ModeSLong.index()].add(12);
+    t.modes_crc_repaired.add(2);
+    t.modes_rejected.add(5);
+    t.resyncs.add(1);
+    server.predict.inference_latency.observe(0.004);
+    server.predict.inference_latency.observe(0.020);
+    server.store.commit_latency.observe(0.0015);
+    server.store.queue_depth.set_u64(17);
     let (status, head, body) = http_get(server.addr, "/metrics").await;
     assert_eq!(status, 200);
     assert!(head.contains("text/plain; version=0.0.4"), "{head}");
@@ -655,7 +666,7 @@ async fn browser_draws_known_aircraft_and_their_predicted_tracks() {
     use crate::predict::{model::Int8Predictor, LivePipeline, PredictConfig, WindReport};
     use trajair_core::frame::RunwayPoint;
     let now = unix_now().floor();
-    let mut p = LivePipeline::new(PredictConfig::default(), Box::new(Int8Predictor::default_model().unwrap()), Arc::new(Telemetry::default()));
+    let mut p = LivePipeline::new(PredictConfig::default(), Box::new(Int8Predictor::default_model().unwrap()), crate::predict::PredictCounters::register(&crate::telemetry::Registry::new()));
     p.on_wind(WindReport { observed_unix: Some(now - 600.0), from_deg: Some(250.0), speed_kt: Some(9.0), variable: false, raw: "KBTP 151200Z 25009KT 10SM FEW050 04/M02 A3010".into() });
     // Three aircraft flying the runway 08 pattern legs for 40 s (1 Hz, runway frame).
     for k in 0..40i64 {

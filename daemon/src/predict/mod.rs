@@ -14,28 +14,28 @@
 //! prediction 1-2 s after it arrived (measured: `trajaird_frame_to_prediction_seconds`).
 //! Seeds: the scene ending at second e with chunk index c uses `seed + e + (c << 40)`, stored
 //! with the prediction, so `(model, window, seed)` reproduces it offline.
+//!
+//! Layer: service, synchronous (windows in, predictions out): no tokio, no SQL. The task
+//! that runs it on the ingest broadcast is in `daemon`.
 pub mod accuracy;
 pub mod model;
-pub mod runner;
-pub mod store;
 
 use crate::live::{
-    AircraftPrediction, AircraftState, AircraftTrack, AltBaro, FrameType, PredictedPoint, Snapshot, Telemetry, TrackPoint, WindState,
+    AircraftPrediction, AircraftState, AircraftTrack, AltBaro, PredictedPoint, Snapshot, TrackPoint, WindState,
     WindStatus,
 };
 use accuracy::Accuracy;
 use model::{Predictor, SceneAgent, Track12, OBS_LEN, PRED_POINTS, PRED_STEP_S};
 use std::collections::{HashMap, VecDeque};
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::Instant;
 use trajair_core::frame::{LatLon, RunwayFrame, RunwayPoint, KM_PER_FT};
-use crate::pipeline::{AircraftUpdate, LiveBatch};
-use crate::store::FixRow;
-use runner::frame_kind;
+use crate::records::{FixRow, PredictionRow, ScoreRow};
+use crate::stream::{AircraftUpdate, LiveBatch};
+use crate::telemetry::{Counter, Gauge, Histogram, Registry};
 use trajair_core::model::MAX_AGENTS;
 use trajair_core::resample::{AgentHistories, FilterConfig, GapFill, Resampler, Sample, TrackPoint as Point1Hz};
-use trajair_core::tracks::{TrackerConfig, NON_ICAO_FLAG};
+use trajair_core::tracks::NON_ICAO_FLAG;
 
 /// Aircraft the live table, the resampler and the histories hold.
 pub const MAX_LIVE_AIRCRAFT: usize = 256;
@@ -112,32 +112,38 @@ pub struct WindReport {
     pub raw: String,
 }
 
-/// A prediction row for the store (one per aircraft per scene).
-#[derive(Debug, Clone, PartialEq)]
-pub struct PredictionRow {
-    pub t0: f64,
-    pub address: u32,
-    pub scene_agents: usize,
-    pub model_id: String,
-    pub seed: u64,
-    pub samples: usize,
-    pub wind: [f64; 2],
-    pub wind_status: WindStatus,
-    pub wind_age_s: Option<f64>,
-    /// `[sample][point]` (x, y, z) km.
-    pub points: Vec<Track12>,
+/// The predict loop's counters, registered in the daemon's registry.
+#[derive(Debug, Clone)]
+pub struct PredictCounters {
+    pub predictions: Counter,
+    pub prediction_failures: Counter,
+    pub predictions_scored: Counter,
+    /// Predictions made at the last tick.
+    pub predictions_per_tick: Gauge,
+    /// Fixes the 1 Hz resampler refused because their second had already closed: 0 by
+    /// construction with event time (the tick of a second waits for the watermark).
+    pub fixes_late: Counter,
+    /// Ticks not run because the watermark jumped further than the catch-up range.
+    pub ticks_skipped: Counter,
+    /// Model inference per scene (all N samples).
+    pub inference_latency: Arc<Histogram>,
+    /// From a frame's arrival to a prediction that includes it being published.
+    pub frame_to_prediction_latency: Arc<Histogram>,
 }
 
-/// A live-accuracy row: one scored scene.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ScoreRow {
-    pub t0: f64,
-    pub model_id: String,
-    pub seed: u64,
-    pub agents: usize,
-    pub agents_scored: usize,
-    pub ade_km: f64,
-    pub fde_km: f64,
+impl PredictCounters {
+    pub fn register(r: &Registry) -> Self {
+        PredictCounters {
+            predictions: r.counter("trajaird_predictions_total", "Per-aircraft predictions made.", Some(("predict", "predictions"))),
+            prediction_failures: r.counter("trajaird_prediction_failures_total", "Scenes the model failed on.", Some(("predict", "failures"))),
+            predictions_scored: r.counter("trajaird_predictions_scored_total", "Predictions scored against the track that followed.", Some(("predict", "scored"))),
+            predictions_per_tick: r.gauge("trajaird_predictions_per_tick", "Per-aircraft predictions made at the last 1 Hz tick.", Some(("predict", "per_tick"))),
+            fixes_late: r.counter("trajaird_fixes_late_total", "Fixes that reached the predict loop after their second closed (not in live windows).", Some(("predict", "fixes_late"))),
+            ticks_skipped: r.counter("trajaird_ticks_skipped_total", "1 Hz ticks skipped because the input clock jumped ahead.", Some(("predict", "ticks_skipped"))),
+            inference_latency: r.histogram("trajaird_inference_seconds", "Model inference time per scene (all samples)."),
+            frame_to_prediction_latency: r.histogram("trajaird_frame_to_prediction_seconds", "From a frame's arrival to the prediction including it being served."),
+        }
+    }
 }
 
 #[derive(Debug, Default)]
@@ -174,7 +180,7 @@ pub struct LivePipeline {
     last_wind: Option<(f64, f64)>,
     last_scene_second: i64,
     seq: u64,
-    telemetry: Arc<Telemetry>,
+    counters: PredictCounters,
     /// The whole second whose tick is due next (at event time `T + TICK_AFTER_SECOND_S`).
     next_tick: Option<i64>,
     /// The input epoch the state was built from ([`LiveBatch::epoch`]).
@@ -186,7 +192,7 @@ fn point_array(p: &RunwayPoint) -> [f64; 3] {
 }
 
 impl LivePipeline {
-    pub fn new(config: PredictConfig, predictor: Box<dyn Predictor>, telemetry: Arc<Telemetry>) -> Self {
+    pub fn new(config: PredictConfig, predictor: Box<dyn Predictor>, counters: PredictCounters) -> Self {
         let frame = RunwayFrame::kbtp();
         LivePipeline {
             config,
@@ -204,7 +210,7 @@ impl LivePipeline {
             last_wind: None,
             last_scene_second: i64::MIN,
             seq: 0,
-            telemetry,
+            counters,
             next_tick: None,
             epoch: 0,
         }
@@ -223,7 +229,7 @@ impl LivePipeline {
             // A clock stepped back by more than the catch-up range: start from it.
             Some(n) if latest_due < n - MAX_CATCH_UP_TICKS => latest_due + 1,
             Some(n) if latest_due - n > MAX_CATCH_UP_TICKS => {
-                self.telemetry.ticks_skipped.fetch_add((latest_due - n - MAX_CATCH_UP_TICKS) as u64, Ordering::Relaxed);
+                self.counters.ticks_skipped.add((latest_due - n - MAX_CATCH_UP_TICKS) as u64);
                 latest_due - MAX_CATCH_UP_TICKS
             }
             Some(n) => n,
@@ -255,13 +261,9 @@ impl LivePipeline {
         }
     }
 
-    /// One batch from the ingest task: its frames are counted by type, its fixes (made by
-    /// the recorder's tracker, the only one) go to the 1 Hz resampler, and its aircraft
-    /// states replace the ones shown.
+    /// One batch from the ingest task: its fixes (made by the recorder's tracker, the only
+    /// one) go to the 1 Hz resampler, and its aircraft states replace the ones shown.
     pub fn on_batch(&mut self, batch: &LiveBatch) {
-        for row in &batch.frames {
-            self.telemetry.count_frame(FrameType::from(frame_kind(row.kind)));
-        }
         for update in &batch.aircraft {
             self.aircraft.insert(update.state.address, *update);
         }
@@ -380,7 +382,8 @@ impl LivePipeline {
         }
         self.score(end, &mut out);
         self.forget(now, end);
-        self.telemetry.fixes_late.store(self.resampler.stats().out_of_order, Ordering::Relaxed);
+        self.counters.fixes_late.raise_to(self.resampler.stats().out_of_order);
+        self.counters.predictions_per_tick.set_u64(out.predictions.len() as u64);
         out
     }
 
@@ -405,11 +408,11 @@ impl LivePipeline {
             let seed = scene_seed(self.config.seed, end, chunk_index);
             let started = Instant::now();
             let result = self.predictor.predict(&agents, samples, seed);
-            self.telemetry.inference_latency.observe_duration(started.elapsed());
+            self.counters.inference_latency.observe_duration(started.elapsed());
             let predictions = match result {
                 Ok(p) => p,
                 Err(e) => {
-                    self.telemetry.prediction_failures.fetch_add(1, Ordering::Relaxed);
+                    self.counters.prediction_failures.inc();
                     tracing::warn!(error = %e, agents = agents.len(), "prediction failed");
                     continue;
                 }
@@ -440,7 +443,7 @@ impl LivePipeline {
                     wind_age_s: wind.age_s,
                     points: per_sample,
                 });
-                self.telemetry.predictions.fetch_add(1, Ordering::Relaxed);
+                self.counters.predictions.inc();
             }
             self.pending.push_back(PendingScene {
                 t0: end,
@@ -458,7 +461,7 @@ impl LivePipeline {
             match accuracy::best_of_n(&scene.samples, &truth) {
                 Some((ade, fde, scored)) => {
                     self.accuracy.add(scene.t0, ade, fde);
-                    self.telemetry.predictions_scored.fetch_add(1, Ordering::Relaxed);
+                    self.counters.predictions_scored.inc();
                     out.scores.push(ScoreRow {
                         t0: scene.t0 as f64,
                         model_id: self.predictor.id().to_string(),
@@ -476,7 +479,7 @@ impl LivePipeline {
 
     fn forget(&mut self, now: f64, end: i64) {
         // The tracker's own eviction rule (300 s silent), applied to the copies shown.
-        let timeout = TrackerConfig::default().eviction_timeout_s;
+        let timeout = trajair_core::protocol::AIRCRAFT_GONE_AFTER_S;
         self.aircraft.retain(|_, a| now - a.state.last_seen_s <= timeout);
         let horizon = end - TRACK_KEEP_S;
         self.tracks.retain(|_, t| {
@@ -496,11 +499,11 @@ impl LivePipeline {
     pub fn snapshot(&mut self, now: f64, served_at: Instant) -> Snapshot {
         self.seq += 1;
         let end = self.last_scene_second;
-        let (latest, telemetry) = (&self.latest, &self.telemetry);
+        let (latest, counters) = (&self.latest, &self.counters);
         self.unserved.retain(|address, (arrival, second)| {
             let served = *second <= end && latest.get(address).is_some_and(|p| p.t0 as i64 >= *second);
             if served {
-                telemetry.frame_to_prediction_latency.observe_duration(served_at.saturating_duration_since(*arrival));
+                counters.frame_to_prediction_latency.observe_duration(served_at.saturating_duration_since(*arrival));
             }
             !served
         });

@@ -5,15 +5,14 @@
 //! 1.7) for when no model is wanted.
 use trajair_core::model::{AgentInput, AgentPrediction, LatentKind, Model, ModelError, Scratch, ZGenerator, MAX_AGENTS, MAX_LATENT};
 
-/// Observed points per agent (t-10 s ... t at 1 Hz).
-pub const OBS_LEN: usize = 11;
+/// Observed points per agent (t-10 s ... t at 1 Hz): the core's protocol.
+pub const OBS_LEN: usize = trajair_core::protocol::OBSERVED_POINTS;
 /// Predicted points per agent (+10 s ... +120 s).
-pub const PRED_POINTS: usize = 12;
+pub const PRED_POINTS: usize = trajair_core::protocol::PREDICTED_POINTS;
 /// Seconds between predicted points.
-pub const PRED_STEP_S: i64 = 10;
+pub const PRED_STEP_S: i64 = trajair_core::protocol::PREDICTION_STEP_S as i64;
 
-/// Twelve predicted (x, y, z) km points.
-pub type Track12 = [[f64; 3]; PRED_POINTS];
+pub use trajair_core::protocol::Track12;
 
 /// The compiled-in default model: `m4` trained on all four TrajAir train parts
 /// (`models/README.md`), 5 learned modes, 326 KiB.

@@ -11,129 +11,69 @@
 //! What was committed before stays committed. A size cap (`max_bytes`, SQLite's
 //! `max_page_count`) makes "full" happen at a chosen size, which is also how CI tests it.
 //! Retention: rows older than `retention_days` are deleted once an hour.
+pub mod predictions;
+pub mod read;
 pub mod schema;
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use rusqlite::{params, Connection, ErrorCode};
 use tokio::sync::mpsc;
 
-/// Input formats as stored in `raw_frames.format` (table `input_formats`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum InputFormat {
-    Beast = 0,
-    Avr = 1,
-    Uat = 2,
-    Gdl90 = 3,
-}
+use crate::records::{FixRow, IdentityRow, MetarRow, PredictionRow, RawFrameRow, ScoreRow};
+use crate::stream::StoreCommand;
+use crate::telemetry::{Counter, Gauge, Histogram, Registry};
 
-/// Frame kinds as stored in `raw_frames.kind` (table `frame_kinds`); same order and names
-/// as `trajair_core::framing::FrameKind`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum StoredKind {
-    ModeAc = 0,
-    ModeSShort = 1,
-    ModeSLong = 2,
-    UatDownlink = 3,
-    UatUplink = 4,
-    Gdl90 = 5,
-}
-
-/// One frame as recorded.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RawFrameRow {
-    pub rx_time: f64,
-    pub format: InputFormat,
-    pub kind: StoredKind,
-    pub device_ticks: Option<u64>,
-    pub signal: Option<u8>,
-    pub rssi: Option<f32>,
-    pub rs_errors: Option<u8>,
-    pub bytes: Vec<u8>,
-}
-
-/// One decoded position fix.
-#[derive(Clone, Debug, PartialEq)]
-pub struct FixRow {
-    pub time: f64,
-    pub address: u32,
-    pub non_icao: bool,
-    pub lat: f64,
-    pub lon: f64,
-    pub alt_baro_ft: Option<i32>,
-    pub alt_geom_ft: Option<i32>,
-    pub gs_kt: Option<f64>,
-    pub track_deg: Option<f64>,
-    pub vert_rate_fpm: Option<i32>,
-    pub on_ground: bool,
-    pub source_kind: Option<StoredKind>,
-}
-
-/// One identity report.
-#[derive(Clone, Debug, PartialEq)]
-pub struct IdentityRow {
-    pub time: f64,
-    pub address: u32,
-    pub callsign: Option<String>,
-    pub category: Option<String>,
-    pub squawk: Option<String>,
-}
-
-/// One fetched METAR, parsed or not.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MetarRow {
-    pub fetch_time: f64,
-    pub station: String,
-    pub raw: String,
-    pub parse_error: Option<String>,
-    pub obs_time: Option<f64>,
-    pub wind_dir_deg: Option<i32>,
-    pub wind_speed_kt: Option<i32>,
-    pub wind_gust_kt: Option<i32>,
-    pub wind_variable: bool,
-}
-
-/// What the pipeline sends the writer.
-#[derive(Debug)]
-pub enum StoreCommand {
-    Frames(Vec<RawFrameRow>),
-    Fix(FixRow),
-    Identity(IdentityRow),
-    Metar(MetarRow),
-    Event { time: f64, kind: String, detail: String },
-    /// Predictions and live-accuracy scores of one predict tick (issue 7).
-    Predictions(Vec<crate::predict::PredictionRow>, Vec<crate::predict::ScoreRow>),
-    /// Commit what is pending (sent about once a second).
-    Tick,
-    /// Commit, then `PRAGMA wal_checkpoint(TRUNCATE)` (sent at the end of each window).
-    Checkpoint,
-}
-
-/// Writer counters, shared read-only with the status snapshot.
-#[derive(Debug, Default)]
-pub struct StoreStats {
-    pub frames_committed: AtomicU64,
-    pub fixes_committed: AtomicU64,
-    pub identities_committed: AtomicU64,
-    pub metar_committed: AtomicU64,
-    pub events_committed: AtomicU64,
-    pub commits: AtomicU64,
-    pub commit_errors: AtomicU64,
-    pub rows_dropped_full: AtomicU64,
-    pub disk_full_episodes: AtomicU64,
-    pub disk_full: AtomicBool,
-    pub last_commit_micros: AtomicU64,
-    pub max_commit_micros: AtomicU64,
-    pub rows_deleted_retention: AtomicU64,
+/// Writer counters, registered in the daemon's registry.
+#[derive(Debug, Clone)]
+pub struct StoreCounters {
+    pub frames_committed: Counter,
+    pub fixes_committed: Counter,
+    pub identities_committed: Counter,
+    pub metar_committed: Counter,
+    pub events_committed: Counter,
+    pub predictions_committed: Counter,
+    pub commits: Counter,
+    pub commit_errors: Counter,
+    pub rows_dropped_full: Counter,
+    pub disk_full_episodes: Counter,
+    pub disk_full: Gauge,
+    pub last_commit_s: Gauge,
+    pub max_commit_s: Gauge,
+    pub rows_deleted_retention: Counter,
     /// Ticks taken: proves the writer thread is alive (the watchdog watches it).
-    pub ticks: AtomicU64,
-    pub predictions_committed: AtomicU64,
-    /// Time of each transaction (shared with `/metrics`' `trajaird_db_commit_seconds`).
-    pub commit_latency: Arc<crate::live::Histogram>,
+    pub ticks: Counter,
+    /// Time of each transaction (`trajaird_db_commit_seconds`).
+    pub commit_latency: Arc<Histogram>,
+    /// Commands waiting for the writer.
+    pub queue_depth: Gauge,
+}
+
+impl StoreCounters {
+    pub fn register(r: &Registry) -> Self {
+        StoreCounters {
+            frames_committed: r.counter("trajaird_store_frames_total", "Raw frames committed to the database.", Some(("store", "frames_committed"))),
+            fixes_committed: r.counter("trajaird_store_fixes_total", "Fixes committed.", Some(("store", "fixes_committed"))),
+            identities_committed: r.counter("trajaird_store_identities_total", "Identity rows committed.", Some(("store", "identities_committed"))),
+            metar_committed: r.counter("trajaird_store_metar_total", "METAR rows committed.", Some(("store", "metar_committed"))),
+            events_committed: r.counter("trajaird_store_events_total", "Event rows committed.", Some(("store", "events_committed"))),
+            predictions_committed: r.counter("trajaird_store_predictions_total", "Prediction rows committed.", Some(("store", "predictions_committed"))),
+            commits: r.counter("trajaird_db_commits_total", "Store transactions committed.", Some(("store", "commits"))),
+            commit_errors: r.counter("trajaird_db_commit_errors_total", "Store transactions that failed (full disk or another error).", Some(("store", "commit_errors"))),
+            rows_dropped_full: r.counter("trajaird_rows_dropped_total", "Rows dropped because the disk or store.max_bytes was full.", Some(("store", "rows_dropped_full"))),
+            disk_full_episodes: r.counter("trajaird_disk_full_episodes_total", "Times the store became full.", Some(("store", "disk_full_episodes"))),
+            disk_full: r.gauge_flag("trajaird_store_disk_full", "1 while the store refuses rows because the disk or store.max_bytes is full.", Some(("store", "disk_full"))),
+            last_commit_s: r.gauge("trajaird_db_last_commit_seconds", "Duration of the last store transaction.", Some(("store", "last_commit_s"))),
+            max_commit_s: r.gauge("trajaird_db_max_commit_seconds", "Longest store transaction so far.", Some(("store", "max_commit_s"))),
+            rows_deleted_retention: r.counter("trajaird_rows_deleted_retention_total", "Rows deleted by store.retention_days.", Some(("store", "rows_deleted_retention"))),
+            ticks: r.counter("trajaird_store_ticks_total", "Batch ticks the writer took.", Some(("store", "ticks"))),
+            commit_latency: r.histogram("trajaird_db_commit_seconds", "Store transaction commit time."),
+            queue_depth: r.gauge_with("trajaird_queue_depth", "Items waiting in each internal queue.", &[("queue", "store")], Some(("store", "queue_depth"))),
+        }
+    }
 }
 
 /// Writer settings.
@@ -194,7 +134,7 @@ pub fn open(settings: &StoreSettings) -> Result<Connection, StoreError> {
 /// Handle to the running writer thread.
 pub struct StoreHandle {
     pub sender: mpsc::Sender<StoreCommand>,
-    pub stats: Arc<StoreStats>,
+    pub stats: StoreCounters,
     thread: std::thread::JoinHandle<()>,
 }
 
@@ -209,10 +149,9 @@ impl StoreHandle {
 }
 
 /// Opens the database and starts the writer thread. `queue` bounds the commands in flight.
-pub fn spawn_writer(settings: StoreSettings, queue: usize) -> Result<StoreHandle, StoreError> {
+pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters) -> Result<StoreHandle, StoreError> {
     let conn = open(&settings)?;
     let (sender, receiver) = mpsc::channel(queue);
-    let stats = Arc::new(StoreStats::default());
     let writer = Writer {
         conn,
         settings,
@@ -243,8 +182,8 @@ struct Pending {
     identities: Vec<IdentityRow>,
     metar: Vec<MetarRow>,
     events: Vec<(f64, String, String)>,
-    predictions: Vec<crate::predict::PredictionRow>,
-    scores: Vec<crate::predict::ScoreRow>,
+    predictions: Vec<PredictionRow>,
+    scores: Vec<ScoreRow>,
 }
 
 impl Pending {
@@ -262,7 +201,7 @@ impl Pending {
 struct Writer {
     conn: Connection,
     settings: StoreSettings,
-    stats: Arc<StoreStats>,
+    stats: StoreCounters,
     pending: Pending,
     last_retention: Option<Instant>,
     full_since: Option<f64>,
@@ -279,6 +218,7 @@ fn now_unix() -> f64 {
 impl Writer {
     fn run(mut self, mut receiver: mpsc::Receiver<StoreCommand>) {
         while let Some(command) = receiver.blocking_recv() {
+            self.stats.queue_depth.set_u64(receiver.len() as u64);
             match command {
                 StoreCommand::Frames(rows) => self.pending.frames.extend(rows),
                 StoreCommand::Fix(row) => self.pending.fixes.push(row),
@@ -341,8 +281,11 @@ impl Writer {
                     .fetch_add(batch.predictions.len() as u64, Ordering::Relaxed);
                 s.commit_latency.observe_duration(started.elapsed());
                 s.commits.fetch_add(1, Ordering::Relaxed);
-                s.last_commit_micros.store(micros, Ordering::Relaxed);
-                s.max_commit_micros.fetch_max(micros, Ordering::Relaxed);
+                let secs = micros as f64 / 1e6;
+                s.last_commit_s.set(secs);
+                if secs > s.max_commit_s.get() {
+                    s.max_commit_s.set(secs);
+                }
                 if let Some(since) = self.full_since.take() {
                     self.recovered_from_full(since);
                 }
@@ -359,7 +302,7 @@ impl Writer {
                         self.full_since = Some(now_unix());
                         self.dropped_at_full_start =
                             self.stats.rows_dropped_full.load(Ordering::Relaxed) - rows;
-                        self.stats.disk_full.store(true, Ordering::Relaxed);
+                        self.stats.disk_full.set_bool(true);
                         self.stats.disk_full_episodes.fetch_add(1, Ordering::Relaxed);
                         tracing::error!(
                             %error, rows,
@@ -378,7 +321,7 @@ impl Writer {
     }
 
     fn recovered_from_full(&mut self, since: f64) {
-        self.stats.disk_full.store(false, Ordering::Relaxed);
+        self.stats.disk_full.set_bool(false);
         let dropped =
             self.stats.rows_dropped_full.load(Ordering::Relaxed) - self.dropped_at_full_start;
         let detail = format!("database was full from {since:.3}; {dropped} rows dropped");
@@ -437,7 +380,7 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
             insert.execute(params![
                 f.rx_time,
                 f.format as i64,
-                f.kind as i64,
+                f.kind.index() as i64,
                 // 12 MHz ticks since 1970 fit in i64 until the year 26,000.
                 f.device_ticks.map(|t| t as i64),
                 f.signal,
@@ -466,7 +409,7 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
                 f.track_deg,
                 f.vert_rate_fpm,
                 f.on_ground as i64,
-                f.source_kind.map(|k| k as i64)
+                f.source_kind.map(|k| k.index() as i64)
             ])?;
         }
     }
@@ -507,7 +450,7 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
             insert.execute(params![time, kind, detail])?;
         }
     }
-    crate::predict::store::insert(&tx, &batch.predictions, &batch.scores)?;
+    predictions::insert(&tx, &batch.predictions, &batch.scores)?;
     tx.commit()
 }
 
@@ -519,14 +462,18 @@ pub fn open_read_only(path: &std::path::Path) -> rusqlite::Result<Connection> {
 
 #[cfg(test)]
 mod tests {
+    fn counters() -> StoreCounters {
+        StoreCounters::register(&Registry::new())
+    }
+
     use super::*;
     use std::path::Path;
 
     fn frame(i: u32) -> RawFrameRow {
         RawFrameRow {
             rx_time: 1_700_000_000.0 + f64::from(i),
-            format: InputFormat::Beast,
-            kind: StoredKind::ModeSLong,
+            format: crate::input_format::InputFormat::Beast,
+            kind: trajair_core::framing::FrameKind::ModeSLong,
             device_ticks: Some(u64::from(i) * 12_000_000),
             signal: Some(0x40),
             rssi: None,
@@ -554,7 +501,7 @@ mod tests {
     #[test]
     fn frames_round_trip_with_their_bytes() {
         let dir = temp_dir("roundtrip");
-        let handle = spawn_writer(settings(&dir, 0), 16).unwrap();
+        let handle = spawn_writer(settings(&dir, 0), 16, counters()).unwrap();
         let rows: Vec<_> = (0..500).map(frame).collect();
         handle.sender.blocking_send(StoreCommand::Frames(rows.clone())).unwrap();
         let stats = handle.stats.clone();
@@ -584,7 +531,7 @@ mod tests {
     #[test]
     fn full_database_drops_and_counts_new_rows_but_keeps_committed_ones() {
         let dir = temp_dir("full");
-        let handle = spawn_writer(settings(&dir, 256 * 1024), 16).unwrap();
+        let handle = spawn_writer(settings(&dir, 256 * 1024), 16, counters()).unwrap();
         // First batch fits and is committed.
         handle
             .sender
@@ -607,7 +554,7 @@ mod tests {
         let dropped = stats.rows_dropped_full.load(Ordering::Relaxed);
         assert!(committed >= 100, "the first batch was committed");
         assert!(dropped > 0, "the cap was hit");
-        assert!(stats.disk_full.load(Ordering::Relaxed));
+        assert!(stats.disk_full.get_bool());
         assert_eq!(committed + dropped, 100 + 20_000, "every row committed or counted");
         let conn = open_read_only(&dir.join("t.sqlite")).unwrap();
         let n: i64 = conn
@@ -625,7 +572,7 @@ mod tests {
         let dir = temp_dir("retention");
         let mut s = settings(&dir, 0);
         s.retention_days = 7;
-        let handle = spawn_writer(s, 16).unwrap();
+        let handle = spawn_writer(s, 16, counters()).unwrap();
         let now = now_unix();
         let at = |age_days: f64, i: u32| RawFrameRow { rx_time: now - age_days * 86_400.0, ..frame(i) };
         // 3 rows 8 days old, 2 just under 7 days, 4 fresh; one old fix, one fresh.

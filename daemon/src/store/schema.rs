@@ -109,9 +109,9 @@ CREATE INDEX events_time ON events (time);
 "#,
 },
 Migration {
-    // Issue 7's tables live with their writer code in `predict::store`.
-    description: crate::predict::store::MIGRATION_DESCRIPTION,
-    sql: crate::predict::store::MIGRATION_SQL,
+    // Issue 7's tables live with their writer code in `store::predictions`.
+    description: super::predictions::MIGRATION_DESCRIPTION,
+    sql: super::predictions::MIGRATION_SQL,
 }];
 
 /// Schema version this build writes.

@@ -33,15 +33,8 @@ use std::collections::BTreeMap;
 use trajair_core::frame::{z_km_to_altitude_ft_25, RunwayFrame};
 use trajair_core::scene::{parse_row, SceneRow};
 
-/// Output formats.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Format {
-    Beast,
-    Avr,
-    Uat,
-    Gdl90,
-}
+/// Output formats: the daemon's input formats.
+pub use crate::input_format::InputFormat as Format;
 
 /// Impairments and timing.
 #[derive(Clone, Copy, Debug, serde::Serialize)]

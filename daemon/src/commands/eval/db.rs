@@ -23,17 +23,18 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
-use anyhow::{bail, Context};
-use rusqlite::{Connection, OpenFlags};
+use anyhow::bail;
 use serde::Serialize;
 use trajair_core::model::{AgentInput, Model, Scratch, MAX_AGENTS};
+use trajair_core::protocol::{OBSERVED_POINTS as OBS_LEN, PREDICTED_POINTS as PRED_POINTS};
 
-use super::trajair_data::{OBS_LEN, PRED_POINTS};
-use crate::predict::{self, accuracy::best_of_n, store::encode_points};
-use crate::store::FixRow;
+use crate::predict::{self, accuracy::best_of_n};
+use crate::records::FixRow;
+use crate::store::predictions::encode_points;
+use crate::store::read::Reader;
 
-const PRED_STEP_S: i64 = 10;
-const HORIZON_S: i64 = PRED_STEP_S * PRED_POINTS as i64;
+const PRED_STEP_S: i64 = trajair_core::protocol::PREDICTION_STEP_S as i64;
+const HORIZON_S: i64 = trajair_core::protocol::HORIZON_S as i64;
 
 /// Mean ADE/FDE of the scenes scored in one UTC period.
 #[derive(Serialize, Debug, Clone, PartialEq)]
@@ -89,74 +90,19 @@ struct StoredScene {
     rows: Vec<StoredRow>,
 }
 
-fn open(db: &Path) -> anyhow::Result<Connection> {
-    let conn = Connection::open_with_flags(db, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
-        .with_context(|| format!("opening {} read-only", db.display()))?;
-    let version: u32 = conn.pragma_query_value(None, "user_version", |r| r.get(0))?;
-    if version < 2 {
-        bail!("{}: schema version {version} has no predictions (trajaird run writes them from version 2)", db.display());
-    }
-    Ok(conn)
-}
-
-fn read_fixes(conn: &Connection) -> anyhow::Result<Vec<FixRow>> {
-    let mut st = conn.prepare("SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, on_ground FROM fixes ORDER BY id")?;
-    let rows = st.query_map([], |r| {
-        Ok(FixRow {
-            time: r.get(0)?,
-            address: r.get::<_, i64>(1)? as u32 & 0xFF_FFFF,
-            non_icao: r.get::<_, i64>(2)? != 0,
-            lat: r.get(3)?,
-            lon: r.get(4)?,
-            alt_baro_ft: r.get(5)?,
-            alt_geom_ft: r.get(6)?,
-            gs_kt: None,
-            track_deg: None,
-            vert_rate_fpm: None,
-            on_ground: r.get::<_, i64>(7)? != 0,
-            source_kind: None,
-        })
-    })?;
-    rows.collect::<Result<Vec<_>, _>>().context("reading fixes")
-}
-
-fn read_scenes(conn: &Connection, model_id: &str) -> anyhow::Result<(Vec<StoredScene>, usize)> {
-    let mut st = conn.prepare("SELECT t0, address, seed, samples, wind_x, wind_y, points FROM predictions WHERE model_id = ?1 ORDER BY id")?;
-    let mut rows = st.query([model_id])?;
+/// The stored predictions grouped into scenes (rows sharing `t0` and `seed`, in the order
+/// stored); the number of rows.
+fn scenes_of(rows: Vec<crate::store::read::StoredPrediction>) -> (Vec<StoredScene>, usize) {
+    let n = rows.len();
     let mut scenes: Vec<StoredScene> = Vec::new();
-    let mut n = 0;
-    while let Some(r) = rows.next()? {
-        let t0: f64 = r.get(0)?;
-        let seed = r.get::<_, i64>(2)? as u64;
-        let row = StoredRow { address: r.get::<_, i64>(1)? as u32, points: r.get(6)? };
-        n += 1;
+    for r in rows {
+        let row = StoredRow { address: r.address, points: r.points };
         match scenes.last_mut() {
-            Some(s) if s.t0 == t0 as i64 && s.seed == seed => s.rows.push(row),
-            _ => scenes.push(StoredScene {
-                t0: t0 as i64,
-                seed,
-                samples: r.get::<_, i64>(3)? as usize,
-                wind: [r.get(4)?, r.get(5)?],
-                rows: vec![row],
-            }),
+            Some(s) if s.t0 == r.t0 as i64 && s.seed == r.seed => s.rows.push(row),
+            _ => scenes.push(StoredScene { t0: r.t0 as i64, seed: r.seed, samples: r.samples, wind: r.wind, rows: vec![row] }),
         }
     }
-    Ok((scenes, n))
-}
-
-/// The times of the live loop's fresh starts (`stream_start` events, written by the ingest
-/// task with the first item of each epoch). Databases from before they existed have none:
-/// one epoch then.
-fn read_stream_starts(conn: &Connection) -> anyhow::Result<Vec<f64>> {
-    let mut st = conn.prepare("SELECT time FROM events WHERE kind = 'stream_start' ORDER BY id")?;
-    let rows = st.query_map([], |r| r.get::<_, f64>(0))?;
-    rows.collect::<Result<Vec<_>, _>>().context("reading stream_start events")
-}
-
-fn read_scores(conn: &Connection, model_id: &str) -> anyhow::Result<HashMap<(i64, u64), (f64, f64)>> {
-    let mut st = conn.prepare("SELECT t0, seed, ade_km, fde_km FROM prediction_scores WHERE model_id = ?1")?;
-    let rows = st.query_map([model_id], |r| Ok(((r.get::<_, f64>(0)? as i64, r.get::<_, i64>(1)? as u64), (r.get(2)?, r.get(3)?))))?;
-    rows.collect::<Result<HashMap<_, _>, _>>().context("reading scores")
+    (scenes, n)
 }
 
 /// One 1 Hz point and the time (Unix s) the live loop had it.
@@ -303,9 +249,8 @@ fn buckets(m: &BTreeMap<i64, (u64, f64, f64)>) -> Vec<Bucket> {
 }
 
 /// The one model that predicted in `db` (an error naming them when there are several).
-fn only_model_id(conn: &Connection, db: &Path) -> anyhow::Result<String> {
-    let mut st = conn.prepare("SELECT DISTINCT model_id FROM predictions")?;
-    let ids = st.query_map([], |r| r.get::<_, String>(0))?.collect::<Result<Vec<_>, _>>()?;
+fn only_model_id(reader: &Reader, db: &Path) -> anyhow::Result<String> {
+    let ids = reader.prediction_models()?;
     match ids.as_slice() {
         [one] => Ok(one.clone()),
         [] => bail!("{}: no predictions stored", db.display()),
@@ -316,19 +261,20 @@ fn only_model_id(conn: &Connection, db: &Path) -> anyhow::Result<String> {
 /// Recomputes with `model` the predictions stored in `db` by `model_id` (default: the only
 /// model there).
 pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow::Result<DbReport> {
-    let conn = open(db)?;
+    // Schema version 2 added the predictions.
+    let reader = Reader::open(db, 2, "predictions")?;
     let model_id = match model_id {
         Some(m) => m.to_string(),
-        None => only_model_id(&conn, db)?,
+        None => only_model_id(&reader, db)?,
     };
     let model_id = model_id.as_str();
-    let fixes = read_fixes(&conn)?;
-    let (scenes, prediction_rows) = read_scenes(&conn, model_id)?;
+    let fixes = reader.fixes()?;
+    let (scenes, prediction_rows) = scenes_of(reader.predictions(model_id)?);
     if scenes.is_empty() {
         bail!("{}: no predictions by model {model_id:?} (see `SELECT DISTINCT model_id FROM predictions`)", db.display());
     }
-    let live_scores = read_scores(&conn, model_id)?;
-    let epochs = epochs(&fixes, &read_stream_starts(&conn)?);
+    let live_scores = reader.scores(model_id)?;
+    let epochs = epochs(&fixes, &reader.stream_starts()?);
     tracing::info!(fixes = fixes.len(), epochs = epochs.len(), scenes = scenes.len(), "recomputing the live scenes");
     let mut scratch: Box<Scratch<MAX_AGENTS>> = Box::new(Scratch::new());
     let mut agreement = Agreement::default();

@@ -4,8 +4,7 @@
 //! (`store::schema::MIGRATIONS`; conventions there: UTC Unix seconds as REAL, addresses as
 //! INTEGER). Predicted points are stored as a little-endian f32 BLOB `[sample][point][xyz]`
 //! (km, runway frame): 5 x 12 x 3 x 4 = 720 bytes a row, about 2 MB an hour for 1 aircraft.
-use super::{PredictionRow, ScoreRow};
-use crate::live::WindStatus;
+use crate::records::{PredictionRow, ScoreRow, Track12};
 use rusqlite::{params, Connection};
 
 pub const MIGRATION_DESCRIPTION: &str = "predict: predictions (model id, seed, wind used) and live accuracy scores";
@@ -39,15 +38,7 @@ CREATE TABLE prediction_scores (
 CREATE INDEX prediction_scores_t0 ON prediction_scores (t0);
 "#;
 
-pub fn wind_status_name(s: WindStatus) -> &'static str {
-    match s {
-        WindStatus::Fresh => "fresh",
-        WindStatus::Stale => "stale",
-        WindStatus::Missing => "missing",
-    }
-}
-
-pub fn encode_points(points: &[super::model::Track12]) -> Vec<u8> {
+pub fn encode_points(points: &[Track12]) -> Vec<u8> {
     let mut out = Vec::with_capacity(points.len() * 12 * 3 * 4);
     for sample in points {
         for p in sample {
@@ -60,7 +51,7 @@ pub fn encode_points(points: &[super::model::Track12]) -> Vec<u8> {
 }
 
 #[cfg(test)]
-pub fn decode_points(blob: &[u8]) -> Option<Vec<super::model::Track12>> {
+pub fn decode_points(blob: &[u8]) -> Option<Vec<Track12>> {
     const SAMPLE_BYTES: usize = 12 * 3 * 4;
     if !blob.len().is_multiple_of(SAMPLE_BYTES) {
         return None;
@@ -94,7 +85,7 @@ pub fn insert(conn: &Connection, predictions: &[PredictionRow], scores: &[ScoreR
             r.samples as i64,
             r.wind[0],
             r.wind[1],
-            wind_status_name(r.wind_status),
+            r.wind_status.name(),
             r.wind_age_s,
             encode_points(&r.points)
         ])?;
@@ -111,6 +102,7 @@ pub fn insert(conn: &Connection, predictions: &[PredictionRow], scores: &[ScoreR
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::records::WindStatus;
 
     #[test]
     fn rows_round_trip_through_sqlite_and_bad_rows_are_refused() {

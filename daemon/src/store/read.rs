@@ -1,0 +1,157 @@
+//! Read-only queries of a recorder database, for the offline tools (`trajaird eval --db`,
+//! `trajaird export`): every SQL statement of the daemon lives in `store`, reads included.
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use rusqlite::{Connection, OpenFlags};
+
+use crate::records::FixRow;
+
+/// Why a database could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    #[error("opening {path} read-only: {source}")]
+    Open { path: String, source: rusqlite::Error },
+    #[error("{path}: not a trajaird recorder database (schema version 0)")]
+    NotRecorder { path: String },
+    #[error("{path}: schema version {found} has no {what} (trajaird run writes them from version {needed})")]
+    Version { path: String, found: u32, needed: u32, what: &'static str },
+    #[error("{path}: {source}")]
+    Query { path: String, source: rusqlite::Error },
+}
+
+/// A recorder database opened read-only, its schema version checked (`needed` or later).
+pub struct Reader {
+    conn: Connection,
+    path: String,
+}
+
+/// Live scores by scene: (t0, seed) -> (ADE, FDE) km.
+pub type StoredScores = std::collections::HashMap<(i64, u64), (f64, f64)>;
+
+/// One stored prediction row, points as stored (f32 BLOB, see `store::predictions`).
+pub struct StoredPrediction {
+    pub t0: f64,
+    pub address: u32,
+    pub seed: u64,
+    pub samples: usize,
+    pub wind: [f64; 2],
+    pub points: Vec<u8>,
+}
+
+impl Reader {
+    /// `what`: what the caller reads that version `needed` introduced ("predictions").
+    pub fn open(path: &Path, needed: u32, what: &'static str) -> Result<Reader, ReadError> {
+        let name = path.display().to_string();
+        let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX)
+            .map_err(|source| ReadError::Open { path: name.clone(), source })?;
+        let found: u32 = conn
+            .pragma_query_value(None, "user_version", |r| r.get(0))
+            .map_err(|source| ReadError::Query { path: name.clone(), source })?;
+        if found == 0 {
+            return Err(ReadError::NotRecorder { path: name });
+        }
+        if found < needed {
+            return Err(ReadError::Version { path: name, found, needed, what });
+        }
+        Ok(Reader { conn, path: name })
+    }
+
+    fn q<T>(&self, r: rusqlite::Result<T>) -> Result<T, ReadError> {
+        r.map_err(|source| ReadError::Query { path: self.path.clone(), source })
+    }
+
+    fn fixes_where(&self, sql: &str, params: impl rusqlite::Params) -> Result<Vec<FixRow>, ReadError> {
+        let mut st = self.q(self.conn.prepare(sql))?;
+        let rows = self.q(st.query_map(params, |r| {
+            Ok(FixRow {
+                time: r.get(0)?,
+                address: r.get::<_, i64>(1)? as u32 & 0xFF_FFFF,
+                non_icao: r.get::<_, i64>(2)? != 0,
+                lat: r.get(3)?,
+                lon: r.get(4)?,
+                alt_baro_ft: r.get(5)?,
+                alt_geom_ft: r.get(6)?,
+                gs_kt: r.get(7)?,
+                track_deg: r.get(8)?,
+                vert_rate_fpm: r.get(9)?,
+                on_ground: r.get::<_, i64>(10)? != 0,
+                source_kind: None,
+            })
+        }))?;
+        self.q(rows.collect())
+    }
+
+    /// Every fix, in the order stored (the order the live loop saw them).
+    pub fn fixes(&self) -> Result<Vec<FixRow>, ReadError> {
+        self.fixes_where(
+            "SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground FROM fixes ORDER BY id",
+            [],
+        )
+    }
+
+    /// The fixes of `[from, to)`, in time order.
+    pub fn fixes_between(&self, from: f64, to: f64) -> Result<Vec<FixRow>, ReadError> {
+        self.fixes_where(
+            "SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground FROM fixes WHERE time >= ?1 AND time < ?2 ORDER BY time, id",
+            [from, to],
+        )
+    }
+
+    /// Callsigns by address, in time order, of the identity reports before `to`.
+    pub fn callsigns_before(&self, to: f64) -> Result<BTreeMap<u32, Vec<(f64, String)>>, ReadError> {
+        let mut st = self.q(self.conn.prepare("SELECT time, address, callsign FROM identities WHERE time < ?1 AND callsign IS NOT NULL ORDER BY time"))?;
+        let rows = self.q(st.query_map([to], |r| Ok((r.get::<_, f64>(0)?, r.get::<_, i64>(1)? as u32 & 0xFF_FFFF, r.get::<_, String>(2)?))))?;
+        let mut out: BTreeMap<u32, Vec<(f64, String)>> = BTreeMap::new();
+        for row in rows {
+            let (t, a, cs) = self.q(row)?;
+            out.entry(a).or_default().push((t, cs.trim().to_string()));
+        }
+        Ok(out)
+    }
+
+    /// Every stored METAR: (fetch time, observation time, raw report), by fetch time.
+    pub fn metar_reports(&self) -> Result<Vec<(f64, Option<f64>, String)>, ReadError> {
+        let mut st = self.q(self.conn.prepare("SELECT fetch_time, obs_time, raw FROM metar ORDER BY fetch_time"))?;
+        let rows = self.q(st.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?))))?;
+        self.q(rows.collect())
+    }
+
+    /// The models that stored predictions.
+    pub fn prediction_models(&self) -> Result<Vec<String>, ReadError> {
+        let mut st = self.q(self.conn.prepare("SELECT DISTINCT model_id FROM predictions"))?;
+        let rows = self.q(st.query_map([], |r| r.get::<_, String>(0)))?;
+        self.q(rows.collect())
+    }
+
+    /// The predictions `model_id` stored, in the order stored.
+    pub fn predictions(&self, model_id: &str) -> Result<Vec<StoredPrediction>, ReadError> {
+        let mut st = self.q(self.conn.prepare("SELECT t0, address, seed, samples, wind_x, wind_y, points FROM predictions WHERE model_id = ?1 ORDER BY id"))?;
+        let rows = self.q(st.query_map([model_id], |r| {
+            Ok(StoredPrediction {
+                t0: r.get(0)?,
+                address: r.get::<_, i64>(1)? as u32,
+                seed: r.get::<_, i64>(2)? as u64,
+                samples: r.get::<_, i64>(3)? as usize,
+                wind: [r.get(4)?, r.get(5)?],
+                points: r.get(6)?,
+            })
+        }))?;
+        self.q(rows.collect())
+    }
+
+    /// The live scores `model_id` stored: (t0, seed) -> (ADE, FDE).
+    pub fn scores(&self, model_id: &str) -> Result<StoredScores, ReadError> {
+        let mut st = self.q(self.conn.prepare("SELECT t0, seed, ade_km, fde_km FROM prediction_scores WHERE model_id = ?1"))?;
+        let rows = self.q(st.query_map([model_id], |r| Ok(((r.get::<_, f64>(0)? as i64, r.get::<_, i64>(1)? as u64), (r.get(2)?, r.get(3)?)))))?;
+        self.q(rows.collect())
+    }
+
+    /// The times of the live loop's fresh starts (`stream_start` events, written by the
+    /// ingest task with the first item of each epoch); none in databases from before them.
+    pub fn stream_starts(&self) -> Result<Vec<f64>, ReadError> {
+        let mut st = self.q(self.conn.prepare("SELECT time FROM events WHERE kind = 'stream_start' ORDER BY id"))?;
+        let rows = self.q(st.query_map([], |r| r.get::<_, f64>(0)))?;
+        self.q(rows.collect())
+    }
+}
