@@ -266,6 +266,22 @@ pub fn distance_m(a: &LatLon, b: &LatLon) -> f64 {
     2.0 * EARTH_RADIUS_M * libm::asin(libm::sqrt(h.clamp(0.0, 1.0)))
 }
 
+/// Initial great-circle bearing from `a` to `b`, degrees clockwise from true north in
+/// (0, 360] (readsb's `bearing`, which the plausibility check compares with the track).
+pub fn bearing_deg(a: &LatLon, b: &LatLon) -> f64 {
+    let to_rad = PI / 180.0;
+    let (lat0, lat1) = (a.lat * to_rad, b.lat * to_rad);
+    let dlon = (b.lon - a.lon) * to_rad;
+    let y = libm::sin(dlon) * libm::cos(lat1);
+    let x = libm::cos(lat0) * libm::sin(lat1) - libm::sin(lat0) * libm::cos(lat1) * libm::cos(dlon);
+    let deg = libm::atan2(y, x) * (180.0 / PI) + 360.0;
+    if deg > 360.0 {
+        deg - 360.0
+    } else {
+        deg
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,8 +3,8 @@
 //! Messages from any decoder (Mode S / ES through [`Observation`]s built by the daemon or
 //! [`crate::modes`] adapters, UAT state vectors and GDL 90 traffic reports with their direct
 //! latitude/longitude) are fed with their receive time; the table resolves positions and
-//! emits a timestamped [`Fix`] for every accepted one. The rules follow dump1090-fa's
-//! `track.c` (documented, not copied):
+//! emits a timestamped [`Fix`] for every accepted one. The rules follow dump1090-fa's and
+//! readsb's `track.c` (documented, not copied):
 //!
 //! * **Pair windows**: an even/odd airborne pair is combined globally when the two frames are
 //!   at most [`TrackerConfig::airborne_pair_window_s`] (10 s, as dump1090-fa and pyModeS)
@@ -15,20 +15,43 @@
 //!   (10 min, as readsb), else against the receiver position if one is configured. A
 //!   receiver-relative result is kept only within the unambiguous range: the receiver range
 //!   `R` if `R` <= half a zone (180 NM airborne, 45 NM surface), `zone - R` if `R` < a zone,
-//!   never otherwise (readsb/dump1090-fa's rule).
-//! * **Plausibility** (dump1090-fa `speed_check`): a new position must lie within
-//!   `base + (elapsed + 1 s) * speed` of the last accepted one, with `base` 0.5 km airborne /
-//!   0.1 km surface and `speed` = 4/3 of the last ground speed (600 kt airborne / 100 kt
-//!   surface if unknown), at least 200 kt airborne and clamped to 20..150 kt on the surface.
-//!   A failing position is discarded and counted, so one corrupt frame cannot move a track.
-//!   Two consecutive failing *global* decodes (each self-consistent across two frames) mean
-//!   the stored position was the bad one: the second is accepted and the track restarts.
-//!   Positions beyond [`TrackerConfig::receiver_range_m`] of a known receiver are discarded.
+//!   never otherwise (readsb/dump1090-fa's rule). With readsb's rule an aircraft-relative
+//!   result more than 100 NM from its reference is dropped (readsb's `doLocalCPR`).
+//! * **Plausibility** ([`Plausibility::Readsb`], the default; readsb `track.c` `speed_check`
+//!   and its callers, wiedehopf/readsb 0c87e593): a new position is compared with the last
+//!   accepted one. Speed: the larger of the ground speed now and at the last fix, plus 3 kt
+//!   for every second of age of the speed and of the position (else TAS x 4/3, IAS x 2, else
+//!   900 kt airborne / 120 kt surface). Allowed distance: 30 m (10 m surface) + `(elapsed +
+//!   0.2 s) * speed`, where the speed is either x 1.3, or, once the track is reliable and a
+//!   ground track under 5 s old is known, `speed + speed * (90 - d) / 90` (x 0.9 of that
+//!   bonus on the surface; readsb's further factor `1 - track age / 5 s` is computed in
+//!   integer milliseconds and so is always 1) with `d` the angle between that track and the
+//!   bearing from the last fix: a fix ahead of the aircraft may be up to twice as far (plus
+//!   2 km when `d` < 10 degrees), one behind it almost not at all. A position identical to the
+//!   last or the one before within 2 s is a duplicate: reported, but neither it nor its CPR
+//!   frame is stored (readsb drops the whole message; its altitude and speed are kept). Each
+//!   aircraft carries readsb's reliability counters, one per CPR format: an accepted global
+//!   decode adds 1 to its format's (ceiling [`ReadsbCheck::position_persistence`], 4), a
+//!   failing position takes 0.26 from both, and below 0.1 the track restarts (both counters
+//!   0, both CPR slots cleared, the failing frame kept): from full reliability that is the
+//!   16th consecutive failure. While a counter is below 0.01 any position is accepted
+//!   ("override"); the track component is used only while both are at least
+//!   [`ReadsbCheck::json_reliable`] (readsb: 1 with a receiver position, else 2). A rejected
+//!   frame is discarded with everything its message carried (readsb restores the aircraft),
+//!   so it never pairs later; the same CPR frame failing again within 4 s (or any failure
+//!   within 0.3 s) does not cost reliability again. readsb also keeps "speed unreliable"
+//!   and "track unreliable" counters (0..16): above 8 the speed is guessed / the track is
+//!   ignored. [`Plausibility::Dump1090Fa`] keeps dump1090-fa's simpler check: within `base +
+//!   (elapsed + 1 s) * speed` of the last fix, `base` 0.5 km airborne / 0.1 km surface,
+//!   `speed` 4/3 of the last ground speed (600 / 100 kt if unknown), at least 200 kt airborne,
+//!   20..150 kt on the surface; two consecutive failing global decodes restart the track.
+//!   Positions beyond [`TrackerConfig::receiver_range_m`] of a known receiver are discarded
+//!   (with readsb's rule a global one also counts as a failure).
 //! * **Eviction**: an aircraft silent for [`TrackerConfig::eviction_timeout_s`] (300 s, as
 //!   dump1090-fa and readsb) is removed; when the table is full, the longest-silent aircraft
 //!   makes room for a new address. Both are counted in [`TrackStats`].
 use crate::cpr::{self, CprCoordinate, LatLon};
-use crate::modes::es::{AltitudeSource, Me};
+use crate::modes::es::{AirspeedType, AltitudeSource, Me, VelocityKind};
 use crate::modes::{AddressSource, Body, Message};
 use crate::{gdl90, uat};
 use heapless::Vec;
@@ -56,6 +79,8 @@ pub struct TrackerConfig {
     pub surface_slow_pair_window_s: f64,
     pub aircraft_relative_max_age_s: f64,
     pub eviction_timeout_s: f64,
+    /// Which position plausibility check applies.
+    pub plausibility: Plausibility,
 }
 
 impl Default for TrackerConfig {
@@ -68,7 +93,40 @@ impl Default for TrackerConfig {
             surface_slow_pair_window_s: 50.0,
             aircraft_relative_max_age_s: 600.0,
             eviction_timeout_s: 300.0,
+            plausibility: Plausibility::Readsb(ReadsbCheck::default()),
         }
+    }
+}
+
+/// The position plausibility check (module documentation, "Plausibility").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Plausibility {
+    /// readsb's `speed_check` with its reliability counters.
+    Readsb(ReadsbCheck),
+    /// dump1090-fa's `speed_check`; two consecutive failing global decodes restart a track.
+    Dump1090Fa,
+}
+
+/// Parameters of readsb's check; the defaults are readsb's (0c87e593: `readsb.c`, `track.h`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReadsbCheck {
+    /// `--json-reliable`: reliability both counters need before the track is trusted for the
+    /// check. `None`: readsb's default, 1 when a receiver position is configured, else 2.
+    pub json_reliable: Option<f32>,
+    /// `--position-persistence` (4): ceiling of the reliability counters.
+    pub position_persistence: f32,
+    /// What one failing position takes from both counters (0.26).
+    pub failure_penalty: f32,
+    /// A ground track older than this (5 s) is not used.
+    pub track_max_age_s: f64,
+    /// Ground speed, airspeeds and the position count as known for this long (readsb's
+    /// `TRACK_EXPIRE`, 60 s).
+    pub data_valid_s: f64,
+}
+
+impl Default for ReadsbCheck {
+    fn default() -> Self {
+        Self { json_reliable: None, position_persistence: 4.0, failure_penalty: 0.26, track_max_age_s: 5.0, data_valid_s: 60.0 }
     }
 }
 
@@ -91,6 +149,8 @@ pub enum Observation {
     },
     /// Airborne velocity (ES TC 19, UAT, GDL 90).
     Velocity { gs_kt: Option<f32>, track_deg: Option<f32>, baro_rate_fpm: Option<i32>, geom_rate_fpm: Option<i32> },
+    /// Airborne velocity as airspeed (ES TC 19 subtypes 3 and 4): true or indicated airspeed.
+    Airspeed { tas_kt: Option<f32>, ias_kt: Option<f32>, baro_rate_fpm: Option<i32>, geom_rate_fpm: Option<i32> },
     /// Identification: callsign (space padded ASCII) and emitter category.
     Identification { callsign: [u8; 8], category: Option<u8> },
     /// Barometric altitude from a surveillance reply (DF0/4/16/20) or ES.
@@ -152,9 +212,38 @@ pub struct Aircraft {
     pub position: Option<(LatLon, f64)>,
     /// Number of accepted positions.
     pub fixes: u32,
+    /// readsb's position reliability, per CPR format (even, odd).
+    pub reliability: (f32, f32),
     even: Option<CprSlot>,
     odd: Option<CprSlot>,
     consecutive_global_rejects: u8,
+    /// The fix before `position`, for readsb's duplicate rule.
+    previous_position: Option<(LatLon, f64)>,
+    /// Whether `position` was a surface position.
+    position_on_ground: bool,
+    /// When `gs_kt` / `track_deg` / the airspeeds were last set.
+    gs_time_s: f64,
+    track_time_s: f64,
+    tas: Option<(f32, f64)>,
+    ias: Option<(f32, f64)>,
+    /// Ground speed when the last position was decoded (readsb's `gs_last_pos`).
+    gs_at_position: f32,
+    /// readsb's `speedUnreliable` (0..=16): positions that moved faster than the reported
+    /// speed raise it, consistent ones lower it; above 8 the speed is guessed.
+    pub speed_unreliable: u8,
+    /// readsb's `trackUnreliable` (0..=16): positions more than 70 degrees off the reported
+    /// track raise it, others lower it; from 8 the track is not used.
+    pub track_unreliable: u8,
+    /// The last positions the readsb check discarded (readsb's `disc_cache`).
+    discarded: [Option<Discarded>; 4],
+    discarded_next: u8,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Discarded {
+    lat_cpr: u32,
+    lon_cpr: u32,
+    time_s: f64,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -183,9 +272,21 @@ impl Aircraft {
             on_ground: false,
             position: None,
             fixes: 0,
+            reliability: (0.0, 0.0),
             even: None,
             odd: None,
             consecutive_global_rejects: 0,
+            previous_position: None,
+            position_on_ground: false,
+            gs_time_s: f64::NEG_INFINITY,
+            track_time_s: f64::NEG_INFINITY,
+            tas: None,
+            ias: None,
+            gs_at_position: 0.0,
+            speed_unreliable: 0,
+            track_unreliable: 0,
+            discarded: [None; 4],
+            discarded_next: 0,
         }
     }
 }
@@ -202,6 +303,12 @@ pub struct TrackStats {
     pub cpr_errors: u64,
     /// Positions discarded by the speed/distance check.
     pub implausible: u64,
+    /// Positions outside the allowed distance accepted anyway because the track was not yet
+    /// reliable (readsb's override; always 0 with [`Plausibility::Dump1090Fa`]).
+    pub overridden: u64,
+    /// Positions equal to the last (or the one before) within 2 s: reported, track state
+    /// unchanged (readsb's duplicate rule).
+    pub duplicates: u64,
     /// Positions beyond the receiver range (or beyond the unambiguous receiver-relative range).
     pub out_of_range: u64,
     /// CPR frames that could not be resolved yet (no pair, no usable reference).
@@ -209,7 +316,8 @@ pub struct TrackStats {
     /// Address/parity replies (DF0/4/5/16/20/21) for an address not yet heard in a
     /// DF11/17/18: probably a corrupted frame, so not tracked (readsb's rule).
     pub unknown_parity_address: u64,
-    /// Tracks restarted after two consecutive implausible global decodes.
+    /// Tracks restarted: readsb's reliability ran out, or (dump1090-fa) two consecutive
+    /// implausible global decodes.
     pub track_resets: u64,
     pub evicted_silent: u64,
     /// Of those, aircraft heard in one message only (readsb's `tracks.single_message`:
@@ -372,50 +480,41 @@ fn evict<const N: usize>(map: &mut FnvIndexMap<u32, Aircraft, N>, timeout_s: f64
 fn apply(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft, t: f64, obs: &Observation) -> Option<Fix> {
     match *obs {
         Observation::AirbornePosition { cpr, alt_baro_ft, alt_geom_ft } => {
-            if alt_baro_ft.is_some() {
-                a.alt_baro_ft = alt_baro_ft;
-            }
-            if alt_geom_ft.is_some() {
-                a.alt_geom_ft = alt_geom_ft;
-            }
-            cpr_position(config, stats, a, t, cpr, false)
+            // readsb restores the aircraft as it was before the message when it discards the
+            // position, so the snapshot precedes everything the message carries.
+            let before = *a;
+            set_altitudes(a, alt_baro_ft, alt_geom_ft);
+            cpr_position(config, stats, a, &before, t, cpr, false)
         }
         Observation::SurfacePosition { cpr, gs_kt, track_deg } => {
-            if gs_kt.is_some() {
-                a.gs_kt = gs_kt;
-            }
-            if track_deg.is_some() {
-                a.track_deg = track_deg;
-            }
-            cpr_position(config, stats, a, t, cpr, true)
+            let before = *a;
+            set_ground_velocity(a, t, gs_kt, track_deg);
+            cpr_position(config, stats, a, &before, t, cpr, true)
         }
         Observation::Position { lat, lon, alt_baro_ft, alt_geom_ft, on_ground, gs_kt, track_deg } => {
-            if alt_baro_ft.is_some() {
-                a.alt_baro_ft = alt_baro_ft;
-            }
-            if alt_geom_ft.is_some() {
-                a.alt_geom_ft = alt_geom_ft;
-            }
-            if gs_kt.is_some() {
-                a.gs_kt = gs_kt;
-            }
-            if track_deg.is_some() {
-                a.track_deg = track_deg;
-            }
+            let before = *a;
+            set_altitudes(a, alt_baro_ft, alt_geom_ft);
+            set_ground_velocity(a, t, gs_kt, track_deg);
             if !(lat.is_finite() && lon.is_finite() && (-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon)) {
                 stats.cpr_errors += 1;
                 return None;
             }
             a.on_ground = on_ground;
-            accept(config, stats, a, t, LatLon { lat, lon }, FixSource::Direct, on_ground)
+            direct_position(config, stats, a, &before, t, LatLon { lat, lon }, on_ground)
         }
         Observation::Velocity { gs_kt, track_deg, baro_rate_fpm, geom_rate_fpm } => {
-            a.gs_kt = gs_kt.or(a.gs_kt);
-            a.track_deg = track_deg.or(a.track_deg);
-            a.baro_rate_fpm = baro_rate_fpm.or(a.baro_rate_fpm);
-            a.geom_rate_fpm = geom_rate_fpm.or(a.geom_rate_fpm);
-            // Airborne velocity is only sent in the air.
-            a.on_ground = false;
+            set_ground_velocity(a, t, gs_kt, track_deg);
+            set_rates(a, baro_rate_fpm, geom_rate_fpm);
+            None
+        }
+        Observation::Airspeed { tas_kt, ias_kt, baro_rate_fpm, geom_rate_fpm } => {
+            if let Some(v) = tas_kt.filter(|v| v.is_finite()) {
+                a.tas = Some((v, t));
+            }
+            if let Some(v) = ias_kt.filter(|v| v.is_finite()) {
+                a.ias = Some((v, t));
+            }
+            set_rates(a, baro_rate_fpm, geom_rate_fpm);
             None
         }
         Observation::Identification { callsign, category } => {
@@ -435,7 +534,35 @@ fn apply(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft, t: f6
     }
 }
 
-fn cpr_position(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft, t: f64, cpr: CprCoordinate, surface: bool) -> Option<Fix> {
+fn set_altitudes(a: &mut Aircraft, alt_baro_ft: Option<i32>, alt_geom_ft: Option<i32>) {
+    if alt_baro_ft.is_some() {
+        a.alt_baro_ft = alt_baro_ft;
+    }
+    if alt_geom_ft.is_some() {
+        a.alt_geom_ft = alt_geom_ft;
+    }
+}
+
+fn set_ground_velocity(a: &mut Aircraft, t: f64, gs_kt: Option<f32>, track_deg: Option<f32>) {
+    if gs_kt.is_some() {
+        a.gs_kt = gs_kt;
+        a.gs_time_s = t;
+    }
+    if track_deg.is_some() {
+        a.track_deg = track_deg;
+        a.track_time_s = t;
+    }
+}
+
+/// Vertical rates of an airborne velocity message, which is only sent in the air.
+fn set_rates(a: &mut Aircraft, baro_rate_fpm: Option<i32>, geom_rate_fpm: Option<i32>) {
+    a.baro_rate_fpm = baro_rate_fpm.or(a.baro_rate_fpm);
+    a.geom_rate_fpm = geom_rate_fpm.or(a.geom_rate_fpm);
+    a.on_ground = false;
+}
+
+#[allow(clippy::too_many_arguments)]
+fn cpr_position(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft, before: &Aircraft, t: f64, cpr: CprCoordinate, surface: bool) -> Option<Fix> {
     let slot = CprSlot { cpr, surface, time_s: t };
     let other = if cpr.odd { a.even } else { a.odd };
     if cpr.odd {
@@ -452,6 +579,10 @@ fn cpr_position(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft
     } else {
         config.surface_pair_window_s
     };
+    let readsb = match config.plausibility {
+        Plausibility::Readsb(rs) => Some(rs),
+        Plausibility::Dump1090Fa => None,
+    };
     let mut global_rejected = false;
     if let Some(other) = other.filter(|o| o.surface == surface && libm::fabs(t - o.time_s) <= window) {
         let global = if surface {
@@ -459,27 +590,44 @@ fn cpr_position(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft
         } else {
             Some(cpr::global_airborne(&cpr, &other.cpr))
         };
-        match global {
-            Some(Ok(p)) => {
+        match (global, readsb) {
+            (Some(Ok(p)), Some(rs)) => {
+                if within_receiver_range(config, &p) {
+                    return readsb_position(config, &rs, stats, a, before, t, p, FixSource::GlobalCpr, surface, Some(slot));
+                }
+                // readsb: a global decode beyond the range is bad data, as a failed check is.
+                stats.out_of_range += 1;
+                discard(&rs, stats, a, before, Some(slot), Counters::PENALTY_ONLY);
+                return None;
+            }
+            (Some(Ok(p)), None) => {
                 if !within_receiver_range(config, &p) {
                     stats.out_of_range += 1;
-                } else if plausible(a, t, &p, surface) {
+                } else if plausible_dump1090(a, t, &p, surface) {
                     a.consecutive_global_rejects = 0;
-                    return accept(config, stats, a, t, p, FixSource::GlobalCpr, surface);
+                    return commit(stats, a, t, p, FixSource::GlobalCpr, surface);
                 } else if a.consecutive_global_rejects >= 1 {
                     // Two pairs in a row disagree with the stored position: that one was bad.
                     stats.track_resets += 1;
                     a.consecutive_global_rejects = 0;
                     a.position = None;
-                    return accept(config, stats, a, t, p, FixSource::GlobalCpr, surface);
+                    return commit(stats, a, t, p, FixSource::GlobalCpr, surface);
                 } else {
                     a.consecutive_global_rejects += 1;
                     stats.implausible += 1;
                     global_rejected = true;
                 }
             }
-            Some(Err(_)) => stats.cpr_errors += 1,
-            None => {}
+            (Some(Err(e)), rs) => {
+                stats.cpr_errors += 1;
+                // readsb: a pair whose latitude is impossible is bad data (its decoder's -2);
+                // one that straddles a zone boundary just waits for the next frame.
+                if let (cpr::CprError::LatitudeOutOfRange, Some(rs)) = (e, rs) {
+                    discard(&rs, stats, a, before, Some(slot), Counters::PENALTY_ONLY);
+                    return None;
+                }
+            }
+            (None, _) => {}
         }
     }
     if global_rejected {
@@ -488,22 +636,63 @@ fn cpr_position(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft
         return None;
     }
     match local_candidate(config, stats, a, t, &cpr, surface) {
-        Candidate::Position(p, source) => {
-            if plausible(a, t, &p, surface) {
-                accept(config, stats, a, t, p, source, surface)
-            } else {
+        Candidate::Position(p, _) if !within_receiver_range(config, &p) => {
+            // An aircraft-relative decode can land beyond the receiver range; readsb counts
+            // that as bad data.
+            stats.out_of_range += 1;
+            if let Some(rs) = readsb {
+                discard(&rs, stats, a, before, Some(slot), Counters::PENALTY_ONLY);
+            }
+            None
+        }
+        Candidate::Position(p, source) => match readsb {
+            Some(rs) => readsb_position(config, &rs, stats, a, before, t, p, source, surface, Some(slot)),
+            None if plausible_dump1090(a, t, &p, surface) => commit(stats, a, t, p, source, surface),
+            None => {
                 stats.implausible += 1;
                 None
             }
-        }
+        },
         Candidate::None => None,
     }
 }
+
+/// A position that needed no CPR (UAT, GDL 90).
+fn direct_position(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft, before: &Aircraft, t: f64, p: LatLon, on_ground: bool) -> Option<Fix> {
+    if !within_receiver_range(config, &p) {
+        stats.out_of_range += 1;
+        return None;
+    }
+    match config.plausibility {
+        Plausibility::Readsb(rs) => readsb_position(config, &rs, stats, a, before, t, p, FixSource::Direct, on_ground, None),
+        Plausibility::Dump1090Fa => {
+            if plausible_dump1090(a, t, &p, on_ground) {
+                a.consecutive_global_rejects = 0;
+            } else if a.consecutive_global_rejects >= 1 {
+                stats.track_resets += 1;
+                a.consecutive_global_rejects = 0;
+            } else {
+                a.consecutive_global_rejects += 1;
+                stats.implausible += 1;
+                return None;
+            }
+            commit(stats, a, t, p, FixSource::Direct, on_ground)
+        }
+    }
+}
+
+/// readsb's limit on an aircraft-relative decode (`doLocalCPR`, 100 NM).
+const AIRCRAFT_RELATIVE_LIMIT_M: f64 = 100.0 * NM_M;
 
 fn local_candidate(config: &TrackerConfig, stats: &mut TrackStats, a: &Aircraft, t: f64, cpr: &CprCoordinate, surface: bool) -> Candidate {
     if let Some((last, last_t)) = a.position {
         if t - last_t <= config.aircraft_relative_max_age_s && t >= last_t - 1.0 {
             return match cpr::local(cpr, surface, &last) {
+                // readsb keeps an aircraft-relative decode only within 100 NM of the reference.
+                Ok(p) if matches!(config.plausibility, Plausibility::Readsb(_)) && cpr::distance_m(&p, &last) > AIRCRAFT_RELATIVE_LIMIT_M => {
+                    stats.out_of_range += 1;
+                    Candidate::None
+                }
                 Ok(p) => Candidate::Position(p, FixSource::LocalAircraft),
                 Err(_) => {
                     stats.cpr_errors += 1;
@@ -548,7 +737,7 @@ fn within_receiver_range(config: &TrackerConfig, p: &LatLon) -> bool {
 }
 
 /// dump1090-fa's speed check (see the module documentation).
-fn plausible(a: &Aircraft, t: f64, p: &LatLon, surface: bool) -> bool {
+fn plausible_dump1090(a: &Aircraft, t: f64, p: &LatLon, surface: bool) -> bool {
     let Some((last, last_t)) = a.position else { return true };
     let elapsed = libm::fabs(t - last_t);
     let base_speed_kt = match a.gs_kt {
@@ -567,34 +756,279 @@ fn plausible(a: &Aircraft, t: f64, p: &LatLon, surface: bool) -> bool {
     cpr::distance_m(&last, p) <= allowance_m
 }
 
-fn accept(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft, t: f64, p: LatLon, source: FixSource, on_ground: bool) -> Option<Fix> {
-    if source == FixSource::Direct {
-        if !within_receiver_range(config, &p) {
-            stats.out_of_range += 1;
-            return None;
-        }
-        if !plausible(a, t, &p, on_ground) {
-            if a.consecutive_global_rejects >= 1 {
-                stats.track_resets += 1;
-                a.consecutive_global_rejects = 0;
-            } else {
-                a.consecutive_global_rejects += 1;
-                stats.implausible += 1;
-                return None;
-            }
-        } else {
-            a.consecutive_global_rejects = 0;
+/// What readsb's check says about one position.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Verdict {
+    Accept,
+    /// Accepted although outside the allowed distance: the track is not reliable yet.
+    Override,
+    /// The same position as the last fix (or the one before) within 2 s.
+    Duplicate,
+    Reject,
+}
+
+/// The changes a position makes to readsb's counters.
+#[derive(Clone, Copy, Debug)]
+struct Counters {
+    /// Whether the outcome counts at all: not for a frame already discarded within 4 s (or
+    /// any discard within 0.3 s), nor for an all-zero CPR field (readsb's `pos_ignore`).
+    counts: bool,
+    speed_unreliable: i8,
+    track_unreliable: i8,
+}
+
+impl Counters {
+    /// A failure that costs reliability but says nothing about speed or track.
+    const PENALTY_ONLY: Counters = Counters { counts: true, speed_unreliable: 0, track_unreliable: 0 };
+}
+
+/// readsb's `speed_check` (0c87e593 `track.c`), for an aircraft that already has a position.
+fn readsb_check(config: &TrackerConfig, rs: &ReadsbCheck, a: &Aircraft, t: f64, p: &LatLon, surface_frame: bool, cpr: Option<&CprCoordinate>) -> (Verdict, Counters) {
+    let nothing = Counters { counts: true, speed_unreliable: 0, track_unreliable: 0 };
+    // No reference: readsb's reliability is 0, which accepts whatever comes first.
+    let Some((last, last_t)) = a.position else { return (Verdict::Accept, nothing) };
+    if t <= last_t + DUPLICATE_WINDOW_S {
+        let again = |q: &LatLon| q.lat == p.lat && q.lon == p.lon;
+        if again(&last) || a.previous_position.is_some_and(|(q, qt)| t <= qt + DUPLICATE_WINDOW_S && again(&q)) {
+            return (Verdict::Duplicate, nothing);
         }
     }
+    let reliable = position_reliable(config, rs, a, t);
+    let ignore = bogus_position(p) || cpr.is_some_and(|c| (c.lat_cpr == 0 && c.lon_cpr == 0) || ((c.lat_cpr == 0 || c.lon_cpr == 0) && !reliable));
+    let in_discards = cpr.is_some_and(|c| {
+        a.discarded.iter().flatten().any(|d| (t - d.time_s < 4.0 && d.lat_cpr == c.lat_cpr && d.lon_cpr == c.lon_cpr) || t - d.time_s < 0.3)
+    });
+    let overrides = !ignore && !in_discards && (a.reliability.0 < 0.01 || a.reliability.1 < 0.01 || t - last_t > RELIABLE_TIMEOUT_S);
+
+    let surface = surface_frame && a.position_on_ground;
+    let elapsed = (t - last_t).max(0.0);
+    let known = |since: f64| t - since <= rs.data_valid_s;
+    let gs = a.gs_kt.filter(|v| v.is_finite() && known(a.gs_time_s));
+    let mut speed = if let Some(gs) = gs {
+        // The larger of the speed now and at the last fix, 3 kt more per second of age of each.
+        f64::from(gs.max(a.gs_at_position)) + 3.0 * (t - a.gs_time_s).max(0.0) + 3.0 * elapsed
+    } else if let Some((tas, _)) = a.tas.filter(|(_, s)| known(*s)) {
+        f64::from(tas) * 4.0 / 3.0
+    } else if let Some((ias, _)) = a.ias.filter(|(_, s)| known(*s)) {
+        f64::from(ias) * 2.0
+    } else {
+        -1.0
+    };
+    let transmitted = speed;
+    let distance = cpr::distance_m(&last, p);
+    let track = a.track_deg.filter(|v| v.is_finite() && t - a.track_time_s < rs.track_max_age_s);
+    let mut track_diff = -1.0;
+    if distance > 2.5 {
+        if let Some(track) = track.filter(|_| elapsed < 7.0) {
+            track_diff = libm::fabs(normalise_180(f64::from(track) - cpr::bearing_deg(&last, p)));
+        }
+    }
+    let track_unreliable = if track_diff > 70.0 && speed > 10.0 {
+        1
+    } else if track_diff > -1.0 {
+        -1
+    } else {
+        0
+    };
+    if !reliable {
+        track_diff = -1.0;
+    }
+    if speed < 0.0 || a.speed_unreliable > 8 {
+        speed = if surface { 120.0 } else { 900.0 };
+    }
+    let mut range = -1.0;
+    if speed > 10.0 && track_diff > -1.0 && a.track_unreliable < 8 {
+        // Ahead of the track up to twice the speed, behind it down to nothing. readsb also
+        // multiplies by (1 - track age / 5 s), but in integer milliseconds, so by 1.
+        let mut bonus = speed * (90.0 - track_diff) / 90.0 * if surface { 0.9 } else { 1.0 };
+        if a.gs_kt.unwrap_or(0.0) < 10.0 {
+            bonus = bonus.max(0.0);
+            speed += 2.0;
+        }
+        speed += bonus;
+        if speed > 40.0 && track_diff < 10.0 {
+            range += 2000.0;
+        }
+    } else {
+        speed *= 1.3;
+    }
+    range += if surface { 10.0 } else { 30.0 };
+    if elapsed < 0.002 {
+        // Two positions within 2 ms from the same receiver.
+        range += 500.0;
+    }
+    speed = speed.min(2000.0);
+    let speed_unreliable = if transmitted < 0.0 {
+        -1
+    } else if distance > 2.5 && (track_diff < 70.0 || track_diff == -1.0) {
+        if distance <= range + (elapsed + 0.05) * transmitted * KT_TO_MPS {
+            -1
+        } else if distance > range + (elapsed + 0.4) * transmitted * KT_TO_MPS {
+            1
+        } else {
+            0
+        }
+    } else {
+        0
+    };
+    range += (elapsed + 0.2) * speed * KT_TO_MPS;
+    let verdict = match (distance <= range, overrides) {
+        (true, _) => Verdict::Accept,
+        (false, true) => Verdict::Override,
+        (false, false) => Verdict::Reject,
+    };
+    (verdict, Counters { counts: !ignore && !in_discards, speed_unreliable, track_unreliable })
+}
+
+/// A position within this time of the last fix (or the one before) and equal to it is a
+/// duplicate (readsb's `duplicate_check`).
+const DUPLICATE_WINDOW_S: f64 = 2.0;
+/// A track whose last position is older than this accepts anything (readsb's
+/// `POS_RELIABLE_TIMEOUT`, 60 min).
+const RELIABLE_TIMEOUT_S: f64 = 3600.0;
+
+/// readsb's `posReliable`: a recent position and both counters at the threshold.
+fn position_reliable(config: &TrackerConfig, rs: &ReadsbCheck, a: &Aircraft, t: f64) -> bool {
+    let threshold = rs.json_reliable.unwrap_or(if config.receiver.is_some() { 1.0 } else { 2.0 });
+    a.position.is_some_and(|(_, pt)| t - pt <= rs.data_valid_s) && a.reliability.0 >= threshold && a.reliability.1 >= threshold
+}
+
+/// readsb's `bogus_lat_lon`.
+fn bogus_position(p: &LatLon) -> bool {
+    libm::fabs(p.lat) >= 90.0
+        || libm::fabs(p.lon) >= 180.0
+        || (p.lat == 0.0 && (p.lon == -90.0 || p.lon == 90.0 || p.lon == 0.0))
+        || (libm::fabs(p.lat) < 0.01 && libm::fabs(p.lon) < 0.01)
+}
+
+/// An angle difference folded into [-180, 180].
+fn normalise_180(d: f64) -> f64 {
+    if d < -180.0 {
+        d + 360.0
+    } else if d > 180.0 {
+        d - 360.0
+    } else {
+        d
+    }
+}
+
+/// Applies readsb's verdict on a resolved position; `slot` is the CPR frame it came from.
+#[allow(clippy::too_many_arguments)]
+fn readsb_position(
+    config: &TrackerConfig,
+    rs: &ReadsbCheck,
+    stats: &mut TrackStats,
+    a: &mut Aircraft,
+    before: &Aircraft,
+    t: f64,
+    p: LatLon,
+    source: FixSource,
+    on_ground: bool,
+    slot: Option<CprSlot>,
+) -> Option<Fix> {
+    let (verdict, counters) = readsb_check(config, rs, a, t, &p, on_ground, slot.as_ref().map(|s| &s.cpr));
+    match verdict {
+        Verdict::Reject => {
+            stats.implausible += 1;
+            discard(rs, stats, a, before, slot, counters);
+            None
+        }
+        Verdict::Duplicate => {
+            // Reported as readsb reports it, the track left as it was: neither the position
+            // nor its CPR frame is stored. readsb also drops the rest of such a message; its
+            // altitude and speed are kept here, since the fix reports them.
+            stats.duplicates += 1;
+            a.even = before.even;
+            a.odd = before.odd;
+            Some(emit(stats, a, t, p, source, on_ground))
+        }
+        Verdict::Accept | Verdict::Override => {
+            if verdict == Verdict::Override {
+                stats.overridden += 1;
+            }
+            if counters.counts {
+                add_unreliable(a, counters);
+            }
+            let ceiling = rs.position_persistence;
+            let (even, odd) = &mut a.reliability;
+            match (source, slot.map(|s| s.cpr.odd)) {
+                (FixSource::GlobalCpr, Some(true)) => *odd = (*odd + 1.0).min(ceiling),
+                (FixSource::GlobalCpr, Some(false)) => *even = (*even + 1.0).min(ceiling),
+                (FixSource::Direct, _) => {
+                    *odd = (*odd + 1.0).min(ceiling);
+                    *even = (*even + 1.0).min(ceiling);
+                }
+                _ => {}
+            }
+            if matches!(source, FixSource::GlobalCpr | FixSource::Direct) {
+                *even = even.max(1.0);
+                *odd = odd.max(1.0);
+            }
+            if a.gs_kt.is_some() && t - a.gs_time_s <= rs.data_valid_s {
+                a.gs_at_position = a.gs_kt.unwrap_or(0.0);
+            }
+            commit(stats, a, t, p, source, on_ground)
+        }
+    }
+}
+
+/// readsb's handling of a discarded position: the aircraft goes back to how it was before
+/// the message, then (unless the frame does not count) `position_bad`: remember the frame,
+/// lower both reliability counters, and when one drops below 0.1 restart the track from
+/// this frame alone.
+fn discard(rs: &ReadsbCheck, stats: &mut TrackStats, a: &mut Aircraft, before: &Aircraft, slot: Option<CprSlot>, counters: Counters) {
+    *a = *before;
+    if !counters.counts {
+        return;
+    }
+    if let Some(s) = slot {
+        let i = usize::from(a.discarded_next) % a.discarded.len();
+        a.discarded[i] = Some(Discarded { lat_cpr: s.cpr.lat_cpr, lon_cpr: s.cpr.lon_cpr, time_s: s.time_s });
+        a.discarded_next = a.discarded_next.wrapping_add(1);
+    }
+    a.reliability.0 -= rs.failure_penalty;
+    a.reliability.1 -= rs.failure_penalty;
+    if a.reliability.0 < 0.1 || a.reliability.1 < 0.1 {
+        stats.track_resets += 1;
+        a.reliability = (0.0, 0.0);
+        a.even = None;
+        a.odd = None;
+        if let Some(s) = slot {
+            if s.cpr.odd {
+                a.odd = Some(s);
+            } else {
+                a.even = Some(s);
+            }
+        }
+    }
+    add_unreliable(a, counters);
+}
+
+/// readsb's speed / track unreliability counters, clamped to 0..=16.
+fn add_unreliable(a: &mut Aircraft, c: Counters) {
+    let step = |v: u8, d: i8| (i16::from(v) + i16::from(d)).clamp(0, 16) as u8;
+    a.speed_unreliable = step(a.speed_unreliable, c.speed_unreliable);
+    a.track_unreliable = step(a.track_unreliable, c.track_unreliable);
+}
+
+/// Stores an accepted position as the aircraft's and reports it.
+fn commit(stats: &mut TrackStats, a: &mut Aircraft, t: f64, p: LatLon, source: FixSource, on_ground: bool) -> Option<Fix> {
+    a.previous_position = a.position;
+    a.position = Some((p, t));
+    a.position_on_ground = on_ground;
+    a.fixes = a.fixes.saturating_add(1);
+    Some(emit(stats, a, t, p, source, on_ground))
+}
+
+/// The fix for a reported position, counted by its source.
+fn emit(stats: &mut TrackStats, a: &Aircraft, t: f64, p: LatLon, source: FixSource, on_ground: bool) -> Fix {
     match source {
         FixSource::GlobalCpr => stats.fixes_global += 1,
         FixSource::LocalAircraft => stats.fixes_local_aircraft += 1,
         FixSource::LocalReceiver => stats.fixes_local_receiver += 1,
         FixSource::Direct => stats.fixes_direct += 1,
     }
-    a.position = Some((p, t));
-    a.fixes = a.fixes.saturating_add(1);
-    Some(Fix {
+    Fix {
         address: a.address,
         time_s: t,
         lat: p.lat,
@@ -605,7 +1039,7 @@ fn accept(config: &TrackerConfig, stats: &mut TrackStats, a: &mut Aircraft, t: f
         gs_kt: a.gs_kt,
         track_deg: a.track_deg,
         source,
-    })
+    }
 }
 
 /// The table key of a Mode S message: the 24-bit address, flagged when a DF18 says it is not
@@ -680,7 +1114,19 @@ pub fn observation_from_modes(msg: &Message) -> Observation {
                 AltitudeSource::Baro => (vertical_rate_fpm, None),
                 AltitudeSource::Gnss => (None, vertical_rate_fpm),
             };
-            Observation::Velocity { gs_kt: speed.ground_speed_kt(), track_deg: speed.track_deg(), baro_rate_fpm, geom_rate_fpm }
+            match speed {
+                VelocityKind::Air { airspeed_kt, airspeed_type, .. } => {
+                    let kt = airspeed_kt.map(|v| v as f32);
+                    let (tas_kt, ias_kt) = match airspeed_type {
+                        AirspeedType::True => (kt, None),
+                        AirspeedType::Indicated => (None, kt),
+                    };
+                    Observation::Airspeed { tas_kt, ias_kt, baro_rate_fpm, geom_rate_fpm }
+                }
+                VelocityKind::Ground { .. } => {
+                    Observation::Velocity { gs_kt: speed.ground_speed_kt(), track_deg: speed.track_deg(), baro_rate_fpm, geom_rate_fpm }
+                }
+            }
         }
         Me::Identification { tc, category, callsign } => Observation::Identification {
             callsign: callsign.0,

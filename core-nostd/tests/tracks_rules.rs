@@ -1,8 +1,9 @@
 //! Aircraft table rules: pairing windows, local decoding against the aircraft and the
 //! receiver, the speed/distance plausibility check (no teleporting), track reset, eviction,
-//! and direct (UAT / GDL 90) positions. Positions are CPR-encoded with `cpr::encode`.
+//! and direct (UAT / GDL 90) positions. Positions are CPR-encoded with `cpr::encode`. The
+//! readsb check's own rules, one test each, are in `tracks_readsb.rs`.
 use trajair_core::cpr::{self, CprCoordinate, LatLon};
-use trajair_core::tracks::{AircraftTable, FixSource, Observation, TrackerConfig, NM_M};
+use trajair_core::tracks::{AircraftTable, FixSource, Observation, Plausibility, ReadsbCheck, TrackerConfig, NM_M};
 
 const ADDR: u32 = 0x4840d6;
 
@@ -70,38 +71,50 @@ fn receiver_relative_single_frame_and_range_limit() {
     assert_eq!(t.stats().unresolved, 1);
 }
 
+/// Both plausibility rules. A CRC-valid frame with a corrupted latitude field (bits
+/// flipped) one second into a track: its pair has an impossible latitude (a CPR error);
+/// dump1090-fa then decodes it locally against the track, ~2 degrees away, and rejects it as
+/// implausible; readsb stops at the pair (its latitude
+/// is impossible: bad data) and discards the frame. Either way the track stays put and the
+/// next good frames continue it.
 #[test]
 fn one_corrupt_frame_cannot_teleport_a_track() {
-    let mut t: AircraftTable<16> = AircraftTable::new(TrackerConfig::default());
-    t.update(ADDR, 0.0, &airborne(40.0, -80.0, false));
-    t.update(ADDR, 0.5, &airborne(40.0, -80.0, true)).expect("established");
-    // A CRC-valid frame with a corrupted latitude field (bits flipped), decoded locally
-    // against the track, lands ~2 degrees away one second later: rejected.
-    let good = cpr::encode(&LatLon { lat: 40.0, lon: -80.0 }, false, false).unwrap();
-    let corrupt = Observation::AirbornePosition {
-        cpr: CprCoordinate { lat_cpr: good.lat_cpr ^ 0x8000, ..good },
-        alt_baro_ft: Some(3000),
-        alt_geom_ft: None,
-    };
-    assert_eq!(t.update(ADDR, 1.5, &corrupt), None);
-    assert_eq!(t.stats().implausible, 1);
-    let a = t.get(ADDR).unwrap();
-    let (p, _) = a.position.unwrap();
-    assert!(close(p.lat, 40.0, 1e-3), "track moved to {p:?}");
-    // The corrupt frame is in the even slot; the next (good) odd frame pairs with it, that
-    // pair cannot yield a sound global fix, and whatever is accepted must be the true place.
-    if let Some(fix) = t.update(ADDR, 2.0, &airborne(40.0, -80.0, true)) {
-        assert!(close(fix.lat, 40.0, 1e-3) && close(fix.lon, -80.0, 1e-3), "{fix:?}");
+    for rule in [Plausibility::Dump1090Fa, Plausibility::Readsb(ReadsbCheck::default())] {
+        let mut t: AircraftTable<16> = AircraftTable::new(TrackerConfig { plausibility: rule, ..TrackerConfig::default() });
+        t.update(ADDR, 0.0, &airborne(40.0, -80.0, false));
+        t.update(ADDR, 0.5, &airborne(40.0, -80.0, true)).expect("established");
+        let good = cpr::encode(&LatLon { lat: 40.0, lon: -80.0 }, false, false).unwrap();
+        let corrupt = Observation::AirbornePosition {
+            cpr: CprCoordinate { lat_cpr: good.lat_cpr ^ 0x8000, ..good },
+            alt_baro_ft: Some(3000),
+            alt_geom_ft: None,
+        };
+        assert_eq!(t.update(ADDR, 1.5, &corrupt), None);
+        let s = *t.stats();
+        match rule {
+            Plausibility::Dump1090Fa => assert_eq!((s.implausible, s.cpr_errors), (1, 1), "{rule:?}"),
+            Plausibility::Readsb(_) => assert_eq!((s.implausible, s.cpr_errors), (0, 1), "{rule:?}"),
+        }
+        let a = t.get(ADDR).unwrap();
+        let (p, _) = a.position.unwrap();
+        assert!(close(p.lat, 40.0, 1e-3), "{rule:?}: track moved to {p:?}");
+        // dump1090-fa keeps the corrupt frame in the even slot, so the next (good) odd frame
+        // pairs with it; whatever is accepted must be the true place.
+        if let Some(fix) = t.update(ADDR, 2.0, &airborne(40.0, -80.0, true)) {
+            assert!(close(fix.lat, 40.0, 1e-3) && close(fix.lon, -80.0, 1e-3), "{rule:?}: {fix:?}");
+        }
+        // Good frames keep the track going.
+        let fix = t.update(ADDR, 2.5, &airborne(40.0005, -80.0, false)).expect("good frame accepted");
+        assert!(close(fix.lat, 40.0005, 1e-4), "{rule:?}: {fix:?}");
+        assert_eq!(t.stats().track_resets, 0, "{rule:?}");
     }
-    // Good frames keep the track going.
-    let fix = t.update(ADDR, 2.5, &airborne(40.0005, -80.0, false)).expect("good frame accepted");
-    assert!(close(fix.lat, 40.0005, 1e-4), "{fix:?}");
-    assert_eq!(t.stats().track_resets, 0);
 }
 
+/// dump1090-fa's rule: two consistent global pairs that disagree with the stored position
+/// mean the stored one was bad; the second restarts the track.
 #[test]
 fn two_consistent_global_pairs_restart_a_wrong_track() {
-    let mut t: AircraftTable<16> = AircraftTable::new(TrackerConfig::default());
+    let mut t: AircraftTable<16> = AircraftTable::new(TrackerConfig { plausibility: Plausibility::Dump1090Fa, ..TrackerConfig::default() });
     // A track established at a wrong place (e.g. a bad first fix)...
     t.update(ADDR, 0.0, &airborne(41.0, -80.0, false));
     t.update(ADDR, 0.5, &airborne(41.0, -80.0, true)).unwrap();

@@ -11,7 +11,8 @@ fn scratch_path(name: &str) -> std::path::PathBuf {
     std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("hil-{name}"))
 }
 
-fn record_capture(name: &str, capture: &std::path::Path, framer: &mut dyn Framer, run_flags: &[&str]) {
+/// Replays `capture` at `speed` (0: as fast as the pty takes it) into `trajaird run`.
+fn record_capture(name: &str, capture: &std::path::Path, framer: &mut dyn Framer, run_flags: &[&str], speed: &str) {
     let data = std::fs::read(capture).unwrap();
     let expected = expected_frames(&data, framer);
     assert!(!expected.is_empty());
@@ -21,7 +22,7 @@ fn record_capture(name: &str, capture: &std::path::Path, framer: &mut dyn Framer
     daemon.wait_for("the input to connect", Duration::from_secs(20), |s| {
         s["input"]["connected"] == true
     });
-    replay(capture, &cable.replay_tty, &["--speed", "0"]);
+    replay(capture, &cable.replay_tty, &["--speed", speed]);
     let want = expected.len() as u64;
     daemon.wait_for("every frame committed", Duration::from_secs(60), |s| {
         n(s, "store.frames_committed") >= want
@@ -43,7 +44,12 @@ fn beast_capture_every_frame_in_the_database_with_its_bytes() {
     // 13,954 frames (captures/README.md); the framer must agree before the daemon is judged.
     let data = std::fs::read(&capture).unwrap();
     assert_eq!(expected_frames(&data, &mut BeastFramer::new()).len(), 13_954);
-    record_capture("beast-ulss7", &capture, &mut BeastFramer::new(), &["--format", "beast"]);
+    // At twice its own timing, not as fast as possible: the tracker's clock is the frame's
+    // arrival, and readsb's plausibility check (30 m + what the aircraft can fly since its
+    // last fix, up to twice that along its track) refuses about half the positions when
+    // their 0.5 s spacing is squeezed into milliseconds. The replay takes ~75 s: the
+    // capture's two interleaved copies step back in time 1,355 times.
+    record_capture("beast-ulss7", &capture, &mut BeastFramer::new(), &["--format", "beast"], "2");
 
     // Decoded on the way in: positions near St Petersburg (59.8 N 30.3 E) for the 11
     // aircraft (pyModeS 3.6.1 resolves 1,497 airborne positions, captures/README.md).
@@ -69,14 +75,14 @@ fn beast_capture_every_frame_in_the_database_with_its_bytes() {
 #[ignore = "needs ../shared"]
 fn uat_dump978_capture_every_frame_in_the_database() {
     let capture = shared_dir().join("captures/uat/dump978-sample.txt");
-    record_capture("uat-dump978", &capture, &mut Dump978Framer::new(), &[]);
+    record_capture("uat-dump978", &capture, &mut Dump978Framer::new(), &[], "0");
 }
 
 #[test]
 #[ignore = "needs ../shared"]
 fn uat_stratux_log_every_frame_in_the_database() {
     let capture = shared_dir().join("captures/uat/stratux-uat-2015-09-07.log");
-    record_capture("uat-stratux", &capture, &mut Dump978Framer::new(), &["--format", "uat"]);
+    record_capture("uat-stratux", &capture, &mut Dump978Framer::new(), &["--format", "uat"], "0");
 }
 
 /// Needs no shared data: a synthetic Beast stream full of escapes, auto-detected, plus
@@ -86,7 +92,7 @@ fn synthetic_beast_auto_detected_and_options_sent() {
     let dir = scratch("synthetic-beast");
     let capture = dir.join("synthetic.beast");
     std::fs::write(&capture, synthetic_beast(3000, 7)).unwrap();
-    record_capture("synthetic-beast-run", &capture, &mut BeastFramer::new(), &[]);
+    record_capture("synthetic-beast-run", &capture, &mut BeastFramer::new(), &[], "0");
 
     // Options: only when the format is known to be Beast.
     let cable = Cable::new(&dir);

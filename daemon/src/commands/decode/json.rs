@@ -217,7 +217,7 @@ pub fn summary(line: &mut String, framer: &FramerStats, counts: &DecodeCounts, t
     );
     let _ = write!(
         line,
-        ",\"positions\":{},\"aircraft\":{aircraft},\"tracker\":{{\"fixes_global\":{},\"fixes_local_aircraft\":{},\"fixes_local_receiver\":{},\"fixes_direct\":{},\"cpr_errors\":{},\"implausible\":{},\"out_of_range\":{},\"unresolved\":{},\"unknown_parity_address\":{},\"track_resets\":{},\"evicted_silent\":{},\"evicted_full\":{}}}}}}}",
+        ",\"positions\":{},\"aircraft\":{aircraft},\"tracker\":{{\"fixes_global\":{},\"fixes_local_aircraft\":{},\"fixes_local_receiver\":{},\"fixes_direct\":{},\"cpr_errors\":{},\"implausible\":{},\"overridden\":{},\"duplicates\":{},\"out_of_range\":{},\"unresolved\":{},\"unknown_parity_address\":{},\"track_resets\":{},\"evicted_silent\":{},\"evicted_full\":{}}}}}}}",
         counts.positions,
         tracks.fixes_global,
         tracks.fixes_local_aircraft,
@@ -225,6 +225,8 @@ pub fn summary(line: &mut String, framer: &FramerStats, counts: &DecodeCounts, t
         tracks.fixes_direct,
         tracks.cpr_errors,
         tracks.implausible,
+        tracks.overridden,
+        tracks.duplicates,
         tracks.out_of_range,
         tracks.unresolved,
         tracks.unknown_parity_address,
