@@ -2,8 +2,11 @@
 //! 100,000 inputs, half random bytes of random length, half real frames with bit flips,
 //! byte changes and truncation, each decoded under every option combination. Nothing may
 //! panic, and every accepted DF11/17/18 must really pass its CRC after the reported repair.
+//! A second run feeds 100,000 random ACAS RA reports (BDS 3,0 MB and MV fields, ES type code
+//! 28 subtype 2 MEs) and checks each decode against the bits it came from.
 
-use trajair_core::modes::{self, commb, crc, Body, DecodeOptions, Me};
+use trajair_core::modes::commb::{AcasRa, AcasRaError, Threat};
+use trajair_core::modes::{self, commb, crc, es, Body, DecodeOptions, Me};
 
 const SEED_FRAMES: &str = include_str!("fixtures/modes/pymodes361.tsv");
 
@@ -50,6 +53,9 @@ fn touch(msg: &modes::Message) -> u64 {
         }
         _ => None,
     };
+    if let Some(Ok(ra)) = msg.acas_ra() {
+        acc ^= u64::from(ra.ara.0) ^ format!("{:?}", ra.advisory()).len() as u64;
+    }
     if let Some(me) = me {
         acc ^= u64::from(me.type_code());
         match me {
@@ -148,4 +154,81 @@ fn decoder_survives_random_and_mutated_frames() {
     assert!(stats[0] > 5_000, "{stats:?}");
     // Repair accepts strictly more frames than no repair.
     assert!(stats[1] > stats[0] && stats[2] > stats[1], "{stats:?}");
+}
+
+/// The fields of a decoded report must be the bits they came from (MB bit numbering).
+fn check_report(w: u64, ra: &AcasRa) {
+    let bits = |first: u32, len: u32| (w >> (57 - first - len)) & ((1 << len) - 1);
+    assert_eq!(u64::from(ra.ara.0), bits(9, 14));
+    assert_eq!(bits(21, 2), 0, "only the TCAS layout decodes");
+    assert_eq!(u64::from(ra.rac.0), bits(23, 4));
+    assert_eq!((ra.rat, ra.mte, u64::from(ra.tti)), (bits(27, 1) == 1, bits(28, 1) == 1, bits(29, 2)));
+    match ra.threat {
+        Threat::None => assert_eq!((ra.tti, bits(31, 26)), (0, 0)),
+        Threat::Address(a) => assert_eq!((ra.tti, u64::from(a), bits(55, 2)), (1, bits(31, 24), 0)),
+        Threat::Position { ac13, altitude_ft, range, bearing } => {
+            assert_eq!(ra.tti, 2);
+            assert_eq!((u64::from(ac13), u64::from(range.code()), u64::from(bearing.code())), (bits(31, 13), bits(44, 7), bits(51, 6)));
+            assert!(altitude_ft.is_none_or(|a| (-1_200..=127_000).contains(&a)), "{altitude_ft:?}");
+            assert!(range.nm().is_none_or(|v| (0.1..=12.5).contains(&v)));
+            assert!(bearing.deg().is_none_or(|v| (3.0..=357.0).contains(&v)));
+        }
+    }
+}
+
+#[test]
+fn acas_reports_survive_random_fields() {
+    let mut rng = XorShift(0xACA5_0030_1090_0001);
+    let (mut ok, mut errors) = (0u32, [0u32; 4]);
+    for n in 0..100_000u32 {
+        let mut w = rng.next() & 0x00FF_FFFF_FFFF_FFFF;
+        // Mostly valid layouts: clear the RA message format bits in 3 of 4 inputs.
+        if n % 4 != 0 {
+            w &= !(3 << (57 - 21 - 2));
+        }
+        let mut field = w.to_be_bytes();
+        field[1] = 0x30;
+        let mb: [u8; 7] = field[1..].try_into().unwrap();
+        let w = u64::from_be_bytes(field);
+        let results = [
+            commb::bds30(&mb),
+            commb::bds30_coordination(&mb),
+            match es::decode_me(&{
+                let mut me = mb;
+                me[0] = (28 << 3) | 2;
+                me
+            }) {
+                Me::AcasRaBroadcast { report, .. } => report,
+                other => panic!("{other:?}"),
+            },
+        ];
+        for r in results {
+            match r {
+                Ok(ra) => {
+                    ok += 1;
+                    check_report(w, &ra);
+                }
+                Err(AcasRaError::NotBds30 { .. }) => errors[0] += 1,
+                Err(AcasRaError::TtiNotAssigned) => errors[1] += 1,
+                Err(AcasRaError::NotTcasLayout { rmf }) => {
+                    assert_eq!(u64::from(rmf), (w >> (57 - 21 - 2)) & 3);
+                    errors[2] += 1
+                }
+                Err(AcasRaError::ReservedBitsSet) => errors[3] += 1,
+            }
+        }
+        assert_eq!(commb::candidates(&mb).contains(commb::Register::Bds30), results[0].is_ok());
+        // The same through whole frames: DF16 MV, DF20 MB (parity over the address 4840D6).
+        for df in [16u8, 20] {
+            let mut f = [0u8; 14];
+            f[0] = df << 3;
+            f[4..11].copy_from_slice(&mb);
+            let parity = crc::checksum(&f[..11]) ^ 0x4840D6;
+            f[11..].copy_from_slice(&parity.to_be_bytes()[1..]);
+            let msg = modes::decode(&f, &DecodeOptions::default()).unwrap();
+            assert_eq!(msg.acas_ra(), Some(if df == 16 { results[1] } else { results[0] }));
+        }
+    }
+    // Every outcome is reached.
+    assert!(ok > 10_000 && errors.iter().skip(1).all(|&e| e > 1_000), "ok {ok}, errors {errors:?}");
 }

@@ -1,5 +1,9 @@
 //! Comm-B registers carried in the 56-bit MB field of DF20/21 (ICAO Doc 9871 Appendix A,
-//! Tables A-2-16 BDS 1,0, A-2-23 BDS 1,7, A-2-32 BDS 2,0, A-2-64 BDS 4,0, A-2-80 BDS 5,0, A-2-96 BDS 6,0).
+//! Tables A-2-16 BDS 1,0, A-2-23 BDS 1,7, A-2-32 BDS 2,0, A-2-48 BDS 3,0, A-2-64 BDS 4,0,
+//! A-2-80 BDS 5,0, A-2-96 BDS 6,0). BDS 3,0, the ACAS resolution advisory report (Annex 10
+//! Vol. IV §4.3.8.4.2.2, TCAS layout, as "The 1090 MHz Riddle" ch. "ACAS" restates it), is
+//! also the MV of a DF16 coordination reply and, from bit 9 on, the ME of the ES type code 28
+//! subtype 2 RA broadcast ([`acas_ra_report`]).
 //!
 //! A DF20/21 reply does not say which register it carries: only BDS 1,0, 2,0 and 3,0
 //! announce themselves in their first byte. The register decoders below read the layout
@@ -7,6 +11,7 @@
 //! against their fields, reserved bits zero, physical ranges) that lists the registers an
 //! MB could be; it is not pyModeS's inference and does not try to break ties.
 
+use super::altitude::decode_ac13;
 use super::callsign::Callsign;
 
 /// MB bits `first..first+len-1` (1 = first MB bit, as Doc 9871 numbers them).
@@ -44,12 +49,13 @@ fn unsigned_with_status(mb: u64, status_at: u32, len: u32) -> Option<u32> {
     flag(mb, status_at).then(|| bits(mb, status_at + 1, len))
 }
 
-/// The register number a self-identifying MB announces in its first byte (0x10 or 0x20),
-/// as `(x, y)` for BDS x,y.
+/// The register number a self-identifying MB announces in its first byte (0x10, 0x20 or
+/// 0x30), as `(x, y)` for BDS x,y.
 pub fn announced_register(mb: &[u8; 7]) -> Option<(u8, u8)> {
     match mb[0] {
         0x10 => Some((1, 0)),
         0x20 => Some((2, 0)),
+        0x30 => Some((3, 0)),
         _ => None,
     }
 }
@@ -160,6 +166,319 @@ pub const BDS17_REGISTERS: [(u8, u8); 24] = [
 /// `BDS17_REGISTERS[i]` is supported.
 pub fn bds17_supported(mb: &[u8; 7]) -> u32 {
     bits(word(mb), 1, 24)
+}
+
+/// ARA, active resolution advisories (MB bits 9-22, 14 bits; bit 9 is the MSB of the value).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Ara(pub u16);
+
+impl Ara {
+    /// MB bit `n` (9..=22).
+    fn bit(self, n: u32) -> bool {
+        (self.0 >> (22 - n)) & 1 == 1
+    }
+
+    /// Bit 9 (message bit 41): an RA is active against one threat, or against several with
+    /// one sense (then bits 10-15 describe it as [`SingleRa`]).
+    pub fn active(self) -> bool {
+        self.bit(9)
+    }
+
+    /// Bits 16-22 (message bits 48-54), reserved for ACAS III: 0 from every TCAS II unit.
+    pub fn acas3_reserved(self) -> u8 {
+        (self.0 & 0x7F) as u8
+    }
+
+    /// Bits 10-15 read as one RA (bit 9 set).
+    fn single(self) -> SingleRa {
+        SingleRa {
+            corrective: self.bit(10),
+            downward_sense: self.bit(11),
+            increased_rate: self.bit(12),
+            sense_reversal: self.bit(13),
+            altitude_crossing: self.bit(14),
+            positive: self.bit(15),
+        }
+    }
+
+    /// Bits 10-15 read as a multiple-threat RA (bit 9 clear, MTE set).
+    fn multiple(self) -> MultipleRa {
+        MultipleRa {
+            correction_upward: self.bit(10),
+            positive_climb: self.bit(11),
+            correction_downward: self.bit(12),
+            positive_descent: self.bit(13),
+            crossing: self.bit(14),
+            sense_reversal: self.bit(15),
+        }
+    }
+}
+
+/// ARA bits 10-15 when bit 9 is set (Annex 10 Vol. IV §4.3.8.4.2.2.1.1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SingleRa {
+    /// Bit 10: corrective (else preventive).
+    pub corrective: bool,
+    /// Bit 11: downward sense (else upward).
+    pub downward_sense: bool,
+    /// Bit 12: increased rate.
+    pub increased_rate: bool,
+    /// Bit 13: sense reversal.
+    pub sense_reversal: bool,
+    /// Bit 14: altitude crossing.
+    pub altitude_crossing: bool,
+    /// Bit 15: positive (climb / descend; else a vertical speed limit).
+    pub positive: bool,
+}
+
+/// ARA bits 10-15 when bit 9 is clear and MTE is set (Annex 10 Vol. IV §4.3.8.4.2.2.1.1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MultipleRa {
+    /// Bit 10: requires a correction in the upward sense.
+    pub correction_upward: bool,
+    /// Bit 11: requires a positive climb.
+    pub positive_climb: bool,
+    /// Bit 12: requires a correction in the downward sense.
+    pub correction_downward: bool,
+    /// Bit 13: requires a positive descent.
+    pub positive_descent: bool,
+    /// Bit 14: requires a crossing.
+    pub crossing: bool,
+    /// Bit 15: is a sense reversal.
+    pub sense_reversal: bool,
+}
+
+/// What the ARA says, read with MTE as the standard prescribes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Advisory {
+    /// ARA bit 9 clear and MTE clear: no vertical RA.
+    None,
+    /// ARA bit 9 set (one threat, or several resolved in one sense).
+    Single(SingleRa),
+    /// ARA bit 9 clear and MTE set.
+    MultipleThreats(MultipleRa),
+}
+
+/// RAC record, RA complements received from other ACAS aircraft (MB bits 23-26).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Rac(pub u8);
+
+impl Rac {
+    /// Bit 23.
+    pub fn do_not_pass_below(self) -> bool {
+        self.0 & 8 != 0
+    }
+    /// Bit 24.
+    pub fn do_not_pass_above(self) -> bool {
+        self.0 & 4 != 0
+    }
+    /// Bit 25.
+    pub fn do_not_turn_left(self) -> bool {
+        self.0 & 2 != 0
+    }
+    /// Bit 26.
+    pub fn do_not_turn_right(self) -> bool {
+        self.0 & 1 != 0
+    }
+}
+
+/// TIDR, the threat's range (Annex 10 Vol. IV §4.3.8.4.2.2.1.6.2, 7-bit code `n`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ThreatRange {
+    /// n = 0: no range estimate.
+    NotAvailable,
+    /// n = 1: less than 0.05 NM.
+    Below0_05Nm,
+    /// n = 2..=126: (n - 1) / 10 NM, +-0.05 NM; the value is `n - 1`.
+    TenthsNm(u8),
+    /// n = 127: more than 12.55 NM.
+    Above12_55Nm,
+}
+
+impl ThreatRange {
+    fn from_code(n: u8) -> Self {
+        match n {
+            0 => Self::NotAvailable,
+            1 => Self::Below0_05Nm,
+            127.. => Self::Above12_55Nm,
+            n => Self::TenthsNm(n - 1),
+        }
+    }
+
+    /// The 7-bit code.
+    pub fn code(self) -> u8 {
+        match self {
+            Self::NotAvailable => 0,
+            Self::Below0_05Nm => 1,
+            Self::TenthsNm(t) => t + 1,
+            Self::Above12_55Nm => 127,
+        }
+    }
+
+    /// The estimate in NM, when the code gives one.
+    pub fn nm(self) -> Option<f32> {
+        match self {
+            Self::TenthsNm(t) => Some(f32::from(t) / 10.0),
+            _ => None,
+        }
+    }
+}
+
+/// TIDB, the threat's bearing relative to the own aircraft's heading (Annex 10 Vol. IV
+/// §4.3.8.4.2.2.1.6.3, 6-bit code `n`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ThreatBearing {
+    /// n = 0: no bearing estimate.
+    NotAvailable,
+    /// n = 1..=60: between 6 (n - 1) and 6 n degrees; the value is `n`.
+    Sector(u8),
+    /// n = 61..=63: not assigned.
+    NotAssigned(u8),
+}
+
+impl ThreatBearing {
+    fn from_code(n: u8) -> Self {
+        match n {
+            0 => Self::NotAvailable,
+            1..=60 => Self::Sector(n),
+            n => Self::NotAssigned(n),
+        }
+    }
+
+    /// The 6-bit code.
+    pub fn code(self) -> u8 {
+        match self {
+            Self::NotAvailable => 0,
+            Self::Sector(n) | Self::NotAssigned(n) => n,
+        }
+    }
+
+    /// The middle of the sector, degrees (3, 9, ... 357), when the code gives one.
+    pub fn deg(self) -> Option<f32> {
+        match self {
+            Self::Sector(n) => Some(f32::from(n) * 6.0 - 3.0),
+            _ => None,
+        }
+    }
+}
+
+/// TTI and TID, the identity of the threat (MB bits 29-30 and 31-56).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Threat {
+    /// TTI 0: no identity data (TID zero).
+    None,
+    /// TTI 1: the threat's 24-bit Mode S address (TID bits 31-54; 55-56 zero).
+    Address(u32),
+    /// TTI 2: the threat's altitude, range and bearing (TIDA bits 31-43, TIDR 44-50, TIDB
+    /// 51-56).
+    Position {
+        /// The 13-bit altitude code (AC field layout).
+        ac13: u16,
+        /// `ac13` decoded, ft (`None`: no altitude, metric or an invalid Gillham code).
+        altitude_ft: Option<i32>,
+        range: ThreatRange,
+        bearing: ThreatBearing,
+    },
+}
+
+/// An ACAS resolution advisory report: BDS 3,0, the DF16 MV with VDS 3,0, the ES RA
+/// broadcast (Annex 10 Vol. IV §4.3.8.4.2.2.1, TCAS layout; DO-260B §2.2.3.2.7.8.2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AcasRa {
+    /// ARA, MB bits 9-22.
+    pub ara: Ara,
+    /// RAC, bits 23-26.
+    pub rac: Rac,
+    /// RAT, bit 27: the RA has terminated (reported for 18 s after it ends).
+    pub rat: bool,
+    /// MTE, bit 28: more than one threat is being resolved.
+    pub mte: bool,
+    /// TTI, bits 29-30 (0-2).
+    pub tti: u8,
+    /// TID as TTI says; DF16 coordination replies carry none (their bits 29-56 are reserved).
+    pub threat: Threat,
+}
+
+impl AcasRa {
+    /// ARA bits 10-15 as ARA bit 9 and MTE say to read them.
+    pub fn advisory(&self) -> Advisory {
+        match (self.ara.active(), self.mte) {
+            (true, _) => Advisory::Single(self.ara.single()),
+            (false, true) => Advisory::MultipleThreats(self.ara.multiple()),
+            (false, false) => Advisory::None,
+        }
+    }
+}
+
+/// Why an MB, MV or ME is not a (TCAS layout) resolution advisory report.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AcasRaError {
+    /// The first MB/MV byte is not the BDS code 0x30.
+    NotBds30 { first_byte: u8 },
+    /// TTI 3 (not assigned).
+    TtiNotAssigned,
+    /// ARA bits 21-22 (message bits 53-54, the RA message format of Annex 10's 6th edition)
+    /// are not 0: 1 is the ACAS X layout, 2-3 undefined. Only the TCAS layout is decoded.
+    NotTcasLayout { rmf: u8 },
+    /// Bits the layout reserves are set: TID with TTI 0, bits 55-56 with TTI 1, bits 29-56
+    /// of a DF16 MV.
+    ReservedBitsSet,
+}
+
+impl core::fmt::Display for AcasRaError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NotBds30 { first_byte } => write!(f, "BDS code {first_byte:02X}, not 30"),
+            Self::TtiNotAssigned => f.write_str("threat type indicator 3 (not assigned)"),
+            Self::NotTcasLayout { rmf } => write!(f, "RA message format {rmf} (not the TCAS layout)"),
+            Self::ReservedBitsSet => f.write_str("reserved bits set"),
+        }
+    }
+}
+
+/// Decodes bits 9-56 of an RA report, given as the 56-bit word whose bits 1-8 are ignored
+/// (the BDS code of BDS 3,0, or type code and subtype of the ES broadcast).
+pub fn acas_ra_report(w: u64) -> Result<AcasRa, AcasRaError> {
+    let ara = Ara(bits(w, 9, 14) as u16);
+    let rmf = (ara.0 & 3) as u8;
+    if rmf != 0 {
+        return Err(AcasRaError::NotTcasLayout { rmf });
+    }
+    let tti = bits(w, 29, 2) as u8;
+    let tid = bits(w, 31, 26);
+    let threat = match tti {
+        0 if tid == 0 => Threat::None,
+        1 if tid & 3 == 0 => Threat::Address(tid >> 2),
+        2 => {
+            let ac13 = bits(w, 31, 13) as u16;
+            Threat::Position {
+                ac13,
+                altitude_ft: decode_ac13(ac13),
+                range: ThreatRange::from_code(bits(w, 44, 7) as u8),
+                bearing: ThreatBearing::from_code(bits(w, 51, 6) as u8),
+            }
+        }
+        3 => return Err(AcasRaError::TtiNotAssigned),
+        _ => return Err(AcasRaError::ReservedBitsSet),
+    };
+    Ok(AcasRa { ara, rac: Rac(bits(w, 23, 4) as u8), rat: flag(w, 27), mte: flag(w, 28), tti, threat })
+}
+
+/// BDS 3,0 in a DF20/21 MB field.
+pub fn bds30(mb: &[u8; 7]) -> Result<AcasRa, AcasRaError> {
+    if mb[0] != 0x30 {
+        return Err(AcasRaError::NotBds30 { first_byte: mb[0] });
+    }
+    acas_ra_report(word(mb))
+}
+
+/// The MV of a DF16 coordination reply when it carries VDS 3,0 (ARA, RAC, RAT, MTE; bits
+/// 29-56 are reserved, so the threat is [`Threat::None`]).
+pub fn bds30_coordination(mv: &[u8; 7]) -> Result<AcasRa, AcasRaError> {
+    if mv[0] == 0x30 && bits(word(mv), 29, 28) != 0 {
+        return Err(AcasRaError::ReservedBitsSet);
+    }
+    bds30(mv)
 }
 
 /// BDS 4,0 selected vertical intention.
@@ -378,7 +697,7 @@ pub fn candidates(mb: &[u8; 7]) -> Candidates {
         // Reserved bits 10-14 of BDS 1,0 must be zero.
         0x10 if bits(w, 10, 5) == 0 => c.insert(Register::Bds10),
         0x20 if bds20_identification(mb).is_some() => c.insert(Register::Bds20),
-        0x30 => c.insert(Register::Bds30),
+        0x30 if bds30(mb).is_ok() => c.insert(Register::Bds30),
         _ => {}
     }
     // BDS 1,7: only bits 1-24 are defined, and a transponder that reports it supports 2,0.

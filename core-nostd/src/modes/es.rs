@@ -1,12 +1,14 @@
 //! The 56-bit ME field of extended squitters (DF17, DF18) by format type code, after
 //! RTCA DO-260B §2.2.3.2 / ICAO Doc 9871 Appendix C (versions 0, 1, 2), and the DF18
-//! control field (DO-260B §2.2.3.2.1.1 Table 2-11: CF).
+//! control field (DO-260B §2.2.3.2.1.1 Table 2-11: CF). The ACAS RA broadcast (TC 28
+//! subtype 2) shares its content with Comm-B BDS 3,0 and is decoded by `commb`.
 //!
 //! Positions keep their raw CPR fields: resolving them needs state (an even/odd pair or a
 //! reference) and is the aircraft table's job (`cpr`, `tracks`).
 
 use super::altitude::{decode_ac12, Squawk};
 use super::callsign::Callsign;
+use super::commb::{self, AcasRa, AcasRaError};
 
 /// ME bits `first..first+len-1` (1 = first ME bit, as the standards number them).
 #[inline]
@@ -171,20 +173,12 @@ pub enum Me {
         emergency: u8,
         squawk: Squawk,
     },
-    /// TC 28 subtype 2: ACAS resolution advisory broadcast.
+    /// TC 28 subtype 2: ACAS resolution advisory broadcast (DO-260B §2.2.3.2.7.8.2): ME bits
+    /// 9-56 hold the BDS 3,0 content, decoded by [`commb::acas_ra_report`]; an ME that is
+    /// not a TCAS-layout report keeps its typed error and the raw field.
     AcasRaBroadcast {
-        /// Active resolution advisories (14 bits).
-        ara: u16,
-        /// RA complements (4 bits).
-        rac: u8,
-        /// RA terminated.
-        rat: bool,
-        /// Multiple threat encounter.
-        mte: bool,
-        /// Threat type indicator.
-        tti: u8,
-        /// Threat identity data (26 bits).
-        tid: u32,
+        report: Result<AcasRa, AcasRaError>,
+        raw: u64,
     },
     /// TC 29 subtype 1 (version 2): target state and status.
     TargetState {
@@ -363,12 +357,8 @@ pub fn decode_me(me_bytes: &[u8; 7]) -> Me {
                 squawk: Squawk::from_id13(bits(me, 12, 13) as u16),
             },
             2 => Me::AcasRaBroadcast {
-                ara: bits(me, 9, 14) as u16,
-                rac: bits(me, 23, 4) as u8,
-                rat: flag(me, 27),
-                mte: flag(me, 28),
-                tti: bits(me, 29, 2) as u8,
-                tid: bits(me, 31, 26),
+                report: commb::acas_ra_report(me),
+                raw: me,
             },
             _ => Me::Other { tc, raw: me },
         },

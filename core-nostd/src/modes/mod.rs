@@ -10,7 +10,9 @@
 //! - [`callsign`]: the 6-bit character set of identification messages.
 //! - [`df`]: surveillance, ACAS, all-call and Comm-B bodies (DF0/4/5/11/16/20/21).
 //! - [`es`]: the extended squitter ME field by type code (DF17/18).
-//! - [`commb`]: Comm-B registers (BDS 1,0 1,7 2,0 4,0 5,0 6,0) read from a DF20/21 MB field.
+//! - [`commb`]: Comm-B registers (BDS 1,0 1,7 2,0 3,0 4,0 5,0 6,0) read from a DF20/21 MB
+//!   field; BDS 3,0, the ACAS RA report, also from a DF16 MV and the ES RA broadcast
+//!   ([`Message::acas_ra`]).
 //!
 //! Address/parity: DF17/18 carry the address in clear and the CRC remainder must be zero
 //! (1-bit repair by default, 2-bit behind [`DecodeOptions::fix_two_bits`]). DF11 leaves
@@ -98,6 +100,22 @@ pub struct Message {
     /// Bits flipped by CRC repair (0, 1 or 2).
     pub crc_fixed_bits: u8,
     pub body: Body,
+}
+
+impl Message {
+    /// The ACAS resolution advisory report the message carries, if it may carry one: a DF16
+    /// MV or DF20/21 MB whose first byte is the BDS code 0x30 ([`commb::bds30_coordination`],
+    /// [`commb::bds30`]), or an ES type code 28 subtype 2 broadcast. `Some(Err(_))`: it
+    /// announces one but does not hold a valid TCAS-layout report.
+    pub fn acas_ra(&self) -> Option<Result<commb::AcasRa, commb::AcasRaError>> {
+        match &self.body {
+            Body::LongAcas { mv, .. } if mv[0] == 0x30 => Some(commb::bds30_coordination(mv)),
+            Body::CommBAltitude(c) | Body::CommBIdentity(c) if c.mb[0] == 0x30 => Some(commb::bds30(&c.mb)),
+            Body::ExtendedSquitter { me: Me::AcasRaBroadcast { report, .. }, .. }
+            | Body::ExtendedSquitterNonTransponder { me: Some(Me::AcasRaBroadcast { report, .. }), .. } => Some(*report),
+            _ => None,
+        }
+    }
 }
 
 /// The DF-specific content of a [`Message`].
