@@ -42,6 +42,11 @@ pub struct Args {
     /// Optional per-message CSV log (time_s,address,frame,kind,fate).
     #[arg(long)]
     pub log: Option<PathBuf>,
+    /// An ACAS resolution advisory: from scene second SECOND aircraft ID reports an RA against
+    /// the nearest other aircraft (ES broadcast, DF16 and DF20 replies), 5 s active and 18 s
+    /// terminated; repeatable (Beast and AVR only).
+    #[arg(long = "acas-ra", value_name = "ID@SECOND")]
+    pub acas_ra: Vec<synth::acas::RaEvent>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -61,7 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         jitter_ms: args.jitter_ms,
         garbage: args.garbage,
     };
-    let s = synth::synthesise(&rows, args.format, &imp, args.epoch, &RunwayFrame::kbtp()).map_err(|e| anyhow::anyhow!(e))?;
+    let s = synth::synthesise(&rows, args.format, &imp, args.epoch, &RunwayFrame::kbtp(), &args.acas_ra).map_err(|e| anyhow::anyhow!(e))?;
     if args.format == Format::Gdl90 {
         // Cheap self-check of the container before it is written.
         synth::capture::parse(&s.bytes).map_err(|e| anyhow::anyhow!("internal: {e}"))?;
@@ -73,6 +78,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "format": args.format,
         "epoch": args.epoch,
         "impairments": imp,
+        "acas_ra": args.acas_ra,
         "counts": s.manifest,
     });
     std::fs::write(&manifest_path, serde_json::to_string_pretty(&manifest)? + "\n")?;

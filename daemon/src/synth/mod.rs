@@ -4,7 +4,9 @@
 //! becomes the messages a real transponder would have sent in that second:
 //! - Mode S (Beast/AVR): DF17 airborne position at +0.05 s (CPR even) and +0.55 s (CPR odd),
 //!   i.e. 2 Hz with alternating formats; DF17 velocity at +0.15 s and +0.65 s; DF17
-//!   identification every 5th second of the track at +0.30 s; a DF11 squitter at +0.45 s.
+//!   identification every 5th second of the track at +0.30 s; a DF11 squitter at +0.45 s;
+//!   during an ACAS RA event (`acas`), the RA report as an ES broadcast at +0.25 s, a DF16
+//!   coordination reply at +0.35 s and a DF20 Comm-B reply at +0.40 s.
 //! - UAT (dump978-fa text): one ADS-B downlink per second at +0.20 s, a long one (with the
 //!   callsign) every 5th second, a basic one otherwise.
 //! - GDL 90 (TRJCAP1 container): a heartbeat at +0.00 s each second, then a Traffic Report
@@ -22,6 +24,7 @@
 //! bit under the GDL 90 FCS), timing jitter, and garbage between frames. DF11 squitters are
 //! only ever dropped, never damaged: their parity field carries the interrogator code, so a
 //! damaged DF11 can decode as a valid reply with another code and no decoder can tell.
+pub mod acas;
 pub mod bits;
 pub mod capture;
 pub mod cpr;
@@ -31,6 +34,7 @@ pub mod uat;
 
 use std::collections::BTreeMap;
 use trajair_core::frame::{z_km_to_altitude_ft_25, RunwayFrame};
+use trajair_core::modes::commb::{AcasRa, Threat};
 use trajair_core::scene::{parse_row, SceneRow};
 
 /// Output formats.
@@ -81,6 +85,9 @@ pub enum Kind {
     Velocity,
     Identification,
     Df11,
+    AcasBroadcast,
+    AcasCoordination,
+    AcasCommB,
     UatBasic,
     UatLong,
     Gdl90Heartbeat,
@@ -211,10 +218,12 @@ fn callsign(address: u32) -> String {
     format!("{address:06X}")
 }
 
-fn plan(rows: &[SceneRow], format: Format, frame: &RunwayFrame) -> Result<Vec<Planned>, String> {
+fn plan(rows: &[SceneRow], format: Format, frame: &RunwayFrame, acas_events: &[acas::RaEvent]) -> Result<Vec<Planned>, String> {
     let mut by_aircraft: BTreeMap<u32, Vec<&SceneRow>> = BTreeMap::new();
+    let mut by_second: BTreeMap<i64, Vec<&SceneRow>> = BTreeMap::new();
     for r in rows {
         by_aircraft.entry(r.id).or_default().push(r);
+        by_second.entry(r.frame).or_default().push(r);
     }
     let mut out = Vec::new();
     for (k, (address, track)) in by_aircraft.iter_mut().enumerate() {
@@ -244,6 +253,16 @@ fn plan(rows: &[SceneRow], format: Format, frame: &RunwayFrame) -> Result<Vec<Pl
                         push(0.30, Kind::Identification, modes::df17(*address, me).to_vec());
                     }
                     push(0.45, Kind::Df11, modes::df11(*address).to_vec());
+                    let others = by_second.get(&r.frame).map_or(&[][..], Vec::as_slice);
+                    if let Some(ra) = acas::report(acas_events, r, others) {
+                        push(0.25, Kind::AcasBroadcast, modes::acas_ra_broadcast(*address, &ra).to_vec());
+                        // The coordination reply has no room for the threat's identity.
+                        let coordination = AcasRa { tti: 0, threat: Threat::None, ..ra };
+                        if let Some(f) = modes::acas_coordination_reply(*address, kin.altitude_ft, 6, &coordination) {
+                            push(0.35, Kind::AcasCoordination, f.to_vec());
+                        }
+                        push(0.40, Kind::AcasCommB, modes::acas_commb_reply(*address, kin.altitude_ft, &ra).to_vec());
+                    }
                 }
                 Format::Uat => {
                     let s = uat::UatState {
@@ -355,9 +374,13 @@ pub struct Synthesis {
     pub log: Vec<LogEntry>,
 }
 
-/// Builds the capture for `rows`. `epoch_s` is added to scene seconds for the timestamps.
-pub fn synthesise(rows: &[SceneRow], format: Format, imp: &Impairments, epoch_s: f64, frame: &RunwayFrame) -> Result<Synthesis, String> {
-    let planned = plan(rows, format, frame)?;
+/// Builds the capture for `rows`, with the ACAS RA events `acas` (Mode S formats only).
+/// `epoch_s` is added to scene seconds for the timestamps.
+pub fn synthesise(rows: &[SceneRow], format: Format, imp: &Impairments, epoch_s: f64, frame: &RunwayFrame, acas: &[acas::RaEvent]) -> Result<Synthesis, String> {
+    if !acas.is_empty() && !matches!(format, Format::Beast | Format::Avr) {
+        return Err(format!("ACAS RA events need a Mode S format (beast or avr), not {format:?}"));
+    }
+    let planned = plan(rows, format, frame, acas)?;
     let mut rng = Rng::new(imp.seed);
     let jitter_s = imp.jitter_ms.clamp(0.0, 40.0) / 1000.0;
     let mut m = Manifest {

@@ -1,4 +1,5 @@
-//! JSON lines of `trajaird decode`, with readsb / dump1090-fa field names.
+//! JSON lines of `trajaird decode`, with readsb / dump1090-fa field names (and, for ACAS RA
+//! reports, an `acas_ra` object named after the standard's fields).
 //!
 //! Written by hand into a reused `String` (no serde per message: this is the hot path).
 //! Only numbers, fixed ASCII names and the 6-bit callsign alphabet are written, and any
@@ -6,6 +7,7 @@
 use std::fmt::Write;
 
 use trajair_core::framing::{Frame, FrameKind, FramerStats};
+use trajair_core::modes::commb::{AcasRa, Advisory, Threat};
 use trajair_core::modes::es::{AirspeedType, AltitudeSource, Me, VelocityKind};
 use trajair_core::modes::{Body, Message};
 use trajair_core::tracks::{modes_address, Fix, TrackStats, NON_ICAO_FLAG};
@@ -108,7 +110,80 @@ pub fn mode_s(line: &mut String, msg: &Message, frame: &Frame<'_>, t: Option<f64
         }
         Body::ExtendedSquitterNonTransponder { me: None, .. } => {}
     }
+    match msg.acas_ra() {
+        Some(Ok(ra)) => acas_ra_fields(line, &ra),
+        Some(Err(e)) => {
+            let _ = write!(line, ",\"acas_ra_error\":\"{e}\"");
+        }
+        None => {}
+    }
     position_fields(line, fix);
+    line.push('}');
+}
+
+/// `"acas_ra":{...}`: an ACAS RA report (BDS 3,0, DF16 MV, ES TC 28/2) field by field, the
+/// ARA bits under their standard meanings for the case ARA bit 9 and MTE select, and the
+/// threat as TTI says (`threat_id_hex` as readsb names it).
+fn acas_ra_fields(line: &mut String, ra: &AcasRa) {
+    let flags = |line: &mut String, names: &[(&str, bool)]| {
+        for (name, v) in names {
+            let _ = write!(line, ",\"{name}\":{v}");
+        }
+    };
+    let _ = write!(line, ",\"acas_ra\":{{\"ara\":{},\"rac\":{},\"rat\":{},\"mte\":{},\"tti\":{}", ra.ara.0, ra.rac.0, ra.rat, ra.mte, ra.tti);
+    match ra.advisory() {
+        Advisory::None => line.push_str(",\"advisory\":\"none\""),
+        Advisory::Single(r) => {
+            line.push_str(",\"advisory\":\"single\"");
+            flags(
+                line,
+                &[
+                    ("corrective", r.corrective),
+                    ("downward_sense", r.downward_sense),
+                    ("increased_rate", r.increased_rate),
+                    ("sense_reversal", r.sense_reversal),
+                    ("altitude_crossing", r.altitude_crossing),
+                    ("positive", r.positive),
+                ],
+            );
+        }
+        Advisory::MultipleThreats(r) => {
+            line.push_str(",\"advisory\":\"multiple_threats\"");
+            flags(
+                line,
+                &[
+                    ("correction_upward", r.correction_upward),
+                    ("positive_climb", r.positive_climb),
+                    ("correction_downward", r.correction_downward),
+                    ("positive_descent", r.positive_descent),
+                    ("crossing", r.crossing),
+                    ("sense_reversal", r.sense_reversal),
+                ],
+            );
+        }
+    }
+    flags(
+        line,
+        &[
+            ("no_below", ra.rac.do_not_pass_below()),
+            ("no_above", ra.rac.do_not_pass_above()),
+            ("no_left", ra.rac.do_not_turn_left()),
+            ("no_right", ra.rac.do_not_turn_right()),
+        ],
+    );
+    match ra.threat {
+        Threat::None => {}
+        Threat::Address(a) => {
+            let _ = write!(line, ",\"threat_id_hex\":\"{a:06x}\"");
+        }
+        Threat::Position { altitude_ft, range, bearing, .. } => {
+            opt_i32(line, "threat_alt", altitude_ft);
+            let _ = write!(line, ",\"threat_range_code\":{}", range.code());
+            opt_f32(line, "threat_range_nm", range.nm(), 1);
+            let _ = write!(line, ",\"threat_bearing_code\":{}", bearing.code());
+            opt_f32(line, "threat_bearing", bearing.deg(), 0);
+        }
+    }
     line.push('}');
 }
 
