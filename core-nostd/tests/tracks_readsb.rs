@@ -262,23 +262,31 @@ fn a_discarded_frame_is_forgotten_and_not_charged_twice() {
     assert!(cpr::distance_m(&ll((fix.lat, fix.lon)), &ll(next)) < 10.0, "{fix:?}");
 }
 
+/// A reliable track at 200 kt heading 270, then `n` fixes 0.5 s apart, each `dist` m along
+/// `bearing` from the last (all accepted); returns the table, the last fix and its time.
+fn stepped(bearing: f64, dist: f64, n: u32) -> (AircraftTable<8>, (f64, f64), f64) {
+    let mut t = table();
+    let mut p = reliable_track(&mut t, 200.0, 270.0);
+    let mut time = 0.5;
+    for k in 0..n {
+        p = step(p, bearing, dist);
+        time += 0.5;
+        assert!(t.update(ADDR, time, &direct(p, Some(200.0), Some(270.0))).is_some(), "step {k} of {dist} m at {bearing}");
+    }
+    (t, p, time)
+}
+
 /// Positions that move faster than the reported speed (here 140 m per 0.5 s at 200 kt, 20
 /// degrees off the track: inside the allowance of 158 m but beyond 29 m + 0.9 s x 201.5 kt
 /// = 122 m) raise the speed-unreliable counter; above 8 the speed is guessed (900 kt), and a
 /// 400 m jump 45 degrees off the track that 201.5 kt would refuse (138 m) passes.
 #[test]
 fn too_fast_positions_make_the_speed_unreliable() {
-    for (fast, ok) in [(true, true), (false, false)] {
-        let mut t = table();
-        let mut p = reliable_track(&mut t, 200.0, 270.0);
-        let (bearing, dist) = if fast { (290.0, 140.0) } else { (270.0, 51.0) };
-        for k in 0..9 {
-            p = step(p, bearing, dist);
-            assert!(t.update(ADDR, 1.0 + 0.5 * f64::from(k), &direct(p, Some(200.0), Some(270.0))).is_some(), "step {k}");
-        }
-        assert_eq!(t.get(ADDR).unwrap().speed_unreliable, if fast { 9 } else { 0 });
-        let jump = t.update(ADDR, 5.5, &direct(step(p, 315.0, 400.0), Some(200.0), Some(270.0)));
-        assert_eq!(jump.is_some(), ok, "fast {fast}");
+    for (bearing, dist, counter, ok) in [(290.0, 140.0, 9, true), (270.0, 51.0, 0, false)] {
+        let (mut t, p, time) = stepped(bearing, dist, 9);
+        assert_eq!(t.get(ADDR).unwrap().speed_unreliable, counter);
+        let jump = t.update(ADDR, time + 0.5, &direct(step(p, 315.0, 400.0), Some(200.0), Some(270.0)));
+        assert_eq!(jump.is_some(), ok, "after steps of {dist} m");
     }
 }
 
@@ -287,17 +295,11 @@ fn too_fast_positions_make_the_speed_unreliable() {
 /// ignored, and the fix 85 m behind that a trusted track refuses passes on speed alone.
 #[test]
 fn sideways_positions_make_the_track_unreliable() {
-    for (sideways, ok) in [(true, true), (false, false)] {
-        let mut t = table();
-        let mut p = reliable_track(&mut t, 200.0, 270.0);
-        let bearing = if sideways { 0.0 } else { 270.0 };
-        for k in 0..8 {
-            p = step(p, bearing, 51.0);
-            assert!(t.update(ADDR, 1.0 + 0.5 * f64::from(k), &direct(p, Some(200.0), Some(270.0))).is_some(), "step {k}");
-        }
-        assert_eq!(t.get(ADDR).unwrap().track_unreliable, if sideways { 8 } else { 0 });
-        let behind = t.update(ADDR, 5.0, &direct(step(p, 90.0, 85.0), Some(200.0), Some(270.0)));
-        assert_eq!(behind.is_some(), ok, "sideways {sideways}");
+    for (bearing, counter, ok) in [(0.0, 8, true), (270.0, 0, false)] {
+        let (mut t, p, time) = stepped(bearing, 51.0, 8);
+        assert_eq!(t.get(ADDR).unwrap().track_unreliable, counter);
+        let behind = t.update(ADDR, time + 0.5, &direct(step(p, 90.0, 85.0), Some(200.0), Some(270.0)));
+        assert_eq!(behind.is_some(), ok, "after steps at {bearing}");
     }
 }
 

@@ -3,25 +3,13 @@
 //! made valid) through the AVR input, and a `trajaird synth --acas-ra` capture whose three
 //! carriers (ES broadcast, DF16 coordination reply, DF20 Comm-B reply) must decode to the
 //! advisory the scene implies.
-use std::io::Write;
-use std::process::{Command, Stdio};
+mod decode_support;
 
+use std::process::Command;
+
+use decode_support::decode_stdin as decode;
 use serde_json::Value;
 use trajair_core::modes::crc;
-
-fn decode(format: &str, input: &[u8]) -> Vec<Value> {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_trajaird"))
-        .args(["decode", "--format", format, "-"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child.stdin.take().unwrap().write_all(input).unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{l}: {e}"))).collect()
-}
 
 /// A DF17 frame from an address and an ME, with its CRC.
 fn df17(address: u32, me: u64) -> String {

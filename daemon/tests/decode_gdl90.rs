@@ -1,8 +1,7 @@
 //! `trajaird decode --format gdl90` on the GDL 90 vectors of `../shared/vectors/gdl90`
 //! (ICD Rev A examples and etdey/gdl90's tests; byte strings copied here as data with their
 //! FCS bytes as sent), framed and byte-stuffed by this test.
-use std::io::Write;
-use std::process::{Command, Stdio};
+mod decode_support;
 
 use serde_json::Value;
 
@@ -33,17 +32,7 @@ fn hex(s: &str) -> Vec<u8> {
 }
 
 fn decode(input: &[u8]) -> Vec<Value> {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_trajaird"))
-        .args(["decode", "--format", "gdl90", "-"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child.stdin.take().unwrap().write_all(input).unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    decode_support::decode_stdin("gdl90", input)
 }
 
 #[test]

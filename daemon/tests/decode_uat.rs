@@ -1,25 +1,13 @@
 //! `trajaird decode --format uat`: the dump978 sample (`../shared/captures/uat`) and the two
 //! reference decodes of `captures/README.md` (legacy uat2text), field by field.
-use std::io::Write;
-use std::process::{Command, Stdio};
+mod decode_support;
 
+use std::process::Command;
+
+use decode_support::decode_stdin;
 use serde_json::Value;
 
 const SAMPLE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/captures/uat/dump978-sample.txt");
-
-fn decode_stdin(format: &str, input: &[u8]) -> Vec<Value> {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_trajaird"))
-        .args(["decode", "--format", format, "-"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("run trajaird");
-    child.stdin.take().unwrap().write_all(input).unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
-}
 
 #[test]
 #[ignore = "needs ../shared"]

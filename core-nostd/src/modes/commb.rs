@@ -231,6 +231,20 @@ pub struct SingleRa {
     pub positive: bool,
 }
 
+impl SingleRa {
+    /// The six bits with their names (as pyModeS names them), in ARA order.
+    pub fn flags(&self) -> [(&'static str, bool); 6] {
+        [
+            ("corrective", self.corrective),
+            ("downward_sense", self.downward_sense),
+            ("increased_rate", self.increased_rate),
+            ("sense_reversal", self.sense_reversal),
+            ("altitude_crossing", self.altitude_crossing),
+            ("positive", self.positive),
+        ]
+    }
+}
+
 /// ARA bits 10-15 when bit 9 is clear and MTE is set (Annex 10 Vol. IV §4.3.8.4.2.2.1.1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct MultipleRa {
@@ -246,6 +260,20 @@ pub struct MultipleRa {
     pub crossing: bool,
     /// Bit 15: is a sense reversal.
     pub sense_reversal: bool,
+}
+
+impl MultipleRa {
+    /// The six bits with their names, in ARA order.
+    pub fn flags(&self) -> [(&'static str, bool); 6] {
+        [
+            ("correction_upward", self.correction_upward),
+            ("positive_climb", self.positive_climb),
+            ("correction_downward", self.correction_downward),
+            ("positive_descent", self.positive_descent),
+            ("crossing", self.crossing),
+            ("sense_reversal", self.sense_reversal),
+        ]
+    }
 }
 
 /// What the ARA says, read with MTE as the standard prescribes.
@@ -279,6 +307,15 @@ impl Rac {
     /// Bit 26.
     pub fn do_not_turn_right(self) -> bool {
         self.0 & 1 != 0
+    }
+    /// The four bits with their (pyModeS) names, in RAC order.
+    pub fn flags(self) -> [(&'static str, bool); 4] {
+        [
+            ("no_below", self.do_not_pass_below()),
+            ("no_above", self.do_not_pass_above()),
+            ("no_left", self.do_not_turn_left()),
+            ("no_right", self.do_not_turn_right()),
+        ]
     }
 }
 

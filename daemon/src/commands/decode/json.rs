@@ -125,52 +125,16 @@ pub fn mode_s(line: &mut String, msg: &Message, frame: &Frame<'_>, t: Option<f64
 /// ARA bits under their standard meanings for the case ARA bit 9 and MTE select, and the
 /// threat as TTI says (`threat_id_hex` as readsb names it).
 fn acas_ra_fields(line: &mut String, ra: &AcasRa) {
-    let flags = |line: &mut String, names: &[(&str, bool)]| {
-        for (name, v) in names {
-            let _ = write!(line, ",\"{name}\":{v}");
-        }
-    };
     let _ = write!(line, ",\"acas_ra\":{{\"ara\":{},\"rac\":{},\"rat\":{},\"mte\":{},\"tti\":{}", ra.ara.0, ra.rac.0, ra.rat, ra.mte, ra.tti);
-    match ra.advisory() {
-        Advisory::None => line.push_str(",\"advisory\":\"none\""),
-        Advisory::Single(r) => {
-            line.push_str(",\"advisory\":\"single\"");
-            flags(
-                line,
-                &[
-                    ("corrective", r.corrective),
-                    ("downward_sense", r.downward_sense),
-                    ("increased_rate", r.increased_rate),
-                    ("sense_reversal", r.sense_reversal),
-                    ("altitude_crossing", r.altitude_crossing),
-                    ("positive", r.positive),
-                ],
-            );
-        }
-        Advisory::MultipleThreats(r) => {
-            line.push_str(",\"advisory\":\"multiple_threats\"");
-            flags(
-                line,
-                &[
-                    ("correction_upward", r.correction_upward),
-                    ("positive_climb", r.positive_climb),
-                    ("correction_downward", r.correction_downward),
-                    ("positive_descent", r.positive_descent),
-                    ("crossing", r.crossing),
-                    ("sense_reversal", r.sense_reversal),
-                ],
-            );
-        }
+    let (kind, bits) = match ra.advisory() {
+        Advisory::None => ("none", None),
+        Advisory::Single(r) => ("single", Some(r.flags())),
+        Advisory::MultipleThreats(r) => ("multiple_threats", Some(r.flags())),
+    };
+    let _ = write!(line, ",\"advisory\":\"{kind}\"");
+    for (name, v) in bits.iter().flatten().chain(ra.rac.flags().iter()) {
+        let _ = write!(line, ",\"{name}\":{v}");
     }
-    flags(
-        line,
-        &[
-            ("no_below", ra.rac.do_not_pass_below()),
-            ("no_above", ra.rac.do_not_pass_above()),
-            ("no_left", ra.rac.do_not_turn_left()),
-            ("no_right", ra.rac.do_not_turn_right()),
-        ],
-    );
     match ra.threat {
         Threat::None => {}
         Threat::Address(a) => {
