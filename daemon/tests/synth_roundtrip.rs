@@ -47,6 +47,8 @@ struct ModeSCounts {
     decoded: u64,
     repaired: u64,
     rejected: u64,
+    /// Positions the tracker's plausibility check refused.
+    implausible: u64,
 }
 
 fn decode_modes(bytes: &[u8], beast: bool) -> (ModeSCounts, Vec<Fix>) {
@@ -86,6 +88,7 @@ fn decode_modes(bytes: &[u8], beast: bool) -> (ModeSCounts, Vec<Fix>) {
         }
         framer.finish(&mut handle);
     }
+    counts.implausible = table.stats().implausible;
     (counts, fixes)
 }
 
@@ -386,7 +389,12 @@ fn gdl90_round_trip_gives_every_row_back() {
     assert_rows_back(&rows, &resample_with(&fixes, false), &BTreeSet::new());
 }
 
-/// The whole 7days1 test split (111 scenes, about 107k rows) through Beast and back.
+/// The whole 7days1 test split (111 scenes, about 107k rows) through Beast and back. A few
+/// TrajAir rows step back against the aircraft's own track (recording noise: e.g. scene 249,
+/// aircraft 10961435, second 8550, 34 m behind second 8549 at 140 m/s); readsb's
+/// plausibility check, the tracker's, refuses both messages of such a second, and the row
+/// is interpolated from its neighbours instead: those rows are counted, and must be as few
+/// as the refused positions imply, not within the codec's tolerance.
 #[test]
 #[ignore = "needs ../shared"]
 fn every_7days1_test_scene_round_trips_through_beast() {
@@ -394,29 +402,45 @@ fn every_7days1_test_scene_round_trips_through_beast() {
     let mut files: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
     files.sort();
     let (mut rows_total, mut worst_xy, mut worst_z, mut interpolated) = (0usize, 0.0f64, 0.0f64, 0usize);
+    let (mut refused_rows, mut refused_positions, mut worst_refused_xy) = (0usize, 0u64, 0.0f64);
     for path in &files {
         let rows = scene_rows(path.to_str().unwrap());
         let out = tmp("all.beast");
         synth(path.to_str().unwrap(), "beast", &out, &[]);
         let (counts, fixes) = decode_modes(&std::fs::read(&out).unwrap(), true);
         assert_eq!(counts.rejected, 0);
+        refused_positions += counts.implausible;
+        let seconds_with_fix: BTreeSet<(u32, i64)> = fixes.iter().map(|f| (f.address, f.time_s.floor() as i64)).collect();
         let points = resample(&fixes);
         let by_key: BTreeMap<(u32, i64), &TrackPoint> = points.iter().map(|p| ((p.address, p.second), p)).collect();
         for row in &rows {
             let p = by_key.get(&(row.id, row.frame)).unwrap_or_else(|| panic!("{path:?}: {row:?} missing"));
+            let xy = (p.point.x_km - row.x_km).hypot(p.point.y_km - row.y_km) * 1000.0;
+            if !seconds_with_fix.contains(&(row.id, row.frame)) {
+                assert!(p.interpolated, "{path:?}: {row:?}");
+                refused_rows += 1;
+                worst_refused_xy = worst_refused_xy.max(xy);
+                continue;
+            }
             // A near-stationary target's CPR fixes can repeat exactly for a whole second;
             // TrajAir's de-duplication then drops them and the row is interpolated, as in
             // the original processing. It must still be within tolerance.
             if p.interpolated {
                 interpolated += 1;
             }
-            worst_xy = worst_xy.max((p.point.x_km - row.x_km).hypot(p.point.y_km - row.y_km) * 1000.0);
+            worst_xy = worst_xy.max(xy);
             worst_z = worst_z.max((p.point.z_km - row.z_km).abs() / KM_PER_FT);
         }
         rows_total += rows.len();
     }
-    println!("{} scenes, {rows_total} rows ({interpolated} interpolated), worst x/y {worst_xy:.2} m, worst z {worst_z:.2} ft", files.len());
+    println!(
+        "{} scenes, {rows_total} rows ({interpolated} interpolated), worst x/y {worst_xy:.2} m, worst z {worst_z:.2} ft; \
+         {refused_positions} positions refused as implausible, {refused_rows} rows interpolated for it (worst x/y {worst_refused_xy:.1} m)",
+        files.len()
+    );
     assert!(interpolated * 1000 < rows_total, "at most 0.1% of rows interpolated");
     assert!(worst_xy <= 10.0 && worst_z <= 25.0);
     assert!(rows_total > 100_000);
+    // Every row without a fix lost both of its positions to the check.
+    assert!(refused_rows as u64 * 2 <= refused_positions && refused_rows * 5_000 < rows_total, "{refused_rows} rows, {refused_positions} positions");
 }
