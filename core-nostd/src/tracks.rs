@@ -21,8 +21,9 @@
 //!   and its callers, wiedehopf/readsb 0c87e593): a new position is compared with the last
 //!   accepted one. Speed: the larger of the ground speed now and at the last fix, plus 3 kt
 //!   for every second of age of the speed and of the position (else TAS x 4/3, IAS x 2, else
-//!   900 kt airborne / 120 kt surface). Allowed distance: 30 m (10 m surface) + `(elapsed +
-//!   0.2 s) * speed`, where the speed is either x 1.3, or, once the track is reliable and a
+//!   900 kt airborne / 120 kt surface). Allowed distance: 29 m (9 m surface; readsb starts
+//!   from -1 m) + `(elapsed + 0.2 s) * speed`, 500 m more for two positions within 2 ms,
+//!   where the speed (at most 2,000 kt) is either x 1.3, or, once the track is reliable and a
 //!   ground track under 5 s old is known, `speed + speed * (90 - d) / 90` (x 0.9 of that
 //!   bonus on the surface; readsb's further factor `1 - track age / 5 s` is computed in
 //!   integer milliseconds and so is always 1) with `d` the angle between that track and the
@@ -41,7 +42,8 @@
 //!   so it never pairs later; the same CPR frame failing again within 4 s (or any failure
 //!   within 0.3 s) does not cost reliability again. readsb also keeps "speed unreliable"
 //!   and "track unreliable" counters (0..16): above 8 the speed is guessed / the track is
-//!   ignored. [`Plausibility::Dump1090Fa`] keeps dump1090-fa's simpler check: within `base +
+//!   ignored. readsb's rules for positions from several receivers, MLAT and other sources
+//!   do not arise with one receiver. [`Plausibility::Dump1090Fa`] keeps dump1090-fa's simpler check: within `base +
 //!   (elapsed + 1 s) * speed` of the last fix, `base` 0.5 km airborne / 0.1 km surface,
 //!   `speed` 4/3 of the last ground speed (600 / 100 kt if unknown), at least 200 kt airborne,
 //!   20..150 kt on the surface; two consecutive failing global decodes restart the track.
