@@ -42,6 +42,21 @@ pub struct SiteConfig {
     /// even/odd pair). Leave both unset unless known: a wrong one places aircraft wrong.
     pub receiver_lat: Option<f64>,
     pub receiver_lon: Option<f64>,
+    /// The tracker's position plausibility check: `readsb` (the default) or `dump1090-fa`
+    /// (its older, looser check: 0.5 km + 4/3 of the speed; for replays faster than real
+    /// time, whose arrival times squeeze the spacing readsb's check relies on).
+    pub plausibility: PlausibilityChoice,
+}
+
+/// `site.plausibility`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlausibilityChoice {
+    #[default]
+    Readsb,
+    #[serde(rename = "dump1090-fa")]
+    #[value(name = "dump1090-fa")]
+    Dump1090Fa,
 }
 
 impl Default for SiteConfig {
@@ -51,6 +66,7 @@ impl Default for SiteConfig {
             time_zone: "America/New_York".into(),
             receiver_lat: None,
             receiver_lon: None,
+            plausibility: PlausibilityChoice::Readsb,
         }
     }
 }
@@ -59,6 +75,14 @@ impl SiteConfig {
     /// The receiver position, if both coordinates are set (checked by `Config::validate`).
     pub fn receiver(&self) -> Option<trajair_core::cpr::LatLon> {
         Some(trajair_core::cpr::LatLon { lat: self.receiver_lat?, lon: self.receiver_lon? })
+    }
+
+    /// The tracker's plausibility rule.
+    pub fn plausibility(&self) -> trajair_core::tracks::Plausibility {
+        match self.plausibility {
+            PlausibilityChoice::Readsb => trajair_core::tracks::TrackerConfig::default().plausibility,
+            PlausibilityChoice::Dump1090Fa => trajair_core::tracks::Plausibility::Dump1090Fa,
+        }
     }
 }
 
@@ -380,6 +404,10 @@ mod tests {
         let site = parse(&format!("{base}[site]\nreceiver_lat = 40.78\nreceiver_lon = -79.95\n")).unwrap();
         assert!(site.validate().is_ok());
         assert_eq!(site.site.receiver().map(|r| (r.lat, r.lon)), Some((40.78, -79.95)));
+        assert!(matches!(site.site.plausibility(), trajair_core::tracks::Plausibility::Readsb(_)));
+        let loose = parse(&format!("{base}[site]\nplausibility = \"dump1090-fa\"\n")).unwrap();
+        assert_eq!(loose.site.plausibility(), trajair_core::tracks::Plausibility::Dump1090Fa);
+        assert!(parse(&format!("{base}[site]\nplausibility = \"lax\"\n")).is_err());
         let tcp = parse("[input]\ntcp = \"localhost:30005\"\nformat = \"avr\"\n").unwrap();
         assert!(matches!(tcp.validate(), Err(ConfigError::TcpFormat)));
         let tcp = parse("[input]\ntcp = \"localhost\"\n").unwrap();

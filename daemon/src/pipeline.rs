@@ -251,10 +251,11 @@ enum Decoded {
 }
 
 impl TrackStage {
-    fn new(receiver: Option<trajair_core::cpr::LatLon>) -> Self {
+    fn new(receiver: Option<trajair_core::cpr::LatLon>, plausibility: tracks::Plausibility) -> Self {
         Self {
             table: Box::new(AircraftTable::new(TrackerConfig {
                 receiver,
+                plausibility,
                 ..TrackerConfig::default()
             })),
             options: DecodeOptions::default(),
@@ -855,7 +856,7 @@ pub async fn run(settings: Settings) -> anyhow::Result<()> {
             frames: shared.frames.clone(),
             // Receiver-relative CPR only with a configured antenna position (readsb's
             // --lat/--lon); without one, global pairs only.
-            tracker: TrackStage::new(config.site.receiver()),
+            tracker: TrackStage::new(config.site.receiver(), config.site.plausibility()),
             arrived: std::time::Instant::now(),
         }
         .run(events_rx),
@@ -997,7 +998,7 @@ mod tests {
             .unwrap()
             .clone();
         let fixes_with = |receiver| {
-            let mut stage = TrackStage::new(receiver);
+            let mut stage = TrackStage::new(receiver, TrackerConfig::default().plausibility);
             let (mut fixes, mut ids, mut touched) = (Vec::new(), Vec::new(), Vec::new());
             stage.process(std::slice::from_ref(&first_position), &IngestStats::default(), &mut fixes, &mut ids, &mut touched);
             fixes
@@ -1026,7 +1027,7 @@ mod tests {
         // DF17 identification squitters (pyModeS' examples): 406B90 once, 4840D6 400 s later.
         let rows = vec![frame("8D406B902015A678D4D220AA4BDA", 1000.0), frame("8D4840D6202CC371C32CE0576098", 1400.0)];
         let stats = IngestStats::default();
-        let mut stage = TrackStage::new(None);
+        let mut stage = TrackStage::new(None, TrackerConfig::default().plausibility);
         let (mut fixes, mut ids, mut touched) = (Vec::new(), Vec::new(), Vec::new());
         stage.process(&rows, &stats, &mut fixes, &mut ids, &mut touched);
         assert_eq!(stats.aircraft_seen.load(Ordering::Relaxed), 2);

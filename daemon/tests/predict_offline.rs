@@ -95,7 +95,17 @@ fn run_capture(name: &str, capture: &Path, format: &str, speed: u32) -> Run {
     let http = free_port();
     let clock = format!("{}@{speed}", jiff::Timestamp::now());
     let http_arg = format!("127.0.0.1:{http}");
-    let daemon = Daemon::start(&dir, &cable.dongle, &["--no-window", "--debug-clock", &clock, "--http", &http_arg, "--beast-out", "", "--seed", "11", "--format", format]);
+    // The replay runs at `speed` x real time and so does the daemon's clock, but a read the
+    // loaded machine delays still squeezes the arrival times of consecutive positions by
+    // `speed` x that delay; the synthesised second repeats its position at +0.55 s, so the
+    // next one is a whole second of flight away. readsb's check (29 m + what the aircraft
+    // flies in the elapsed time) then refuses some of them, as it should for such times; the
+    // test is about predictions, so the tracker takes dump1090-fa's looser check here.
+    let daemon = Daemon::start(
+        &dir,
+        &cable.dongle,
+        &["--no-window", "--debug-clock", &clock, "--http", &http_arg, "--beast-out", "", "--seed", "11", "--format", format, "--plausibility", "dump1090-fa"],
+    );
     daemon.wait_for("the input to connect", Duration::from_secs(20), |s| s["input"]["connected"] == true);
     let replay_thread = {
         let (capture, tty) = (capture.to_path_buf(), cable.replay_tty.clone());

@@ -65,6 +65,9 @@ pub struct Args {
     /// e.g. `2026-11-01T04:59:58Z@1`. Only for tests of the collection window.
     #[arg(long, hide = true)]
     debug_clock: Option<String>,
+    /// The tracker's position plausibility check (site.plausibility): readsb or dump1090-fa.
+    #[arg(long, value_enum)]
+    plausibility: Option<crate::config::PlausibilityChoice>,
     /// HTTP bind address of the page and API (serve.http; "" for none).
     #[arg(long)]
     http: Option<String>,
@@ -160,6 +163,9 @@ fn effective_config(args: &Args) -> anyhow::Result<Config> {
     }
     if let Some(batch) = args.batch_ms {
         config.store.batch_ms = batch;
+    }
+    if let Some(p) = args.plausibility {
+        config.site.plausibility = p;
     }
     if let Some(http) = &args.http {
         config.serve.http = http.clone();
