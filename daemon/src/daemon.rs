@@ -420,6 +420,7 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
         // Receiver-relative CPR only with a configured antenna position (readsb's
         // --lat/--lon); without one, global pairs only.
         config.site.receiver(),
+        config.site.plausibility(),
         ingest_counters.clone(),
         ingest_state,
         recording.clone(),

@@ -167,9 +167,11 @@ pub struct Ingest {
 impl Ingest {
     /// `configured`: the format, or None to detect it; `receiver`: the antenna position for
     /// receiver-relative CPR (readsb's --lat/--lon), None for global pairs only.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         configured: Option<InputFormat>,
         receiver: Option<trajair_core::cpr::LatLon>,
+        plausibility: trajair_core::tracks::Plausibility,
         counters: IngestCounters,
         state: Arc<IngestState>,
         recording: Arc<AtomicBool>,
@@ -184,7 +186,7 @@ impl Ingest {
             recording,
             store,
             frames,
-            tracker: TrackStage::new(receiver),
+            tracker: TrackStage::new(receiver, plausibility),
             arrived: std::time::Instant::now(),
             watermark: f64::NEG_INFINITY,
             last_watermark: f64::NEG_INFINITY,
@@ -286,6 +288,7 @@ impl Ingest {
             let mut rows = Vec::new();
             match event {
                 InputEvent::Connected { connection, rx_time, source } => {
+                    self.tracker.clock.reset();
                     self.event(rx_time, "input_connected", format!("{source}, connection {connection}")).await;
                 }
                 InputEvent::Data { rx_time, bytes, .. } => self.conn.push(self.configured, &bytes, rx_time, &self.counters, &mut rows),

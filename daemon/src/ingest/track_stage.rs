@@ -3,6 +3,12 @@
 //! (`trajair_core::tracks`: CPR pairing, local decoding, the speed check, eviction) for
 //! fixes and identity changes. The signal level of an aircraft is readsb's `rssi`: the mean
 //! power (linear) of its last 8 frames, in dBFS (readsb `track.c`: `signalLevel[8]`).
+//!
+//! The tracker's clock ([`ArrivalClock`]): the time a frame was read, with the spacing of
+//! frames taken from the receiver's own 12 MHz counter where the frame carries one. A read
+//! delayed by a busy machine stamps a second of frames with one time; readsb's speed check
+//! on such times would refuse positions that are fine. Fixes are still stored with the time
+//! their bytes were read (event time), which is what the live loop and `eval --db` use.
 use std::collections::HashMap;
 
 use trajair_core::framing::FrameKind;
@@ -39,12 +45,46 @@ impl SignalLevels {
     }
 }
 
+/// Longest a frame may have waited for its read: an estimate further back (a stalled read
+/// longer than this, or a receiver clock that drifted) re-anchors the clock.
+pub const MAX_READ_DELAY_S: f64 = 10.0;
+
+/// When frames reached the receiver, from the read time and the receiver's counter:
+/// `anchor read time + (ticks - anchor ticks) / 12 MHz`, never later than the frame's read
+/// time and at most [`MAX_READ_DELAY_S`] earlier; outside that, the frame becomes the anchor
+/// (so the anchor settles on the frame read with the least delay). Frames without a counter
+/// keep their read time.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ArrivalClock {
+    anchor: Option<(f64, u64)>,
+}
+
+impl ArrivalClock {
+    pub fn time_of(&mut self, rx_time: f64, ticks: Option<u64>) -> f64 {
+        let Some(ticks) = ticks else { return rx_time };
+        if let Some((anchor_rx, anchor_ticks)) = self.anchor {
+            let est = anchor_rx + (ticks as i64 - anchor_ticks as i64) as f64 / trajair_core::framing::TICKS_PER_SECOND as f64;
+            if est <= rx_time && est >= rx_time - MAX_READ_DELAY_S {
+                return est;
+            }
+        }
+        self.anchor = Some((rx_time, ticks));
+        rx_time
+    }
+
+    /// A new connection: its counter is not the last one's.
+    pub fn reset(&mut self) {
+        self.anchor = None;
+    }
+}
+
 /// Decodes traffic frames and keeps the aircraft table.
 pub struct TrackStage {
     pub(super) table: Box<AircraftTable<TRACKED_AIRCRAFT>>,
     options: DecodeOptions,
     last_eviction: f64,
     signal: HashMap<u32, SignalLevels>,
+    pub(super) clock: ArrivalClock,
 }
 
 fn count_position_kind(msg: &modes::Message, c: &IngestCounters) {
@@ -91,12 +131,13 @@ enum Decoded {
 }
 
 impl TrackStage {
-    pub fn new(receiver: Option<trajair_core::cpr::LatLon>) -> Self {
+    pub fn new(receiver: Option<trajair_core::cpr::LatLon>, plausibility: tracks::Plausibility) -> Self {
         Self {
-            table: Box::new(AircraftTable::new(TrackerConfig { receiver, ..TrackerConfig::default() })),
+            table: Box::new(AircraftTable::new(TrackerConfig { receiver, plausibility, ..TrackerConfig::default() })),
             options: DecodeOptions::default(),
             last_eviction: 0.0,
             signal: HashMap::new(),
+            clock: ArrivalClock::default(),
         }
     }
 
@@ -161,9 +202,10 @@ impl TrackStage {
             if self.table.get(address).is_none() {
                 c.aircraft_seen.inc();
             }
+            let t = self.clock.time_of(row.rx_time, row.device_ticks);
             let fix = match &decoded {
-                Decoded::ModeS(msg) => self.table.update_modes(msg, row.rx_time),
-                Decoded::Direct(address, observations) => self.table.update_many(*address, row.rx_time, observations),
+                Decoded::ModeS(msg) => self.table.update_modes(msg, t),
+                Decoded::Direct(address, observations) => self.table.update_many(*address, t, observations),
             };
             let after = self.identity(address);
             let dbfs = frame_dbfs(row);
@@ -187,7 +229,8 @@ impl TrackStage {
             if let Some(fix) = fix {
                 let aircraft = self.table.get(address);
                 fixes.push(FixRow {
-                    time: fix.time_s,
+                    // Event time: when the bytes were read (what the store and the live loop key on).
+                    time: row.rx_time,
                     address: icao,
                     non_icao,
                     lat: fix.lat,
@@ -210,9 +253,9 @@ impl TrackStage {
                     squawk: squawk.map(|q| format!("{q:04x}")),
                 });
             }
-            if row.rx_time - self.last_eviction > 10.0 {
-                self.table.evict_silent(row.rx_time);
-                self.last_eviction = row.rx_time;
+            if t - self.last_eviction > 10.0 {
+                self.table.evict_silent(t);
+                self.last_eviction = t;
                 let table = &self.table;
                 self.signal.retain(|a, _| table.get(*a).is_some());
             }
@@ -253,7 +296,7 @@ mod tests {
             .unwrap()
             .clone();
         let fixes_with = |receiver| {
-            let mut stage = TrackStage::new(receiver);
+            let mut stage = TrackStage::new(receiver, TrackerConfig::default().plausibility);
             let (mut fixes, mut ids, mut touched) = (Vec::new(), Vec::new(), Vec::new());
             stage.process(std::slice::from_ref(&first_position), &counters(), &mut fixes, &mut ids, &mut touched);
             fixes
@@ -285,12 +328,35 @@ mod tests {
         // DF17 identification squitters (pyModeS' examples): 406B90 once, 4840D6 400 s later.
         let rows = vec![frame("8D406B902015A678D4D220AA4BDA", 1000.0, None), frame("8D4840D6202CC371C32CE0576098", 1400.0, None)];
         let c = counters();
-        let mut stage = TrackStage::new(None);
+        let mut stage = TrackStage::new(None, TrackerConfig::default().plausibility);
         let (mut fixes, mut ids, mut touched) = (Vec::new(), Vec::new(), Vec::new());
         stage.process(&rows, &c, &mut fixes, &mut ids, &mut touched);
         assert_eq!(c.aircraft_seen.get(), 2);
         assert_eq!(c.tracks_single_message.get(), 1);
         assert_eq!(c.aircraft.get(), 1.0, "406B90 evicted, 4840D6 kept");
+    }
+
+    /// The arrival clock spaces the frames of a delayed read by the receiver's counter, never
+    /// later than the read, re-anchors on a counter that jumps or drifts, and leaves frames
+    /// without a counter at their read time.
+    #[test]
+    fn arrival_clock_spaces_a_delayed_read_by_the_counter() {
+        let tps = trajair_core::framing::TICKS_PER_SECOND;
+        let mut c = ArrivalClock::default();
+        assert_eq!(c.time_of(100.0, Some(1_000 * tps)), 100.0);
+        // A read 3 s later holding frames 1, 2 and 3 s after the anchor.
+        assert_eq!(c.time_of(103.0, Some(1_001 * tps)), 101.0);
+        assert_eq!(c.time_of(103.0, Some(1_002 * tps)), 102.0);
+        assert_eq!(c.time_of(103.0, Some(1_003 * tps)), 103.0);
+        // A counter ahead of the read (the anchor had waited): the frame re-anchors.
+        assert_eq!(c.time_of(104.0, Some(1_004 * tps + tps / 2)), 104.0);
+        assert_eq!(c.time_of(105.0, Some(1_005 * tps + tps / 2)), 105.0);
+        // A counter reset (or one far behind): re-anchored at the read time.
+        assert_eq!(c.time_of(106.0, Some(5 * tps)), 106.0);
+        assert_eq!(c.time_of(106.5, Some(5 * tps + tps / 4)), 106.25);
+        assert_eq!(c.time_of(107.0, None), 107.0);
+        c.reset();
+        assert_eq!(c.time_of(108.0, Some(6 * tps)), 108.0);
     }
 
     /// rssi is the mean power of the last 8 frames in dBFS (readsb), not the mean of dB:
@@ -300,7 +366,7 @@ mod tests {
     fn rssi_averages_power_over_the_last_eight_frames() {
         let byte = |dbfs: f64| (255.0 * 10f64.powf(dbfs / 20.0)).round() as u8;
         let id = "8D4840D6202CC371C32CE0576098";
-        let mut stage = TrackStage::new(None);
+        let mut stage = TrackStage::new(None, TrackerConfig::default().plausibility);
         let c = counters();
         let (mut fixes, mut ids, mut touched) = (Vec::new(), Vec::new(), Vec::new());
         let rows = vec![frame(id, 1.0, Some(byte(-10.0))), frame(id, 2.0, Some(byte(-30.0)))];

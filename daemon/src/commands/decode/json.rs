@@ -1,4 +1,5 @@
-//! JSON lines of `trajaird decode`, with readsb / dump1090-fa field names.
+//! JSON lines of `trajaird decode`, with readsb / dump1090-fa field names (and, for ACAS RA
+//! reports, an `acas_ra` object named after the standard's fields).
 //!
 //! Written by hand into a reused `String` (no serde per message: this is the hot path).
 //! Only numbers, fixed ASCII names and the 6-bit callsign alphabet are written, and any
@@ -6,6 +7,7 @@
 use std::fmt::Write;
 
 use trajair_core::framing::{Frame, FrameKind, FramerStats};
+use trajair_core::modes::commb::{AcasRa, Advisory, Threat};
 use trajair_core::modes::es::{AirspeedType, AltitudeSource, Me, VelocityKind};
 use trajair_core::modes::{Body, Message};
 use trajair_core::tracks::{modes_address, Fix, TrackStats, NON_ICAO_FLAG};
@@ -108,7 +110,44 @@ pub fn mode_s(line: &mut String, msg: &Message, frame: &Frame<'_>, t: Option<f64
         }
         Body::ExtendedSquitterNonTransponder { me: None, .. } => {}
     }
+    match msg.acas_ra() {
+        Some(Ok(ra)) => acas_ra_fields(line, &ra),
+        Some(Err(e)) => {
+            let _ = write!(line, ",\"acas_ra_error\":\"{e}\"");
+        }
+        None => {}
+    }
     position_fields(line, fix);
+    line.push('}');
+}
+
+/// `"acas_ra":{...}`: an ACAS RA report (BDS 3,0, DF16 MV, ES TC 28/2) field by field, the
+/// ARA bits under their standard meanings for the case ARA bit 9 and MTE select, and the
+/// threat as TTI says (`threat_id_hex` as readsb names it).
+fn acas_ra_fields(line: &mut String, ra: &AcasRa) {
+    let _ = write!(line, ",\"acas_ra\":{{\"ara\":{},\"rac\":{},\"rat\":{},\"mte\":{},\"tti\":{}", ra.ara.0, ra.rac.0, ra.rat, ra.mte, ra.tti);
+    let (kind, bits) = match ra.advisory() {
+        Advisory::None => ("none", None),
+        Advisory::Single(r) => ("single", Some(r.flags())),
+        Advisory::MultipleThreats(r) => ("multiple_threats", Some(r.flags())),
+    };
+    let _ = write!(line, ",\"advisory\":\"{kind}\"");
+    for (name, v) in bits.iter().flatten().chain(ra.rac.flags().iter()) {
+        let _ = write!(line, ",\"{name}\":{v}");
+    }
+    match ra.threat {
+        Threat::None => {}
+        Threat::Address(a) => {
+            let _ = write!(line, ",\"threat_id_hex\":\"{a:06x}\"");
+        }
+        Threat::Position { altitude_ft, range, bearing, .. } => {
+            opt_i32(line, "threat_alt", altitude_ft);
+            let _ = write!(line, ",\"threat_range_code\":{}", range.code());
+            opt_f32(line, "threat_range_nm", range.nm(), 1);
+            let _ = write!(line, ",\"threat_bearing_code\":{}", bearing.code());
+            opt_f32(line, "threat_bearing", bearing.deg(), 0);
+        }
+    }
     line.push('}');
 }
 
@@ -217,7 +256,7 @@ pub fn summary(line: &mut String, framer: &FramerStats, counts: &DecodeCounts, t
     );
     let _ = write!(
         line,
-        ",\"positions\":{},\"aircraft\":{aircraft},\"tracker\":{{\"fixes_global\":{},\"fixes_local_aircraft\":{},\"fixes_local_receiver\":{},\"fixes_direct\":{},\"cpr_errors\":{},\"implausible\":{},\"out_of_range\":{},\"unresolved\":{},\"unknown_parity_address\":{},\"track_resets\":{},\"evicted_silent\":{},\"evicted_full\":{}}}}}}}",
+        ",\"positions\":{},\"aircraft\":{aircraft},\"tracker\":{{\"fixes_global\":{},\"fixes_local_aircraft\":{},\"fixes_local_receiver\":{},\"fixes_direct\":{},\"cpr_errors\":{},\"implausible\":{},\"overridden\":{},\"duplicates\":{},\"out_of_range\":{},\"unresolved\":{},\"unknown_parity_address\":{},\"track_resets\":{},\"evicted_silent\":{},\"evicted_full\":{}}}}}}}",
         counts.positions,
         tracks.fixes_global,
         tracks.fixes_local_aircraft,
@@ -225,6 +264,8 @@ pub fn summary(line: &mut String, framer: &FramerStats, counts: &DecodeCounts, t
         tracks.fixes_direct,
         tracks.cpr_errors,
         tracks.implausible,
+        tracks.overridden,
+        tracks.duplicates,
         tracks.out_of_range,
         tracks.unresolved,
         tracks.unknown_parity_address,
