@@ -17,3 +17,16 @@ pub const AIRCRAFT_GONE_AFTER_S: f64 = 300.0;
 
 /// Twelve predicted (x, y, z) km points in the runway frame.
 pub type Track12 = [[f64; 3]; PREDICTED_POINTS];
+
+/// The paper's constant-velocity baseline (trajairnet.md 1.7): zero-acceleration Verlet
+/// from the first and last observed points, `p_k = x10 + k (x10 - x0)`, k = 1..=12.
+pub fn constant_velocity(obs: &[[f64; 3]; OBSERVED_POINTS]) -> Track12 {
+    let (first, last) = (obs[0], obs[OBSERVED_POINTS - 1]);
+    let mut t = [[0.0; 3]; PREDICTED_POINTS];
+    for (k, p) in t.iter_mut().enumerate() {
+        for i in 0..3 {
+            p[i] = last[i] + (k + 1) as f64 * (last[i] - first[i]);
+        }
+    }
+    t
+}

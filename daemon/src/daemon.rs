@@ -598,11 +598,11 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
             abort.abort();
         }
     }
+    tokio::task::spawn_blocking(move || store.shutdown()).await?;
+    // The last status, once everything is committed: what was read, made and stored.
     if let Some(path) = &config.status.file {
         let _ = write_atomically(path, &status.json());
     }
-    drop(status);
-    tokio::task::spawn_blocking(move || store.shutdown()).await?;
     tracing::info!(seconds = begun.elapsed().as_secs_f64(), "stopped; everything read is committed");
     Ok(())
 }

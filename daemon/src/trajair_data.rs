@@ -164,7 +164,7 @@ pub fn scene_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, DataError> {
 /// The paper's constant-velocity baseline (the live loop's `ConstantVelocity`): zero-
 /// acceleration Verlet from obs 0 and 10, `p_k = x10 + k (x10 - x0)`.
 pub fn constant_velocity(a: &WindowAgent) -> [[f64; 3]; PRED_POINTS] {
-    crate::predict::model::constant_velocity(&a.obs)
+    trajair_core::protocol::constant_velocity(&a.obs)
 }
 
 #[cfg(test)]

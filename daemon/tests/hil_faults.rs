@@ -201,8 +201,16 @@ fn full_database_keeps_running_says_so_and_keeps_what_was_committed() {
     assert_eq!(status, 503, "{body}");
     assert!(body.contains("degraded: store full"), "{body}");
     assert_eq!(metric(http, "trajaird_store_disk_full"), 1.0);
-    let snap = get_json(http, "/api/snapshot").expect("/api/snapshot");
-    assert_eq!(snap["health"]["degraded"], true);
+    // The snapshot is rebuilt at each 1 Hz tick: the next one carries it.
+    let started = std::time::Instant::now();
+    let snap = loop {
+        let snap = get_json(http, "/api/snapshot").expect("/api/snapshot");
+        if snap["health"]["degraded"] == true || started.elapsed() > LONG {
+            break snap;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert_eq!(snap["health"]["degraded"], true, "{snap}");
     assert!(snap["health"]["reasons"][0].as_str().unwrap().contains("store full"));
     // Still alive and still reading: more input is counted, not fatal.
     replay(&capture, &cable.replay_tty, &["--speed", "0"]);

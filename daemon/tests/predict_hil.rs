@@ -13,6 +13,31 @@ use std::time::{Duration, Instant};
 use hil_support::*;
 use trajair_core::framing::BeastFramer;
 
+/// `promtool check metrics` on an exposition: clean (no error, no lint warning). Required in
+/// CI (CI set); elsewhere a missing promtool is said, not passed over in silence.
+fn promtool_check(text: &str) {
+    use std::io::Write;
+    let child = std::process::Command::new("promtool")
+        .args(["check", "metrics"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn();
+    let mut child = match child {
+        Ok(c) => c,
+        Err(_) => {
+            assert!(std::env::var_os("CI").is_none(), "promtool is required in CI (.ci/install.d/40-daemon.sh installs it)");
+            eprintln!("promtool not installed: /metrics lint not run");
+            return;
+        }
+    };
+    child.stdin.take().unwrap().write_all(text.as_bytes()).unwrap();
+    let out = child.wait_with_output().unwrap();
+    let said = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success() && said.trim().is_empty(), "promtool check metrics:\n{said}");
+    eprintln!("promtool check metrics: clean");
+}
+
 fn get_json_ok(port: u16, path: &str) -> serde_json::Value {
     get_json(port, path).unwrap_or_else(|| panic!("GET {path}"))
 }
@@ -199,6 +224,13 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
     assert!(metrics.contains("trajaird_inference_seconds_count"));
     let latency_count = metrics.lines().find(|l| l.starts_with("trajaird_frame_to_prediction_seconds_count")).unwrap();
     assert!(!latency_count.ends_with(" 0"), "{latency_count}");
+    promtool_check(&metrics);
+    // Counters only go up: messages (readsb's aircraft.json total) and the alerting signals.
+    let a = get_json_ok(http, "/data/aircraft.json");
+    assert!(a["messages"].as_u64().unwrap() >= 2882, "{}", a["messages"]);
+    for name in ["trajaird_input_connected", "trajaird_recording", "trajaird_store_disk_full", "trajaird_rows_dropped_total", "trajaird_db_commit_errors_total", "trajaird_db_commit_seconds_count", "trajaird_metar_age_seconds", "trajaird_predictions_per_tick"] {
+        assert!(metrics.lines().any(|l| l.starts_with(name)), "{name} missing from /metrics");
+    }
     let status = daemon.stop();
     assert!(status.success(), "{status:?}");
     let conn = rusqlite::Connection::open(dir.join("trajaird.sqlite")).unwrap();

@@ -170,16 +170,7 @@ impl Predictor for Int8Predictor {
 /// The paper's constant-velocity baseline: p_k = x10 + k (x10 - x0), one "sample".
 pub struct ConstantVelocity;
 
-pub fn constant_velocity(obs: &[[f64; 3]; OBS_LEN]) -> Track12 {
-    let (first, last) = (obs[0], obs[OBS_LEN - 1]);
-    let mut t = [[0.0; 3]; PRED_POINTS];
-    for (k, p) in t.iter_mut().enumerate() {
-        for i in 0..3 {
-            p[i] = last[i] + (k + 1) as f64 * (last[i] - first[i]);
-        }
-    }
-    t
-}
+pub use trajair_core::protocol::constant_velocity;
 
 impl Predictor for ConstantVelocity {
     fn id(&self) -> &str {

@@ -283,9 +283,10 @@ impl Daemon {
             "--status-file".into(),
             status_file.display().to_string(),
             "--no-clock-sync-wait".into(),
-            "--batch-ms".into(),
-            "200".into(),
         ]);
+        if !extra.contains(&"--batch-ms") {
+            args.extend(["--batch-ms".into(), "200".into()]);
+        }
         if !extra.contains(&"--metar-url") {
             args.push("--no-metar".into());
         }
