@@ -12,6 +12,7 @@ use serde::Deserialize;
 
 use crate::input_format::{self, InputFormat};
 use crate::schedule::{Window, WindowError};
+use crate::site::{RunwayEnd, Site, SiteDescription, SiteError};
 
 /// Serial flow control.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
@@ -25,18 +26,30 @@ pub enum FlowChoice {
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SiteConfig {
-    /// ICAO code of the airport.
+    /// ICAO code of the airport (also the METAR station unless `metar.url` says otherwise).
     pub airport: String,
     /// IANA time zone of the site.
     pub time_zone: String,
-    /// The antenna's position (degrees, WGS84), readsb's `--lat/--lon`: enables
-    /// receiver-relative CPR (a position from the first message, not only after an
-    /// even/odd pair). Leave both unset unless known: a wrong one places aircraft wrong.
+    /// Field elevation (ft): the model's altitudes are shifted by its difference from KBTP's
+    /// 1,248 ft, and TrajAir's altitude filter is taken above it.
+    pub field_elevation_ft: f64,
+    /// The antenna's position (degrees, WGS84): the centre of the runway frame (TrajAir's
+    /// `cam_ref`), the 5 km range filter and `receiver.json`. Unset: the frame origin
+    /// stands in for it, except on the built-in KBTP runways, where it is TrajAir's
+    /// receiver (so the default frame is the dataset's).
     pub receiver_lat: Option<f64>,
     pub receiver_lon: Option<f64>,
+    /// Decode single CPR messages relative to the receiver (readsb's `--lat/--lon`): a
+    /// position from the first message, not only after an even/odd pair. Off by default: a
+    /// wrong receiver position would place aircraft wrong.
+    pub receiver_relative_cpr: bool,
+    /// The runway end whose threshold is the frame origin (+x towards its opposite end).
+    pub frame_runway: String,
+    /// One table per runway end: `ident`, `lat`, `lon` (threshold), `elevation_ft`,
+    /// `pattern` (`left`/`right`).
+    pub runway: Vec<RunwayEnd>,
     /// The tracker's position plausibility check: `readsb` (the default) or `dump1090-fa`
-    /// (its older, looser check: 0.5 km + 4/3 of the speed; for replays faster than real
-    /// time, whose arrival times squeeze the spacing readsb's check relies on).
+    /// (its older, looser check: 0.5 km + 4/3 of the speed).
     pub plausibility: PlausibilityChoice,
 }
 
@@ -53,20 +66,45 @@ pub enum PlausibilityChoice {
 
 impl Default for SiteConfig {
     fn default() -> Self {
+        let k = SiteDescription::kbtp();
         Self {
-            airport: "KBTP".into(),
+            airport: k.airport,
             time_zone: "America/New_York".into(),
+            field_elevation_ft: k.field_elevation_ft,
             receiver_lat: None,
             receiver_lon: None,
+            receiver_relative_cpr: false,
+            frame_runway: k.frame_runway,
+            runway: k.runway,
             plausibility: PlausibilityChoice::Readsb,
         }
     }
 }
 
 impl SiteConfig {
-    /// The receiver position, if both coordinates are set (checked by `Config::validate`).
-    pub fn receiver(&self) -> Option<trajair_core::cpr::LatLon> {
+    /// The receiver as the tracker's CPR reference, when `receiver_relative_cpr` is on.
+    pub fn cpr_reference(&self) -> Option<trajair_core::cpr::LatLon> {
+        if !self.receiver_relative_cpr {
+            return None;
+        }
         Some(trajair_core::cpr::LatLon { lat: self.receiver_lat?, lon: self.receiver_lon? })
+    }
+
+    /// The geometry part of `[site]`.
+    pub fn description(&self) -> SiteDescription {
+        let kbtp = SiteDescription::kbtp();
+        let (receiver_lat, receiver_lon) = match (self.receiver_lat, self.receiver_lon) {
+            (None, None) if self.runway == kbtp.runway => (kbtp.receiver_lat, kbtp.receiver_lon),
+            r => r,
+        };
+        SiteDescription {
+            airport: self.airport.clone(),
+            field_elevation_ft: self.field_elevation_ft,
+            receiver_lat,
+            receiver_lon,
+            frame_runway: self.frame_runway.clone(),
+            runway: self.runway.clone(),
+        }
     }
 
     /// The tracker's plausibility rule.
@@ -147,8 +185,9 @@ impl Default for InputConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct MetarConfig {
     pub enabled: bool,
-    /// Returns the raw report(s), newest first (aviationweather.gov data API, `format=raw`).
-    pub url: String,
+    /// Returns the raw report(s), newest first. Default: the aviationweather.gov data API
+    /// for `site.airport` (`.../api/data/metar?ids=<airport>&format=raw`).
+    pub url: Option<String>,
     pub interval_s: u64,
     pub timeout_s: u64,
     /// A report older than this is stale (the status says so; issue 7 marks its wind stale).
@@ -160,7 +199,7 @@ impl Default for MetarConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            url: "https://aviationweather.gov/api/data/metar?ids=KBTP&format=raw".into(),
+            url: None,
             // aviationweather.gov asks for at most one request a minute per endpoint.
             interval_s: 300,
             timeout_s: 20,
@@ -354,6 +393,10 @@ pub enum ConfigError {
     Window(#[from] WindowError),
     #[error("site.receiver_lat and site.receiver_lon go together, within -90..90 and -180..180")]
     Receiver,
+    #[error("{0}")]
+    Site(#[from] SiteError),
+    #[error("site.receiver_relative_cpr needs site.receiver_lat and site.receiver_lon")]
+    CprWithoutReceiver,
     #[error("{key} {value:?} is not an address:port (e.g. 127.0.0.1:8080), or \"\" for none")]
     BindAddress { key: &'static str, value: String },
     #[error("{key} {value} must be {lo}..={hi}")]
@@ -381,8 +424,9 @@ impl Config {
         })
     }
 
-    /// Checks everything that can be checked before opening devices; returns the window.
-    pub fn validate(&self) -> Result<Window, ConfigError> {
+    /// Checks everything that can be checked before opening devices; returns the window and
+    /// the site, built once here for every part of the daemon.
+    pub fn validate(&self) -> Result<Checked, ConfigError> {
         let input = &self.input;
         match (&input.device, &input.tcp) {
             (Some(_), Some(_)) => return Err(ConfigError::Input("both")),
@@ -418,10 +462,11 @@ impl Config {
         }
         let m = &self.metar;
         if m.enabled {
-            if !(m.url.starts_with("http://") || m.url.starts_with("https://")) {
-                return Err(ConfigError::MetarUrl(m.url.clone()));
+            let url = self.metar_url();
+            if !(url.starts_with("http://") || url.starts_with("https://")) {
+                return Err(ConfigError::MetarUrl(url));
             }
-            if m.url.contains("aviationweather.gov") && m.interval_s < 60 {
+            if url.contains("aviationweather.gov") && m.interval_s < 60 {
                 return Err(ConfigError::MetarInterval(m.interval_s));
             }
             if m.timeout_s == 0 || m.timeout_s > m.interval_s.max(1) {
@@ -432,19 +477,30 @@ impl Config {
             return Err(ConfigError::BatchMs(self.store.batch_ms));
         }
         match (self.site.receiver_lat, self.site.receiver_lon) {
+            (None, None) if self.site.receiver_relative_cpr => return Err(ConfigError::CprWithoutReceiver),
             (None, None) => {}
             (Some(lat), Some(lon)) if (-90.0..=90.0).contains(&lat) && (-180.0..=180.0).contains(&lon) => {}
             _ => return Err(ConfigError::Receiver),
         }
+        let site = Site::build(&self.site.description())?;
         if self.serve.enabled {
             self.serve.validate()?;
         }
-        Ok(Window::new(
-            &self.site.time_zone,
-            &self.window.start,
-            &self.window.end,
-        )?)
+        let window = Window::new(&self.site.time_zone, &self.window.start, &self.window.end)?;
+        Ok(Checked { window, site })
     }
+
+    /// The METAR URL: `metar.url`, or aviationweather.gov's raw report for `site.airport`.
+    pub fn metar_url(&self) -> String {
+        self.metar.url.clone().unwrap_or_else(|| format!("https://aviationweather.gov/api/data/metar?ids={}&format=raw", self.site.airport))
+    }
+}
+
+/// A validated configuration's derived values.
+#[derive(Debug, Clone)]
+pub struct Checked {
+    pub window: Window,
+    pub site: Site,
 }
 
 #[cfg(test)]
@@ -462,7 +518,7 @@ mod tests {
         assert_eq!(c.site.time_zone, "America/New_York");
         assert_eq!((c.window.start.as_str(), c.window.end.as_str()), ("01:00", "23:00"));
         assert_eq!(c.input.baud, 3_000_000);
-        assert!(c.metar.url.contains("ids=KBTP"));
+        assert!(c.metar_url().contains("ids=KBTP"));
         assert!(c.validate().is_ok());
     }
 
@@ -514,7 +570,9 @@ mod tests {
         assert!(matches!(check("[site]\nreceiver_lat = 95.0\nreceiver_lon = -79.95\n"), Err(ConfigError::Receiver)));
         let site = parse(&format!("{base}[site]\nreceiver_lat = 40.78\nreceiver_lon = -79.95\n")).unwrap();
         assert!(site.validate().is_ok());
-        assert_eq!(site.site.receiver().map(|r| (r.lat, r.lon)), Some((40.78, -79.95)));
+        assert_eq!(site.site.cpr_reference(), None, "the receiver alone does not switch on receiver-relative CPR");
+        let cpr = parse(&format!("{base}[site]\nreceiver_lat = 40.78\nreceiver_lon = -79.95\nreceiver_relative_cpr = true\n")).unwrap();
+        assert_eq!(cpr.site.cpr_reference().map(|r| (r.lat, r.lon)), Some((40.78, -79.95)));
         assert!(matches!(site.site.plausibility(), trajair_core::tracks::Plausibility::Readsb(_)));
         let loose = parse(&format!("{base}[site]\nplausibility = \"dump1090-fa\"\n")).unwrap();
         assert_eq!(loose.site.plausibility(), trajair_core::tracks::Plausibility::Dump1090Fa);

@@ -57,6 +57,8 @@ pub const SHUTDOWN_LIMIT: Duration = Duration::from_secs(10);
 pub struct Settings {
     pub config: Config,
     pub window: Window,
+    /// Where the box is (validated from `[site]`).
+    pub site: crate::site::Site,
     pub clock: Arc<dyn Clock>,
     /// The model, loaded and checked before anything else was opened (None: record only).
     pub predictor: Option<Box<dyn Predictor>>,
@@ -332,7 +334,7 @@ async fn stopped(mut stop: watch::Receiver<bool>) {
 /// Runs the appliance until `shutdown` completes, then stops in order (see the module
 /// documentation) and returns once everything read is committed.
 pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyhow::Result<()> {
-    let Settings { config, window, clock, predictor } = settings;
+    let Settings { config, window, site, clock, predictor } = settings;
     let registry = Registry::new();
     let store_counters = StoreCounters::register(&registry);
     let store = store::spawn_writer(
@@ -346,6 +348,9 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
         store_counters.clone(),
     )?;
     tracing::info!(path = %config.store.path.display(), version = store::schema::current_version(), "database open");
+    // Where this run is: `eval --db` and `export` read the frame and the model view from it.
+    let description = serde_json::to_string(&site.description())?;
+    store.sender.send(StoreCommand::Site { since: clock.now_unix(), description }).await.map_err(|_| anyhow::anyhow!("the database writer stopped"))?;
 
     let source = match (&config.input.device, &config.input.tcp) {
         (Some(path), _) => SourceSpec::Serial {
@@ -419,7 +424,7 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
         config.input.format,
         // Receiver-relative CPR only with a configured antenna position (readsb's
         // --lat/--lon); without one, global pairs only.
-        config.site.receiver(),
+        config.site.cpr_reference(),
         config.site.plausibility(),
         ingest_counters.clone(),
         ingest_state,
@@ -444,6 +449,7 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
         let stop = stop_rx.clone();
         let poll = metar::poll(
             config.metar.clone(),
+            config.metar_url(),
             config.site.airport.clone(),
             clock.clone(),
             recording.clone(),
@@ -524,7 +530,7 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
         tracing::info!(model = predictor.id(), samples = serve.samples, "predictor ready");
         let (publisher, subscriber) = live::channel(clock.now_unix());
         if let Some(addr) = addresses.http {
-            let state = AppState::new(subscriber.clone(), registry.clone(), SiteInfo::default()).with_health(health.clone());
+            let state = AppState::new(subscriber.clone(), registry.clone(), SiteInfo::of(&site)).with_health(health.clone());
             let hosts = http::HostPolicy::new(&serve.allowed_hosts);
             let limits = http::connections::Limits {
                 max_connections: serve.http_max_connections,
@@ -561,7 +567,7 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
             wind_stale_after_s: config.metar.stale_after_s as f64,
             ..PredictConfig::default()
         };
-        let pipeline = LivePipeline::new(predict_config, predictor, PredictCounters::register(&registry));
+        let pipeline = LivePipeline::new(predict_config, predictor, PredictCounters::register(&registry), site.clone());
         let skipped = registry.counter("trajaird_live_batches_skipped_total", "Frame batches the predict loop missed (still recorded).", Some(("predict", "batches_skipped")));
         let frames_queue = registry.gauge_with("trajaird_queue_depth", "Items waiting in each internal queue.", &[("queue", "frames")], None);
         chain.push(tokio::spawn(predict_task(

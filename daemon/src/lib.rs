@@ -7,7 +7,7 @@
 //!
 //! | layer | modules |
 //! |---|---|
-//! | data | `records`, `stream`, `input_format`, `config`, `schedule`, `live`, `telemetry`, `trajair_data` |
+//! | data | `records`, `stream`, `input_format`, `site`, `config`, `schedule`, `live`, `telemetry`, `trajair_data` |
 //! | mechanisms | `listener`, `synth` |
 //! | services | `store`, `serial`, `ingest`, `metar`, `predict`, `http`, `beast_out` |
 //! | wiring | `daemon` ([`daemon::run`]) |
@@ -20,6 +20,7 @@ pub mod input_format;
 pub mod live;
 pub mod records;
 pub mod schedule;
+pub mod site;
 pub mod stream;
 pub mod telemetry;
 pub mod trajair_data;

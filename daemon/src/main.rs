@@ -27,6 +27,8 @@ enum Command {
     Replay(commands::replay::Args),
     /// Run the appliance: record, predict, serve.
     Run(commands::run::Args),
+    /// Print the site as the daemon sees it (frame, runways, filters), or why it is refused.
+    Site(commands::site::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -42,5 +44,6 @@ fn main() -> anyhow::Result<()> {
         Command::Synth(args) => commands::synth::run(args),
         Command::Replay(args) => commands::replay::run(args),
         Command::Run(args) => commands::run::run(args),
+        Command::Site(args) => commands::site::run(args),
     }
 }

@@ -197,8 +197,10 @@ fn newest_report(body: &str) -> Option<&str> {
 
 /// Polls forever; stores each new report while `recording` is true; publishes the newest
 /// parsed report on `latest` (the wind for issue 7's predictor).
+#[allow(clippy::too_many_arguments)]
 pub async fn poll(
     config: MetarConfig,
+    url: String,
     station: String,
     clock: Arc<dyn Clock>,
     recording: Arc<AtomicBool>,
@@ -217,15 +219,15 @@ pub async fn poll(
     let mut last_raw: Option<String> = None;
     loop {
         stats.fetches.fetch_add(1, Ordering::Relaxed);
-        let (a, url) = (agent.clone(), config.url.clone());
-        let outcome = tokio::task::spawn_blocking(move || fetch(&a, &url))
+        let (a, target) = (agent.clone(), url.clone());
+        let outcome = tokio::task::spawn_blocking(move || fetch(&a, &target))
             .await
             .unwrap_or_else(|e| FetchOutcome::Transport(e.to_string()));
         let ok = match outcome {
             FetchOutcome::Body(body) => match newest_report(&body) {
                 None => {
                     stats.empty_bodies.fetch_add(1, Ordering::Relaxed);
-                    tracing::warn!(url = %config.url, "METAR server returned an empty body");
+                    tracing::warn!(%url, "METAR server returned an empty body");
                     false
                 }
                 Some(raw) if last_raw.as_deref() == Some(raw) => {
@@ -259,17 +261,17 @@ pub async fn poll(
             },
             FetchOutcome::Status(status) => {
                 stats.http_errors.fetch_add(1, Ordering::Relaxed);
-                tracing::warn!(status, url = %config.url, "METAR server answered with an error");
+                tracing::warn!(status, %url, "METAR server answered with an error");
                 false
             }
             FetchOutcome::Timeout => {
                 stats.timeouts.fetch_add(1, Ordering::Relaxed);
-                tracing::warn!(timeout_s = config.timeout_s, url = %config.url, "METAR fetch timed out");
+                tracing::warn!(timeout_s = config.timeout_s, %url, "METAR fetch timed out");
                 false
             }
             FetchOutcome::Transport(error) => {
                 stats.transport_errors.fetch_add(1, Ordering::Relaxed);
-                tracing::warn!(%error, url = %config.url, "METAR fetch failed");
+                tracing::warn!(%error, %url, "METAR fetch failed");
                 false
             }
         };

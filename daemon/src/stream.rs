@@ -81,6 +81,8 @@ pub enum StoreCommand {
     Identity(IdentityRow),
     Metar(MetarRow),
     Event { time: f64, kind: String, detail: String },
+    /// The site the daemon runs with (its description as JSON), from `since`.
+    Site { since: f64, description: String },
     /// Predictions and live-accuracy scores of one predict tick.
     Predictions(Vec<PredictionRow>, Vec<ScoreRow>),
     /// Commit what is pending (sent about once a second).

@@ -22,7 +22,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use trajair_core::frame::{LatLon, RunwayFrame};
 use trajair_core::metar::{self, civil_from_days, days_from_civil, WindHistory, WindObservation};
-use trajair_core::resample::{FilterConfig, GapFill, Resampler, Sample, TrackPoint};
+use trajair_core::resample::{GapFill, Resampler, Sample, TrackPoint};
 use trajair_core::scene::{FrameClock, Placement, SceneRow, SceneSegmenter};
 
 #[derive(clap::Args)]
@@ -130,7 +130,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("--to ({}) must be after --from ({})", args.to, args.from);
     }
     let reader = Reader::open(&args.db, 1, "recorded data")?;
-    let frame = RunwayFrame::kbtp();
+    // The site the data was recorded at (the last one the database names; KBTP before sites
+    // were stored): its frame and TrajAir's filters relative to it.
+    let site = match reader.sites()?.pop() {
+        Some((_, d)) => crate::site::Site::build(&d)?,
+        None => crate::site::Site::kbtp(),
+    };
+    let frame = site.frame;
     let fixes = reader.fixes_between(from, to)?;
     let identities = reader.callsigns_before(to)?;
     let mut winds = WindLookup { reports: read_winds(&reader, &frame)?, previous: (0.0, 0.0) };
@@ -180,7 +186,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::write(&raw_path, csv)?;
 
     // Processed scenes, from the same fixes TrajAir would have read from that CSV.
-    let mut resampler: Resampler<256> = Resampler::new(frame, FilterConfig::default(), GapFill::default());
+    let mut resampler: Resampler<256> = Resampler::new(frame, site.filters, GapFill::default());
     let mut points: Vec<TrackPoint> = Vec::new();
     for f in &fixes {
         let altitude = f.alt_baro_ft.or(f.alt_geom_ft).map_or(f64::NAN, f64::from);

@@ -6,3 +6,4 @@ pub mod export;
 pub mod synth;
 pub mod replay;
 pub mod run;
+pub mod site;

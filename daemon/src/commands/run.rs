@@ -145,7 +145,7 @@ fn effective_config(args: &Args) -> anyhow::Result<Config> {
         config.store.max_bytes = max;
     }
     if let Some(url) = &args.metar_url {
-        config.metar.url = url.clone();
+        config.metar.url = Some(url.clone());
     }
     if let Some(interval) = args.metar_interval {
         config.metar.interval_s = interval;
@@ -197,12 +197,13 @@ fn effective_config(args: &Args) -> anyhow::Result<Config> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let config = effective_config(&args)?;
-    let window = config.validate()?;
+    let crate::config::Checked { window, site } = config.validate()?;
     // The model too is read and checked (size, magic, layout, CRC) before the database or
     // the device is touched, and by --check-config.
     let predictor = if config.serve.enabled { Some(daemon::load_predictor(&config.serve)?) } else { None };
     if args.check_config {
         println!("{config:#?}");
+        println!("site: {}", serde_json::to_string_pretty(&site.json())?);
         if let Some(p) = &predictor {
             println!("model: {} ({} samples per prediction)", p.id(), p.samples(config.serve.samples));
         }
@@ -220,7 +221,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("cannot start the async runtime")?;
-    runtime.block_on(daemon::run(daemon::Settings { config, window, clock, predictor }, shutdown_signal()))
+    runtime.block_on(daemon::run(daemon::Settings { config, window, site, clock, predictor }, shutdown_signal()))
 }
 
 /// SIGTERM (systemd's stop) or SIGINT (Ctrl-C).

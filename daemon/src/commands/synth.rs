@@ -5,7 +5,8 @@
 use crate::synth::{self, Format, Impairments};
 use anyhow::Context;
 use std::path::PathBuf;
-use trajair_core::frame::RunwayFrame;
+use crate::config::Config;
+use crate::site::Site;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -47,6 +48,13 @@ pub struct Args {
     /// terminated; repeatable (Beast and AVR only).
     #[arg(long = "acas-ra", value_name = "ID@SECOND")]
     pub acas_ra: Vec<synth::acas::RaEvent>,
+    /// Place the scene at this configuration's site: its runway-frame x/y are kept in that
+    /// site's frame, its altitudes are kept above that site's field (the scene's are KBTP's).
+    #[arg(long, short)]
+    pub config: Option<PathBuf>,
+    /// Mirror the scene across the runway (y negated): left-hand traffic becomes right-hand.
+    #[arg(long)]
+    pub mirror: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -56,8 +64,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(args.drop + args.repairable + args.unrepairable <= 1.0, "--drop + --repairable + --unrepairable exceed 1");
     anyhow::ensure!(args.epoch.is_finite() && args.epoch >= 0.0, "--epoch must be a non-negative number of seconds");
     let text = std::fs::read_to_string(&args.scene).with_context(|| format!("reading scene {}", args.scene.display()))?;
-    let rows = synth::read_scene(&text).map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;
+    let mut rows = synth::read_scene(&text).map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;
     anyhow::ensure!(!rows.is_empty(), "{}: no rows", args.scene.display());
+    let site = match &args.config {
+        Some(path) => Site::build(&Config::from_file(path)?.site.description())?,
+        None => Site::kbtp(),
+    };
+    let shift_km = (site.field_elevation_ft - crate::site::KBTP_FIELD_ELEVATION_FT) * trajair_core::frame::KM_PER_FT;
+    for r in &mut rows {
+        r.z_km += shift_km;
+        if args.mirror {
+            r.y_km = -r.y_km;
+        }
+    }
     let imp = Impairments {
         seed: args.seed,
         drop: args.drop,
@@ -66,7 +85,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         jitter_ms: args.jitter_ms,
         garbage: args.garbage,
     };
-    let s = synth::synthesise(&rows, args.format, &imp, args.epoch, &RunwayFrame::kbtp(), &args.acas_ra).map_err(|e| anyhow::anyhow!(e))?;
+    let s = synth::synthesise(&rows, args.format, &imp, args.epoch, &site.frame, &args.acas_ra).map_err(|e| anyhow::anyhow!(e))?;
     if args.format == Format::Gdl90 {
         // Cheap self-check of the container before it is written.
         synth::capture::parse(&s.bytes).map_err(|e| anyhow::anyhow!("internal: {e}"))?;

@@ -5,7 +5,8 @@
 //! - `/data/aircraft.json`, `/data/receiver.json`, `/data/stats.json`: the readsb /
 //!   dump1090-fa JSON contract that tar1090 and graphs1090 read (daemon.md sections 1.1-1.3),
 //!   so a stock tar1090 instance can point its `data/` at us.
-//! - `/api/snapshot` (everything the page draws), `/api/predictions` (latest best-of-N per
+//! - `/api/site` (the site: field, runways and their pattern sides, the frame), `/api/snapshot`
+//!   (everything else the page draws), `/api/predictions` (latest best-of-N per
 //!   aircraft, lat/lon/alt and runway frame), `/api/aircraft` (live aircraft with their 1 Hz
 //!   tracks), `/api/accuracy` (live ADE/FDE per hour and day), `/api/stream` (server-sent
 //!   events: one `snapshot` event per published snapshot).
@@ -49,21 +50,32 @@ pub const HEALTHY_SNAPSHOT_AGE_S: f64 = 5.0;
 /// What the HTTP server needs to know about the site and the daemon.
 #[derive(Debug, Clone)]
 pub struct SiteInfo {
+    /// The receiver, or the frame origin when it is not configured (`receiver.json`).
     pub receiver_lat: f64,
     pub receiver_lon: f64,
     pub version: String,
     /// Milliseconds between snapshots (tar1090 polls aircraft.json at this interval).
     pub refresh_ms: u64,
+    /// The site as the daemon sees it (`/api/site`, drawn by the page).
+    pub site: serde_json::Value,
+}
+
+impl SiteInfo {
+    pub fn of(site: &crate::site::Site) -> Self {
+        let r = site.receiver_or_origin();
+        SiteInfo {
+            receiver_lat: r.lat_deg,
+            receiver_lon: r.lon_deg,
+            version: format!("trajaird {}", env!("CARGO_PKG_VERSION")),
+            refresh_ms: 1000,
+            site: site.json(),
+        }
+    }
 }
 
 impl Default for SiteInfo {
     fn default() -> Self {
-        SiteInfo {
-            receiver_lat: crate::live::KBTP_RECEIVER_LAT,
-            receiver_lon: crate::live::KBTP_RECEIVER_LON,
-            version: format!("trajaird {}", env!("CARGO_PKG_VERSION")),
-            refresh_ms: 1000,
-        }
+        Self::of(&crate::site::Site::kbtp())
     }
 }
 
@@ -196,6 +208,9 @@ pub fn router(state: AppState, hosts: HostPolicy) -> Router {
         .route("/data/aircraft.json", get(aircraft_json))
         .route("/data/receiver.json", get(receiver_json))
         .route("/data/stats.json", get(stats_json))
+        .route("/api/site", get(api_site))
+        .route("/favicon.svg", get(favicon))
+        .route("/favicon.ico", get(favicon))
         .route("/api/snapshot", get(api_snapshot))
         .route("/api/predictions", get(api_predictions))
         .route("/api/aircraft", get(api_aircraft))
@@ -259,6 +274,13 @@ async fn receiver_json(State(s): State<AppState>) -> Response {
 async fn stats_json(State(s): State<AppState>) -> Response {
     let snap = s.snapshot();
     with_type(Json(s.stats.stats_json(unix_now(), &s.registry, &snap)), "application/json")
+}
+async fn api_site(State(s): State<AppState>) -> Response {
+    s.counters.requests.inc();
+    with_type(Json(&s.site.site), "application/json")
+}
+async fn favicon() -> Response {
+    with_type(include_str!("../../web/favicon.svg"), "image/svg+xml")
 }
 async fn api_snapshot(State(s): State<AppState>) -> Response {
     let snap = s.snapshot();

@@ -666,7 +666,7 @@ async fn browser_draws_known_aircraft_and_their_predicted_tracks() {
     use crate::predict::{model::Int8Predictor, LivePipeline, PredictConfig, WindReport};
     use trajair_core::frame::RunwayPoint;
     let now = unix_now().floor();
-    let mut p = LivePipeline::new(PredictConfig::default(), Box::new(Int8Predictor::default_model().unwrap()), crate::predict::PredictCounters::register(&crate::telemetry::Registry::new()));
+    let mut p = LivePipeline::new(PredictConfig::default(), Box::new(Int8Predictor::default_model().unwrap()), crate::predict::PredictCounters::register(&crate::telemetry::Registry::new()), crate::site::Site::kbtp());
     p.on_wind(WindReport { observed_unix: Some(now - 600.0), from_deg: Some(250.0), speed_kt: Some(9.0), variable: false, raw: "KBTP 151200Z 25009KT 10SM FEW050 04/M02 A3010".into() });
     // Three aircraft flying the runway 08 pattern legs for 40 s (1 Hz, runway frame).
     for k in 0..40i64 {

@@ -34,7 +34,8 @@ use crate::records::{FixRow, PredictionRow, ScoreRow};
 use crate::stream::{AircraftUpdate, LiveBatch};
 use crate::telemetry::{Counter, Gauge, Histogram, Registry};
 use trajair_core::model::MAX_AGENTS;
-use trajair_core::resample::{AgentHistories, FilterConfig, GapFill, Resampler, Sample, TrackPoint as Point1Hz};
+use crate::site::Site;
+use trajair_core::resample::{AgentHistories, GapFill, Resampler, Sample, TrackPoint as Point1Hz};
 use trajair_core::tracks::NON_ICAO_FLAG;
 
 /// Aircraft the live table, the resampler and the histories hold.
@@ -54,10 +55,22 @@ pub const MAX_CATCH_UP_TICKS: i64 = 300;
 /// TrajAir's gap filling (pandas `interpolate(limit=60)`), live and in `trajaird eval --db`.
 pub const GAP_FILL: GapFill = GapFill::PandasLimit(60);
 
-/// The resampler the live loop runs (TrajAir's filters and gap fill, KBTP runway frame);
-/// `trajaird eval --db` builds the same one to re-derive the windows offline.
-pub fn resampler() -> Box<Resampler<MAX_LIVE_AIRCRAFT>> {
-    Box::new(Resampler::new(RunwayFrame::kbtp(), FilterConfig::default(), GAP_FILL))
+/// The resampler the live loop runs (TrajAir's filters and gap fill in the site's runway
+/// frame); `trajaird eval --db` builds the same one to re-derive the windows offline.
+pub fn resampler(site: &Site) -> Box<Resampler<MAX_LIVE_AIRCRAFT>> {
+    Box::new(Resampler::new(site.frame, site.filters, GAP_FILL))
+}
+
+/// One scene through the predictor as the site's [`crate::site::ModelView`] shows it: inputs
+/// mapped to the world the model was trained in (KBTP's field elevation, left traffic),
+/// outputs mapped back into the site's frame. `eval --db` calls the same function.
+pub fn predict_in_site(predictor: &mut dyn Predictor, view: &crate::site::ModelView, agents: &[SceneAgent], samples: usize, seed: u64) -> Result<Vec<Vec<Track12>>, model::PredictError> {
+    let shown: Vec<SceneAgent> = agents
+        .iter()
+        .map(|a| SceneAgent { address: a.address, obs: a.obs.map(|p| view.to_model(p)), wind: view.wind_to_model(a.wind) })
+        .collect();
+    let out = predictor.predict(&shown, samples, seed)?;
+    Ok(out.into_iter().map(|sample| sample.into_iter().map(|t| t.map(|p| view.from_model(p))).collect()).collect())
 }
 
 /// A recorded fix as the resampler takes it (None without any altitude).
@@ -163,6 +176,7 @@ struct PendingScene {
 pub struct LivePipeline {
     config: PredictConfig,
     frame: RunwayFrame,
+    site: Site,
     /// The aircraft as the recorder's tracker last reported them.
     aircraft: HashMap<u32, AircraftUpdate>,
     resampler: Box<Resampler<MAX_LIVE_AIRCRAFT>>,
@@ -192,13 +206,15 @@ fn point_array(p: &RunwayPoint) -> [f64; 3] {
 }
 
 impl LivePipeline {
-    pub fn new(config: PredictConfig, predictor: Box<dyn Predictor>, counters: PredictCounters) -> Self {
-        let frame = RunwayFrame::kbtp();
+    pub fn new(config: PredictConfig, predictor: Box<dyn Predictor>, counters: PredictCounters, site: Site) -> Self {
+        let frame = site.frame;
+        let resampler = resampler(&site);
         LivePipeline {
             config,
             frame,
+            site,
             aircraft: HashMap::new(),
-            resampler: resampler(),
+            resampler,
             histories: Box::new(AgentHistories::new()),
             tracks: HashMap::new(),
             unserved: HashMap::new(),
@@ -246,7 +262,7 @@ impl LivePipeline {
 
     /// Back to empty state (a new input epoch): what `eval --db` does at a `stream_start`.
     fn reset(&mut self) {
-        self.resampler = resampler();
+        self.resampler = resampler(&self.site);
         *self.histories = AgentHistories::new();
         self.tracks.clear();
         self.unserved.clear();
@@ -407,7 +423,7 @@ impl LivePipeline {
                 .collect();
             let seed = scene_seed(self.config.seed, end, chunk_index);
             let started = Instant::now();
-            let result = self.predictor.predict(&agents, samples, seed);
+            let result = predict_in_site(self.predictor.as_mut(), &self.site.model_view, &agents, samples, seed);
             self.counters.inference_latency.observe_duration(started.elapsed());
             let predictions = match result {
                 Ok(p) => p,

@@ -55,7 +55,7 @@ fn run(p: &mut LivePipeline, traffic: &Traffic, until: i64, mut each: impl FnMut
 }
 
 fn pipeline(predictor: Box<dyn Predictor>) -> LivePipeline {
-    LivePipeline::new(PredictConfig { seed: 1234, ..PredictConfig::default() }, predictor, PredictCounters::register(&crate::telemetry::Registry::new()))
+    LivePipeline::new(PredictConfig { seed: 1234, ..PredictConfig::default() }, predictor, PredictCounters::register(&crate::telemetry::Registry::new()), crate::site::Site::kbtp())
 }
 
 #[test]

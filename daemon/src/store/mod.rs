@@ -182,6 +182,7 @@ struct Pending {
     identities: Vec<IdentityRow>,
     metar: Vec<MetarRow>,
     events: Vec<(f64, String, String)>,
+    sites: Vec<(f64, String)>,
     predictions: Vec<PredictionRow>,
     scores: Vec<ScoreRow>,
 }
@@ -193,6 +194,7 @@ impl Pending {
             + self.identities.len()
             + self.metar.len()
             + self.events.len()
+            + self.sites.len()
             + self.predictions.len()
             + self.scores.len()
     }
@@ -231,6 +233,7 @@ impl Writer {
                 StoreCommand::Event { time, kind, detail } => {
                     self.pending.events.push((time, kind, detail))
                 }
+                StoreCommand::Site { since, description } => self.pending.sites.push((since, description)),
                 StoreCommand::Tick => {
                     self.stats.ticks.fetch_add(1, Ordering::Relaxed);
                     self.commit();
@@ -448,6 +451,12 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
             tx.prepare_cached("INSERT INTO events (time, kind, detail) VALUES (?1, ?2, ?3)")?;
         for (time, kind, detail) in &batch.events {
             insert.execute(params![time, kind, detail])?;
+        }
+    }
+    {
+        let mut insert = tx.prepare_cached("INSERT INTO sites (since, description) VALUES (?1, ?2)")?;
+        for (since, description) in &batch.sites {
+            insert.execute(params![since, description])?;
         }
     }
     predictions::insert(&tx, &batch.predictions, &batch.scores)?;

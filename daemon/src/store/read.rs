@@ -18,6 +18,8 @@ pub enum ReadError {
     Version { path: String, found: u32, needed: u32, what: &'static str },
     #[error("{path}: {source}")]
     Query { path: String, source: rusqlite::Error },
+    #[error("{path}: a stored site cannot be read: {message}")]
+    Site { path: String, message: String },
 }
 
 /// A recorder database opened read-only, its schema version checked (`needed` or later).
@@ -145,6 +147,24 @@ impl Reader {
         let mut st = self.q(self.conn.prepare("SELECT t0, seed, ade_km, fde_km FROM prediction_scores WHERE model_id = ?1"))?;
         let rows = self.q(st.query_map([model_id], |r| Ok(((r.get::<_, f64>(0)? as i64, r.get::<_, i64>(1)? as u64), (r.get(2)?, r.get(3)?)))))?;
         self.q(rows.collect())
+    }
+
+    /// The sites the daemon ran with: (since, description), oldest first; none before
+    /// schema version 3 (those databases were all recorded at KBTP).
+    pub fn sites(&self) -> Result<Vec<(f64, crate::site::SiteDescription)>, ReadError> {
+        let version: u32 = self.q(self.conn.pragma_query_value(None, "user_version", |r| r.get(0)))?;
+        if version < 3 {
+            return Ok(Vec::new());
+        }
+        let mut st = self.q(self.conn.prepare("SELECT since, description FROM sites ORDER BY id"))?;
+        let rows = self.q(st.query_map([], |r| Ok((r.get::<_, f64>(0)?, r.get::<_, String>(1)?))))?;
+        let mut out = Vec::new();
+        for row in rows {
+            let (since, text) = self.q(row)?;
+            let d = serde_json::from_str(&text).map_err(|e| ReadError::Site { path: self.path.clone(), message: e.to_string() })?;
+            out.push((since, d));
+        }
+        Ok(out)
     }
 
     /// The times of the live loop's fresh starts (`stream_start` events, written by the

@@ -112,6 +112,16 @@ Migration {
     // Issue 7's tables live with their writer code in `store::predictions`.
     description: super::predictions::MIGRATION_DESCRIPTION,
     sql: super::predictions::MIGRATION_SQL,
+},
+Migration {
+    description: "sites: where the daemon ran (the validated [site], as JSON), from when",
+    sql: r#"
+CREATE TABLE sites (
+    id INTEGER PRIMARY KEY,
+    since REAL NOT NULL,            -- UTC Unix seconds the daemon started with it
+    description TEXT NOT NULL       -- site::SiteDescription as JSON: airport, elevation, receiver, runways
+);
+"#,
 }];
 
 /// Schema version this build writes.

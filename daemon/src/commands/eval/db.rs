@@ -31,6 +31,7 @@ use trajair_core::protocol::{OBSERVED_POINTS as OBS_LEN, PREDICTED_POINTS as PRE
 use crate::predict::{self, accuracy::best_of_n};
 use crate::records::FixRow;
 use crate::store::predictions::encode_points;
+use crate::site::{ModelView, Site};
 use crate::store::read::Reader;
 
 const PRED_STEP_S: i64 = trajair_core::protocol::PREDICTION_STEP_S as i64;
@@ -124,6 +125,9 @@ struct Epoch {
     /// The `stream_start` time (event time of its first item); scenes the live loop
     /// predicted at a tick after it belong to it.
     start: f64,
+    /// The site the daemon ran with (the `sites` row in force at the start; KBTP when the
+    /// database has none).
+    site: Site,
     tracks: HashMap<u32, Track>,
 }
 
@@ -131,7 +135,8 @@ struct Epoch {
 /// schedule. A tick acts once the stream has passed it: the ticks up to a fix's stamp come
 /// before the fix, as in the live loop, which runs them before each batch (event time). An
 /// epoch ends where the next starts (the live loop resets then), the last runs on.
-fn epochs(fixes: &[FixRow], starts: &[f64]) -> Vec<Epoch> {
+fn epochs(fixes: &[FixRow], starts: &[f64], sites: &[(f64, Site)]) -> Vec<Epoch> {
+    let site_at = |t: f64| sites.iter().rev().find(|(since, _)| *since <= t).or(sites.first()).map(|(_, s)| s.clone()).unwrap_or_else(Site::kbtp);
     let mut out: Vec<Epoch> = Vec::new();
     let mut begin = 0usize;
     let bounds: Vec<f64> = starts.iter().copied().filter(|s| s.is_finite()).collect();
@@ -145,7 +150,8 @@ fn epochs(fixes: &[FixRow], starts: &[f64]) -> Vec<Epoch> {
         }
         let end_time = bounds.get(k).copied().unwrap_or(f64::INFINITY);
         let end = begin + fixes[begin..].iter().take_while(|f| f.time < end_time).count();
-        out.push(Epoch { start: epoch_start, tracks: epoch_tracks(&fixes[begin..end], end_time) });
+        let site = site_at(epoch_start);
+        out.push(Epoch { start: epoch_start, tracks: epoch_tracks(&fixes[begin..end], end_time, &site), site });
         if end_time == f64::INFINITY {
             break;
         }
@@ -157,8 +163,8 @@ fn epochs(fixes: &[FixRow], starts: &[f64]) -> Vec<Epoch> {
 
 /// One epoch's tracks, noting when the live loop had each point (its tick, or the fix that
 /// closed its second), up to `end` (event time of the next epoch's start).
-fn epoch_tracks(fixes: &[FixRow], end: f64) -> HashMap<u32, Track> {
-    let mut resampler = predict::resampler();
+fn epoch_tracks(fixes: &[FixRow], end: f64, site: &Site) -> HashMap<u32, Track> {
+    let mut resampler = predict::resampler(site);
     let mut out: HashMap<u32, Track> = HashMap::new();
     let mut keep = |p: trajair_core::resample::TrackPoint, at: f64| {
         out.entry(p.address).or_default().insert(p.second, Known { point: [p.point.x_km, p.point.y_km, p.point.z_km], at });
@@ -207,14 +213,18 @@ fn truth(track: &Track, t0: i64) -> Option<[[f64; 3]; PRED_POINTS]> {
 }
 
 /// `[sample][agent]` predictions of one scene through eval's loop ([`super::sample_scene`]).
-fn predict_scene(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, obs: &[[[f64; 3]; OBS_LEN]], wind: [f64; 2], samples: usize, seed: u64) -> anyhow::Result<Vec<Vec<[[f64; 3]; PRED_POINTS]>>> {
+/// The site's model view is applied as the live loop applies it (`predict::predict_in_site`).
+#[allow(clippy::too_many_arguments)]
+fn predict_scene(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, obs: &[[[f64; 3]; OBS_LEN]], wind: [f64; 2], samples: usize, seed: u64, view: &ModelView) -> anyhow::Result<Vec<Vec<[[f64; 3]; PRED_POINTS]>>> {
     let inputs: Vec<AgentInput> = obs
         .iter()
         .map(|o| {
             let mut i = AgentInput::default();
-            i.obs[..OBS_LEN].copy_from_slice(o);
+            for (slot, p) in i.obs[..OBS_LEN].iter_mut().zip(o) {
+                *slot = view.to_model(*p);
+            }
             for w in i.wind[..OBS_LEN].iter_mut() {
-                *w = wind;
+                *w = view.wind_to_model(wind);
             }
             i
         })
@@ -227,7 +237,9 @@ fn predict_scene(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, obs: &[[[
                 .iter()
                 .map(|p| {
                     let mut t = [[0.0; 3]; PRED_POINTS];
-                    t.copy_from_slice(&p.points[..PRED_POINTS]);
+                    for (slot, q) in t.iter_mut().zip(&p.points[..PRED_POINTS]) {
+                        *slot = view.from_model(*q);
+                    }
                     t
                 })
                 .collect()
@@ -274,7 +286,13 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         bail!("{}: no predictions by model {model_id:?} (see `SELECT DISTINCT model_id FROM predictions`)", db.display());
     }
     let live_scores = reader.scores(model_id)?;
-    let epochs = epochs(&fixes, &reader.stream_starts()?);
+    let sites: Vec<(f64, Site)> = reader
+        .sites()?
+        .into_iter()
+        .map(|(since, d)| Site::build(&d).map(|s| (since, s)))
+        .collect::<Result<_, _>>()
+        .map_err(|e| anyhow::anyhow!("{}: a stored site does not build: {e}", db.display()))?;
+    let epochs = epochs(&fixes, &reader.stream_starts()?, &sites);
     tracing::info!(fixes = fixes.len(), epochs = epochs.len(), scenes = scenes.len(), "recomputing the live scenes");
     let mut scratch: Box<Scratch<MAX_AGENTS>> = Box::new(Scratch::new());
     let mut agreement = Agreement::default();
@@ -302,7 +320,8 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         if obs.len() > MAX_AGENTS {
             bail!("scene at {} has {} agents, more than the core's {MAX_AGENTS}", scene.t0, obs.len());
         }
-        let predictions = predict_scene(model, &mut scratch, &obs, scene.wind, scene.samples, scene.seed)?;
+        let view = epoch.map_or(ModelView::IDENTITY, |e| e.site.model_view);
+        let predictions = predict_scene(model, &mut scratch, &obs, scene.wind, scene.samples, scene.seed, &view)?;
         for (a, row) in scene.rows.iter().enumerate() {
             let per_sample: Vec<[[f64; 3]; PRED_POINTS]> = predictions.iter().map(|s| s[a]).collect();
             let offline = encode_points(&per_sample);
@@ -383,7 +402,7 @@ mod tests {
     fn the_last_fix_second_is_closed_whatever_its_phase() {
         for phase in [0.0, 0.001, 0.01, 0.049, 0.05, 0.5, 0.999] {
             let fixes: Vec<FixRow> = (0..20).map(|k| fix(0xABCDEF, 1_797_493_300.0 + k as f64 + phase, 60.0 * k as f64)).collect();
-            let e = epochs(&fixes, &[]);
+            let e = epochs(&fixes, &[], &[]);
             assert_eq!(e.len(), 1);
             let track = &e[0].tracks[&0xABCDEF];
             assert_eq!(track.keys().copied().collect::<Vec<_>>(), (1_797_493_300..1_797_493_320).collect::<Vec<_>>(), "phase {phase}");
@@ -397,13 +416,13 @@ mod tests {
         let t0 = 1_797_493_300.0;
         let mut fixes: Vec<FixRow> = (0..10).map(|k| fix(1, t0 + k as f64 + 0.3, 60.0 * k as f64)).collect();
         fixes.extend((20..30).map(|k| fix(1, t0 + k as f64 + 0.3, 60.0 * k as f64)));
-        let e = epochs(&fixes, &[t0 + 0.3, t0 + 20.3]);
+        let e = epochs(&fixes, &[t0 + 0.3, t0 + 20.3], &[]);
         assert_eq!(e.len(), 2);
         assert_eq!(e[0].tracks[&1].len(), 10);
         assert_eq!(e[1].tracks[&1].len(), 10, "no gap fill across the restart");
         assert_eq!(e[1].tracks[&1].keys().next(), Some(&(t0 as i64 + 20)));
         // Without the events (an old database): one epoch, the 10 s gap filled.
-        let one = epochs(&fixes, &[]);
+        let one = epochs(&fixes, &[], &[]);
         assert_eq!(one.len(), 1);
         assert_eq!(one[0].tracks[&1].len(), 30);
     }
