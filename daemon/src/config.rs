@@ -526,7 +526,11 @@ mod tests {
     fn the_shipped_example_config_is_valid() {
         let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/trajaird.toml"));
         let c = Config::from_file(path).unwrap();
-        c.validate().unwrap();
+        let checked = c.validate().unwrap();
+        // It writes KBTP out in full: the same site, so the same frame, as the built-in one.
+        assert_eq!(c.site.description(), SiteDescription::kbtp());
+        assert_eq!(checked.site.frame.affine(), Site::kbtp().frame.affine());
+        assert_eq!(c.metar_url(), Config::default().metar_url());
     }
 
     #[test]
