@@ -7,13 +7,18 @@
 //!
 //! Disk-full behaviour: a batch that fails with `SQLITE_FULL` is rolled back and its rows
 //! are counted in `rows_dropped_full`; the writer says so (log + `disk_full` flag in the
-//! status), keeps accepting and retrying, and logs an `events` row once space returns.
+//! status), keeps accepting and retrying, and logs an `events` row once space returns: once
+//! commits have gone through for [`FULL_RECOVERY`] after the last refusal (a small batch
+//! fits in the free pages of a full file, so one success would make the flag flap).
 //! What was committed before stays committed. A size cap (`max_bytes`, SQLite's
 //! `max_page_count`) makes "full" happen at a chosen size, which is also how CI tests it.
 //! Retention: rows older than `retention_days` are deleted once an hour.
 pub mod predictions;
 pub mod read;
 pub mod schema;
+
+/// How long commits must succeed after the last `SQLITE_FULL` before the store is back.
+pub const FULL_RECOVERY: Duration = Duration::from_secs(60);
 
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -159,6 +164,7 @@ pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters)
         pending: Pending::default(),
         last_retention: None,
         full_since: None,
+        last_full_failure: None,
         dropped_at_full_start: 0,
     };
     let thread = std::thread::Builder::new()
@@ -207,6 +213,8 @@ struct Writer {
     pending: Pending,
     last_retention: Option<Instant>,
     full_since: Option<f64>,
+    /// The last commit refused as full (monotonic): recovery waits [`FULL_RECOVERY`] after it.
+    last_full_failure: Option<Instant>,
     dropped_at_full_start: u64,
 }
 
@@ -289,8 +297,15 @@ impl Writer {
                 if secs > s.max_commit_s.get() {
                     s.max_commit_s.set(secs);
                 }
-                if let Some(since) = self.full_since.take() {
-                    self.recovered_from_full(since);
+                // A small batch can fit in the pages a full database still has free, so
+                // one success says little: the store is back once commits have gone
+                // through for FULL_RECOVERY since the last refusal (no flapping flag).
+                let settled = self.last_full_failure.is_some_and(|t| t.elapsed() >= FULL_RECOVERY);
+                if settled {
+                    if let Some(since) = self.full_since.take() {
+                        self.last_full_failure = None;
+                        self.recovered_from_full(since);
+                    }
                 }
             }
             Err(error) => {
@@ -301,6 +316,7 @@ impl Writer {
                     Ordering::Relaxed,
                 );
                 if is_full(&error) {
+                    self.last_full_failure = Some(Instant::now());
                     if self.full_since.is_none() {
                         self.full_since = Some(now_unix());
                         self.dropped_at_full_start =
