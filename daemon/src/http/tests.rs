@@ -84,6 +84,15 @@ async fn start(snapshot: Snapshot) -> Server {
 }
 
 async fn start_with(snapshot: Snapshot, hosts: HostPolicy, limits: connections::Limits) -> Server {
+    start_serving(snapshot, hosts, limits, SiteInfo::default()).await
+}
+
+/// A server for another field than KBTP (its `/api/site` is `site`'s).
+async fn start_with_site(snapshot: Snapshot, site: &crate::site::Site) -> Server {
+    start_serving(snapshot, HostPolicy::default(), connections::Limits::default(), SiteInfo::of(site)).await
+}
+
+async fn start_serving(snapshot: Snapshot, hosts: HostPolicy, limits: connections::Limits, site: SiteInfo) -> Server {
     let (publisher, rx) = channel(snapshot.now);
     publisher.publish(snapshot);
     let registry = crate::telemetry::Registry::new();
@@ -92,7 +101,7 @@ async fn start_with(snapshot: Snapshot, hosts: HostPolicy, limits: connections::
         crate::store::StoreCounters::register(&registry),
         crate::predict::PredictCounters::register(&registry),
     );
-    let state = AppState::new(rx, registry.clone(), SiteInfo::default());
+    let state = AppState::new(rx, registry.clone(), site);
     let http = state.counters.clone();
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
@@ -597,6 +606,10 @@ async fn the_page_and_its_assets_are_served_from_the_binary() {
     assert_eq!(status, 200);
     assert!(head.contains("text/html"));
     assert!(body.contains("app.js"), "page loads its script");
+    assert!(body.contains(r#"<link rel="icon" href="favicon.svg" type="image/svg+xml">"#), "page names its icon");
+    let (status, head, svg) = http_get(server.addr, "/favicon.svg").await;
+    assert_eq!(status, 200);
+    assert!(head.contains("image/svg+xml") && svg.starts_with("<svg"), "{head}");
     assert!(!body.contains("http://") && !body.contains("https://"), "no CDN: the page works offline");
     let (status, head, js) = http_get(server.addr, "/app.js").await;
     assert_eq!(status, 200);
@@ -607,8 +620,8 @@ async fn the_page_and_its_assets_are_served_from_the_binary() {
 }
 
 /// Headless Chromium (Debian's package, installed by .ci/install.d/50-chromium.sh) with the
-/// flags that keep it offline and quiet.
-pub(crate) fn chromium_command() -> Option<std::process::Command> {
+/// flags that keep it offline and quiet, its window `size` (CSS px) wide and high.
+pub(crate) fn chromium_command(size: (u32, u32)) -> Option<std::process::Command> {
     let exe = ["chromium", "chromium-browser"].into_iter().find(|c| {
         std::process::Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success())
     })?;
@@ -624,10 +637,10 @@ pub(crate) fn chromium_command() -> Option<std::process::Command> {
         "--disable-component-update",
         "--disable-sync",
         "--hide-scrollbars",
-        "--window-size=1400,900",
         // Let the page's fetch and first draws run before the DOM is dumped.
         "--virtual-time-budget=4000",
     ]);
+    cmd.arg(format!("--window-size={},{}", size.0, size.1));
     cmd.arg(format!("--user-data-dir={}", profile.display()));
     Some(cmd)
 }
@@ -638,13 +651,18 @@ pub(crate) fn artifact_dir() -> std::path::PathBuf {
     dir
 }
 
+/// A desktop browser window (CSS px).
+pub(crate) const DESKTOP: (u32, u32) = (1400, 900);
+/// A phone held upright (CSS px, an iPhone 12-15's viewport).
+pub(crate) const PHONE: (u32, u32) = (390, 844);
+
 /// Runs chromium on `url` in a blocking thread: returns the dumped DOM and writes the
 /// screenshot to `png`.
 pub(crate) async fn load_page(url: String, png: std::path::PathBuf) -> String {
     tokio::task::spawn_blocking(move || {
-        let out = chromium_command().expect("chromium").arg("--dump-dom").arg(&url).output().unwrap();
+        let out = chromium_command(DESKTOP).expect("chromium").arg("--dump-dom").arg(&url).output().unwrap();
         assert!(out.status.success(), "chromium --dump-dom: {}", String::from_utf8_lossy(&out.stderr));
-        let shot = chromium_command().expect("chromium").arg(format!("--screenshot={}", png.display())).arg(&url).output().unwrap();
+        let shot = chromium_command(DESKTOP).expect("chromium").arg(format!("--screenshot={}", png.display())).arg(&url).output().unwrap();
         assert!(shot.status.success(), "chromium --screenshot: {}", String::from_utf8_lossy(&shot.stderr));
         String::from_utf8(out.stdout).unwrap()
     })
@@ -652,10 +670,172 @@ pub(crate) async fn load_page(url: String, png: std::path::PathBuf) -> String {
     .unwrap()
 }
 
+/// Headless Chromium driven over the DevTools protocol on a pipe (`--remote-debugging-pipe`:
+/// requests on its fd 3, answers and events on its fd 4, each a JSON text ended by a NUL).
+/// Needed for a phone: `--dump-dom` lays the page out in a window at least 500 px wide
+/// whatever `--window-size` says, while an emulated viewport is exactly the phone's.
+struct DevTools {
+    child: std::process::Child,
+    requests: std::process::ChildStdin,
+    answers: std::sync::mpsc::Receiver<Value>,
+    next_id: u64,
+}
+
+impl DevTools {
+    fn launch() -> DevTools {
+        use std::process::{Command, Stdio};
+        let chromium = chromium_command(DESKTOP).expect("chromium");
+        let args = chromium.get_args().filter(|a| !a.to_string_lossy().starts_with("--virtual-time-budget"));
+        // sh hands our stdin/stdout to chromium as fds 3 and 4.
+        let mut child = Command::new("sh")
+            .arg("-c")
+            .arg(r#"exec "$@" 3<&0 4>&1 </dev/null >/dev/null"#)
+            .arg("sh")
+            .arg(chromium.get_program())
+            .args(args)
+            .arg("--remote-debugging-pipe")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("chromium --remote-debugging-pipe");
+        let requests = child.stdin.take().unwrap();
+        let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
+        let (tx, answers) = std::sync::mpsc::channel();
+        std::thread::spawn(move || loop {
+            let mut message = Vec::new();
+            match std::io::BufRead::read_until(&mut out, 0, &mut message) {
+                Ok(0) | Err(_) => return,
+                Ok(_) => {
+                    if message.last() == Some(&0) {
+                        message.pop();
+                    }
+                    if let Ok(v) = serde_json::from_slice::<Value>(&message) {
+                        if tx.send(v).is_err() {
+                            return;
+                        }
+                    }
+                }
+            }
+        });
+        DevTools { child, requests, answers, next_id: 0 }
+    }
+
+    /// One command (in `session`, or to the browser); its result.
+    fn call(&mut self, session: Option<&str>, method: &str, params: Value) -> Value {
+        self.try_call(session, method, params).unwrap_or_else(|e| panic!("{method}: {e}"))
+    }
+
+    /// One command; its result or the protocol's error.
+    fn try_call(&mut self, session: Option<&str>, method: &str, params: Value) -> Result<Value, Value> {
+        use std::io::Write;
+        self.next_id += 1;
+        let id = self.next_id;
+        let mut message = serde_json::json!({ "id": id, "method": method, "params": params });
+        if let Some(s) = session {
+            message["sessionId"] = s.into();
+        }
+        let mut bytes = serde_json::to_vec(&message).unwrap();
+        bytes.push(0);
+        self.requests.write_all(&bytes).and_then(|_| self.requests.flush()).expect("write to chromium");
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            let v = self.answers.recv_timeout(left).unwrap_or_else(|e| panic!("{method}: no answer from chromium ({e})"));
+            if v["id"] == id {
+                return match v.get("error") {
+                    Some(e) => Err(e.clone()),
+                    None => Ok(v["result"].clone()),
+                };
+            }
+        }
+    }
+}
+
+impl Drop for DevTools {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Standard base64 (DevTools' screenshots).
+fn base64_decode(text: &str) -> Vec<u8> {
+    let value = |c: u8| -> u32 {
+        match c {
+            b'A'..=b'Z' => (c - b'A') as u32,
+            b'a'..=b'z' => (c - b'a') as u32 + 26,
+            b'0'..=b'9' => (c - b'0') as u32 + 52,
+            b'+' => 62,
+            b'/' => 63,
+            _ => panic!("not base64: {c:?}"),
+        }
+    };
+    let digits: Vec<u8> = text.bytes().filter(|c| !c.is_ascii_whitespace() && *c != b'=').collect();
+    let mut out = Vec::with_capacity(digits.len() * 3 / 4);
+    for chunk in digits.chunks(4) {
+        let bits = chunk.iter().enumerate().fold(0u32, |acc, (i, &c)| acc | value(c) << (18 - 6 * i));
+        for k in 0..chunk.len() * 6 / 8 {
+            out.push((bits >> (16 - 8 * k)) as u8);
+        }
+    }
+    out
+}
+
+#[test]
+fn base64_decodes_padded_and_unpadded_text() {
+    assert_eq!(base64_decode("aGVsbG8="), b"hello");
+    assert_eq!(base64_decode("aGVsbG8hIQ=="), b"hello!!");
+    assert_eq!(base64_decode("aGVs\nbG8h"), b"hello!");
+    assert_eq!(base64_decode("iVBORw0KGgo="), b"\x89PNG\r\n\x1a\n");
+}
+
+/// The page at `url` in a viewport of `size` CSS px and `scale` device pixels per CSS px,
+/// once it has drawn a snapshot: its DOM (serialised like `--dump-dom`), and its screenshot
+/// written to `png`.
+pub(crate) async fn load_page_emulated(url: String, png: std::path::PathBuf, size: (u32, u32), scale: f64) -> String {
+    tokio::task::spawn_blocking(move || {
+        let mut dt = DevTools::launch();
+        let target = dt.call(None, "Target.createTarget", serde_json::json!({ "url": "about:blank" }));
+        let attached = dt.call(None, "Target.attachToTarget", serde_json::json!({ "targetId": target["targetId"], "flatten": true }));
+        let session = attached["sessionId"].as_str().expect("session").to_string();
+        let s = Some(session.as_str());
+        dt.call(s, "Emulation.setDeviceMetricsOverride", serde_json::json!({ "width": size.0, "height": size.1, "deviceScaleFactor": scale, "mobile": false }));
+        dt.call(s, "Page.enable", serde_json::json!({}));
+        dt.call(s, "Page.navigate", serde_json::json!({ "url": url }));
+        // (An evaluation while the navigation replaces the document may fail: not ready yet.)
+        let eval = |dt: &mut DevTools, expression: &str| -> Value {
+            dt.try_call(s, "Runtime.evaluate", serde_json::json!({ "expression": expression, "returnByValue": true })).map(|r| r["result"]["value"].clone()).unwrap_or(Value::Null)
+        };
+        let started = std::time::Instant::now();
+        loop {
+            let ready = eval(&mut dt, "!!document.body && document.body.dataset.siteLoaded === '1' && document.body.dataset.updated !== '0'");
+            if ready == Value::Bool(true) {
+                break;
+            }
+            assert!(started.elapsed() < Duration::from_secs(20), "the page drew nothing within 20 s");
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        let dom = eval(&mut dt, "document.documentElement.outerHTML").as_str().expect("the page's outerHTML").to_string();
+        let shot = dt.call(s, "Page.captureScreenshot", serde_json::json!({ "format": "png" }));
+        std::fs::write(&png, base64_decode(shot["data"].as_str().expect("screenshot data"))).unwrap();
+        dt.call(None, "Browser.close", serde_json::json!({}));
+        dom
+    })
+    .await
+    .unwrap()
+}
+
 pub(crate) fn dom_count(dom: &str, attribute: &str) -> u64 {
-    let key = format!("{attribute}=\"");
+    let v = dom_attr(dom, attribute);
+    v.parse().unwrap_or_else(|_| panic!("{attribute}={v:?} is not a count"))
+}
+
+/// The value of the first `attribute="..."` in the dumped DOM.
+pub(crate) fn dom_attr<'a>(dom: &'a str, attribute: &str) -> &'a str {
+    let key = format!(" {attribute}=\"");
     let at = dom.find(&key).unwrap_or_else(|| panic!("{attribute} not in the DOM"));
-    dom[at + key.len()..].split('"').next().unwrap().parse().unwrap()
+    dom[at + key.len()..].split('"').next().unwrap()
 }
 
 /// The page, served by the daemon's HTTP server from a snapshot the predict loop built for
@@ -718,4 +898,197 @@ async fn browser_draws_known_aircraft_and_their_predicted_tracks() {
     let dom = load_page(format!("http://{}/", server.addr), png).await;
     assert_eq!(dom_count(&dom, "data-degraded"), 1, "{dom}");
     assert!(dom.contains("Degraded: store full") && dom.contains("input lost"), "banner text: {dom}");
+}
+
+/// A label on the page's map, from its hidden list (`#map-labels`): text, box (x, y, w, h)
+/// and font size, CSS px.
+#[derive(Debug)]
+struct MapLabel {
+    text: String,
+    x: f64,
+    y: f64,
+    w: f64,
+    h: f64,
+    font_px: f64,
+}
+
+/// The value of attribute `name` in the inside of a start tag.
+fn tag_attr<'a>(tag: &'a str, name: &str) -> &'a str {
+    tag.split(&format!(" {name}=\"")).nth(1).and_then(|v| v.split('"').next()).unwrap_or_else(|| panic!("{name} in <li {tag}>"))
+}
+
+fn map_labels(dom: &str) -> Vec<MapLabel> {
+    let list = dom.split(r#"id="map-labels""#).nth(1).expect("#map-labels in the DOM");
+    let list = &list[..list.find("</ul>").expect("</ul>")];
+    list.split("<li")
+        .skip(1)
+        .map(|item| {
+            let (tag, rest) = item.split_once('>').unwrap();
+            let b: Vec<f64> = tag_attr(tag, "data-box").split(' ').map(|v| v.parse().unwrap()).collect();
+            let text = rest.split("</li>").next().unwrap().replace("&lt;", "<").replace("&gt;", ">").replace("&amp;", "&");
+            MapLabel { text, x: b[0], y: b[1], w: b[2], h: b[3], font_px: tag_attr(tag, "data-font-css-px").parse().unwrap() }
+        })
+        .collect()
+}
+
+/// A second field, not KBTP: another latitude and longitude, field elevation 4,600 ft, two
+/// crossing runways (14/32, the frame runway, about 150 degrees true, and 08/26 about 90),
+/// runway 14 with right-hand traffic (the others left), the receiver south-west of the
+/// crossing.
+fn second_field() -> crate::site::Site {
+    use crate::site::{PatternSide, RunwayEnd, SiteDescription};
+    use trajair_core::frame::{geodesic_direct, LatLon};
+    let centre = LatLon::new(46.52, -110.92);
+    let at = |from: LatLon, azimuth: f64, m: f64| geodesic_direct(from, azimuth, m).unwrap();
+    let cross = at(centre, 45.0, 300.0);
+    let receiver = at(centre, 240.0, 400.0);
+    let end = |ident: &str, p: LatLon, elevation_ft: f64, pattern| RunwayEnd { ident: ident.into(), lat: p.lat_deg, lon: p.lon_deg, elevation_ft, pattern };
+    crate::site::Site::build(&SiteDescription {
+        airport: "KTST".into(),
+        field_elevation_ft: 4600.0,
+        receiver_lat: Some(receiver.lat_deg),
+        receiver_lon: Some(receiver.lon_deg),
+        frame_runway: "14".into(),
+        runway: vec![
+            end("14", at(centre, 330.0, 900.0), 4610.0, PatternSide::Right),
+            end("32", at(centre, 150.0, 900.0), 4590.0, PatternSide::Left),
+            end("08", at(cross, 270.0, 600.0), 4600.0, PatternSide::Left),
+            end("26", at(cross, 90.0, 600.0), 4600.0, PatternSide::Left),
+        ],
+    })
+    .unwrap()
+}
+
+/// The page at a second field, on a desktop and on a phone: it names the field, draws and
+/// labels every runway end, says which pattern sides are configured, places every label
+/// without overlap (two aircraft a few metres apart at the runway 14 threshold and one at
+/// the receiver included) and keeps the map text at least 11 CSS px on the phone.
+#[tokio::test]
+#[ignore = "needs chromium (tests/ci.d/50-browser.sh runs it)"]
+async fn browser_draws_a_second_field_with_labels_apart_on_desktop_and_phone() {
+    use crate::predict::{model::Int8Predictor, LivePipeline, PredictConfig, WindReport};
+    use trajair_core::frame::{LatLon, RunwayPoint, KM_PER_FT};
+    let site = second_field();
+    assert!(!site.model_view.mirror, "mixed pattern sides are not mirrored");
+    let now = unix_now().floor();
+    let mut p = LivePipeline::new(PredictConfig::default(), Box::new(Int8Predictor::default_model().unwrap()), crate::predict::PredictCounters::register(&crate::telemetry::Registry::new()), site.clone());
+    p.on_wind(WindReport { observed_unix: Some(now - 600.0), from_deg: Some(320.0), speed_kt: Some(12.0), variable: false, raw: "KTST 151200Z 32012KT 10SM SCT080 12/M01 A3002".into() });
+    let pattern_km = (4600.0 + 1000.0) * KM_PER_FT;
+    // Landing on 14 flies +x; its right-hand downwind is at -y, flown towards -x.
+    for k in 0..40i64 {
+        let s = now as i64 - 40 + k;
+        let t = k as f64;
+        p.on_track_point(0xC0FFE1, s, RunwayPoint { x_km: 2.6 - 0.05 * t, y_km: -1.389, z_km: pattern_km }); // 14 downwind (right)
+        p.on_track_point(0xC0FFE2, s, RunwayPoint { x_km: 4.2 - 0.05 * t, y_km: 0.0, z_km: pattern_km - 0.004 * t }); // final for 32
+        p.on_track_point(0xC0FFE3, s, RunwayPoint { x_km: -0.2 - 0.03 * t, y_km: 1.5, z_km: pattern_km + 0.2 }); // overflying
+        p.tick(s as f64 + 1.05);
+    }
+    let mut snap = p.snapshot(now + 0.05, std::time::Instant::now());
+    assert_eq!(snap.predictions.len(), 3);
+    let field_km = 4600.0 * KM_PER_FT;
+    let receiver = site.frame.to_runway(site.receiver.unwrap(), 4600.0).unwrap();
+    /// An aircraft on the map: runway frame km, on the ground or not, seen `seen` s ago.
+    struct Shown {
+        hex: u32,
+        flight: Option<&'static str>,
+        at: [f64; 3],
+        ground: bool,
+        seen: f64,
+    }
+    let mut aircraft = vec![
+        Shown { hex: 0xA00001, flight: Some("N4PK"), at: [-0.03, 0.02, field_km], ground: true, seen: 1.0 }, // parked at the 14 threshold
+        Shown { hex: 0xA00002, flight: Some("N5TX"), at: [0.01, -0.02, field_km], ground: true, seen: 0.5 }, // taxiing onto 14, 40 m away
+        Shown { hex: 0xA00003, flight: None, at: [receiver.x_km, receiver.y_km, field_km], ground: true, seen: 2.0 }, // parked at the receiver
+        Shown { hex: 0xA00004, flight: Some("N9ST"), at: [-3.1, 2.4, pattern_km + 0.5], ground: false, seen: 40.0 }, // stale
+    ];
+    for (hex, flight) in [(0xC0FFE1u32, "N1DW"), (0xC0FFE2, "N2FN"), (0xC0FFE3, "N3OV")] {
+        let track = snap.tracks.iter().find(|t| t.hex == format!("{hex:06x}")).unwrap();
+        let last = track.points.last().unwrap();
+        aircraft.push(Shown { hex, flight: Some(flight), at: [last.x_km, last.y_km, last.z_km], ground: false, seen: 0.5 });
+    }
+    for &Shown { hex, flight, at: [x, y, z], ground, seen } in &aircraft {
+        let mut a = crate::live::tests::test_aircraft(hex);
+        a.flight = flight.map(String::from);
+        a.alt_baro = Some(if ground { AltBaro::Ground } else { AltBaro::Feet((z / KM_PER_FT).round() as i32) });
+        a.gs = Some(if ground { 0.0 } else { 90.0 });
+        let LatLon { lat_deg, lon_deg } = site.frame.to_lat_lon(x, y).unwrap();
+        (a.lat, a.lon) = (Some(lat_deg), Some(lon_deg));
+        a.last_seen_unix = now - seen;
+        a.last_pos_unix = Some(now - seen);
+        a.messages = 120;
+        a.runway_km = Some([x, y, z]);
+        snap.aircraft.push(a);
+    }
+    let n_aircraft = aircraft.len() as u64;
+    let samples = snap.samples_per_prediction as u64;
+    let server = start_with_site(snap, &site).await;
+    let api = get_json(server.addr, "/api/site").await;
+    assert_eq!(api["airport"], "KTST");
+    // What the page was given, kept beside the screenshots (to reproduce a drawing).
+    let served = serde_json::json!({ "site": api, "snapshot": get_json(server.addr, "/api/snapshot").await });
+    std::fs::write(artifact_dir().join("page-site.json"), serde_json::to_string_pretty(&served).unwrap()).unwrap();
+    let idents = ["14", "32", "08", "26"];
+    // A phone's screen has 3 device pixels per CSS px; the text must stay as large.
+    for (size, scale, name) in [(DESKTOP, 1.0, "desktop"), (PHONE, 1.0, "phone"), (PHONE, 3.0, "phone-3x")] {
+        let png = artifact_dir().join(format!("page-site-{name}.png"));
+        let _ = std::fs::remove_file(&png);
+        let dom = load_page_emulated(format!("http://{}/", server.addr), png.clone(), size, scale).await;
+        let ctx = format!("{name} ({}x{} CSS px, {scale} device px each)", size.0, size.1);
+        assert_eq!(dom_count(&dom, "data-site-loaded"), 1, "{ctx}: {dom}");
+        assert!(dom.contains("KTST runways 14/32, 08/26: traffic"), "{ctx}: the field is named: {dom}");
+        assert!(dom.contains("<title>trajaird: KTST runways 14/32, 08/26"), "{ctx}: title");
+        assert_eq!(dom_attr(&dom, "data-runways"), idents.join(","), "{ctx}");
+        assert_eq!(dom_attr(&dom, "data-airport"), "KTST", "{ctx}");
+        // The runway table: every end, its pattern side as configured.
+        assert!(dom.contains("<td>14 (frame origin)</td><td>right-hand</td>"), "{ctx}: {dom}");
+        for ident in ["32", "08", "26"] {
+            assert!(dom.contains(&format!("<td>{ident}</td><td>left-hand</td>")), "{ctx}: {ident}");
+        }
+        assert!(dom.contains("origin at the runway 14 threshold, +x along the runway to the 32 threshold"), "{ctx}: legend frame");
+        assert!(dom.contains("(14 right, 32 left, 08 left, 26 left)"), "{ctx}: legend pattern sides");
+        assert!(dom.contains("trained at KBTP, left traffic on both runway ends") && dom.contains("pattern sides are mixed"), "{ctx}: legend model");
+        assert!(dom.contains("about 5,600 ft MSL") && dom.contains("shifted by 3,352 ft"), "{ctx}: legend altitudes");
+        assert_eq!(dom_count(&dom, "data-aircraft-drawn"), n_aircraft, "{ctx}");
+        assert_eq!(dom_count(&dom, "data-predictions-drawn"), 3, "{ctx}");
+        assert_eq!(dom_count(&dom, "data-predicted-tracks-drawn"), 3 * samples, "{ctx}");
+        let labels = dom_count(&dom, "data-labels-drawn");
+        assert!(labels > n_aircraft + idents.len() as u64, "{ctx}: {labels} labels for {n_aircraft} aircraft, {} runway ends and the receiver", idents.len());
+        assert_eq!(dom_count(&dom, "data-label-overlaps"), 0, "{ctx}: labels overlap");
+        let min_font: f64 = dom_attr(&dom, "data-min-font-px").parse().unwrap();
+        assert!(min_font >= 11.0, "{ctx}: map text {min_font} CSS px");
+        let canvas_css = dom_count(&dom, "data-canvas-css-px");
+        if size == PHONE {
+            assert!((370..=390).contains(&canvas_css), "{ctx}: the map takes the phone's width: {canvas_css} CSS px");
+        } else {
+            assert!((940..=960).contains(&canvas_css), "{ctx}: the map at its full size: {canvas_css} CSS px");
+        }
+        // The labels themselves, checked here rather than trusted from the page's count:
+        // every runway end and aircraft labelled, no two boxes intersecting, all inside the
+        // map, none smaller than 11 CSS px.
+        let list = map_labels(&dom);
+        assert_eq!(list.len() as u64, labels, "{ctx}: the list holds every drawn label");
+        for ident in idents {
+            assert!(list.iter().any(|l| l.text == ident), "{ctx}: runway end {ident} labelled on the map: {list:?}");
+        }
+        for Shown { hex, flight, .. } in &aircraft {
+            let name = flight.map(String::from).unwrap_or(format!("{hex:06x}"));
+            assert!(list.iter().any(|l| l.text.starts_with(&format!("{name} "))), "{ctx}: {name} labelled: {list:?}");
+        }
+        assert!(list.iter().any(|l| l.text == "receiver"), "{ctx}: receiver labelled");
+        let height = dom_count(&dom, "data-canvas-css-height-px") as f64;
+        for (i, a) in list.iter().enumerate() {
+            assert!(a.font_px >= 11.0, "{ctx}: {a:?}");
+            let slack = 0.2; // the boxes are rounded to 0.1 px
+            assert!(a.x >= -slack && a.y >= -slack && a.x + a.w <= canvas_css as f64 + slack && a.y + a.h <= height + slack, "{ctx}: outside the map: {a:?}");
+            for b in &list[i + 1..] {
+                let apart = a.x + a.w <= b.x + slack || b.x + b.w <= a.x + slack || a.y + a.h <= b.y + slack || b.y + b.h <= a.y + slack;
+                assert!(apart, "{ctx}: labels overlap: {a:?} and {b:?}");
+            }
+        }
+        // The backing store follows the device pixels (sharp on a phone's screen).
+        let backing = dom_count(&dom, "data-canvas-backing-px");
+        assert_eq!(backing, (canvas_css as f64 * scale).round() as u64, "{ctx}");
+        let bytes = std::fs::read(&png).expect("screenshot written");
+        assert!(bytes.len() > 10_000 && bytes.starts_with(b"\x89PNG"), "{ctx}: screenshot is a real PNG");
+    }
 }
