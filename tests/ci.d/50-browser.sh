@@ -14,7 +14,7 @@ echo "$out" | grep -E "^test |test result"
 for t in browser_draws_known_aircraft_and_their_predicted_tracks browser_draws_a_second_field_with_labels_apart_on_desktop_and_phone; do
   echo "$out" | grep -q "$t ... ok" || { echo "the browser test $t did not run"; exit 1; }
 done
-for png in page-known-aircraft page-degraded page-site-desktop page-site-phone; do
+for png in page-known-aircraft page-degraded page-site-desktop page-site-phone page-site-phone-3x; do
   test -s "target/ci-artifacts/$png.png" || { echo "screenshot $png.png missing"; exit 1; }
 done
 ls -l target/ci-artifacts/*.png
