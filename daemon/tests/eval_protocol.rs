@@ -160,3 +160,38 @@ fn paper_window_counts_and_cv_baseline_on_shared_data() {
         assert!((r["cv_fde_km"].as_f64().unwrap() - cv_fde).abs() < 6e-5, "{split} {}", r["cv_fde_km"]);
     }
 }
+
+/// `--model default` is the model compiled into trajaird: the same report as its file, and a
+/// file named `default` in the working directory would win (a path is a path).
+#[test]
+fn model_default_is_the_compiled_in_model() {
+    let dir = tmpdir("default");
+    let data = dir.join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    write_scene(&data);
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/m4-all.tjq8");
+    let by_file = eval(&shipped, &data, &[]);
+    let by_name = eval(Path::new("default"), &data, &[]);
+    assert_eq!(by_file["windows"], 20);
+    for key in ["ade_km", "fde_km", "agent_min_ade_km", "agent_min_fde_km", "samples"] {
+        assert_eq!(by_file[key], by_name[key], "{key}");
+    }
+    // Another model gives other figures, so the equality above says something.
+    let other = eval(&write_model(&dir, 0), &data, &[]);
+    assert_ne!(other["ade_km"], by_file["ade_km"]);
+    let out = Command::new(env!("CARGO_BIN_EXE_trajaird"))
+        .current_dir(&dir)
+        .args(["eval", "--model", "default", "--data"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    std::fs::write(dir.join("default"), b"not a model").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_trajaird"))
+        .current_dir(&dir)
+        .args(["eval", "--model", "default", "--data"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "the file named default is read");
+}

@@ -30,7 +30,8 @@ use trajair_data::{constant_velocity, scene_files, SceneFile, WindowAgent, OBS_L
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// int8 model file (`docs/model-format.md`).
+    /// int8 model file (`docs/model-format.md`), or `default`: the model compiled into
+    /// trajaird (models/m4-all.tjq8 at build time).
     #[arg(long)]
     pub model: PathBuf,
     /// Directory of TrajAir scene files (`*.txt`), e.g. .../7days1/test.
@@ -152,7 +153,7 @@ fn eval_window(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, window: &[W
 
 /// Evaluates; the library form of the command (used by tests through the binary).
 pub fn evaluate(args: &Args, data: &std::path::Path) -> anyhow::Result<Report> {
-    let bytes = crate::predict::model::read_model_file(&args.model)?;
+    let bytes = crate::predict::model::model_bytes(&args.model)?;
     let model = Model::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args.model.display()))?;
     let samples = match model.config().latent {
         LatentKind::Modes => args.samples.min(model.config().modes),
@@ -236,7 +237,7 @@ pub fn evaluate(args: &Args, data: &std::path::Path) -> anyhow::Result<Report> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(db) = &args.db {
-        let bytes = crate::predict::model::read_model_file(&args.model)?;
+        let bytes = crate::predict::model::model_bytes(&args.model)?;
         let model = Model::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args.model.display()))?;
         let report = db::evaluate(&model, args.model_id.as_deref(), db)?;
         println!("{}", serde_json::to_string(&report)?);

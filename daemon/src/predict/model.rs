@@ -23,6 +23,18 @@ pub const DEFAULT_MODEL_ID: &str = "models/m4-all.tjq8";
 /// a megabyte): a wrong path to a huge or sparse file is refused before it is read.
 pub const MAX_MODEL_BYTES: u64 = 16 << 20;
 
+/// The `--model` value that names the model compiled into the binary (`eval --model default`).
+pub const DEFAULT_MODEL_ARG: &str = "default";
+
+/// A `--model` argument's bytes: `default` is the compiled-in model (unless a file of that
+/// name is in the working directory, which wins, as a path would), anything else a file.
+pub fn model_bytes(arg: &std::path::Path) -> anyhow::Result<std::borrow::Cow<'static, [u8]>> {
+    if arg == std::path::Path::new(DEFAULT_MODEL_ARG) && !arg.exists() {
+        return Ok(std::borrow::Cow::Borrowed(DEFAULT_MODEL));
+    }
+    read_model_file(arg).map(std::borrow::Cow::Owned)
+}
+
 /// Reads a model file, refusing what cannot be one (not a regular file, larger than
 /// [`MAX_MODEL_BYTES`]) before reading it; the format itself is checked by `Model::parse`.
 pub fn read_model_file(path: &std::path::Path) -> anyhow::Result<Vec<u8>> {
