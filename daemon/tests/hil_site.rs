@@ -26,7 +26,7 @@ use std::time::Duration;
 use hil_support::*;
 use trajair_core::frame::{LatLon, RunwayFrame};
 use trajaird::config::Config;
-use trajaird::predict::model::{Int8Predictor, Predictor, SceneAgent};
+use trajaird::predict::model::{Int8Predictor, SceneAgent};
 use trajaird::records::FixRow;
 use trajaird::site::{Site, SiteDescription};
 use trajaird::store::read::Reader;
