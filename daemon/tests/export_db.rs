@@ -28,6 +28,11 @@ fn apply_recorder_schema(conn: &mut Connection) {
 }
 
 fn build_db(path: &std::path::Path) -> usize {
+    build_db_shifted(path, 0.0)
+}
+
+/// As [`build_db`], every time `shift` seconds later.
+fn build_db_shifted(path: &std::path::Path, shift: f64) -> usize {
     let mut conn = Connection::open(path).unwrap();
     apply_recorder_schema(&mut conn);
     let conn = conn.transaction().unwrap();
@@ -37,7 +42,7 @@ fn build_db(path: &std::path::Path) -> usize {
     let bytes = std::fs::read(format!("{CAPTURES}/7days1-test-40.beast")).unwrap();
     let mut fixes = Vec::new();
     BeastFramer::new().push(&bytes, |f| {
-        let t = f.timestamp.unwrap() as f64 / TICKS_PER_SECOND as f64 + EPOCH;
+        let t = f.timestamp.unwrap() as f64 / TICKS_PER_SECOND as f64 + EPOCH + shift;
         if let Ok(m) = modes::decode(f.data, &DecodeOptions::default()) {
             if let Some(fix) = table.update_modes(&m, t) {
                 fixes.push(fix);
@@ -104,6 +109,38 @@ fn exported_scene_holds_every_original_row_with_the_metar_wind() {
         assert!((e.wind_x - wx).abs() < 1e-3 && (e.wind_y - wy).abs() < 1e-3, "{e:?}");
     }
     assert_eq!(exported.len(), scene.len(), "no extra rows: the scene's tracks have no gaps");
+}
+
+/// The raw folders are named by the data's own days: `--from 0` does not give `01-01-70`,
+/// and data across midnight lands in two folders, each row under its own Date.
+#[test]
+fn raw_folders_are_the_days_of_the_data() {
+    let dir = std::env::temp_dir().join(format!("trajair-export-days-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let db = dir.join("rec.sqlite");
+    // Scene second 40,240 is 23:37:20; 20 minutes later the data runs across midnight.
+    let n_fixes = build_db_shifted(&db, 1200.0);
+    let out = dir.join("dataset");
+    let o = Command::new(env!("CARGO_BIN_EXE_trajaird"))
+        .args(["export", "--db", db.to_str().unwrap(), "--from", "0", "--to", "2000000000", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut folders: Vec<String> = std::fs::read_dir(out.join("raw_data")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    folders.sort();
+    assert_eq!(folders, ["09-13-20_adsb", "09-14-20_adsb"]);
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(summary["raw_csvs"].as_array().unwrap().len(), 2);
+    let mut rows = 0;
+    for (folder, date) in [("09-13-20_adsb", "09/13/2020"), ("09-14-20_adsb", "09/14/2020")] {
+        let raw = std::fs::read_to_string(out.join("raw_data").join(folder).join("1.csv")).unwrap();
+        let lines: Vec<&str> = raw.lines().skip(1).collect();
+        assert!(!lines.is_empty(), "{folder}");
+        assert!(lines.iter().all(|l| l.split(',').nth(2) == Some(date)), "{folder}: a row of another day");
+        rows += lines.len();
+    }
+    assert_eq!(rows, n_fixes, "every airborne fix in exactly one folder");
 }
 
 #[test]

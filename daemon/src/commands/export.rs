@@ -3,7 +3,8 @@
 //! Reads the recorder's SQLite database (schema: `daemon/src/store/schema.rs` on branch
 //! `recorder`, migration 1: tables `fixes`, `identities`, `metar`; times are UTC Unix
 //! seconds) read-only, and writes under `--out`:
-//! - `raw_data/<MM-DD-YY>_adsb/<n>.csv`: one row per airborne fix, with the columns of
+//! - `raw_data/<MM-DD-YY>_adsb/<n>.csv`, a folder per UTC day of the rows' own Date (not
+//!   of `--from`): one row per airborne fix, with the columns of
 //!   TrajAir's recorder (`ID, Time, Date, Altitude, Speed, Heading, Lat, Lon, Age, Range,
 //!   Bearing, Tail, AltisGNSS`; docs/reference/trajairnet.md 2.3). Date/Time are written as
 //!   `%m/%d/%Y` / `%H:%M:%S.%f`, the format `adsb_preprocess/process.py` parses. ID is the
@@ -142,12 +143,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut winds = WindLookup { reports: read_winds(&reader, &frame)?, previous: (0.0, 0.0) };
     tracing::info!(fixes = fixes.len(), metars = winds.reports.len(), "exporting {} .. {}", args.from, args.to);
 
-    // Raw CSV.
-    let (date, _) = date_time_strings(from);
-    let folder = format!("{}-{}-{}_adsb", &date[0..2], &date[3..5], &date[8..10]);
-    let raw_dir = args.out.join("raw_data").join(folder);
-    std::fs::create_dir_all(&raw_dir).with_context(|| format!("creating {}", raw_dir.display()))?;
-    let mut csv = String::from("ID,Time,Date,Altitude,Speed,Heading,Lat,Lon,Age,Range,Bearing,Tail,AltisGNSS\n");
+    // Raw CSV: one `MM-DD-YY_adsb` folder per day of the data itself (the UTC day of each
+    // row's Date column, as TrajAir's recorder started a folder a day), so `--from 0` or a
+    // multi-day range lands each row under its own day.
+    let header = "ID,Time,Date,Altitude,Speed,Heading,Lat,Lon,Age,Range,Bearing,Tail,AltisGNSS\n";
+    let mut days: BTreeMap<String, String> = BTreeMap::new();
     let mut skipped = 0u64;
     for f in &fixes {
         if f.on_ground {
@@ -170,6 +170,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .and_then(|v| v.iter().rev().find(|(t, _)| *t <= f.time))
             .map_or("", |(_, cs)| cs.as_str());
         let (d, t) = date_time_strings(f.time);
+        // Sorted by (year, month, day) so the folders come out in the data's order.
+        let key = format!("{}{}{}", &d[6..10], &d[0..2], &d[3..5]);
+        let csv = days.entry(key).or_insert_with(|| header.to_string());
         let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
         writeln!(
             csv,
@@ -182,8 +185,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             if gnss { "True" } else { "False" }
         )?;
     }
-    let raw_path = raw_dir.join(format!("{}.csv", args.raw_file_number));
-    std::fs::write(&raw_path, csv)?;
+    let mut raw_paths = Vec::new();
+    for (key, csv) in &days {
+        let folder = format!("{}-{}-{}_adsb", &key[4..6], &key[6..8], &key[2..4]);
+        let raw_dir = args.out.join("raw_data").join(folder);
+        std::fs::create_dir_all(&raw_dir).with_context(|| format!("creating {}", raw_dir.display()))?;
+        let raw_path = raw_dir.join(format!("{}.csv", args.raw_file_number));
+        std::fs::write(&raw_path, csv)?;
+        raw_paths.push(raw_path.display().to_string());
+    }
 
     // Processed scenes, from the same fixes TrajAir would have read from that CSV.
     let mut resampler: Resampler<256> = Resampler::new(frame, site.filters, GapFill::default());
@@ -218,7 +228,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let s = resampler.stats();
     tracing::info!(
-        raw = %raw_path.display(),
+        raw_days = raw_paths.len(),
         scenes = scenes.len(),
         rows = points.len() as u64 - dropped_at_breaks,
         dropped_at_breaks,
@@ -232,7 +242,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!(
         "{}",
         serde_json::json!({
-            "raw_csv": raw_path.display().to_string(),
+            "raw_csvs": raw_paths,
             "scenes": scenes.keys().collect::<Vec<_>>(),
             "rows": points.len() as u64 - dropped_at_breaks,
             "dropped_at_breaks": dropped_at_breaks,
