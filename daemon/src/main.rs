@@ -29,6 +29,8 @@ enum Command {
     Run(commands::run::Args),
     /// Print the site as the daemon sees it (frame, runways, filters), or why it is refused.
     Site(commands::site::Args),
+    /// Stream a table's recorded rows in a time range (JSON lines or CSV).
+    Query(commands::query::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -45,5 +47,6 @@ fn main() -> anyhow::Result<()> {
         Command::Replay(args) => commands::replay::run(args),
         Command::Run(args) => commands::run::run(args),
         Command::Site(args) => commands::site::run(args),
+        Command::Query(args) => commands::query::run(args),
     }
 }

@@ -7,3 +7,4 @@ pub mod synth;
 pub mod replay;
 pub mod run;
 pub mod site;
+pub mod query;

@@ -625,7 +625,11 @@ pub(crate) fn chromium_command(size: (u32, u32)) -> Option<std::process::Command
     let exe = ["chromium", "chromium-browser"].into_iter().find(|c| {
         std::process::Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success())
     })?;
-    let profile = std::env::temp_dir().join(format!("trajaird-chromium-{}-{}", std::process::id(), unix_now() as u64));
+    // One profile per browser started: two tests starting Chromium in the same second (they
+    // run in parallel) must not share one, or the second refuses the first's lock.
+    static STARTED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = STARTED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let profile = std::env::temp_dir().join(format!("trajaird-chromium-{}-{}-{n}", std::process::id(), unix_now() as u64));
     let mut cmd = std::process::Command::new(exe);
     cmd.args([
         "--headless",

@@ -14,6 +14,7 @@
 //! `max_page_count`) makes "full" happen at a chosen size, which is also how CI tests it.
 //! Retention: rows older than `retention_days` are deleted once an hour.
 pub mod predictions;
+pub mod query;
 pub mod read;
 pub mod schema;
 

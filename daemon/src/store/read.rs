@@ -59,6 +59,14 @@ impl Reader {
         Ok(Reader { conn, path: name })
     }
 
+    pub(super) fn prepare(&self, sql: &str) -> Result<rusqlite::Statement<'_>, ReadError> {
+        self.q(self.conn.prepare(sql))
+    }
+
+    pub(super) fn query_error(&self, source: rusqlite::Error) -> ReadError {
+        ReadError::Query { path: self.path.clone(), source }
+    }
+
     fn q<T>(&self, r: rusqlite::Result<T>) -> Result<T, ReadError> {
         r.map_err(|source| ReadError::Query { path: self.path.clone(), source })
     }

@@ -1,0 +1,93 @@
+//! `trajaird query --db FILE --from T --to T [--hex H] [--what frames|fixes|predictions|metar]
+//! [--format jsonl|csv]`: a table's rows in a time range, streamed to stdout (issue 13).
+//! JSON lines carry the columns by name; CSV has a header line, RFC 4180 quoting, and
+//! prediction points as a JSON array in one field.
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use serde_json::Value;
+
+use crate::commands::export::parse_time;
+use crate::store::query::{columns, parse_hex, Query, QueryError, QueryTable};
+use crate::store::read::Reader;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum OutputFormat {
+    Jsonl,
+    Csv,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The recorder's SQLite database (read-only; a running daemon may keep writing it).
+    #[arg(long)]
+    pub db: PathBuf,
+    /// Start (inclusive): Unix seconds or UTC `YYYY-MM-DDTHH:MM:SS[Z]`.
+    #[arg(long)]
+    pub from: String,
+    /// End (exclusive), same forms.
+    #[arg(long)]
+    pub to: String,
+    /// One aircraft, as tar1090 writes it (`a1b2c3`, `~a1b2c3` for non-ICAO).
+    #[arg(long)]
+    pub hex: Option<String>,
+    #[arg(long, value_enum, default_value_t = QueryTable::Fixes)]
+    pub what: QueryTable,
+    #[arg(long, value_enum, default_value_t = OutputFormat::Jsonl)]
+    pub format: OutputFormat,
+}
+
+fn csv_field(v: &Value) -> String {
+    let text = match v {
+        Value::Null => return String::new(),
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    };
+    if text.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let (from, to) = (parse_time(&args.from)?, parse_time(&args.to)?);
+    anyhow::ensure!(to > from, "--to ({}) must be after --from ({})", args.to, args.from);
+    let address = match &args.hex {
+        Some(h) => Some(parse_hex(h).with_context(|| format!("--hex {h:?} is not an address (6 hex digits, ~ for non-ICAO)"))?),
+        None => None,
+    };
+    let needed = if args.what == QueryTable::Predictions { 2 } else { 1 };
+    let reader = Reader::open(&args.db, needed, "predictions")?;
+    let names = columns(args.what);
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::with_capacity(1 << 16, stdout.lock());
+    if args.format == OutputFormat::Csv {
+        writeln!(out, "{}", names.join(","))?;
+    }
+    let format = args.format;
+    let result = reader.query(&Query { table: args.what, from, to, address }, |record| match format {
+        OutputFormat::Jsonl => {
+            let object: serde_json::Map<String, Value> = names.iter().map(|n| n.to_string()).zip(record.iter().cloned()).collect();
+            serde_json::to_writer(&mut out, &object)?;
+            out.write_all(b"\n")
+        }
+        OutputFormat::Csv => {
+            let line: Vec<String> = record.iter().map(csv_field).collect();
+            writeln!(out, "{}", line.join(","))
+        }
+    });
+    let rows = match result {
+        Ok(n) => n,
+        // A reader that closed its end (`| head`) is a normal end, not an error.
+        Err(QueryError::Output(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+        Err(e) => return Err(e.into()),
+    };
+    match out.flush() {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(()),
+        r => r?,
+    }
+    tracing::info!(rows, "query done");
+    Ok(())
+}
