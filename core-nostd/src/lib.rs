@@ -3,7 +3,8 @@
 //! Data flows one way through the modules below:
 //! bytes -> [`framing`] -> frames -> [`modes`] / [`uat`] / [`gdl90`] -> messages
 //! -> [`tracks`] (with [`cpr`]) -> position fixes -> [`frame`] / [`resample`] -> scenes
-//! (+ [`metar`] wind) -> [`model`] (built from [`kernels`]) -> predictions.
+//! (+ [`metar`] wind) -> [`model`] (built from [`kernels`]) -> predictions; [`link`] carries
+//! them from the firmware to the host.
 //!
 //! `#![no_std]`, no `alloc`: every capacity is a const or a generic parameter, and no
 //! input byte can reach a panic.
@@ -18,6 +19,7 @@ pub mod frame;
 pub mod framing;
 pub mod gdl90;
 pub mod kernels;
+pub mod link;
 pub mod metar;
 pub mod model;
 pub mod modes;
