@@ -241,9 +241,12 @@ fn kill_9_during_ingestion_then_restart_loses_nothing_committed() {
         let (capture, tty) = (capture.clone(), cable.replay_tty.clone());
         std::thread::spawn(move || replay(&capture, &tty, &["--speed", "4"]))
     };
-    daemon.wait_for("ingestion under way", LONG, |s| n(s, "store.frames_committed") >= 3000);
+    let status = daemon.wait_for("ingestion under way", LONG, |s| n(s, "store.frames_committed") >= 3000);
     let before = stored_frames(&db);
     assert!(!before.is_empty());
+    // The last status before the kill: frames the daemon had read by then (a lower bound
+    // of what it read before dying).
+    let read_by_status = daemon.status().map_or(n(&status, "framer.frames"), |s| n(&s, "framer.frames"));
     daemon.kill_9();
     assert!(integrity_ok(&db), "integrity after kill -9");
     let after_kill = stored_frames(&db);
@@ -251,6 +254,10 @@ fn kill_9_during_ingestion_then_restart_loses_nothing_committed() {
     assert_eq!(&after_kill[..before.len()], &before[..], "committed rows survive");
     // Committed rows are a prefix of what was sent.
     assert_eq!(&expected[..after_kill.len()], &after_kill[..]);
+    // What kill -9 costs: the rows read but not yet committed (the open batch, --batch-ms
+    // 200 here, 1000 by default), at this replay's rate of about 4,000 frames/s.
+    let lost = read_by_status.saturating_sub(after_kill.len() as u64);
+    eprintln!("kill -9: {} frames committed, at least {read_by_status} read by the last status: at least {lost} lost (about {:.2} s of input at 4,000 frames/s)", after_kill.len(), lost as f64 / 4000.0);
 
     // Restart on the same database while the replay goes on.
     let daemon = Daemon::start(&dir, &cable.dongle, &["--format", "beast"]);

@@ -69,7 +69,7 @@ fn record(name: &str, capture: &Path, config: Option<&Path>) -> PathBuf {
     let dir = scratch(&format!("site-{name}"));
     let _load = Load::from_env(&dir);
     let cable = Cable::new(&dir);
-    let speed = test_speed(5);
+    let speed = test_speed(10);
     let clock = format!("{}@{speed}", jiff::Timestamp::now());
     let mut flags = vec!["--no-window", "--debug-clock", &clock, "--seed", "7"];
     let config_arg;
