@@ -11,6 +11,7 @@ const ORDER: &[(&str, &str)] = &[
     ("records", "data"),
     ("stream", "data"),
     ("schedule", "data"),
+    ("site", "data"),
     ("config", "data"),
     ("telemetry", "data"),
     ("live", "data"),
