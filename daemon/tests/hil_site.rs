@@ -246,7 +246,12 @@ fn kbtp_scene_transplanted_to_another_field_predicts_as_at_kbtp() {
     let kbtp_predictions = predictions(&kbtp_1hz, &kbtp);
     assert!(kbtp_predictions.len() > 300, "{} predicted aircraft-seconds", kbtp_predictions.len());
 
-    for right_hand in [false, true] {
+    let (dir, scene, kbtp, kbtp_fixes, kbtp_points, kbtp_1hz, kbtp_predictions) = (&dir, &scene, &kbtp, &kbtp_fixes, &kbtp_points, &kbtp_1hz, &kbtp_predictions);
+    // The two fields run side by side, each with its own daemon, pty and database.
+    std::thread::scope(|threads| {
+        let runs: Vec<_> = [false, true]
+            .into_iter()
+            .map(|right_hand| threads.spawn(move || {
         let name = if right_hand { "ksez-right-mirrored" } else { "ksez-left" };
         let description = other_field(right_hand);
         let config = dir.join(format!("{name}.toml"));
@@ -267,7 +272,7 @@ fn kbtp_scene_transplanted_to_another_field_predicts_as_at_kbtp() {
 
         // Fixes: the same aircraft, frame by frame, within the CPR and altitude quanta.
         let (mut fix_h, mut fix_z) = (0.0f64, 0.0f64);
-        for ((a, p), (b, q)) in fixes_in_frame(&fixes, &site).iter().zip(&kbtp_points) {
+        for ((a, p), (b, q)) in fixes_in_frame(&fixes, &site).iter().zip(kbtp_points.iter()) {
             assert_eq!(a, b);
             let (h, z) = distance(mirror(*p), [q[0], q[1], q[2] + shift]);
             (fix_h, fix_z) = (fix_h.max(h), fix_z.max(z));
@@ -281,7 +286,7 @@ fn kbtp_scene_transplanted_to_another_field_predicts_as_at_kbtp() {
         assert!(fix_z < 0.00763, "{name}: fixes differ by {:.1} m in altitude", fix_z * 1e3);
 
         // 1 Hz points, on the KBTP run's time base.
-        for (f, k) in fixes.iter_mut().zip(&kbtp_fixes) {
+        for (f, k) in fixes.iter_mut().zip(kbtp_fixes.iter()) {
             f.time = k.time;
         }
         let points = one_hz(&fixes, &site);
@@ -385,7 +390,12 @@ fn kbtp_scene_transplanted_to_another_field_predicts_as_at_kbtp() {
         assert!(mean < 1.5 * control_mean + 0.005, "{name}: mean prediction difference {:.1} m, control {:.1} m", mean * 1e3, control_mean * 1e3);
         assert!(median < 1.5 * control_median + 0.005, "{name}: median prediction difference {:.1} m, control {:.1} m", median * 1e3, control_median * 1e3);
         assert!(raw_median > 3.0 * median, "{name}: the model view makes no difference ({raw_median} vs {median} km)");
-    }
+            }))
+            .collect();
+        for run in runs {
+            run.join().expect("a transplant run failed (its panic is above)");
+        }
+    });
 }
 
 /// Each bad `[site]` is refused by `trajaird site` (and the daemon, which builds the same

@@ -50,18 +50,25 @@ QEMU_CPU=cortex-a72 cargo test -q -p trajair-core --release --target "$target" "
 check_paths "$work/a72.log" "[Portable, Neon]" cortex-a72
 grep -qF "path NeonDot: not run (CPU lacks dotprod)" "$work/a72.log"
 grep -E '^test result|paths compared|row kernels run|NeonDot: not run' "$work/a72.log" | sort | uniq -c
-echo "== arm64: the rest of trajair-core's tests (qemu max)"
-QEMU_CPU=max cargo test -q -p trajair-core --release --target "$target" 2>&1 | grep -E '^test result|FAILED|panicked' | sort | uniq -c
-# (pipefail: a failing test fails the script here)
-echo "== arm64: inference bench, criterion test mode (each series once; emulated timings mean nothing)"
-QEMU_CPU=max cargo bench -q -p trajair-core --features std --bench inference --target "$target" -- --test \
-    >"$work/bench.log" 2>&1 || { cat "$work/bench.log"; exit 1; }
-grep -F "paths run" "$work/bench.log"
-# 2 configurations x 3 scene sizes x 3 paths (Portable, Neon, NeonDot)
-n=$(grep -c '^Success' "$work/bench.log" || true)
-[ "$n" -eq 18 ] || { echo "arm64 bench: $n of 18 series ran" >&2; cat "$work/bench.log" >&2; exit 1; }
-echo "arm64 bench: all 18 series ran once (bit-identical across paths, checked before timing)"
+# The rest of the core's tests and the bench in test mode compile some 40 more aarch64
+# binaries (several minutes on two cores) for code with no arm64-specific path: CI runs the
+# kernels and models above; TRAJAIR_ARM64_FULL=1 runs these too.
+if [ "${TRAJAIR_ARM64_FULL:-0}" = 1 ]; then
+    echo "== arm64: the rest of trajair-core's tests (qemu max)"
+    QEMU_CPU=max cargo test -q -p trajair-core --release --target "$target" 2>&1 | grep -E '^test result|FAILED|panicked' | sort | uniq -c
+    # (pipefail: a failing test fails the script here)
+    echo "== arm64: inference bench, criterion test mode (each series once; emulated timings mean nothing)"
+    QEMU_CPU=max cargo bench -q -p trajair-core --features std --bench inference --target "$target" -- --test \
+        >"$work/bench.log" 2>&1 || { cat "$work/bench.log"; exit 1; }
+    grep -F "paths run" "$work/bench.log"
+    # 2 configurations x 3 scene sizes x 3 paths (Portable, Neon, NeonDot)
+    n=$(grep -c '^Success' "$work/bench.log" || true)
+    [ "$n" -eq 18 ] || { echo "arm64 bench: $n of 18 series ran" >&2; cat "$work/bench.log" >&2; exit 1; }
+    echo "arm64 bench: all 18 series ran once (bit-identical across paths, checked before timing)"
 
+else
+    echo "== arm64: the rest of the core's tests and the bench's test mode skipped (TRAJAIR_ARM64_FULL=1 runs them)"
+fi
 echo "== arm64: cross-build trajaird (release)"
 cargo build -q --release -p trajaird
 cargo build -q --release -p trajaird --target "$target"
