@@ -33,6 +33,43 @@ pub fn scene() -> [AgentInput; 3] {
     agents
 }
 
+/// A scene of `n` agents (1..=8) for the cost figures: the three real aircraft of [`OBS`],
+/// repeated with each copy moved by (0.4 km, -0.3 km, +30 m) per round, so no two coincide.
+pub fn cost_scene(n: usize) -> [AgentInput; 8] {
+    let mut agents = [AgentInput::default(); 8];
+    for (i, agent) in agents.iter_mut().enumerate().take(n.min(8)) {
+        let shift = (i / 3) as f64;
+        for t in 0..11 {
+            let p = OBS[i % 3][t];
+            agent.obs[t] = [p[0] + 0.4 * shift, p[1] - 0.3 * shift, p[2] + 0.03 * shift];
+            agent.wind[t] = WIND[i % 3][t];
+        }
+    }
+    agents
+}
+
+/// One best-of-N prediction of a scene as the receiver runs it (encode once, decode per
+/// sample), with its outputs folded into a checksum so nothing is optimised away.
+pub fn predict_cost<const N: usize>(model: &Model<'_>, scratch: &mut Scratch<N>, agents: &[AgentInput]) -> Result<u64, trajair_core::model::ModelError> {
+    model.encode(agents, scratch)?;
+    let samples = match model.config().latent {
+        LatentKind::Modes => SAMPLES.min(model.config().modes),
+        LatentKind::Cvae => SAMPLES,
+    };
+    let mut gen = ZGenerator::new(7);
+    let mut z = [0i8; MAX_LATENT];
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for k in 0..samples {
+        let latent = gen.latent(model, k, &mut z)?;
+        let mut pred = [AgentPrediction::default(); 8];
+        model.decode(latent, scratch, &mut pred[..agents.len()])?;
+        for p in &pred[..agents.len()] {
+            h = fnv(h, p.points[11][0]);
+        }
+    }
+    Ok(h)
+}
+
 /// FNV-1a over the bits of every predicted coordinate.
 fn fnv(h: u64, v: f64) -> u64 {
     let mut h = h;

@@ -15,7 +15,7 @@ fw=$(timeout 120 qemu-system-arm -M netduinoplus2 -cpu cortex-m4 -nographic \
 echo "$fw"
 cd "$root"
 host=$(cargo run --quiet --release -p trajair-core --example predict_host -- "$model")
-pick() { grep -E '^(sample=|prediction_checksum=|conv_checksum=|error=)'; }
+pick() { grep -E '^(sample=|prediction_checksum=|conv_checksum=|cost_checksum |error=)'; }
 if ! diff <(pick <<<"$fw") <(pick <<<"$host"); then
     echo "firmware predict: output differs from the host build" >&2
     exit 1
@@ -23,6 +23,10 @@ fi
 n=$(pick <<<"$fw" | grep -c '^sample=')
 [ "$n" -ge 3 ] || { echo "firmware predict: only $n prediction lines" >&2; exit 1; }
 grep -q '^conv_checksum=.* ok=true$' <<<"$fw"
-echo "firmware predict: $n prediction lines and the conv checksum equal the host's bit for bit"
+for k in 1 3 5 8; do
+    grep -q "^cost_checksum agents=$k " <<<"$fw" || { echo "firmware predict: no $k-aircraft scene" >&2; exit 1; }
+    grep -q "^cost agents=$k instructions=" <<<"$fw" || { echo "firmware predict: no $k-aircraft cost" >&2; exit 1; }
+done
+echo "firmware predict: $n prediction lines, the conv checksum and the 1/3/5/8-aircraft scenes equal the host's bit for bit"
 echo "== firmware predict footprint (arm-none-eabi-size)"
 arm-none-eabi-size -A "$root/firmware/$elf" | grep -E '^(\.vector_table|\.text|\.rodata|\.data|\.bss|\.uninit) '

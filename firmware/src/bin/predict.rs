@@ -5,7 +5,9 @@
 //! instructions per MAC of a TCN-sized convolution (weights in flash) and of the whole
 //! prediction, counted with SysTick under `qemu-system-arm -icount shift=0` (1 virtual ns
 //! per instruction, SysTick on the 168 MHz core clock, calibrated with a 2-instruction
-//! loop), and the stack high-water mark (free RAM painted at boot).
+//! loop), the cost of the receiver's per-second prediction for scenes of 1, 3, 5 and 8
+//! aircraft (best of 5; their checksums equal the host twin's), and the stack high-water mark
+//! (free RAM painted at boot).
 #![no_std]
 #![no_main]
 
@@ -27,7 +29,8 @@ mod predict_scene;
 struct Aligned<T: ?Sized>(T);
 static MODEL: &Aligned<[u8]> = &Aligned(*include_bytes!("../../../models/m4-all.tjq8"));
 
-static mut SCRATCH: Scratch<3> = Scratch::new();
+/// Room for 8 agents (the receiver's scene size; the 3-agent scene uses the first three).
+static mut SCRATCH: Scratch<8> = Scratch::new();
 static mut COL: [i16; 11 * 384] = [0; 11 * 384];
 static mut ACC: [i32; 11 * 96] = [0; 11 * 96];
 
@@ -126,5 +129,24 @@ fn run() -> debug::ExitStatus {
     hprintln!("path={:?} calibration_ticks_per_2M_instructions={}", best_path(), cal);
     hprintln!("conv_macs={} conv_instructions={} conv_instructions_per_mac_x1000={}", conv_macs, conv_instr, conv_instr * 1000 / conv_macs);
     hprintln!("predict_macs={} predict_instructions={} predict_instructions_per_mac_x1000={}", macs, pred_instr, pred_instr * 1000 / macs.max(1));
+    // the receiver's per-second cost: one scene of n aircraft, best of 5, against the
+    // 168 MHz budget (1 instruction a cycle, the M4's best case: flash wait states and
+    // multi-cycle loads make real cycles more)
+    for n in [1usize, 3, 5, 8] {
+        let agents = predict_scene::cost_scene(n);
+        let t0 = ticks();
+        let r = predict_scene::predict_cost(&model, scratch, &agents[..n]);
+        let i = instr(ticks() - t0);
+        match r {
+            Ok(h) => {
+                let _ = writeln!(out, "cost_checksum agents={n} checksum={h:016x}");
+                hprintln!("cost agents={} instructions={} permille_of_168mhz_second={}", n, i, i * 1000 / 168_000_000);
+            }
+            Err(e) => {
+                hprintln!("cost agents={} error={}", n, e);
+                return debug::EXIT_FAILURE;
+            }
+        }
+    }
     debug::EXIT_SUCCESS
 }
