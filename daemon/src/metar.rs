@@ -162,11 +162,33 @@ impl MetarCounters {
     }
 }
 
+#[derive(Debug)]
 enum FetchOutcome {
     Body(String),
     Status(u16),
     Timeout,
     Transport(String),
+}
+
+/// The METAR client: rustls with ring as its crypto provider, set here rather than taken
+/// from a process default (so no path can panic for want of one), Mozilla's roots
+/// (webpki-roots) in production.
+// rustls deprecates its ring provider for lacking post-quantum key exchange; a METAR is
+// public and TLS guards its integrity in transit, so ring's smaller build wins here.
+#[allow(deprecated)]
+fn http_agent(config: &MetarConfig, roots: ureq::tls::RootCerts) -> ureq::Agent {
+    let tls = ureq::tls::TlsConfig::builder()
+        .provider(ureq::tls::TlsProvider::Rustls)
+        .unversioned_rustls_crypto_provider(Arc::new(rustls::crypto::ring::default_provider()))
+        .root_certs(roots)
+        .build();
+    ureq::Agent::config_builder()
+        .tls_config(tls)
+        .timeout_global(Some(Duration::from_secs(config.timeout_s)))
+        .user_agent(config.user_agent.as_str())
+        .http_status_as_error(false)
+        .build()
+        .into()
 }
 
 fn fetch(agent: &ureq::Agent, url: &str) -> FetchOutcome {
@@ -208,12 +230,7 @@ pub async fn poll(
     stats: MetarCounters,
     latest: watch::Sender<Option<MetarRow>>,
 ) {
-    let agent: ureq::Agent = ureq::Agent::config_builder()
-        .timeout_global(Some(Duration::from_secs(config.timeout_s)))
-        .user_agent(config.user_agent.as_str())
-        .http_status_as_error(false)
-        .build()
-        .into();
+    let agent = http_agent(&config, ureq::tls::RootCerts::WebPki);
     let interval = Duration::from_secs(config.interval_s);
     let mut failures = 0u32;
     let mut last_raw: Option<String> = None;
@@ -291,6 +308,65 @@ pub async fn poll(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The client speaks TLS with its ring provider: a real handshake against `openssl
+    /// s_server` on loopback with a certificate made for the test (its own root), and a
+    /// refusal of the same server under the production roots (the certificate is not
+    /// theirs). Needs the openssl command (every Debian has it; CI requires it).
+    #[test]
+    fn https_handshake_with_the_ring_provider() {
+        use std::process::{Command, Stdio};
+        if Command::new("openssl").arg("version").output().is_err() {
+            assert!(std::env::var_os("CI").is_none(), "openssl is required in CI");
+            eprintln!("openssl not installed: TLS test not run");
+            return;
+        }
+        let dir = std::env::temp_dir().join(format!("trajaird-tls-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A CA of the test's own and a localhost certificate it signs.
+        let (ca, ca_key, cert, key, csr) = (dir.join("ca.pem"), dir.join("ca-key.pem"), dir.join("cert.pem"), dir.join("key.pem"), dir.join("req.pem"));
+        let ext = dir.join("ext.cnf");
+        std::fs::write(&ext, "subjectAltName=DNS:localhost\nbasicConstraints=critical,CA:FALSE\n").unwrap();
+        let openssl = |args: Vec<std::ffi::OsString>| {
+            let ok = Command::new("openssl").args(args).stdout(Stdio::null()).stderr(Stdio::null()).status().unwrap();
+            assert!(ok.success());
+        };
+        let os = |v: &[&dyn AsRef<std::ffi::OsStr>]| v.iter().map(|a| a.as_ref().to_os_string()).collect::<Vec<_>>();
+        openssl(os(&[&"req", &"-x509", &"-newkey", &"ec", &"-pkeyopt", &"ec_paramgen_curve:P-256", &"-nodes", &"-days", &"2", &"-subj", &"/CN=trajaird test CA", &"-keyout", &ca_key, &"-out", &ca]));
+        openssl(os(&[&"req", &"-newkey", &"ec", &"-pkeyopt", &"ec_paramgen_curve:P-256", &"-nodes", &"-subj", &"/CN=localhost", &"-keyout", &key, &"-out", &csr]));
+        openssl(os(&[&"x509", &"-req", &"-in", &csr, &"-CA", &ca, &"-CAkey", &ca_key, &"-CAcreateserial", &"-days", &"2", &"-extfile", &ext, &"-out", &cert]));
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let mut server = Command::new("openssl")
+            .args(["s_server", "-quiet", "-www", "-accept", &port.to_string()])
+            .arg("-cert").arg(&cert).arg("-key").arg(&key)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let pem = std::fs::read(&ca).unwrap();
+        let root = ureq::tls::Certificate::from_pem(&pem).unwrap();
+        let agent = http_agent(&MetarConfig::default(), ureq::tls::RootCerts::Specific(Arc::new(vec![root])));
+        let url = format!("https://localhost:{port}/");
+        // s_server needs a moment to listen.
+        let mut outcome = FetchOutcome::Timeout;
+        for _ in 0..50 {
+            outcome = fetch(&agent, &url);
+            if matches!(outcome, FetchOutcome::Body(_)) {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let production = fetch(&http_agent(&MetarConfig::default(), ureq::tls::RootCerts::WebPki), &url);
+        let _ = server.kill();
+        let _ = server.wait();
+        let _ = std::fs::remove_dir_all(&dir);
+        match outcome {
+            FetchOutcome::Body(body) => assert!(body.contains("s_server") || body.contains("Ciphers"), "{body}"),
+            other => panic!("no TLS body: {other:?}"),
+        }
+        assert!(matches!(production, FetchOutcome::Transport(_)), "a certificate outside the roots must be refused: {production:?}");
+    }
 
     const FETCH: f64 = 1_797_364_800.0; // 2026-12-15T20:00:00Z
 

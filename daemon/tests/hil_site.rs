@@ -262,7 +262,7 @@ fn kbtp_scene_transplanted_to_another_field_predicts_as_at_kbtp() {
         let shown = trajaird(&["site", "--config", config.to_str().unwrap()]);
         assert!(shown.status.success(), "{}", String::from_utf8_lossy(&shown.stderr));
         let capture = dir.join(format!("{name}.beast"));
-        synth(&scene, &capture, Some(&config), right_hand);
+        synth(scene, &capture, Some(&config), right_hand);
         let db = record(name, &capture, Some(&config));
         let mut fixes = Reader::open(&db, 3, "test").unwrap().fixes().unwrap();
         assert_eq!(fixes.len(), kbtp_fixes.len(), "{name}: one fix per KBTP fix");
@@ -341,7 +341,7 @@ fn kbtp_scene_transplanted_to_another_field_predicts_as_at_kbtp() {
             .iter()
             .map(|(a, t)| (*a, t.iter().map(|(s, p)| (*s, [p[0] + noise(hz_h / 2f64.sqrt()), p[1] + noise(hz_h / 2f64.sqrt()), p[2] + noise(hz_z)])).collect()))
             .collect();
-        let control = predictions(&noisy, &kbtp);
+        let control = predictions(&noisy, kbtp);
         let control_differences = {
             let mut d: Vec<f64> = Vec::new();
             for (key, samples) in &control {
@@ -368,7 +368,7 @@ fn kbtp_scene_transplanted_to_another_field_predicts_as_at_kbtp() {
                 })
                 .collect()
         };
-        let (cv_site, cv_kbtp) = (cv(&points, &site.model_view), cv(&kbtp_1hz, &kbtp.model_view));
+        let (cv_site, cv_kbtp) = (cv(&points, &site.model_view), cv(kbtp_1hz, &kbtp.model_view));
         let cv_max = cv_site
             .iter()
             .flat_map(|(key, t)| t.iter().zip(&cv_kbtp[key]).map(|(p, q)| {

@@ -115,7 +115,7 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
     let scene = scene(&root.join("tests/captures/7days1-test-139.txt"));
     assert_eq!(scene.len(), 3);
     let dir = scratch("predict-hil");
-    let _load = Load::from_env(&dir);
+    let load = Load::from_env(&dir);
     let cable = Cable::new(&dir);
     let (http, beast) = (free_port(), free_port());
     let speed = test_speed(5);
@@ -169,10 +169,13 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
             // The page while the aircraft are live: at 20x they leave within seconds of
             // real time, quicker than a loaded machine starts Chromium, so the page is
             // checked at the default speed (and by tests/ci.d/50-browser.sh).
-            if speed <= 5 {
+            // Under the CI load a starved Chromium can render after the predictions have
+            // expired: a timing race, not a page fault; the page is checked
+            // deterministically by the browser tests (tests/ci.d/50-browser.sh).
+            if speed <= 5 && load.is_none() {
                 page_in_chromium(http);
             } else {
-                eprintln!("page check not run at {speed}x (the aircraft leave before Chromium renders)");
+                eprintln!("page check not run at {speed}x{} (the aircraft can leave before Chromium renders)", if load.is_some() { " under load" } else { "" });
             }
         }
         // Mid-replay: the tar1090 contract and the tracks, while aircraft are live.
