@@ -25,25 +25,27 @@ pub const MAX_T: usize = 12;
 /// Output points (paper 12).
 pub const MAX_Q: usize = 16;
 /// Whether the scratch is cut to the firmware's size (feature `mcu-capacity`): room for the
-/// `m4` configuration with margin, not the paper's (which does not fit the M4's flash anyway).
+/// `m4` configuration (TCN 96 channels, GAT width 139 and hidden 64, latent 16, decoder 192)
+/// and little more, not the paper's (which does not fit the M4's flash anyway): 8 agents in
+/// 52 KB, which with the receiver's tables and stack is what the 128 KB of SRAM allow.
 /// Capacities change no arithmetic; a model beyond them is refused by [`Model::parse`].
 const MCU: bool = cfg!(feature = "mcu-capacity");
 /// TCN channels of any block.
-pub const MAX_TCN_CHANNELS: usize = if MCU { 128 } else { 256 };
+pub const MAX_TCN_CHANNELS: usize = if MCU { 96 } else { 256 };
 /// TCN blocks.
 pub const MAX_TCN_BLOCKS: usize = 8;
 /// `input channels * kernel` of any TCN convolution (paper 256 * 4).
-pub const MAX_COL: usize = if MCU { 512 } else { 1024 };
+pub const MAX_COL: usize = if MCU { 384 } else { 1024 };
 /// GAT heads.
 pub const MAX_HEADS: usize = 32;
 /// GAT hidden size per head.
-pub const MAX_GAT_HIDDEN: usize = if MCU { 160 } else { 512 };
+pub const MAX_GAT_HIDDEN: usize = if MCU { 144 } else { 512 };
 /// GAT width G (= TCN output * T + wind features; paper 139).
-pub const MAX_GAT_WIDTH: usize = if MCU { 160 } else { 256 };
+pub const MAX_GAT_WIDTH: usize = if MCU { 144 } else { 256 };
 /// Latent size Z.
-pub const MAX_LATENT: usize = if MCU { 64 } else { 256 };
+pub const MAX_LATENT: usize = if MCU { 32 } else { 256 };
 /// Decoder layer width.
-pub const MAX_DECODER: usize = if MCU { 256 } else { 512 };
+pub const MAX_DECODER: usize = if MCU { 192 } else { 512 };
 /// Decoder layers.
 pub const MAX_DECODER_LAYERS: usize = 8;
 /// linear_decoder input P.

@@ -29,9 +29,11 @@
 //! called `*_ticks` is in it. `uptime_ms` is the firmware's own monotonic clock since boot.
 mod cobs;
 mod decoder;
+mod txqueue;
 
 pub use cobs::{decode as cobs_decode, decode_in_place as cobs_decode_in_place, encode as cobs_encode, max_encoded_len as cobs_max_encoded_len, CobsError};
 pub use decoder::{LinkDecoder, LinkStats};
+pub use txqueue::{TxQueue, TxStats};
 
 use heapless::{String, Vec};
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
