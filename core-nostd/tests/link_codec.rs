@@ -164,7 +164,13 @@ fn every_message_round_trips() {
         assert_eq!(dec.pending_bytes(), 0);
     }
     // the host's messages too
-    let host = [HostMessage::Hello, HostMessage::Wind { x_mps: -3.5, y_mps: 1e-300, freshness: WindFreshness::Missing }, HostMessage::Wind { x_mps: 0.0, y_mps: 0.0, freshness: WindFreshness::Fresh }];
+    let host = [
+        HostMessage::Hello,
+        HostMessage::Wind { x_mps: -3.5, y_mps: 1e-300, freshness: WindFreshness::Missing },
+        HostMessage::Wind { x_mps: 0.0, y_mps: 0.0, freshness: WindFreshness::Fresh },
+        HostMessage::Flow { paused: true },
+        HostMessage::Flow { paused: false },
+    ];
     let bytes: std::vec::Vec<u8> = host.iter().flat_map(frame_of).collect();
     let (ok, bad) = decode_all::<HostMessage>(&mut LinkDecoder::new(), &bytes);
     assert!(bad.is_empty());
@@ -201,19 +207,22 @@ fn kinds_and_sources_convert_both_ways() {
     }
 }
 
-/// `Heartbeat { uptime_ms: 1234, sequence: 7, event_ticks: Some(12_000_000) }`: variant 6,
-/// varints d2 09 / 07, Some = 01, 12,000,000 = 80 b6 dc 05; CRC-32 0xfffa1d7d (zlib).
-const GOLDEN_HEARTBEAT: [u8; 17] = [0x00, 0x0f, 0x01, 0x06, 0xd2, 0x09, 0x07, 0x01, 0x80, 0xb6, 0xdc, 0x05, 0x7d, 0x1d, 0xfa, 0xff, 0x00];
+/// `Heartbeat { uptime_ms: 1234, sequence: 7, event_ticks: Some(12_000_000) }`: version 2,
+/// variant 6, varints d2 09 / 07, Some = 01, 12,000,000 = 80 b6 dc 05; CRC-32 0x14cda67e
+/// (zlib).
+const GOLDEN_HEARTBEAT: [u8; 17] = [0x00, 0x0f, 0x02, 0x06, 0xd2, 0x09, 0x07, 0x01, 0x80, 0xb6, 0xdc, 0x05, 0x7e, 0xa6, 0xcd, 0x14, 0x00];
 /// `HostMessage::Wind { x_mps: 2.5, y_mps: -1.25, freshness: Stale }`: variant 1, two f64
-/// little endian (zeros stuffed by COBS), Stale = 01; CRC-32 0x6a4cd219.
+/// little endian (zeros stuffed by COBS), Stale = 01; CRC-32 0xc91a54b0.
 const GOLDEN_WIND: [u8; 26] = [
-    0x00, 0x03, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x03, 0x04, 0x40, 0x01, 0x01, 0x01, 0x01, 0x01, 0x08, 0xf4,
-    0xbf, 0x01, 0x19, 0xd2, 0x4c, 0x6a, 0x00,
+    0x00, 0x03, 0x02, 0x01, 0x01, 0x01, 0x01, 0x01, 0x01, 0x03, 0x04, 0x40, 0x01, 0x01, 0x01, 0x01, 0x01, 0x08, 0xf4,
+    0xbf, 0x01, 0xb0, 0x54, 0x1a, 0xc9, 0x00,
 ];
+/// `HostMessage::Flow { paused: true }`: variant 2, true = 01; CRC-32 0xb9f45f68.
+const GOLDEN_FLOW: [u8; 10] = [0x00, 0x08, 0x02, 0x02, 0x01, 0x68, 0x5f, 0xf4, 0xb9, 0x00];
 
 #[test]
 fn golden_wire_bytes() {
-    assert_eq!(LINK_VERSION, 1, "a version bump needs new golden vectors");
+    assert_eq!(LINK_VERSION, 2, "a version bump needs new golden vectors");
     let hb = FirmwareMessage::Heartbeat(Heartbeat { uptime_ms: 1234, sequence: 7, event_ticks: Some(12_000_000) });
     assert_eq!(frame_of(&hb), GOLDEN_HEARTBEAT);
     let (ok, _) = decode_all::<FirmwareMessage>(&mut LinkDecoder::new(), &GOLDEN_HEARTBEAT);
@@ -222,6 +231,12 @@ fn golden_wire_bytes() {
     assert_eq!(frame_of(&wind), GOLDEN_WIND);
     let (ok, _) = decode_all::<HostMessage>(&mut LinkDecoder::new(), &GOLDEN_WIND);
     assert_eq!(ok, [wind]);
+    assert_eq!(frame_of(&HostMessage::Flow { paused: true }), GOLDEN_FLOW);
+    // a version 1 frame (the same heartbeat before the bump) is refused as another version
+    let v1 = frame_raw(1, &GOLDEN_HEARTBEAT[3..12], 0);
+    let (ok, bad) = decode_all::<FirmwareMessage>(&mut LinkDecoder::new(), &v1);
+    assert!(ok.is_empty());
+    assert_eq!(bad, [LinkError::Version { found: 1 }]);
 }
 
 fn heartbeats(n: u32) -> std::vec::Vec<FirmwareMessage> {
@@ -295,7 +310,7 @@ fn each_bad_candidate_has_its_counter() {
     let mut buf = [0u8; 64];
     let body: &[u8] = postcard::to_slice(&hb, &mut buf).unwrap();
     let mut stream = std::vec::Vec::new();
-    stream.extend(frame_raw(2, body, 0)); // another version, CRC good
+    stream.extend(frame_raw(LINK_VERSION + 1, body, 0)); // another version, CRC good
     stream.extend(frame_raw(LINK_VERSION, body, 1)); // CRC off by one bit
     stream.extend(frame_raw(LINK_VERSION, &[0x07], 0)); // no variant 7
     stream.extend(frame_raw(LINK_VERSION, &[body, &[0x01]].concat(), 0)); // a byte left over
@@ -311,7 +326,7 @@ fn each_bad_candidate_has_its_counter() {
     assert_eq!(
         bad,
         [
-            LinkError::Version { found: 2 },
+            LinkError::Version { found: LINK_VERSION + 1 },
             LinkError::Crc { stored: crc32(&[&[LINK_VERSION][..], body].concat()) ^ 1, computed: crc32(&[&[LINK_VERSION][..], body].concat()) },
             LinkError::Decode,
             LinkError::Decode,

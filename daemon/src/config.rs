@@ -161,6 +161,23 @@ pub struct InputConfig {
     /// No byte for this long (unplugged, or a dongle gone quiet) makes the box "degraded":
     /// `/healthz` answers 503 with the reason, `/metrics` and the page say so.
     pub lost_after_s: u64,
+    /// With `format = "mcu"`: whether the host predicts too. `auto`: only while the firmware
+    /// sends no predictions (none for [`FIRMWARE_PREDICTIONS_LOST_S`]); `always`; `never`.
+    pub mcu_host_predict: HostPredict,
+}
+
+/// A firmware that sent no prediction for this long (event time) is taken to send none
+/// (`mcu_host_predict = "auto"` then predicts on the host).
+pub const FIRMWARE_PREDICTIONS_LOST_S: f64 = 10.0;
+
+/// `input.mcu_host_predict`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HostPredict {
+    #[default]
+    Auto,
+    Always,
+    Never,
 }
 
 impl Default for InputConfig {
@@ -177,6 +194,7 @@ impl Default for InputConfig {
             reopen_min_ms: 250,
             reopen_max_ms: 30_000,
             lost_after_s: 60,
+            mcu_host_predict: HostPredict::Auto,
         }
     }
 }
@@ -578,6 +596,10 @@ mod tests {
         let cpr = parse(&format!("{base}[site]\nreceiver_lat = 40.78\nreceiver_lon = -79.95\nreceiver_relative_cpr = true\n")).unwrap();
         assert_eq!(cpr.site.cpr_reference().map(|r| (r.lat, r.lon)), Some((40.78, -79.95)));
         assert!(matches!(site.site.plausibility(), trajair_core::tracks::Plausibility::Readsb(_)));
+        let mcu = parse("[input]\nformat = \"mcu\"\nmcu_host_predict = \"never\"\n").unwrap();
+        assert_eq!((mcu.input.format, mcu.input.mcu_host_predict), (Some(InputFormat::Mcu), HostPredict::Never));
+        assert_eq!(parse("[input]\nformat = \"mcu\"\n").unwrap().input.mcu_host_predict, HostPredict::Auto, "auto by default");
+        assert!(parse("[input]\nmcu_host_predict = \"sometimes\"\n").is_err());
         let loose = parse(&format!("{base}[site]\nplausibility = \"dump1090-fa\"\n")).unwrap();
         assert_eq!(loose.site.plausibility(), trajair_core::tracks::Plausibility::Dump1090Fa);
         assert!(parse(&format!("{base}[site]\nplausibility = \"lax\"\n")).is_err());

@@ -302,6 +302,13 @@ async fn predict_task(
                     }
                 }
                 pipeline.on_batch(&batch);
+                if !batch.firmware_predictions.is_empty() {
+                    pipeline.on_firmware_predictions(&batch.firmware_predictions, batch.watermark);
+                    // recorded like the host's: only inside the window
+                    if batch.recorded && store.send(StoreCommand::Predictions(batch.firmware_predictions.clone(), Vec::new())).await.is_err() {
+                        return;
+                    }
+                }
                 if ticked {
                     frames_queue.set_u64(frames.len() as u64);
                     let now = clock.now_unix();
@@ -357,10 +364,11 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
             path: path.clone(),
             baud: config.input.baud,
             hardware_flow: config.input.flow_control == crate::config::FlowChoice::Hardware,
-            init: if config.input.format == Some(crate::input_format::InputFormat::Beast) {
-                serial::beast_option_bytes(&config.input.beast_options)
-            } else {
-                Vec::new()
+            init: match config.input.format {
+                Some(crate::input_format::InputFormat::Beast) => serial::beast_option_bytes(&config.input.beast_options),
+                // the firmware's Boot was sent before this open: ask for it again
+                Some(crate::input_format::InputFormat::Mcu) => crate::input_format::mcu_hello(),
+                _ => Vec::new(),
             },
         },
         (None, Some(address)) => SourceSpec::Tcp { address: address.clone() },
@@ -565,6 +573,11 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
             samples: serve.samples,
             seed: serve.seed,
             wind_stale_after_s: config.metar.stale_after_s as f64,
+            host_predict: if config.input.format == Some(crate::input_format::InputFormat::Mcu) {
+                config.input.mcu_host_predict
+            } else {
+                crate::config::HostPredict::Always
+            },
             ..PredictConfig::default()
         };
         let pipeline = LivePipeline::new(predict_config, predictor, PredictCounters::register(&registry), site.clone());

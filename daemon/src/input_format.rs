@@ -1,10 +1,15 @@
 //! The input formats a receiver speaks, one enum for the whole daemon: what the store
 //! records in `raw_frames.format` (table `input_formats`), what `--format` and
 //! `input.format` name, and the factory of the core's push framers, plus the auto-detection
-//! that picks one from the first bytes.
+//! that picks one from the first bytes. `mcu` is the receiver firmware's link
+//! (`docs/link.md`, `trajair_core::link`): [`McuFramer`] yields the raw frames the firmware
+//! relays and keeps its other messages (predictions, heartbeats, ...) for the ingest task.
 //!
-//! Layer: data (the framers are the core's).
-use trajair_core::framing::{AvrFramer, BeastFramer, Dump978Framer, Framer, Gdl90Framer};
+//! Layer: data (the framers and the link decoder are the core's).
+use std::sync::{Arc, Mutex};
+
+use trajair_core::framing::{AvrFramer, BeastFramer, Dump978Framer, Frame, FrameKind, Framer, FramerStats, Gdl90Framer};
+use trajair_core::link::{FirmwareMessage, LinkDecoder, LinkStats};
 
 /// Input formats, with the codes of table `input_formats`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
@@ -18,10 +23,15 @@ pub enum InputFormat {
     Uat = 2,
     /// GDL 90 binary (0x7e flags).
     Gdl90 = 3,
+    /// The receiver firmware's link (COBS-framed postcard messages, `docs/link.md`). Its raw
+    /// frames are the Beast frames the firmware read, and are recorded as `beast`.
+    Mcu = 4,
 }
 
 impl InputFormat {
-    pub const ALL: [InputFormat; 4] = [InputFormat::Beast, InputFormat::Avr, InputFormat::Uat, InputFormat::Gdl90];
+    pub const ALL: [InputFormat; 5] = [InputFormat::Beast, InputFormat::Avr, InputFormat::Uat, InputFormat::Gdl90, InputFormat::Mcu];
+    /// What auto-detection tries (the firmware's link is configured, never guessed).
+    pub const DETECTED: [InputFormat; 4] = [InputFormat::Beast, InputFormat::Avr, InputFormat::Uat, InputFormat::Gdl90];
 
     /// The name used on the command line, in the configuration and in table `input_formats`.
     pub fn name(self) -> &'static str {
@@ -30,6 +40,16 @@ impl InputFormat {
             InputFormat::Avr => "avr",
             InputFormat::Uat => "uat",
             InputFormat::Gdl90 => "gdl90",
+            InputFormat::Mcu => "mcu",
+        }
+    }
+
+    /// The format a frame of this input is recorded as (`raw_frames.format`): the
+    /// firmware's frames are the Beast frames it read.
+    pub fn recorded_as(self) -> InputFormat {
+        match self {
+            InputFormat::Mcu => InputFormat::Beast,
+            f => f,
         }
     }
 
@@ -42,12 +62,12 @@ impl InputFormat {
         if s == "auto" {
             return Ok(None);
         }
-        Self::from_name(s).map(Some).ok_or_else(|| format!("unknown format {s:?} (auto, beast, avr, uat, gdl90)"))
+        Self::from_name(s).map(Some).ok_or_else(|| format!("unknown format {s:?} (auto, beast, avr, uat, gdl90, mcu)"))
     }
 
     /// `--format` of a command that needs a fixed format.
     pub fn parse(s: &str) -> Result<Self, String> {
-        Self::from_name(s).ok_or_else(|| format!("unknown format {s:?} (beast, avr, uat, gdl90)"))
+        Self::from_name(s).ok_or_else(|| format!("unknown format {s:?} (beast, avr, uat, gdl90, mcu)"))
     }
 
     /// A fresh framer for this format.
@@ -57,7 +77,80 @@ impl InputFormat {
             InputFormat::Avr => Box::new(AvrFramer::new()),
             InputFormat::Uat => Box::new(Dump978Framer::new()),
             InputFormat::Gdl90 => Box::new(Gdl90Framer::new()),
+            InputFormat::Mcu => Box::new(McuFramer::new(Arc::default())),
         }
+    }
+}
+
+/// A `HostMessage::Hello` link frame: written to the firmware at each open of an `mcu`
+/// input, so it sends its `Boot` (model name, seed) again.
+pub fn mcu_hello() -> Vec<u8> {
+    let mut out = [0u8; 16];
+    match trajair_core::link::encode(&trajair_core::link::HostMessage::Hello, &mut out) {
+        Ok(n) => out[..n].to_vec(),
+        Err(_) => Vec::new(),
+    }
+}
+
+/// What the firmware sent besides raw frames, for the ingest task to take after each push:
+/// each message with the receiver counter of the last raw frame before it (the firmware's
+/// event clock, which maps its prediction times to the host's).
+#[derive(Debug, Default)]
+pub struct McuInbox {
+    pub messages: Vec<(FirmwareMessage, Option<u64>)>,
+    /// The link decoder's counters (this connection).
+    pub link: LinkStats,
+}
+
+/// The `mcu` input's framer: decodes the link and yields every `RawFrame` message as the
+/// frame it carries (kind, counter, signal, bytes); every other message goes to the inbox.
+/// Rejected link frames are counted in the inbox's [`LinkStats`] (and in `resyncs`).
+pub struct McuFramer {
+    decoder: LinkDecoder,
+    stats: FramerStats,
+    last_ticks: Option<u64>,
+    inbox: Arc<Mutex<McuInbox>>,
+}
+
+impl McuFramer {
+    pub fn new(inbox: Arc<Mutex<McuInbox>>) -> Self {
+        McuFramer { decoder: LinkDecoder::new(), stats: FramerStats::default(), last_ticks: None, inbox }
+    }
+}
+
+impl Framer for McuFramer {
+    fn push_bytes(&mut self, input: &[u8], sink: &mut dyn FnMut(Frame<'_>)) {
+        let (stats, last_ticks) = (&mut self.stats, &mut self.last_ticks);
+        let mut inbox = self.inbox.lock().unwrap_or_else(|e| e.into_inner());
+        self.decoder.push::<FirmwareMessage, _>(input, |r| match r {
+            Ok(FirmwareMessage::RawFrame(f)) => {
+                let kind = FrameKind::from(f.kind);
+                stats.frames[kind.index()] += 1;
+                *last_ticks = f.mlat_ticks.or(*last_ticks);
+                sink(Frame { kind, timestamp: f.mlat_ticks, signal: f.signal, rssi: None, errors: None, data: &f.data });
+            }
+            Ok(m) => inbox.messages.push((m, *last_ticks)),
+            Err(_) => {}
+        });
+        let link = *self.decoder.stats();
+        inbox.link = link;
+        // every byte read belongs to a candidate frame, good or rejected
+        self.stats.bytes = link.bytes;
+        self.stats.frame_bytes = link.bytes - self.decoder.pending_bytes() as u64;
+        self.stats.resyncs = u64::from(link.rejected());
+    }
+
+    fn stats(&self) -> &FramerStats {
+        &self.stats
+    }
+
+    fn pending_bytes(&self) -> usize {
+        self.decoder.pending_bytes()
+    }
+
+    fn finish_input(&mut self, _sink: &mut dyn FnMut(Frame<'_>)) {
+        // an unterminated link frame is incomplete: nothing to yield
+        self.decoder.reset();
     }
 }
 
@@ -95,7 +188,7 @@ impl Default for FormatDetector {
 
 impl FormatDetector {
     pub fn new() -> Self {
-        let candidates = InputFormat::ALL.into_iter().map(|f| (f, f.framer(), 0u32, 0u64)).collect();
+        let candidates = InputFormat::DETECTED.into_iter().map(|f| (f, f.framer(), 0u32, 0u64)).collect();
         FormatDetector { candidates }
     }
 
@@ -144,6 +237,13 @@ mod tests {
         assert!(InputFormat::parse("auto").is_err());
         // The stored codes are table input_formats'.
         assert_eq!([InputFormat::Beast as u8, InputFormat::Avr as u8, InputFormat::Uat as u8, InputFormat::Gdl90 as u8], [0, 1, 2, 3]);
+        // mcu frames are recorded as the Beast frames they are
+        assert_eq!(InputFormat::Mcu.recorded_as(), InputFormat::Beast);
+        assert_eq!(InputFormat::Avr.recorded_as(), InputFormat::Avr);
+        // the hello written at open decodes as one
+        let mut got = Vec::new();
+        LinkDecoder::new().push::<trajair_core::link::HostMessage, _>(&mcu_hello(), |r| got.push(r));
+        assert_eq!(got, vec![Ok(trajair_core::link::HostMessage::Hello)]);
     }
 
     #[test]
@@ -161,6 +261,46 @@ mod tests {
         let uat = b"-00a66ef135445d525a0c0519119021204800;\n".repeat(4);
         assert_eq!(detect(&uat), Some(InputFormat::Uat));
         assert_eq!(detect(b"hello world, this is not a receiver"), None);
+    }
+
+    /// The firmware's link: raw frames out of the framer (as the Beast frames they were),
+    /// everything else into the inbox with the counter of the raw frame before it; noise
+    /// costs only the frame it hit and is counted.
+    #[test]
+    fn the_mcu_framer_yields_raw_frames_and_keeps_the_rest() {
+        use trajair_core::link::{self, Heartbeat, RawFrame, RawKind, MAX_FRAME};
+        let enc = |m: &FirmwareMessage| {
+            let mut out = [0u8; MAX_FRAME];
+            let n = link::encode(m, &mut out).unwrap();
+            out[..n].to_vec()
+        };
+        let raw = |ticks: u64| {
+            FirmwareMessage::RawFrame(RawFrame { rx_uptime_ms: 1, kind: RawKind::ModeSShort, mlat_ticks: Some(ticks), signal: Some(0x80), data: heapless::Vec::from_slice(&[0x5d, 0x4c, 0xa2, 0x15, 0x2b, 0x3f, 0x7e]).unwrap() })
+        };
+        let hb = FirmwareMessage::Heartbeat(Heartbeat { uptime_ms: 5, sequence: 3, event_ticks: Some(7) });
+        let mut bytes = enc(&raw(100));
+        bytes.extend(enc(&hb));
+        let mut damaged = enc(&raw(200));
+        damaged[4] ^= 0x10;
+        bytes.extend(damaged);
+        bytes.extend(b"noise");
+        bytes.extend(enc(&raw(300)));
+        let inbox = Arc::new(Mutex::new(McuInbox::default()));
+        let mut framer = McuFramer::new(inbox.clone());
+        let mut frames = Vec::new();
+        for chunk in bytes.chunks(7) {
+            framer.push_bytes(chunk, &mut |f| frames.push((f.kind, f.timestamp, f.signal, f.data.to_vec())));
+        }
+        assert_eq!(frames.len(), 2, "the damaged frame is lost, the others kept");
+        assert_eq!((frames[0].0, frames[0].1, frames[0].2), (FrameKind::ModeSShort, Some(100), Some(0x80)));
+        assert_eq!(frames[1].1, Some(300));
+        assert_eq!(frames[0].3, [0x5d, 0x4c, 0xa2, 0x15, 0x2b, 0x3f, 0x7e]);
+        let inbox = inbox.lock().unwrap();
+        assert_eq!(inbox.messages, vec![(hb, Some(100))]);
+        assert_eq!(inbox.link.frames_ok, 3);
+        assert!(inbox.link.rejected() >= 2, "{:?}", inbox.link);
+        assert_eq!(framer.stats().frames[FrameKind::ModeSShort.index()], 2);
+        assert_eq!(framer.stats().bytes, bytes.len() as u64);
     }
 
     /// An AVR stream with a junk line without its end is detected; frames separated by

@@ -61,6 +61,8 @@ pub struct LiveBatch {
     pub fixes: Vec<FixRow>,
     /// The state, after this batch, of every aircraft these frames touched.
     pub aircraft: Vec<AircraftUpdate>,
+    /// Predictions the receiver firmware sent (an `mcu` input), in host time.
+    pub firmware_predictions: Vec<PredictionRow>,
 }
 
 pub type FrameBatch = Arc<LiveBatch>;

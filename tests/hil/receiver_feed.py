@@ -49,9 +49,12 @@ def cobs(data):
     return bytes(out)
 
 
+LINK_VERSION = 2
+
+
 def link_frame(message):
-    """One link frame (docs/link.md): 0x00, COBS(version 1, message, CRC-32 LE), 0x00."""
-    payload = bytes([1]) + message
+    """One link frame (docs/link.md): 0x00, COBS(version, message, CRC-32 LE), 0x00."""
+    payload = bytes([LINK_VERSION]) + message
     payload += struct.pack("<I", zlib.crc32(payload))
     return b"\x00" + cobs(payload) + b"\x00"
 

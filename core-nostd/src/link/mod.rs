@@ -43,7 +43,7 @@ use crate::protocol::PREDICTED_POINTS;
 use crate::tracks::FixSource;
 
 /// The link's format version (payload byte 0).
-pub const LINK_VERSION: u8 = 1;
+pub const LINK_VERSION: u8 = 2;
 /// Frame delimiter.
 pub const DELIMITER: u8 = 0x00;
 /// Largest raw frame carried ([`UAT_UPLINK_LEN`], the longest frame any framer yields).
@@ -237,6 +237,51 @@ pub struct AircraftState {
     pub position: Option<(f64, f64, u64)>,
 }
 
+impl Fix {
+    /// The tracker's fix as sent: `time_ticks` is the event clock of the frame of `kind`
+    /// that produced it.
+    pub fn from_track(fix: &crate::tracks::Fix, time_ticks: u64, kind: FrameKind) -> Self {
+        Fix {
+            time_ticks,
+            address: fix.address,
+            lat: fix.lat,
+            lon: fix.lon,
+            alt_baro_ft: fix.alt_baro_ft,
+            alt_geom_ft: fix.alt_geom_ft,
+            on_ground: fix.on_ground,
+            gs_kt: fix.gs_kt,
+            track_deg: fix.track_deg,
+            source: fix.source.into(),
+            kind: kind.into(),
+        }
+    }
+}
+
+impl AircraftState {
+    /// The tracker's aircraft as sent: its event-clock seconds become 12 MHz ticks (the
+    /// clock of the raw frames), the tracker's internal CPR and reliability state stays.
+    pub fn from_track(a: &crate::tracks::Aircraft) -> Self {
+        let to_ticks = |s: f64| (s * crate::framing::TICKS_PER_SECOND as f64) as u64;
+        AircraftState {
+            address: a.address,
+            first_seen_ticks: to_ticks(a.first_seen_s),
+            last_seen_ticks: to_ticks(a.last_seen_s),
+            messages: a.messages,
+            callsign: a.callsign,
+            category: a.category,
+            squawk: a.squawk,
+            alt_baro_ft: a.alt_baro_ft,
+            alt_geom_ft: a.alt_geom_ft,
+            gs_kt: a.gs_kt,
+            track_deg: a.track_deg,
+            baro_rate_fpm: a.baro_rate_fpm,
+            geom_rate_fpm: a.geom_rate_fpm,
+            on_ground: a.on_ground,
+            position: a.position.map(|(p, t)| (p.lat, p.lon, to_ticks(t))),
+        }
+    }
+}
+
 /// Twelve predicted (x, y, z) km points (+10 s ... +120 s) in the runway frame.
 pub type Points12 = [[f64; 3]; PREDICTED_POINTS];
 
@@ -324,6 +369,10 @@ pub enum HostMessage {
     Hello,
     /// The wind for the next predictions, in the runway frame (m/s), from the host's METAR.
     Wind { x_mps: f64, y_mps: f64, freshness: WindFreshness },
+    /// Flow control: `paused` while the host cannot take more (it stopped reading), as
+    /// RTS/CTS would say on a wired line. The firmware sends nothing meanwhile; its send
+    /// queue fills and drops the oldest frames (counted). Added in link version 2.
+    Flow { paused: bool },
 }
 
 /// Encodes `msg` as one frame (`0x00, COBS(version, postcard, CRC-32), 0x00`) into `out`,

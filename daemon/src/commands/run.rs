@@ -29,7 +29,7 @@ pub struct Args {
     /// Serial baud rate (up to 3000000).
     #[arg(long)]
     baud: Option<u32>,
-    /// Input format: auto, beast, avr, uat or gdl90.
+    /// Input format: auto, beast, avr, uat, gdl90, or mcu (the receiver firmware's link).
     #[arg(long, value_parser = check_format)]
     format: Option<String>,
     /// SQLite database path (overrides store.path).

@@ -66,6 +66,8 @@ pub struct IngestCounters {
     pub track_resets: Counter,
     /// Times the input's clock went back (a new epoch of the live loop).
     pub stream_starts: Counter,
+    /// The `mcu` input's link and firmware figures.
+    pub mcu: super::mcu::McuCounters,
 }
 
 impl IngestCounters {
@@ -114,6 +116,7 @@ impl IngestCounters {
             tracks_single_message: r.counter("trajaird_tracks_single_message_total", "Aircraft evicted after a single message.", None),
             track_resets: r.counter("trajaird_track_resets_total", "Tracks restarted after two inconsistent global decodes.", None),
             stream_starts: r.counter("trajaird_stream_starts_total", "Times the live loop started afresh (recording started, the clock stepped back).", None),
+            mcu: super::mcu::McuCounters::register(r),
         }
     }
 

@@ -12,6 +12,7 @@
 //!
 //! Layer: service.
 pub mod counters;
+pub mod mcu;
 pub mod track_stage;
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -23,7 +24,7 @@ use trajair_core::framing::{Frame, Framer, FramerStats};
 pub use counters::IngestCounters;
 use track_stage::TrackStage;
 
-use crate::input_format::{FormatDetector, InputFormat};
+use crate::input_format::{FormatDetector, InputFormat, McuFramer, McuInbox};
 use crate::records::RawFrameRow;
 use crate::stream::{AircraftUpdate, FrameBatch, InputEvent, LiveBatch, StoreCommand};
 
@@ -60,6 +61,8 @@ struct Connection {
     warned_undetected: bool,
     /// Totals of the closed connections; the live framer's are added on top.
     closed: FramerStats,
+    /// The `mcu` framer's messages besides raw frames.
+    mcu_inbox: Arc<Mutex<McuInbox>>,
 }
 
 impl Connection {
@@ -67,7 +70,7 @@ impl Connection {
     /// has found one; the reads kept while detecting are framed then, each with its own stamp.
     fn push(&mut self, fixed: Option<InputFormat>, bytes: &[u8], rx_time: f64, c: &IngestCounters, rows: &mut Vec<RawFrameRow>) {
         if let (Some(framer), Some(format)) = (self.framer.as_mut(), self.format) {
-            framer.push_bytes(bytes, &mut |f| rows.push(row(f, format, rx_time)));
+            framer.push_bytes(bytes, &mut |f| rows.push(row(f, format.recorded_as(), rx_time)));
             return;
         }
         let format = match fixed {
@@ -103,12 +106,16 @@ impl Connection {
             }
         };
         self.format = Some(format);
-        let mut framer = format.framer();
+        let mut framer: Box<dyn Framer + Send + Sync> = match format {
+            InputFormat::Mcu => Box::new(McuFramer::new(self.mcu_inbox.clone())),
+            f => f.framer(),
+        };
+        let recorded = format.recorded_as();
         if self.sample.is_empty() {
-            framer.push_bytes(bytes, &mut |f| rows.push(row(f, format, rx_time)));
+            framer.push_bytes(bytes, &mut |f| rows.push(row(f, recorded, rx_time)));
         }
         for (time, chunk) in self.sample.drain(..) {
-            framer.push_bytes(&chunk, &mut |f| rows.push(row(f, format, time)));
+            framer.push_bytes(&chunk, &mut |f| rows.push(row(f, recorded, time)));
         }
         self.sample_bytes = 0;
         self.framer = Some(framer);
@@ -126,7 +133,7 @@ impl Connection {
     /// The connection ended: the framer's last partial frame and the undetected bytes.
     fn end(&mut self, rx_time: f64, c: &IngestCounters, rows: &mut Vec<RawFrameRow>) {
         if let (Some(mut framer), Some(format)) = (self.framer.take(), self.format) {
-            framer.finish_input(&mut |f| rows.push(row(f, format, rx_time)));
+            framer.finish_input(&mut |f| rows.push(row(f, format.recorded_as(), rx_time)));
             add_stats(&mut self.closed, framer.stats());
         }
         c.undetected_bytes.add(std::mem::take(&mut self.sample_bytes) as u64);
@@ -162,6 +169,9 @@ pub struct Ingest {
     /// Recording state of the last event, and the epoch counter (see [`LiveBatch::epoch`]).
     was_recording: bool,
     epoch: u64,
+    /// The firmware behind an `mcu` input, and its predictions not yet broadcast.
+    mcu: mcu::McuState,
+    firmware_predictions: Vec<crate::records::PredictionRow>,
 }
 
 impl Ingest {
@@ -192,7 +202,28 @@ impl Ingest {
             last_watermark: f64::NEG_INFINITY,
             was_recording: false,
             epoch: 0,
+            mcu: mcu::McuState::default(),
+            firmware_predictions: Vec::new(),
         }
+    }
+
+    /// The `mcu` input's other messages read at `rx_time`: predictions for the next batch,
+    /// restarts and boots stored as events.
+    async fn take_mcu(&mut self, rx_time: f64) {
+        let (messages, link) = {
+            let mut inbox = self.conn.mcu_inbox.lock().unwrap_or_else(|e| e.into_inner());
+            (std::mem::take(&mut inbox.messages), inbox.link)
+        };
+        let out = self.mcu.take(messages, link, rx_time, &self.counters.mcu);
+        for (kind, detail) in out.events {
+            if kind == "mcu_restart" {
+                tracing::warn!("{detail}");
+            } else {
+                tracing::info!("{detail}");
+            }
+            self.event(rx_time, kind, detail).await;
+        }
+        self.firmware_predictions.extend(out.predictions);
     }
 
     fn publish(&self) {
@@ -252,6 +283,7 @@ impl Ingest {
                 frames: if recording { rows.clone() } else { std::mem::take(&mut rows) },
                 fixes: fixes.clone(),
                 aircraft,
+                firmware_predictions: std::mem::take(&mut self.firmware_predictions),
             };
             let _ = self.frames.send(Arc::new(batch));
         }
@@ -291,9 +323,18 @@ impl Ingest {
                     self.tracker.clock.reset();
                     self.event(rx_time, "input_connected", format!("{source}, connection {connection}")).await;
                 }
-                InputEvent::Data { rx_time, bytes, .. } => self.conn.push(self.configured, &bytes, rx_time, &self.counters, &mut rows),
+                InputEvent::Data { rx_time, bytes, .. } => {
+                    self.conn.push(self.configured, &bytes, rx_time, &self.counters, &mut rows);
+                    if self.conn.format == Some(InputFormat::Mcu) {
+                        self.take_mcu(rx_time).await;
+                    }
+                }
                 InputEvent::Watermark { .. } => {}
                 InputEvent::Disconnected { connection, rx_time, reason } => {
+                    if self.conn.format == Some(InputFormat::Mcu) {
+                        self.take_mcu(rx_time).await;
+                        self.mcu.connection_closed();
+                    }
                     self.conn.end(rx_time, &self.counters, &mut rows);
                     self.event(rx_time, "input_lost", format!("connection {connection}: {reason}")).await;
                 }

@@ -101,6 +101,9 @@ pub struct PredictConfig {
     pub aircraft_stale_after_s: f64,
     /// A prediction older than this is no longer shown.
     pub prediction_shown_s: f64,
+    /// Whether the host predicts (an `mcu` input's firmware may predict instead):
+    /// `Always` for every other input.
+    pub host_predict: crate::config::HostPredict,
 }
 
 impl Default for PredictConfig {
@@ -111,6 +114,7 @@ impl Default for PredictConfig {
             wind_stale_after_s: 2.0 * 3600.0,
             aircraft_stale_after_s: 15.0,
             prediction_shown_s: 5.0,
+            host_predict: crate::config::HostPredict::Always,
         }
     }
 }
@@ -199,6 +203,8 @@ pub struct LivePipeline {
     next_tick: Option<i64>,
     /// The input epoch the state was built from ([`LiveBatch::epoch`]).
     epoch: u64,
+    /// Event time of the last prediction the receiver firmware sent (an `mcu` input).
+    last_firmware_prediction: Option<f64>,
 }
 
 fn point_array(p: &RunwayPoint) -> [f64; 3] {
@@ -229,6 +235,32 @@ impl LivePipeline {
             counters,
             next_tick: None,
             epoch: 0,
+            last_firmware_prediction: None,
+        }
+    }
+
+    /// Whether the host predicts at event time `now` (see [`crate::config::HostPredict`]).
+    pub fn host_predicts(&self, now: f64) -> bool {
+        use crate::config::HostPredict;
+        match self.config.host_predict {
+            HostPredict::Always => true,
+            HostPredict::Never => false,
+            HostPredict::Auto => self.last_firmware_prediction.is_none_or(|t| now - t > crate::config::FIRMWARE_PREDICTIONS_LOST_S),
+        }
+    }
+
+    /// Predictions the receiver firmware made (already in host time), received at event
+    /// time `now`: served like the host's, under their own model id and seed.
+    pub fn on_firmware_predictions(&mut self, rows: &[PredictionRow], now: f64) {
+        if rows.is_empty() {
+            return;
+        }
+        self.last_firmware_prediction = Some(now);
+        let base = self.wind_state(now);
+        for r in rows {
+            let wind = WindState { status: r.wind_status, x_mps: r.wind[0], y_mps: r.wind[1], ..base.clone() };
+            let samples = r.points.iter().map(|t| self.to_predicted_points(t)).collect();
+            self.latest.insert(r.address, AircraftPrediction { hex: hex_of(r.address), t0: r.t0, model_id: r.model_id.clone(), seed: r.seed, wind, samples });
         }
     }
 
@@ -404,6 +436,9 @@ impl LivePipeline {
     }
 
     fn predict_scenes(&mut self, end: i64, now: f64, out: &mut TickOutput) {
+        if !self.host_predicts(now) {
+            return;
+        }
         let mut windows = heapless::Vec::<(u32, [RunwayPoint; OBS_LEN]), MAX_LIVE_AIRCRAFT>::new();
         self.histories.complete_windows(end, &mut windows);
         if windows.is_empty() {

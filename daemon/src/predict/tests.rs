@@ -256,3 +256,67 @@ fn constant_velocity_is_zero_acceleration_verlet() {
     assert!((cv[11][2] - (0.6 + 12.0 * 0.1)).abs() < 1e-12);
 }
 
+
+/// `input.mcu_host_predict`: `auto` predicts on the host until the firmware's predictions
+/// come, stops while they keep coming (serving the firmware's), and starts again 10 s after
+/// the last; `never` never, `always` always.
+#[test]
+fn host_prediction_falls_back_when_the_firmware_sends_none() {
+    use crate::config::HostPredict;
+    let make = |mode: HostPredict| {
+        LivePipeline::new(
+            PredictConfig { seed: 1234, host_predict: mode, ..PredictConfig::default() },
+            Box::new(ConstantVelocity),
+            PredictCounters::register(&crate::telemetry::Registry::new()),
+            crate::site::Site::kbtp(),
+        )
+    };
+    let traffic = Traffic::standard();
+    let firmware_row = |t0: f64| PredictionRow {
+        t0,
+        address: 0xB00001,
+        scene_agents: 1,
+        model_id: "mcu:models/m4-all.tjq8".into(),
+        seed: 7,
+        samples: 1,
+        wind: [0.0, 0.0],
+        wind_status: crate::records::WindStatus::Missing,
+        wind_age_s: None,
+        points: vec![[[0.5, 0.5, 0.5]; 12]],
+    };
+    // auto: the firmware predicts from T_START + 50 to T_START + 80
+    let mut p = make(HostPredict::Auto);
+    let mut host = Vec::new();
+    run(&mut p, &traffic, T_START + 120, |s, out, p| {
+        if (T_START + 50..T_START + 80).contains(&s) {
+            p.on_firmware_predictions(&[firmware_row(s as f64)], s as f64 + 1.05);
+        }
+        host.push((s, !out.predictions.is_empty()));
+    });
+    let predicted = |from: i64, to: i64| host.iter().filter(|(s, _)| (from..to).contains(s)).all(|(_, p)| *p);
+    let silent = |from: i64, to: i64| host.iter().filter(|(s, _)| (from..to).contains(s)).all(|(_, p)| !*p);
+    assert!(predicted(T_START + 15, T_START + 50), "before the firmware's predictions: the host's");
+    assert!(silent(T_START + 51, T_START + 80), "while they come: none from the host");
+    assert!(silent(T_START + 80, T_START + 90), "within 10 s of the last: still none");
+    assert!(predicted(T_START + 91, T_START + 120), "10 s after the last: the host again");
+    // the firmware's prediction is served, with its model id and seed
+    let mut p = make(HostPredict::Never);
+    let mut any = false;
+    run(&mut p, &traffic, T_START + 60, |s, out, p| {
+        any |= !out.predictions.is_empty();
+        if s == T_START + 59 {
+            p.on_firmware_predictions(&[firmware_row(s as f64)], s as f64 + 1.05);
+        }
+    });
+    assert!(!any, "never: the host predicts nothing");
+    let snap = p.snapshot((T_START + 60) as f64, std::time::Instant::now());
+    let served = snap.predictions.iter().find(|a| a.hex == "b00001").expect("the firmware's prediction is served");
+    assert_eq!((served.model_id.as_str(), served.seed), ("mcu:models/m4-all.tjq8", 7));
+    let mut p = make(HostPredict::Always);
+    let mut n = 0;
+    run(&mut p, &traffic, T_START + 60, |s, out, p| {
+        p.on_firmware_predictions(&[firmware_row(s as f64)], s as f64 + 1.05);
+        n += usize::from(!out.predictions.is_empty());
+    });
+    assert!(n > 40, "always: the host predicts every second with history ({n})");
+}

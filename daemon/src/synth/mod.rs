@@ -232,7 +232,7 @@ fn plan(rows: &[SceneRow], format: Format, frame: &RunwayFrame, acas_events: &[a
                 out.push(Planned { time_s: t0 + dt, address: *address, frame: r.frame, kind, payload });
             };
             match format {
-                Format::Beast | Format::Avr => {
+                Format::Beast | Format::Avr | Format::Mcu => {
                     for (dt, odd) in [(0.05, false), (0.55, true)] {
                         let (lat_cpr, lon_cpr) = cpr::encode_airborne(kin.lat, kin.lon, odd);
                         let me = modes::airborne_position_me(11, kin.altitude_ft, odd, lat_cpr, lon_cpr);
@@ -348,7 +348,7 @@ fn garbage(rng: &mut Rng, format: Format) -> Vec<u8> {
     let n = 1 + rng.below(16);
     match format {
         // Bytes that cannot start or escape a frame.
-        Format::Beast => (0..n).map(|_| loop { let b = rng.next_u64() as u8; if b != 0x1a { break b; } }).collect(),
+        Format::Beast | Format::Mcu => (0..n).map(|_| loop { let b = rng.next_u64() as u8; if b != 0x1a { break b; } }).collect(),
         Format::Gdl90 => (0..n).map(|_| loop { let b = rng.next_u64() as u8; if b != 0x7e && b != 0x7d { break b; } }).collect(),
         // A line of printable noise that no text framer takes for a message.
         Format::Avr | Format::Uat => {
@@ -370,6 +370,9 @@ pub struct Synthesis {
 /// Builds the capture for `rows`, with the ACAS RA events `acas` (Mode S formats only).
 /// `epoch_s` is added to scene seconds for the timestamps.
 pub fn synthesise(rows: &[SceneRow], format: Format, imp: &Impairments, epoch_s: f64, frame: &RunwayFrame, acas: &[acas::RaEvent]) -> Result<Synthesis, String> {
+    if format == Format::Mcu {
+        return Err("synth writes what a receiver sends (beast, avr, uat, gdl90); mcu is the firmware's link, made by the firmware from a Beast capture".into());
+    }
     if !acas.is_empty() && !matches!(format, Format::Beast | Format::Avr) {
         return Err(format!("ACAS RA events need a Mode S format (beast or avr), not {format:?}"));
     }
@@ -426,7 +429,7 @@ pub fn synthesise(rows: &[SceneRow], format: Format, imp: &Impairments, epoch_s:
             Fate::Unrepairable => {
                 m.unrepairable += 1;
                 match format {
-                    Format::Beast | Format::Avr => flip_bits(&mut rng, &mut p.payload, 2),
+                    Format::Beast | Format::Avr | Format::Mcu => flip_bits(&mut rng, &mut p.payload, 2),
                     // dump978 prints nothing for a frame it could not correct.
                     Format::Uat => continue,
                     Format::Gdl90 => {}
@@ -437,7 +440,7 @@ pub fn synthesise(rows: &[SceneRow], format: Format, imp: &Impairments, epoch_s:
         let ticks = (t * 12e6).round().max(0.0) as u64;
         let signal = 0x40 + (rng.below(0x60) as u8);
         let chunk = match format {
-            Format::Beast => beast_frame(ticks, signal, &p.payload),
+            Format::Beast | Format::Mcu => beast_frame(ticks, signal, &p.payload),
             Format::Avr => avr_line(ticks, &p.payload),
             Format::Uat => uat::text_line(&p.payload, rs_errors, -30.0 + f64::from(signal) / 10.0, t).into_bytes(),
             Format::Gdl90 => {

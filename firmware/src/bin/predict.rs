@@ -12,10 +12,9 @@
 #![no_main]
 
 use core::fmt::Write as _;
-use core::sync::atomic::{AtomicU32, Ordering};
 
 use cortex_m::peripheral::syst::SystClkSource;
-use cortex_m_rt::{entry, exception};
+use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hio, hprintln};
 use panic_semihosting as _;
 use trajair_core::kernels::gemm::best_path;
@@ -38,23 +37,8 @@ static mut ACC: [i32; 11 * 96] = [0; 11 * 96];
 mod stack_paint;
 use stack_paint::{paint_stack, stack_high_water};
 
-static WRAPS: AtomicU32 = AtomicU32::new(0);
-
-#[exception]
-fn SysTick() {
-    WRAPS.fetch_add(1, Ordering::Relaxed);
-}
-
-/// SysTick ticks since start (24-bit counter + wrap count).
-fn ticks() -> u64 {
-    loop {
-        let w = WRAPS.load(Ordering::Relaxed);
-        let cvr = cortex_m::peripheral::SYST::get_current();
-        if WRAPS.load(Ordering::Relaxed) == w {
-            return ((w as u64) << 24) + (0x00FF_FFFF - cvr) as u64;
-        }
-    }
-}
+#[path = "../systick.rs"]
+mod systick;
 
 /// 2 instructions per iteration (`subs`, `bne`).
 #[inline(never)]
@@ -102,14 +86,14 @@ fn run() -> debug::ExitStatus {
     // SAFETY: the only reference to these statics, taken once in this single-threaded program.
     let (scratch, col, acc) = unsafe { (&mut *core::ptr::addr_of_mut!(SCRATCH), &mut *core::ptr::addr_of_mut!(COL), &mut *core::ptr::addr_of_mut!(ACC)) };
     // calibration: 2,000,000 instructions
-    let t0 = ticks();
+    let t0 = systick::ticks();
     spin(1_000_000);
-    let cal = (ticks() - t0).max(1);
+    let cal = (systick::ticks() - t0).max(1);
     let instr = |t: u64| t * 2_000_000 / cal;
 
-    let t0 = ticks();
+    let t0 = systick::ticks();
     let r = predict_scene::run(&model, scratch, &mut out);
-    let pred_instr = instr(ticks() - t0);
+    let pred_instr = instr(systick::ticks() - t0);
     if r.is_err() {
         return debug::EXIT_FAILURE;
     }
@@ -121,9 +105,9 @@ fn run() -> debug::ExitStatus {
     if predict_scene::conv_prepare(col, acc).is_err() {
         return debug::EXIT_FAILURE;
     }
-    let t0 = ticks();
+    let t0 = systick::ticks();
     let ok = predict_scene::conv_run(col, acc).is_ok();
-    let conv_instr = instr(ticks() - t0);
+    let conv_instr = instr(systick::ticks() - t0);
     let conv_macs = predict_scene::conv_macs();
     let _ = writeln!(out, "conv_checksum={} ok={}", predict_scene::conv_checksum(acc), ok);
     hprintln!("path={:?} calibration_ticks_per_2M_instructions={}", best_path(), cal);
@@ -134,9 +118,9 @@ fn run() -> debug::ExitStatus {
     // multi-cycle loads make real cycles more)
     for n in [1usize, 3, 5, 8] {
         let agents = predict_scene::cost_scene(n);
-        let t0 = ticks();
+        let t0 = systick::ticks();
         let r = predict_scene::predict_cost(&model, scratch, &agents[..n]);
-        let i = instr(ticks() - t0);
+        let i = instr(systick::ticks() - t0);
         match r {
             Ok(h) => {
                 let _ = writeln!(out, "cost_checksum agents={n} checksum={h:016x}");

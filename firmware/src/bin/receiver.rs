@@ -6,7 +6,7 @@
 //! (`models/m4-all.tjq8`, read in place from flash) for the aircraft with 11 s of history;
 //! it sends every raw frame, fix, aircraft state, prediction, its statistics and a heartbeat
 //! to the host on USART2 over the link of `docs/link.md` (`trajair_core::link`), and takes
-//! the host's wind and hello messages back.
+//! the host's wind, hello and flow-control messages back.
 //!
 //! Time: the event clock is the Beast 12 MHz counter of the frames read (the firmware has no
 //! wall clock); fixes, 1 Hz bins and prediction windows follow it, exactly as the daemon's
@@ -19,16 +19,16 @@
 //! Fixed capacity everywhere: 32 aircraft in the table (the oldest evicted when full,
 //! counted), 16 in the 1 Hz resampler and the windows, at most 2 scenes of 8 a second (more
 //! windows are counted skipped), a 4 KiB send queue that drops the oldest frame when full
-//! (counted). I/O is polled (`usart.rs`).
+//! (counted), which is what happens while the host has paused the link. I/O is polled
+//! (`usart.rs`).
 #![no_std]
 #![no_main]
 
 use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
-use core::sync::atomic::{AtomicU32, Ordering};
 
 use cortex_m::peripheral::syst::SystClkSource;
-use cortex_m_rt::{entry, exception};
+use cortex_m_rt::entry;
 use heapless::Vec;
 use panic_semihosting as _;
 use trajair_core::frame::{LatLon, RunwayFrame, RunwayPoint};
@@ -82,26 +82,11 @@ const INPUT_SILENT_MS: u64 = 10;
 /// SysTick ticks per millisecond (168 MHz core clock).
 const SYSTICK_PER_MS: u64 = 168_000;
 
-static WRAPS: AtomicU32 = AtomicU32::new(0);
-
-#[exception]
-fn SysTick() {
-    WRAPS.fetch_add(1, Ordering::Relaxed);
-}
-
-/// SysTick ticks since boot (24-bit counter + wrap count).
-fn systicks() -> u64 {
-    loop {
-        let w = WRAPS.load(Ordering::Relaxed);
-        let cvr = cortex_m::peripheral::SYST::get_current();
-        if WRAPS.load(Ordering::Relaxed) == w {
-            return ((w as u64) << 24) + (0x00FF_FFFF - cvr) as u64;
-        }
-    }
-}
+#[path = "../systick.rs"]
+mod systick;
 
 fn uptime_ms() -> u64 {
-    systicks() / SYSTICK_PER_MS
+    systick::ticks() / SYSTICK_PER_MS
 }
 
 /// Everything the receiver keeps, in one static (initialised field by field at boot).
@@ -127,6 +112,9 @@ struct App {
     last_input_ms: u64,
     stats_dirty: bool,
     boot_requested: bool,
+    /// The host paused the link (`HostMessage::Flow`): nothing is sent, the queue fills and
+    /// drops its oldest frames.
+    paused: bool,
 }
 
 static mut APP: MaybeUninit<App> = MaybeUninit::uninit();
@@ -241,6 +229,7 @@ unsafe fn init_app(p: *mut App, link_uart: Usart) {
         addr_of_mut!((*p).next_heartbeat_ms).write(0);
         addr_of_mut!((*p).last_input_ms).write(0);
         addr_of_mut!((*p).stats_dirty).write(false);
+        addr_of_mut!((*p).paused).write(false);
         addr_of_mut!((*p).boot_requested).write(false);
     }
 }
@@ -266,7 +255,7 @@ impl App {
 
     /// Hands queued bytes to the link UART while it takes them.
     fn pump(&mut self) {
-        loop {
+        while !self.paused {
             let bytes = self.tx.peek();
             let Some(&b) = bytes.first() else { break };
             if !self.link.try_write(b) {
@@ -293,11 +282,16 @@ impl App {
     fn on_host_byte(&mut self, b: u8) {
         let mut wind = None;
         let mut hello = false;
+        let mut flow = None;
         self.host.push::<HostMessage, _>(&[b], |r| match r {
             Ok(HostMessage::Hello) => hello = true,
             Ok(HostMessage::Wind { x_mps, y_mps, freshness }) => wind = Some(([x_mps, y_mps], freshness)),
+            Ok(HostMessage::Flow { paused }) => flow = Some(paused),
             Err(_) => {}
         });
+        if let Some(paused) = flow {
+            self.paused = paused;
+        }
         if let Some(w) = wind {
             self.wind = w;
         }
@@ -393,43 +387,13 @@ impl App {
 
     #[inline(never)]
     fn send_fix(&mut self, fix: &trajair_core::tracks::Fix, ticks: u64, kind: FrameKind) {
-        self.send(&FirmwareMessage::Fix(Fix {
-            time_ticks: ticks,
-            address: fix.address,
-            lat: fix.lat,
-            lon: fix.lon,
-            alt_baro_ft: fix.alt_baro_ft,
-            alt_geom_ft: fix.alt_geom_ft,
-            on_ground: fix.on_ground,
-            gs_kt: fix.gs_kt,
-            track_deg: fix.track_deg,
-            source: fix.source.into(),
-            kind: kind.into(),
-        }));
+        self.send(&FirmwareMessage::Fix(Fix::from_track(fix, ticks, kind)));
     }
 
     #[inline(never)]
     fn send_state(&mut self, address: u32) {
-        let to_ticks = |s: f64| (s * TICKS_PER_SECOND as f64) as u64;
         let Some(a) = self.table.get(address) else { return };
-        let state = AircraftState {
-            address: a.address,
-            first_seen_ticks: to_ticks(a.first_seen_s),
-            last_seen_ticks: to_ticks(a.last_seen_s),
-            messages: a.messages,
-            callsign: a.callsign,
-            category: a.category,
-            squawk: a.squawk,
-            alt_baro_ft: a.alt_baro_ft,
-            alt_geom_ft: a.alt_geom_ft,
-            gs_kt: a.gs_kt,
-            track_deg: a.track_deg,
-            baro_rate_fpm: a.baro_rate_fpm,
-            geom_rate_fpm: a.geom_rate_fpm,
-            on_ground: a.on_ground,
-            position: a.position.map(|(p, t)| (p.lat, p.lon, to_ticks(t))),
-        };
-        self.send(&FirmwareMessage::Aircraft(state));
+        self.send(&FirmwareMessage::Aircraft(AircraftState::from_track(a)));
     }
 
     /// Agent `a` of the scene just run (SCENE_OUT) as one Prediction message.
