@@ -9,21 +9,9 @@ use trajair_core::framing::{
 };
 use trajair_core::{gdl90, uat};
 
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-    fn byte(&mut self) -> u8 {
-        self.next() as u8
-    }
-}
+#[path = "common/rng.rs"]
+mod rng;
+use rng::Rng;
 
 const CASES: usize = 100_000;
 
@@ -136,7 +124,7 @@ fn beast_frame(rng: &mut Rng, out: &mut std::vec::Vec<u8>) {
 
 #[test]
 fn beast_framer_survives_random_and_mutated_streams() {
-    let mut rng = Rng(0x5eed_0001);
+    let mut rng = Rng::new(0x5eed_0001);
     let make = || std::boxed::Box::new(BeastFramer::new()) as std::boxed::Box<dyn Framer>;
     let mut frames = 0;
     for case in 0..CASES {
@@ -165,7 +153,7 @@ fn beast_framer_survives_random_and_mutated_streams() {
 
 #[test]
 fn avr_framer_survives_random_and_mutated_lines() {
-    let mut rng = Rng(0x5eed_0002);
+    let mut rng = Rng::new(0x5eed_0002);
     let make = || std::boxed::Box::new(AvrFramer::new()) as std::boxed::Box<dyn Framer>;
     let hex = b"0123456789abcdefABCDEF";
     let mut frames = 0;
@@ -197,7 +185,7 @@ fn avr_framer_survives_random_and_mutated_lines() {
 
 #[test]
 fn dump978_framer_survives_random_and_mutated_lines() {
-    let mut rng = Rng(0x5eed_0003);
+    let mut rng = Rng::new(0x5eed_0003);
     let make = || std::boxed::Box::new(Dump978Framer::new()) as std::boxed::Box<dyn Framer>;
     let hex = b"0123456789abcdef";
     let mut frames = 0;
@@ -233,7 +221,7 @@ fn dump978_framer_survives_random_and_mutated_lines() {
 
 #[test]
 fn gdl90_framer_survives_random_and_mutated_frames() {
-    let mut rng = Rng(0x5eed_0004);
+    let mut rng = Rng::new(0x5eed_0004);
     let make = || std::boxed::Box::new(Gdl90Framer::new()) as std::boxed::Box<dyn Framer>;
     let mut frames = 0;
     for case in 0..CASES {
@@ -273,7 +261,7 @@ fn gdl90_framer_survives_random_and_mutated_frames() {
 
 #[test]
 fn uat_and_gdl90_decoders_survive_arbitrary_payloads() {
-    let mut rng = Rng(0x5eed_0005);
+    let mut rng = Rng::new(0x5eed_0005);
     let mut decoded = 0;
     for _ in 0..CASES {
         let len = [18, 34, 432, rng.below(40)][rng.below(4)];

@@ -7,31 +7,9 @@
 use heapless::Vec;
 use trajair_core::link::{self, AircraftState, FirmwareMessage, Fix, Heartbeat, HostMessage, LinkDecoder, PositionSource, Prediction, RawFrame, RawKind, Stats, WindFreshness, MAX_FRAME, MAX_RAW_FRAME, MAX_SAMPLES};
 
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-    fn opt<T>(&mut self, f: impl FnOnce(&mut Self) -> T) -> Option<T> {
-        if self.next() & 1 == 0 {
-            Some(f(self))
-        } else {
-            None
-        }
-    }
-    fn f64(&mut self) -> f64 {
-        f64::from_bits(self.next())
-    }
-    fn f32(&mut self) -> f32 {
-        f32::from_bits(self.next() as u32)
-    }
-}
+#[path = "common/rng.rs"]
+mod rng;
+use rng::Rng;
 
 const KINDS: [RawKind; 6] = [RawKind::ModeAc, RawKind::ModeSShort, RawKind::ModeSLong, RawKind::UatDownlink, RawKind::UatUplink, RawKind::Gdl90];
 const SOURCES: [PositionSource; 4] = [PositionSource::GlobalCpr, PositionSource::LocalAircraft, PositionSource::LocalReceiver, PositionSource::Direct];
@@ -44,69 +22,69 @@ fn random_message(r: &mut Rng, seq: u32) -> FirmwareMessage {
             let len = if r.below(8) == 0 { r.below(MAX_RAW_FRAME + 1) } else { r.below(15) };
             let mut data = Vec::new();
             for _ in 0..len {
-                data.push(r.next() as u8).unwrap();
+                data.push(r.next_u64() as u8).unwrap();
             }
-            FirmwareMessage::RawFrame(RawFrame { rx_uptime_ms: seq as u64, kind: KINDS[r.below(6)], mlat_ticks: r.opt(|r| r.next() >> r.below(64)), signal: r.opt(|r| r.next() as u8), data })
+            FirmwareMessage::RawFrame(RawFrame { rx_uptime_ms: seq as u64, kind: KINDS[r.below(6)], mlat_ticks: r.opt(|r| r.next_u64() >> r.below(64)), signal: r.opt(|r| r.next_u64() as u8), data })
         }
         1 => FirmwareMessage::Fix(Fix {
             time_ticks: seq as u64,
-            address: r.next() as u32,
-            lat: r.f64(),
-            lon: r.f64(),
-            alt_baro_ft: r.opt(|r| r.next() as i32),
-            alt_geom_ft: r.opt(|r| r.next() as i32 >> r.below(32)),
-            on_ground: r.next() & 1 == 0,
-            gs_kt: r.opt(|r| r.f32()),
-            track_deg: r.opt(|r| r.f32()),
+            address: r.next_u64() as u32,
+            lat: r.f64_bits(),
+            lon: r.f64_bits(),
+            alt_baro_ft: r.opt(|r| r.next_u64() as i32),
+            alt_geom_ft: r.opt(|r| r.next_u64() as i32 >> r.below(32)),
+            on_ground: r.next_u64() & 1 == 0,
+            gs_kt: r.opt(|r| r.f32_bits()),
+            track_deg: r.opt(|r| r.f32_bits()),
             source: SOURCES[r.below(4)],
             kind: KINDS[r.below(6)],
         }),
         2 => FirmwareMessage::Aircraft(AircraftState {
             address: seq,
-            first_seen_ticks: r.next(),
-            last_seen_ticks: r.next() >> r.below(64),
-            messages: r.next() as u32,
-            callsign: r.opt(|r| r.next().to_le_bytes()),
-            category: r.opt(|r| r.next() as u8),
-            squawk: r.opt(|r| r.next() as u16),
-            alt_baro_ft: r.opt(|r| r.next() as i32),
-            alt_geom_ft: r.opt(|r| r.next() as i32),
-            gs_kt: r.opt(|r| r.f32()),
-            track_deg: r.opt(|r| r.f32()),
-            baro_rate_fpm: r.opt(|r| r.next() as i32),
-            geom_rate_fpm: r.opt(|r| r.next() as i32),
-            on_ground: r.next() & 1 == 1,
-            position: r.opt(|r| (r.f64(), r.f64(), r.next())),
+            first_seen_ticks: r.next_u64(),
+            last_seen_ticks: r.next_u64() >> r.below(64),
+            messages: r.next_u64() as u32,
+            callsign: r.opt(|r| r.next_u64().to_le_bytes()),
+            category: r.opt(|r| r.next_u64() as u8),
+            squawk: r.opt(|r| r.next_u64() as u16),
+            alt_baro_ft: r.opt(|r| r.next_u64() as i32),
+            alt_geom_ft: r.opt(|r| r.next_u64() as i32),
+            gs_kt: r.opt(|r| r.f32_bits()),
+            track_deg: r.opt(|r| r.f32_bits()),
+            baro_rate_fpm: r.opt(|r| r.next_u64() as i32),
+            geom_rate_fpm: r.opt(|r| r.next_u64() as i32),
+            on_ground: r.next_u64() & 1 == 1,
+            position: r.opt(|r| (r.f64_bits(), r.f64_bits(), r.next_u64())),
         }),
         3 => {
             let mut samples = Vec::new();
             for _ in 0..r.below(MAX_SAMPLES + 1) {
                 let mut t = [[0.0; 3]; 12];
                 for p in t.iter_mut().flatten() {
-                    *p = r.f64();
+                    *p = r.f64_bits();
                 }
                 samples.push(t).unwrap();
             }
             FirmwareMessage::Prediction(Prediction {
-                t0_s: r.next() as i64 >> r.below(64),
+                t0_s: r.next_u64() as i64 >> r.below(64),
                 address: seq,
-                scene_agents: r.next() as u8,
-                agent_index: r.next() as u8,
-                model_crc: r.next() as u32,
-                seed: r.next(),
-                wind: [r.f64(), r.f64()],
+                scene_agents: r.next_u64() as u8,
+                agent_index: r.next_u64() as u8,
+                model_crc: r.next_u64() as u32,
+                seed: r.next_u64(),
+                wind: [r.f64_bits(), r.f64_bits()],
                 wind_freshness: FRESH[r.below(3)],
                 samples,
             })
         }
         4 => {
-            let mut s = Stats { uptime_ms: seq as u64, input_bytes: r.next(), ..Stats::default() };
-            s.frames = core::array::from_fn(|_| r.next() as u32);
-            s.link_dropped = r.next() as u32;
-            s.aircraft = r.next() as u16;
+            let mut s = Stats { uptime_ms: seq as u64, input_bytes: r.next_u64(), ..Stats::default() };
+            s.frames = core::array::from_fn(|_| r.next_u64() as u32);
+            s.link_dropped = r.next_u64() as u32;
+            s.aircraft = r.next_u64() as u16;
             FirmwareMessage::Stats(s)
         }
-        _ => FirmwareMessage::Heartbeat(Heartbeat { uptime_ms: r.next(), sequence: seq, event_ticks: r.opt(|r| r.next() >> r.below(64)) }),
+        _ => FirmwareMessage::Heartbeat(Heartbeat { uptime_ms: r.next_u64(), sequence: seq, event_ticks: r.opt(|r| r.next_u64() >> r.below(64)) }),
     }
 }
 
@@ -118,7 +96,7 @@ fn frame_of<M: serde::Serialize>(msg: &M) -> std::vec::Vec<u8> {
 
 #[test]
 fn random_bytes_never_panic_and_every_candidate_is_counted() {
-    let mut r = Rng(0x1234_5678_9abc_def1);
+    let mut r = Rng::new(0x1234_5678_9abc_def1);
     let mut dec = LinkDecoder::new();
     let mut expected_candidates = 0u32;
     let mut run = 0usize; // bytes since the last delimiter
@@ -128,7 +106,7 @@ fn random_bytes_never_panic_and_every_candidate_is_counted() {
         let len = if case % 500 == 0 { MAX_FRAME + r.below(3000) } else { r.below(200) };
         let zero_rate = [0usize, 4, 64, 256][r.below(4)];
         let bytes: std::vec::Vec<u8> = (0..len)
-            .map(|_| if zero_rate > 0 && r.below(zero_rate) == 0 { 0 } else { (r.next() as u8).max(if case % 500 == 0 { 1 } else { 0 }) })
+            .map(|_| if zero_rate > 0 && r.below(zero_rate) == 0 { 0 } else { (r.next_u64() as u8).max(if case % 500 == 0 { 1 } else { 0 }) })
             .collect();
         for &b in &bytes {
             if b == 0 {
@@ -157,7 +135,7 @@ fn random_bytes_never_panic_and_every_candidate_is_counted() {
 
 #[test]
 fn random_messages_round_trip_byte_for_byte() {
-    let mut r = Rng(0x0bad_cafe_f00d_0001);
+    let mut r = Rng::new(0x0bad_cafe_f00d_0001);
     let mut dec = LinkDecoder::new();
     for seq in 0..20_000u32 {
         let m = random_message(&mut r, seq);
@@ -171,7 +149,11 @@ fn random_messages_round_trip_byte_for_byte() {
     assert_eq!(dec.stats().frames_ok, 20_000);
     let mut hd = LinkDecoder::new();
     for _ in 0..2000 {
-        let m = if r.below(3) == 0 { HostMessage::Hello } else { HostMessage::Wind { x_mps: r.f64(), y_mps: r.f64(), freshness: FRESH[r.below(3)] } };
+        let m = match r.below(4) {
+            0 => HostMessage::Hello,
+            1 => HostMessage::Flow { paused: r.below(2) == 0 },
+            _ => HostMessage::Wind { x_mps: r.f64_bits(), y_mps: r.f64_bits(), freshness: FRESH[r.below(3)] },
+        };
         let f = frame_of(&m);
         let mut got = None;
         hd.push::<HostMessage, _>(&f, |res| got = Some(res.unwrap()));
@@ -181,7 +163,7 @@ fn random_messages_round_trip_byte_for_byte() {
 
 #[test]
 fn damaged_streams_keep_every_undamaged_frame() {
-    let mut r = Rng(0x5eed_0000_0000_0016);
+    let mut r = Rng::new(0x5eed_0000_0000_0016);
     let mut total_lost = 0usize;
     for round in 0..300 {
         let n = 30 + r.below(30);
@@ -197,7 +179,7 @@ fn damaged_streams_keep_every_undamaged_frame() {
                     let p = r.below(f.len());
                     match r.below(4) {
                         0 => f[p] ^= 1 << r.below(8),
-                        1 => f.insert(p, r.next() as u8),
+                        1 => f.insert(p, r.next_u64() as u8),
                         2 if f.len() > 1 => {
                             f.remove(p);
                         }

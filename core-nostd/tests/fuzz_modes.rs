@@ -10,19 +10,9 @@ use trajair_core::modes::{self, commb, crc, es, Body, DecodeOptions, Me};
 
 const SEED_FRAMES: &str = include_str!("fixtures/modes/pymodes361.tsv");
 
-struct XorShift(u64);
-
-impl XorShift {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
-}
+#[path = "common/rng.rs"]
+mod rng;
+use rng::Rng;
 
 fn hex_bytes(hex: &str) -> Vec<u8> {
     (0..hex.len() / 2)
@@ -121,26 +111,26 @@ fn decoder_survives_random_and_mutated_frames() {
         .map(|l| hex_bytes(l.split('\t').next().unwrap()))
         .collect();
     assert!(seeds.len() > 800);
-    let mut rng = XorShift(0x5EED_1090_0000_0001);
+    let mut rng = Rng::new(0x5EED_1090_0000_0001);
     let mut stats = [0u64; 3];
     for n in 0..100_000u32 {
         let input = if n % 2 == 0 {
-            let len = rng.below(20) as usize;
-            (0..len).map(|_| rng.next() as u8).collect::<Vec<u8>>()
+            let len = rng.below(20);
+            (0..len).map(|_| rng.next_u64() as u8).collect::<Vec<u8>>()
         } else {
-            let mut f = seeds[rng.below(seeds.len() as u64) as usize].clone();
+            let mut f = seeds[rng.below(seeds.len())].clone();
             match rng.below(4) {
                 0 => {
                     for _ in 0..=rng.below(8) {
-                        let bit = rng.below(f.len() as u64 * 8) as usize;
+                        let bit = rng.below(f.len() * 8);
                         f[bit / 8] ^= 0x80 >> (bit % 8);
                     }
                 }
                 1 => {
-                    let i = rng.below(f.len() as u64) as usize;
-                    f[i] = rng.next() as u8;
+                    let i = rng.below(f.len());
+                    f[i] = rng.next_u64() as u8;
                 }
-                2 => f.truncate(rng.below(f.len() as u64) as usize),
+                2 => f.truncate(rng.below(f.len())),
                 _ => {
                     // Change only the DF bits: the frame length no longer fits.
                     f[0] = (f[0] & 7) | ((rng.below(32) as u8) << 3);
@@ -178,10 +168,10 @@ fn check_report(w: u64, ra: &AcasRa) {
 
 #[test]
 fn acas_reports_survive_random_fields() {
-    let mut rng = XorShift(0xACA5_0030_1090_0001);
+    let mut rng = Rng::new(0xACA5_0030_1090_0001);
     let (mut ok, mut errors) = (0u32, [0u32; 4]);
     for n in 0..100_000u32 {
-        let mut w = rng.next() & 0x00FF_FFFF_FFFF_FFFF;
+        let mut w = rng.next_u64() & 0x00FF_FFFF_FFFF_FFFF;
         // Mostly valid layouts: clear the RA message format bits in 3 of 4 inputs.
         if n % 4 != 0 {
             w &= !(3 << (57 - 21 - 2));

@@ -155,25 +155,15 @@ fn observation_time_resolves_against_the_receive_time() {
     assert_eq!(t, oct1 - 300);
 }
 
-/// xorshift64*: a tiny seeded generator, so the fuzz corpus is the same on every run.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-}
+#[path = "common/rng.rs"]
+mod rng;
+use rng::Rng;
 
 #[test]
 fn fuzz_mutated_reports_never_panic() {
     let seeds: Vec<&[u8]> = EXAMPLES.lines().filter(|l| !l.starts_with('#')).map(str::as_bytes).collect();
     let alphabet = b"0123456789/VRBGKTMPSZ$= NILCORAUTOSPECI\t\xff";
-    let mut rng = Rng(0x5EED_0005);
+    let mut rng = Rng::new(0x5EED_0005);
     let mut with_wind = 0usize;
     for _ in 0..100_000 {
         let mut buf: Vec<u8> = seeds[rng.below(seeds.len())].to_vec();

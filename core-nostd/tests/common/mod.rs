@@ -8,6 +8,8 @@ use trajair_core::kernels::gemm::{unavailable_reason, Path};
 use trajair_core::kernels::requant::Multiplier;
 use trajair_core::model::{crc32, AgentInput, MAX_T};
 
+pub mod rng;
+
 /// The matrix paths this build and CPU can run, in [`Path::ALL`] order, saying on stderr
 /// which ones `what` runs and why each other one is not run (e.g. `path AvxVnni: not run
 /// (CPU lacks avx_vnni)`), so a test's output (`-- --nocapture`) says what it tested.
@@ -23,35 +25,7 @@ pub fn paths_to_run(what: &str) -> Vec<Path> {
     run
 }
 
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-    pub fn next_u64(&mut self) -> u64 {
-        let mut x = self.0;
-        x ^= x >> 12;
-        x ^= x << 25;
-        x ^= x >> 27;
-        self.0 = x;
-        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.uniform()
-    }
-    pub fn normal(&mut self) -> f64 {
-        let u1 = self.uniform().max(1e-300);
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
-    pub fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-}
+pub use rng::Rng;
 
 #[derive(Clone, Debug)]
 pub struct Family {
