@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# arm64 (a field's Raspberry Pi) built and run in CI (tests/ci.d/35-arm64.sh): the rustup
+# arm64 (a field's Raspberry Pi) built and run in CI (tests/ci.d/05-arm64.sh): the rustup
 # target, Debian's cross C compiler and arm64 libc (rusqlite's bundled SQLite is C, and
 # the linker) and qemu-user to run the arm64 binaries (qemu-aarch64 -L /usr/aarch64-linux-gnu).
 set -euo pipefail

@@ -229,13 +229,18 @@ fn wind_report(m: &MetarRow) -> WindReport {
     }
 }
 
-/// A port already in use must not stop the recorder: log it, retry every 10 s.
-async fn bind_with_retry(what: &'static str, addr: SocketAddr) -> tokio::net::TcpListener {
+/// A port already in use must not stop the recorder: log it, retry every 10 s. The port
+/// bound is published in `port` (status `{group}.port`, `trajaird_listen_port{server}`), so
+/// a configured port 0 (the kernel picks one: how the tests run daemons side by side without
+/// racing for ports) tells where it listens.
+async fn bind_with_retry(what: &'static str, addr: SocketAddr, port: Gauge) -> tokio::net::TcpListener {
     let mut logged = false;
     loop {
         match tokio::net::TcpListener::bind(addr).await {
             Ok(l) => {
-                tracing::info!(%addr, "{what} listening");
+                let bound = l.local_addr().unwrap_or(addr);
+                port.set_u64(u64::from(bound.port()));
+                tracing::info!(addr = %bound, "{what} listening");
                 return l;
             }
             Err(e) => {
@@ -546,9 +551,10 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
                 write_timeout: Duration::from_secs(serve.http_write_timeout_s),
             };
             let stop = stop_rx.clone();
+            let http_port = registry.gauge_with("trajaird_listen_port", "The TCP port each server listens on (0 until bound).", &[("server", "http")], Some(("http", "port")));
             others.push(tokio::spawn(async move {
                 let listener = tokio::select! {
-                    l = bind_with_retry("HTTP", addr) => l,
+                    l = bind_with_retry("HTTP", addr, http_port) => l,
                     _ = stopped(stop.clone()) => return,
                 };
                 http::serve_with(listener, state, hosts, limits, stopped(stop)).await;
@@ -557,9 +563,10 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
         let hub = addresses.beast_out.map(|addr| {
             let hub = BeastHub::new(serve.beast_client_queue, BeastCounters::register(&registry));
             let (server_hub, max_clients, stop) = (hub.clone(), serve.beast_max_clients, stop_rx.clone());
+            let beast_port = registry.gauge_with("trajaird_listen_port", "The TCP port each server listens on (0 until bound).", &[("server", "beast")], Some(("beast_out", "port")));
             others.push(tokio::spawn(async move {
                 let serving = async {
-                    let listener = bind_with_retry("Beast output", addr).await;
+                    let listener = bind_with_retry("Beast output", addr, beast_port).await;
                     beast_out::serve_on(listener, server_hub, max_clients, beast_out::HEARTBEAT, beast_out::WRITE_STALL_LIMIT).await;
                 };
                 tokio::select! {

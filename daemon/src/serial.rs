@@ -424,7 +424,7 @@ mod tests {
         let mut got = [0u8; 6];
         tokio::time::timeout(Duration::from_secs(5), port.read_exact(&mut got)).await.unwrap().unwrap();
         assert_eq!(got, bytes);
-        // a path that does not open is not taken for a missing termios2 (tests/ci.d/35-arm64.sh
+        // a path that does not open is not taken for a missing termios2 (tests/ci.d/05-arm64.sh
         // runs the probe's positive case: `trajaird run` on a pty under qemu-user)
         assert!(!termios2_unsupported(std::path::Path::new("/nonexistent/tty")));
         let err = open_classic(&path, 1234, false).unwrap_err();

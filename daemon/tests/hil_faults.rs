@@ -43,9 +43,8 @@ fn pty_closed_and_reopened_mid_stream_loses_nothing() {
     std::fs::write(&second, &stream[cut..]).unwrap();
 
     let cable = Cable::new(&dir);
-    let http = free_port();
-    let http_arg = format!("127.0.0.1:{http}");
-    let daemon = Daemon::start(&dir, &cable.dongle, &["--format", "beast", "--input-lost-after", "2", "--http", &http_arg, "--beast-out", ""]);
+    let daemon = Daemon::start(&dir, &cable.dongle, &["--format", "beast", "--input-lost-after", "2", "--http", ANY_PORT, "--beast-out", ""]);
+    let http = daemon.port("http");
     connected(&daemon, 1);
     replay(&first, &cable.replay_tty, &["--speed", "0"]);
     daemon.wait_for("the first half", LONG, |s| n(s, "store.frames_committed") >= 2000);
@@ -176,13 +175,12 @@ fn full_database_keeps_running_says_so_and_keeps_what_was_committed() {
     let capture = dir.join("many.beast");
     std::fs::write(&capture, synthetic_beast(20_000, 3)).unwrap();
     let cable = Cable::new(&dir);
-    let http = free_port();
-    let http_arg = format!("127.0.0.1:{http}");
     let mut daemon = Daemon::start(
         &dir,
         &cable.dongle,
-        &["--format", "beast", "--max-db-bytes", "600000", "--http", &http_arg, "--beast-out", ""],
+        &["--format", "beast", "--max-db-bytes", "600000", "--http", ANY_PORT, "--beast-out", ""],
     );
+    let http = daemon.port("http");
     connected(&daemon, 1);
     replay(&small, &cable.replay_tty, &["--speed", "0"]);
     daemon.wait_for("a first commit", LONG, |s| n(s, "store.frames_committed") >= 1000);

@@ -76,9 +76,8 @@ fn flood_run(name: &str, nofile: u64, flood_size: usize, hold: Duration) -> (Vec
     raise_own_nofile();
     let dir = scratch(name);
     let cable = Cable::new(&dir);
-    let http = free_port();
-    let http_arg = format!("127.0.0.1:{http}");
-    let daemon = Daemon::start_limited(&dir, &["--device", &cable.dongle.display().to_string()], &["--http", &http_arg, "--beast-out", ""], Some(nofile));
+    let daemon = Daemon::start_limited(&dir, &["--device", &cable.dongle.display().to_string()], &["--http", ANY_PORT, "--beast-out", ""], Some(nofile));
+    let http = daemon.port("http");
     daemon.wait_for("the input to connect", Duration::from_secs(20), |s| s["input"]["connected"] == true);
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let capture = root.join("tests/captures/7days1-test-139.beast");

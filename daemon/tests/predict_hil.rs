@@ -117,12 +117,10 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
     let dir = scratch("predict-hil");
     let load = Load::from_env(&dir);
     let cable = Cable::new(&dir);
-    let (http, beast) = (free_port(), free_port());
     let speed = test_speed(5);
     let clock = format!("{}@{speed}", jiff::Timestamp::now());
-    let http_arg = format!("127.0.0.1:{http}");
-    let beast_arg = format!("127.0.0.1:{beast}");
-    let daemon = Daemon::start(&dir, &cable.dongle, &["--no-window", "--debug-clock", &clock, "--http", &http_arg, "--beast-out", &beast_arg, "--seed", "7"]);
+    let daemon = Daemon::start(&dir, &cable.dongle, &["--no-window", "--debug-clock", &clock, "--http", ANY_PORT, "--beast-out", ANY_PORT, "--seed", "7"]);
+    let (http, beast) = (daemon.port("http"), daemon.port("beast_out"));
     daemon.wait_for("the input to connect", Duration::from_secs(20), |s| s["input"]["connected"] == true);
 
     // A Beast client (a feeder, say) reads everything from the start.

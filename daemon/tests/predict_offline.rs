@@ -66,9 +66,7 @@ fn run_capture(name: &str, capture: &Path, format: &str, speed: u32) -> Run {
     let dir = scratch(name);
     let _load = Load::from_env(&dir);
     let cable = Cable::new(&dir);
-    let http = free_port();
     let clock = format!("{}@{speed}", jiff::Timestamp::now());
-    let http_arg = format!("127.0.0.1:{http}");
     // The replay runs at `speed` x real time and so does the daemon's clock, but a read the
     // loaded machine delays still squeezes the arrival times of consecutive positions by
     // `speed` x that delay; the synthesised second repeats its position at +0.55 s, so the
@@ -78,8 +76,9 @@ fn run_capture(name: &str, capture: &Path, format: &str, speed: u32) -> Run {
     let daemon = Daemon::start(
         &dir,
         &cable.dongle,
-        &["--no-window", "--debug-clock", &clock, "--http", &http_arg, "--beast-out", "", "--seed", "11", "--format", format],
+        &["--no-window", "--debug-clock", &clock, "--http", ANY_PORT, "--beast-out", "", "--seed", "11", "--format", format],
     );
+    let http = daemon.port("http");
     daemon.wait_for("the input to connect", Duration::from_secs(20), |s| s["input"]["connected"] == true);
     let replay_thread = {
         let (capture, tty) = (capture.to_path_buf(), cable.replay_tty.clone());

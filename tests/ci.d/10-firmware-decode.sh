@@ -4,7 +4,8 @@
 # host decoder's counts for the same bundled capture, and prints its flash/RAM footprint.
 set -euo pipefail
 cd "$(dirname "$0")/../../firmware"
-cargo build --release --bin decode
+# its own target directory whatever CARGO_TARGET_DIR says: the ELF path below is in it
+cargo build --release --bin decode --target-dir target
 elf=target/thumbv7em-none-eabihf/release/decode
 out=$(timeout 120 qemu-system-arm -M netduinoplus2 -cpu cortex-m4 -nographic \
     -semihosting-config enable=on,target=native -icount shift=0 -kernel "$elf")

@@ -8,7 +8,7 @@ set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 model="$root/models/m4-all.tjq8"
 cd "$root/firmware"
-cargo build --release --bin predict
+cargo build --release --bin predict --target-dir target  # the ELF path below, whatever CARGO_TARGET_DIR says
 elf=target/thumbv7em-none-eabihf/release/predict
 fw=$(timeout 120 qemu-system-arm -M netduinoplus2 -cpu cortex-m4 -nographic \
     -semihosting-config enable=on,target=native -icount shift=0 -kernel "$elf")

@@ -11,7 +11,7 @@ cargo build -q -p trajaird --release
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 # verify checks that ExecStart exists: point it at the binary just built.
-sed "s|/usr/bin/trajaird|$PWD/target/release/trajaird|" systemd/trajaird.service > "$tmp/trajaird.service"
+sed "s|/usr/bin/trajaird|${CARGO_TARGET_DIR:-$PWD/target}/release/trajaird|" systemd/trajaird.service > "$tmp/trajaird.service"
 out=$(systemd-analyze verify "$tmp/trajaird.service" 2>&1 || true)
 if [ -n "$out" ]; then
     echo "systemd-analyze verify systemd/trajaird.service:"

@@ -12,11 +12,11 @@ root="$(cd "$(dirname "$0")/../.." && pwd)"
 capture="${CAPTURE:-$root/tests/captures/7days1-test-139.beast}"
 model="$root/models/m4-all.tjq8"
 cd "$root/firmware"
-cargo build --release --bin receiver
+cargo build --release --bin receiver --target-dir target  # the ELF path below, whatever CARGO_TARGET_DIR says
 elf="$root/firmware/target/thumbv7em-none-eabihf/release/receiver"
 cd "$root"
 cargo build --quiet --release -p trajair-core --example link_check
-check="$root/target/release/examples/link_check"
+check="${CARGO_TARGET_DIR:-$root/target}/release/examples/link_check"
 work=$(mktemp -d)
 qpid=
 cleanup() { [ -n "$qpid" ] && kill "$qpid" 2>/dev/null; wait 2>/dev/null; rm -rf "$work"; }

@@ -293,6 +293,12 @@ impl Daemon {
         if !extra.contains(&"--debug-clock") {
             args.push("--no-window".into());
         }
+        // never the default fixed ports: tests run daemons side by side
+        for server in ["--http", "--beast-out"] {
+            if !extra.contains(&server) {
+                args.extend([server.into(), ANY_PORT.into()]);
+            }
+        }
         args.extend(extra.iter().map(|s| s.to_string()));
         let mut command = Command::new(BIN);
         command.args(&args).env("RUST_LOG", "info").stdout(Stdio::null()).stderr(File::create(&log).unwrap());
@@ -327,6 +333,13 @@ impl Daemon {
     pub fn status(&self) -> Option<serde_json::Value> {
         let text = std::fs::read_to_string(&self.status_file).ok()?;
         serde_json::from_str(&text).ok()
+    }
+
+    /// The port the daemon's server listens on, `group` `"http"` or `"beast_out"` (its
+    /// status group), once bound: started with [`ANY_PORT`].
+    pub fn port(&self, group: &str) -> u16 {
+        let s = self.wait_for(&format!("{group} listening"), Duration::from_secs(30), |s| s[group]["port"].as_u64().is_some_and(|p| p > 0));
+        s[group]["port"].as_u64().map_or(0, |p| p as u16)
     }
 
     pub fn log_text(&self) -> String {
@@ -551,10 +564,9 @@ pub fn test_speed(default: u32) -> u32 {
     std::env::var("TRAJAIRD_TEST_SPEED").ok().and_then(|s| s.parse().ok()).filter(|s| (1..=100).contains(s)).unwrap_or(default)
 }
 
-/// A TCP port free on loopback now (bound and released; the daemon binds it next).
-pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
-}
+/// The `--http` / `--beast-out` argument of a test daemon: port 0, the kernel picks a free
+/// one (read back with [`Daemon::port`]), so tests running side by side never race for one.
+pub const ANY_PORT: &str = "127.0.0.1:0";
 
 /// `GET path` on the daemon's HTTP server: (status, body), None if it did not answer.
 pub fn http_get(port: u16, path: &str) -> Option<(u16, String)> {

@@ -69,12 +69,12 @@ if [ "${TRAJAIR_ARM64_FULL:-0}" = 1 ]; then
 else
     echo "== arm64: the rest of the core's tests and the bench's test mode skipped (TRAJAIR_ARM64_FULL=1 runs them)"
 fi
-echo "== arm64: cross-build trajaird (release)"
+echo "== arm64: cross-build trajaird (profile ci-arm64: the core at opt-level 3, the rest at 1; Cargo.toml)"
 cargo build -q --release -p trajaird
-cargo build -q --release -p trajaird --target "$target"
+cargo build -q --profile ci-arm64 -p trajaird --target "$target"
 x86=("$tdir/release/trajaird")
-arm=(qemu-aarch64 -L "$sysroot" "$tdir/$target/release/trajaird")
-if command -v file >/dev/null; then file "$tdir/$target/release/trajaird"; fi
+arm=(qemu-aarch64 -L "$sysroot" "$tdir/$target/ci-arm64/trajaird")
+if command -v file >/dev/null; then file "$tdir/$target/ci-arm64/trajaird"; fi
 
 echo "== arm64: eval equals the x86 build's output"
 if [ -d ../shared/data/trajair/7days1/test ]; then
