@@ -7,7 +7,7 @@
 //!
 //! | layer | modules |
 //! |---|---|
-//! | data | `records`, `stream`, `input_format`, `site`, `config`, `schedule`, `live`, `telemetry`, `trajair_data` |
+//! | data | `records`, `stream`, `input_format`, `site`, `config`, `schedule`, `live`, `telemetry`, `trajair_data`, `alerts` |
 //! | mechanisms | `listener`, `synth` |
 //! | services | `store`, `serial`, `ingest`, `metar`, `predict`, `http`, `beast_out` |
 //! | wiring | `daemon` ([`daemon::run`]) |
@@ -15,6 +15,7 @@
 //!
 //! Errors are typed enums below the commands; `anyhow` only in `commands` and `daemon`.
 // data
+pub mod alerts;
 pub mod config;
 pub mod input_format;
 pub mod live;

@@ -52,6 +52,8 @@ pub struct WindowAgent {
 /// One scene file: rows grouped by distinct frame (ascending).
 pub struct SceneFile {
     frames: Vec<Vec<Row>>,
+    /// The frame number (seconds at 1 Hz) of each entry of `frames`.
+    frame_ids: Vec<i64>,
     /// Lines that did not parse (counted, not fatal).
     pub bad_lines: usize,
 }
@@ -86,22 +88,30 @@ impl SceneFile {
         }
         rows.sort_by_key(|r| (r.0, r.1));
         let mut frames: Vec<Vec<Row>> = Vec::new();
+        let mut frame_ids = Vec::new();
         let mut last = None;
         for (f, _, r) in rows {
             if last != Some(f) {
                 frames.push(Vec::new());
+                frame_ids.push(f);
                 last = Some(f);
             }
             if let Some(fr) = frames.last_mut() {
                 fr.push(r);
             }
         }
-        SceneFile { frames, bad_lines }
+        SceneFile { frames, frame_ids, bad_lines }
     }
 
     /// The windows at `stride` (the reference's `skip`), each with its fully present
     /// agents sorted by ID; windows without any such agent are not returned.
     pub fn windows(&self, stride: usize) -> Vec<Vec<WindowAgent>> {
+        self.timed_windows(stride).into_iter().map(|(_, agents)| agents).collect()
+    }
+
+    /// [`Self::windows`] with each window's present: the frame number of its last observed
+    /// frame (index 10).
+    pub fn timed_windows(&self, stride: usize) -> Vec<(i64, Vec<WindowAgent>)> {
         let stride = stride.max(1);
         let n = self.frames.len();
         // run[f][id]: consecutive frames from f in which id appears exactly once
@@ -142,9 +152,26 @@ impl SceneFile {
                         a
                     })
                     .collect();
-                out.push(agents);
+                out.push((self.frame_ids[idx + OBS_LEN - 1], agents));
             }
             idx += stride;
+        }
+        out
+    }
+}
+
+impl SceneFile {
+    /// Every agent's positions by frame number, ascending, over the whole file (the
+    /// frames in which it appears exactly once; a duplicated frame is left out, as the
+    /// windows leave it out).
+    pub fn tracks(&self) -> std::collections::BTreeMap<u32, Vec<(i64, [f64; 3])>> {
+        let mut out: std::collections::BTreeMap<u32, Vec<(i64, [f64; 3])>> = std::collections::BTreeMap::new();
+        for (frame, rows) in self.frame_ids.iter().zip(&self.frames) {
+            for r in rows {
+                if rows.iter().filter(|o| o.id == r.id).count() == 1 {
+                    out.entry(r.id).or_default().push((*frame, r.xyz));
+                }
+            }
         }
         out
     }
@@ -197,6 +224,30 @@ mod tests {
         let w = SceneFile::parse(&s).windows(1);
         assert_eq!(w.len(), 1);
         assert_eq!(w[0].iter().map(|a| a.id).collect::<Vec<_>>(), vec![1]);
+    }
+
+    #[test]
+    fn timed_windows_carry_the_present_frame_and_tracks_skip_duplicates() {
+        let mut s = String::new();
+        for f in 0..140 {
+            let frame = if f < 50 { 1000 + f } else { 1005 + f }; // a 5 s gap after frame 1049
+            s.push_str(&format!("{frame} 1 {f} 0 0 0 0\n"));
+            if f == 3 {
+                s.push_str(&format!("{frame} 1 9 9 9 0 0\n"));
+            }
+        }
+        let file = SceneFile::parse(&s);
+        let w = file.timed_windows(1);
+        // the duplicate at index 3: windows start at indices 4..=9, the first present is index 14
+        assert_eq!(w.len(), 6);
+        assert_eq!(w[0].0, 1014);
+        assert_eq!(w[5].0, 1019);
+        assert_eq!(w[0].1[0].obs[10][0], 14.0);
+        let tracks = file.tracks();
+        let t = &tracks[&1];
+        assert_eq!(t.len(), 139);
+        assert!(t.iter().all(|(f, _)| *f != 1003));
+        assert_eq!(t.last().unwrap().0, 1005 + 139);
     }
 
     /// Bounded fuzz: 100,000 random lines of digits, signs, dots, spaces and junk.

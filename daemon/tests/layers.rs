@@ -16,6 +16,7 @@ const ORDER: &[(&str, &str)] = &[
     ("telemetry", "data"),
     ("live", "data"),
     ("trajair_data", "data"),
+    ("alerts", "data"),
     ("listener", "mechanisms"),
     ("synth", "mechanisms"),
     ("store", "services"),
