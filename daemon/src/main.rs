@@ -31,6 +31,8 @@ enum Command {
     Site(commands::site::Args),
     /// Stream a table's recorded rows in a time range (JSON lines or CSV).
     Query(commands::query::Args),
+    /// Score predicted conflict advisories against TrajAir scene files (issue 15).
+    AlertsEval(commands::alerts_eval::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -48,5 +50,6 @@ fn main() -> anyhow::Result<()> {
         Command::Run(args) => commands::run::run(args),
         Command::Site(args) => commands::site::run(args),
         Command::Query(args) => commands::query::run(args),
+        Command::AlertsEval(args) => commands::alerts_eval::run(args),
     }
 }

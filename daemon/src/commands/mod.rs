@@ -8,3 +8,4 @@ pub mod replay;
 pub mod run;
 pub mod site;
 pub mod query;
+pub mod alerts_eval;

@@ -1,0 +1,385 @@
+//! `trajaird alerts-eval`: conflict advisories (issue 15) scored offline against what
+//! really happened in TrajAir scene files. Every window (the paper's protocol, at
+//! `--stride`) is one tick; every pair of its agents is assessed by the three methods of
+//! [`crate::alerts::Method`], the alert levels run their hysteresis along each pair's
+//! ticks, and the alerts are scored against the pair's true separations at 1 Hz from the
+//! scene file (all its frames, not only the 12 targets): see [`crate::alerts::scoring`]
+//! for what an event, a detection and a false alert are.
+//!
+//! Prints one JSON object: `events` and `flight_hours` (seconds each agent is present
+//! in the files, over 3,600), and per level and per method `recall`,
+//! `median_warning_s`, `false_alerts_per_hour`. With `--calibrate` it prints instead the
+//! model's reliability table: predicted probability of losing well-clear within 120 s
+//! (bins of 0.1) against the observed share of ticks after which the pair did, over the
+//! ticks at which the pair is not already inside.
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use serde_json::{json, Value};
+use trajair_core::model::{AgentInput, LatentKind, Model, Scratch, MAX_AGENTS};
+
+use crate::alerts::geometry::{interpolate, separation, Track1s, HORIZON_S, PREDICTED_POINTS};
+use crate::alerts::scoring::{median_s, score, Score, Tick, Truth};
+use crate::alerts::{AlertState, LevelSet, Method, PairAssessment, Volume};
+use crate::commands::eval::sample_scene;
+use crate::trajair_data::{scene_files, SceneFile, WindowAgent, OBS_LEN};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// int8 model file, or `default` (the compiled-in models/m4-all.tjq8).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Directory of TrajAir scene files (`*.txt`); repeat for several.
+    #[arg(long, required = true)]
+    pub data: Vec<PathBuf>,
+    /// Window stride in frames (windows of a pair are `stride` seconds apart), at least 1.
+    #[arg(long, default_value_t = 1, value_parser = parse_at_least_one)]
+    pub stride: usize,
+    /// Joint samples per window (a modes model runs min(N, its modes)).
+    #[arg(long, default_value_t = 5)]
+    pub samples: usize,
+    /// Base seed of the latent generator (CVAE models; window i uses seed + i).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Use every K-th scene file of each directory (sorted by name, from the first): a
+    /// validation slice of the train files for --calibrate.
+    #[arg(long, default_value_t = 1, value_parser = parse_at_least_one)]
+    pub every: usize,
+    /// Print the model's reliability table instead of the alert scores.
+    #[arg(long)]
+    pub calibrate: bool,
+    /// Alert levels and hysteresis as JSON (`{"levels": [{"name", "min_probability",
+    /// "max_time_to_loss_s", "volume": {"horizontal_m", "vertical_m"}}], "hysteresis":
+    /// {"hold_s", "margin", "forget_after_s"}}`); default advisory / caution / warning.
+    #[arg(long)]
+    pub levels: Option<PathBuf>,
+}
+
+fn parse_at_least_one(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("{s:?}: {e}")),
+    }
+}
+
+/// Each agent's true positions by frame, per scene file.
+type SceneTracks = BTreeMap<u32, Vec<(i64, [f64; 3])>>;
+/// The ticks of each pair (scene, lower id, higher id), in time order.
+type PairTicks = BTreeMap<(usize, u32, u32), Vec<PairTick>>;
+
+/// One window of one scene file.
+struct Job {
+    scene: usize,
+    present_s: i64,
+    agents: Vec<WindowAgent>,
+    index: u64,
+}
+
+/// One pair at one tick: per level and method (in `Method::ALL` order) the probability
+/// of the level's condition, and the calibration figures (well-clear within 120 s).
+struct PairTick {
+    scene: usize,
+    a: u32,
+    b: u32,
+    t_s: i64,
+    level_p: Vec<[f64; 3]>,
+    model_p120: f64,
+    cv_p120: f64,
+    inside_now: bool,
+}
+
+fn to_input(a: &WindowAgent) -> AgentInput {
+    let mut i = AgentInput::default();
+    i.obs[..OBS_LEN].copy_from_slice(&a.obs);
+    i.wind[..OBS_LEN].copy_from_slice(&a.wind);
+    i
+}
+
+/// The assessments of every pair of one window.
+fn assess_window(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, job: &Job, samples: usize, seed: u64, levels: &LevelSet, volumes: &[Volume]) -> anyhow::Result<Vec<PairTick>> {
+    let agents = &job.agents;
+    let inputs: Vec<AgentInput> = agents.iter().map(to_input).collect();
+    let predictions = sample_scene(model, scratch, &inputs, samples, seed)?;
+    // model_tracks[agent][sample]
+    let model_tracks: Vec<Vec<Track1s>> = (0..agents.len())
+        .map(|i| {
+            predictions
+                .iter()
+                .map(|p| {
+                    let pts: [[f64; 3]; PREDICTED_POINTS] = std::array::from_fn(|k| p[i].points[k]);
+                    interpolate(agents[i].obs[OBS_LEN - 1], &pts)
+                })
+                .collect()
+        })
+        .collect();
+    let mut out = Vec::new();
+    for i in 0..agents.len() {
+        for j in i + 1..agents.len() {
+            let (ai, aj) = (&agents[i], &agents[j]);
+            let (ai_now, aj_now) = (ai.obs[OBS_LEN - 1], aj.obs[OBS_LEN - 1]);
+            let mut by_volume: Vec<[PairAssessment; 3]> = Vec::with_capacity(volumes.len());
+            for &v in volumes {
+                by_volume.push([
+                    PairAssessment::from_samples(&model_tracks[i], &model_tracks[j], v)?,
+                    PairAssessment::constant_velocity(ai.obs[OBS_LEN - 2], ai_now, aj.obs[OBS_LEN - 2], aj_now, v)?,
+                    PairAssessment::present(ai_now, aj_now, v)?,
+                ]);
+            }
+            let of = |v: Volume| volumes.iter().position(|x| *x == v).context("a level's volume was not assessed");
+            let mut level_p = Vec::with_capacity(levels.levels.len());
+            for l in &levels.levels {
+                let a = &by_volume[of(l.volume)?];
+                level_p.push([l.probability(&a[0])?, l.probability(&a[1])?, l.probability(&a[2])?]);
+            }
+            let wc = &by_volume[of(Volume::WELL_CLEAR)?];
+            out.push(PairTick {
+                scene: job.scene,
+                a: ai.id,
+                b: aj.id,
+                t_s: job.present_s,
+                level_p,
+                model_p120: wc[0].probability(),
+                cv_p120: wc[1].probability(),
+                inside_now: wc[2].probability() == 1.0,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// The seconds at which a pair's true separation is inside `volume`: the frames in which
+/// both appear.
+fn true_inside(a: &[(i64, [f64; 3])], b: &[(i64, [f64; 3])], volume: &Volume) -> Vec<i64> {
+    let mut out = Vec::new();
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        match a[i].0.cmp(&b[j].0) {
+            std::cmp::Ordering::Less => i += 1,
+            std::cmp::Ordering::Greater => j += 1,
+            std::cmp::Ordering::Equal => {
+                let (h, v) = separation(a[i].1, b[j].1);
+                if volume.contains(h, v) {
+                    out.push(a[i].0);
+                }
+                i += 1;
+                j += 1;
+            }
+        }
+    }
+    out
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let report = evaluate(&args)?;
+    println!("{}", serde_json::to_string(&report)?);
+    Ok(())
+}
+
+/// The library form of the command: the JSON it prints.
+pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
+    let levels: LevelSet = match &args.levels {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("levels {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("levels {}", p.display()))?
+        }
+        None => LevelSet::default(),
+    };
+    levels.validate().context("--levels")?;
+    let mut volumes = levels.volumes();
+    if !volumes.contains(&Volume::WELL_CLEAR) {
+        volumes.push(Volume::WELL_CLEAR);
+    }
+    let bytes = crate::predict::model::model_bytes(&args.model)?;
+    let model = Model::parse(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", args.model.display()))?;
+    let c = model.config();
+    anyhow::ensure!(c.obs_len == OBS_LEN && c.pred_len == PREDICTED_POINTS, "{}: the model predicts {} points from {}; alerts need {PREDICTED_POINTS} from {OBS_LEN}", args.model.display(), c.pred_len, c.obs_len);
+    let samples = match c.latent {
+        LatentKind::Modes => args.samples.min(c.modes),
+        LatentKind::Cvae => args.samples,
+    };
+    anyhow::ensure!(samples >= 1, "--samples must be at least 1");
+
+    // scenes, their windows with two or more agents, and the true tracks
+    let mut tracks = Vec::new();
+    let mut jobs = Vec::new();
+    let (mut windows, mut bad_lines, mut files, mut agent_seconds) = (0usize, 0usize, 0usize, 0usize);
+    for dir in &args.data {
+        for path in scene_files(dir)?.into_iter().step_by(args.every) {
+            let scene = SceneFile::load(&path)?;
+            files += 1;
+            bad_lines += scene.bad_lines;
+            let t = scene.tracks();
+            agent_seconds += t.values().map(Vec::len).sum::<usize>();
+            for (present_s, agents) in scene.timed_windows(args.stride) {
+                windows += 1;
+                if agents.len() >= 2 {
+                    jobs.push(Job { scene: tracks.len(), present_s, agents, index: windows as u64 - 1 });
+                }
+            }
+            tracks.push(t);
+        }
+    }
+    anyhow::ensure!(files > 0, "no scene files (*.txt) in {}", args.data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", "));
+    let skipped = jobs.iter().filter(|j| j.agents.len() > MAX_AGENTS).count();
+    jobs.retain(|j| j.agents.len() <= MAX_AGENTS);
+    let total = jobs.len();
+    tracing::info!(files, windows, pair_windows = total, skipped, samples, "assessing pairs");
+
+    let threads = args.threads.clamp(1, 64);
+    let chunk = total.div_ceil(threads).max(1);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<anyhow::Result<Vec<PairTick>>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = jobs
+            .chunks(chunk)
+            .map(|part| {
+                let (model, done, levels, volumes) = (&model, &done, &levels, &volumes);
+                sc.spawn(move || -> anyhow::Result<Vec<PairTick>> {
+                    let mut scratch: Box<Scratch<MAX_AGENTS>> = Box::new(Scratch::new());
+                    let mut v = Vec::new();
+                    for job in part {
+                        v.extend(assess_window(model, &mut scratch, job, samples, args.seed.wrapping_add(job.index), levels, volumes)?);
+                        let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                        if d.is_multiple_of(2000) {
+                            tracing::info!("{d}/{total} windows with pairs");
+                        }
+                    }
+                    Ok(v)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("worker panicked")))).collect()
+    });
+    let mut by_pair: PairTicks = BTreeMap::new();
+    let mut pair_ticks = 0usize;
+    for r in results {
+        for t in r? {
+            pair_ticks += 1;
+            by_pair.entry((t.scene, t.a, t.b)).or_default().push(t);
+        }
+    }
+    for ticks in by_pair.values_mut() {
+        ticks.sort_by_key(|t| t.t_s);
+    }
+    let flight_hours = agent_seconds as f64 / 3600.0;
+    let common = json!({
+        "files": files, "windows": windows, "pair_ticks": pair_ticks, "pairs": by_pair.len(),
+        "skipped_windows": skipped, "bad_lines": bad_lines, "stride": args.stride, "samples": samples, "seed": args.seed,
+    });
+    if args.calibrate {
+        return Ok(calibration(&by_pair, &tracks, common));
+    }
+
+    // per pair: truth per volume, then each level x method along the ticks
+    let n_levels = levels.levels.len();
+    let mut scores = vec![[Score::default(), Score::default(), Score::default()]; n_levels];
+    let mut level_events = vec![0usize; n_levels];
+    let mut wc_events = 0usize;
+    let mut wc_episodes = 0usize;
+    for ((scene, a, b), ticks) in &by_pair {
+        let (ta, tb) = (&tracks[*scene][a], &tracks[*scene][b]);
+        let truths: Vec<Truth> = volumes.iter().map(|v| Truth::new(true_inside(ta, tb, v))).collect();
+        let of = |v: &Volume| volumes.iter().position(|x| x == v).unwrap_or(0);
+        let quiet: Vec<Tick> = ticks.iter().map(|t| Tick { t_s: t.t_s, active: false, raised: false }).collect();
+        let wc = &truths[of(&Volume::WELL_CLEAR)];
+        wc_events += score(&quiet, wc).events;
+        wc_episodes += wc.episodes.len();
+        for (li, level) in levels.levels.iter().enumerate() {
+            let truth = &truths[of(&level.volume)];
+            level_events[li] += score(&quiet, truth).events;
+            for (m, method_score) in scores[li].iter_mut().enumerate() {
+                let mut state = AlertState::default();
+                let seq: Vec<Tick> = ticks
+                    .iter()
+                    .map(|t| {
+                        let step = state.update(t.t_s, t.level_p[li][m], level.min_probability, &levels.hysteresis);
+                        Tick { t_s: t.t_s, active: step.active, raised: step.raised }
+                    })
+                    .collect();
+                method_score.add(&score(&seq, truth));
+            }
+        }
+    }
+    let mut level_json = serde_json::Map::new();
+    for (li, level) in levels.levels.iter().enumerate() {
+        let mut o = serde_json::Map::new();
+        o.insert("events".into(), json!(level_events[li]));
+        o.insert("min_probability".into(), json!(level.min_probability));
+        o.insert("max_time_to_loss_s".into(), json!(level.max_time_to_loss_s));
+        o.insert("volume".into(), json!(level.volume));
+        for (m, method) in Method::ALL.iter().enumerate() {
+            let s = &scores[li][m];
+            o.insert(
+                method.name().into(),
+                json!({
+                    "recall": (s.events > 0).then(|| s.detected as f64 / s.events as f64),
+                    "median_warning_s": median_s(&s.warnings_s),
+                    "false_alerts_per_hour": if flight_hours > 0.0 { s.false_alerts as f64 / flight_hours } else { 0.0 },
+                    "detected": s.detected,
+                    "late": s.late,
+                    "alerts": s.alerts,
+                    "false_alerts": s.false_alerts,
+                }),
+            );
+        }
+        level_json.insert(level.name.clone(), Value::Object(o));
+    }
+    let mut report = json!({
+        "events": wc_events,
+        "flight_hours": flight_hours,
+        "levels": level_json,
+        "well_clear_episodes": wc_episodes,
+        "hysteresis": levels.hysteresis,
+    });
+    if let (Some(r), Some(c)) = (report.as_object_mut(), common.as_object()) {
+        r.extend(c.clone());
+    }
+    Ok(report)
+}
+
+/// The reliability table over the ticks at which the pair is not inside well-clear now.
+fn calibration(by_pair: &PairTicks, tracks: &[SceneTracks], common: Value) -> Value {
+    const BINS: usize = 10;
+    let horizon = HORIZON_S as i64;
+    // [bin] -> (ticks, sum of predicted, losses); cv: [said no, said yes]
+    let mut bins = [(0usize, 0f64, 0usize); BINS];
+    let mut cv = [(0usize, 0usize); 2];
+    for ((scene, a, b), ticks) in by_pair {
+        let truth = Truth::new(true_inside(&tracks[*scene][a], &tracks[*scene][b], &Volume::WELL_CLEAR));
+        for t in ticks.iter().filter(|t| !t.inside_now) {
+            let lost = truth.loss_between(t.t_s + 1, t.t_s + horizon) as usize;
+            let bin = ((t.model_p120 * BINS as f64).floor() as usize).min(BINS - 1);
+            bins[bin].0 += 1;
+            bins[bin].1 += t.model_p120;
+            bins[bin].2 += lost;
+            let c = &mut cv[(t.cv_p120 >= 0.5) as usize];
+            c.0 += 1;
+            c.1 += lost;
+        }
+    }
+    let rows: Vec<Value> = bins
+        .iter()
+        .enumerate()
+        .map(|(i, &(n, sum_p, lost))| {
+            json!({
+                "from": i as f64 / BINS as f64, "to": (i + 1) as f64 / BINS as f64, "ticks": n,
+                "mean_predicted": (n > 0).then(|| sum_p / n as f64),
+                "observed": (n > 0).then(|| lost as f64 / n as f64),
+            })
+        })
+        .collect();
+    let cv_rows: Vec<Value> = cv
+        .iter()
+        .enumerate()
+        .map(|(p, &(n, lost))| json!({"predicted": p, "ticks": n, "observed": (n > 0).then(|| lost as f64 / n as f64)}))
+        .collect();
+    let mut report = json!({"reliability": rows, "cv_cpa": cv_rows});
+    if let (Some(r), Some(c)) = (report.as_object_mut(), common.as_object()) {
+        r.extend(c.clone());
+    }
+    report
+}
