@@ -5,10 +5,13 @@
 //!   wobbling across the boundary by position noise is one event, not several). It starts
 //!   at its first second inside.
 //! * **Event**: an episode that some tick of the pair could have warned of: a tick at a
-//!   present `t` with `start - 120 <= t < start`. Episodes already under way when the pair
-//!   is first seen together are not events.
-//! * **Detected**: the alert was up at some such tick; the warning time is `start` minus
-//!   the first such tick (at most 120 s: an alert up longer before still counts 120 s).
+//!   present `t` with `start - 120 <= t < start`, after the pair's previous episode ended
+//!   (an alert up during one loss is not a warning of the next). Episodes already under
+//!   way when the pair is first seen together are not events.
+//! * **Detected**: the alert was up at the last such tick before `start`; the warning
+//!   time is `start` minus the first tick of that unbroken run of raised ticks (within the
+//!   window: an alert up longer still counts 120 s). An alert that was up earlier and
+//!   went down again before the loss gave no warning when it mattered.
 //! * **Late**: not detected, but the alert was up at a tick during the episode (the
 //!   `present` method can only be late).
 //! * **False alert**: an alert raised at `r` with no second inside the volume in
@@ -88,23 +91,46 @@ impl Score {
     }
 }
 
-/// Scores one pair's ticks (ascending in time) against its truth.
-pub fn score(ticks: &[Tick], truth: &Truth) -> Score {
+/// What became of one event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EventOutcome {
+    pub episode: Episode,
+    /// Seconds of warning, if detected.
+    pub warning_s: Option<i64>,
+    pub late: bool,
+}
+
+/// The pair's events (episodes some tick could have warned of) and what the alert did.
+pub fn events(ticks: &[Tick], truth: &Truth) -> Vec<EventOutcome> {
     let horizon = HORIZON_S as i64;
-    let mut s = Score::default();
+    let mut out = Vec::new();
+    let mut previous_end = i64::MIN;
     for e in &truth.episodes {
-        let from = ticks.partition_point(|k| k.t_s < e.start_s - horizon);
+        let warn_from = (e.start_s - horizon).max(previous_end.saturating_add(1));
+        previous_end = e.end_s;
+        let from = ticks.partition_point(|k| k.t_s < warn_from);
         let before: Vec<&Tick> = ticks[from..].iter().take_while(|k| k.t_s < e.start_s).collect();
         if before.is_empty() {
             continue;
         }
+        let warning_s = before.iter().rev().take_while(|k| k.active).last().map(|first| e.start_s - first.t_s);
+        let late = warning_s.is_none() && ticks[from..].iter().skip_while(|k| k.t_s < e.start_s).take_while(|k| k.t_s <= e.end_s).any(|k| k.active);
+        out.push(EventOutcome { episode: *e, warning_s, late });
+    }
+    out
+}
+
+/// Scores one pair's ticks (ascending in time) against its truth.
+pub fn score(ticks: &[Tick], truth: &Truth) -> Score {
+    let horizon = HORIZON_S as i64;
+    let mut s = Score::default();
+    for e in events(ticks, truth) {
         s.events += 1;
-        if let Some(first) = before.iter().find(|k| k.active) {
+        if let Some(w) = e.warning_s {
             s.detected += 1;
-            s.warnings_s.push(e.start_s - first.t_s);
-        } else if ticks[from..].iter().skip_while(|k| k.t_s < e.start_s).take_while(|k| k.t_s <= e.end_s).any(|k| k.active) {
-            s.late += 1;
+            s.warnings_s.push(w);
         }
+        s.late += e.late as usize;
     }
     for k in ticks.iter().filter(|k| k.raised) {
         s.alerts += 1;
@@ -197,6 +223,30 @@ mod tests {
         assert_eq!(s.events, 0);
         let s = score(&ticks(0..300, |_| false), &truth);
         assert_eq!((s.events, s.detected), (1, 0));
+    }
+
+    /// Two episodes 60 s apart: an alert up through the first and just after it is not a
+    /// warning of the second unless it is up in the gap between them.
+    #[test]
+    fn an_alert_during_one_loss_does_not_warn_of_the_next() {
+        let truth = Truth::new((200..=210).chain(270..=280).collect());
+        assert_eq!(truth.episodes.len(), 2);
+        let s = score(&ticks(0..600, |t| (200..=210).contains(&t)), &truth);
+        assert_eq!((s.events, s.detected, s.late), (2, 0, 1));
+        let s = score(&ticks(0..600, |t| (200..=215).contains(&t)), &truth);
+        assert_eq!((s.events, s.detected), (2, 0), "down again 55 s before the second");
+        let s = score(&ticks(0..600, |t| (200..=280).contains(&t)), &truth);
+        assert_eq!((s.events, s.detected, s.warnings_s.clone()), (2, 1, vec![59]), "up from the first through the second: 59 s (from 211)");
+    }
+
+    #[test]
+    fn an_alert_that_went_down_before_the_loss_is_no_warning() {
+        let truth = Truth::new((200..=210).collect());
+        let s = score(&ticks(0..600, |t| (150..=160).contains(&t)), &truth);
+        assert_eq!((s.events, s.detected, s.alerts, s.false_alerts), (1, 0, 1, 0));
+        // up, down, up again: the warning counts from the last raise
+        let s = score(&ticks(0..600, |t| (150..=160).contains(&t) || (185..=205).contains(&t)), &truth);
+        assert_eq!(s.warnings_s, vec![15]);
     }
 
     #[test]

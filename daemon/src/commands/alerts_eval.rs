@@ -11,7 +11,8 @@
 //! `median_warning_s`, `false_alerts_per_hour`. With `--calibrate` it prints instead the
 //! model's reliability table: predicted probability of losing well-clear within 120 s
 //! (bins of 0.1) against the observed share of ticks after which the pair did, over the
-//! ticks at which the pair is not already inside.
+//! ticks at which the pair is not already inside. `--sweep` adds the model's figures at
+//! every probability threshold (`precision`: the share of alerts that are not false).
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -20,8 +21,8 @@ use serde_json::{json, Value};
 use trajair_core::model::{AgentInput, LatentKind, Model, Scratch, MAX_AGENTS};
 
 use crate::alerts::geometry::{interpolate, separation, Track1s, HORIZON_S, PREDICTED_POINTS};
-use crate::alerts::scoring::{median_s, score, Score, Tick, Truth};
-use crate::alerts::{AlertState, LevelSet, Method, PairAssessment, Volume};
+use crate::alerts::scoring::{events, median_s, score, Score, Tick, Truth};
+use crate::alerts::{AlertState, Hysteresis, LevelSet, Method, PairAssessment, Volume};
 use crate::commands::eval::sample_scene;
 use crate::trajair_data::{scene_files, SceneFile, WindowAgent, OBS_LEN};
 
@@ -52,6 +53,14 @@ pub struct Args {
     /// Print the model's reliability table instead of the alert scores.
     #[arg(long)]
     pub calibrate: bool,
+    /// Also print, per level, the model's figures at every probability threshold k / N
+    /// (`model_sweep`: the precision-recall curve over the threshold).
+    #[arg(long)]
+    pub sweep: bool,
+    /// Also list every event (`event_list`): the pair, its file, the episode and each
+    /// method's warning time or lateness, per level.
+    #[arg(long)]
+    pub list_events: bool,
     /// Alert levels and hysteresis as JSON (`{"levels": [{"name", "min_probability",
     /// "max_time_to_loss_s", "volume": {"horizontal_m", "vertical_m"}}], "hysteresis":
     /// {"hold_s", "margin", "forget_after_s"}}`); default advisory / caution / warning.
@@ -206,12 +215,14 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
 
     // scenes, their windows with two or more agents, and the true tracks
     let mut tracks = Vec::new();
+    let mut files_used: Vec<String> = Vec::new();
     let mut jobs = Vec::new();
     let (mut windows, mut bad_lines, mut files, mut agent_seconds) = (0usize, 0usize, 0usize, 0usize);
     for dir in &args.data {
         for path in scene_files(dir)?.into_iter().step_by(args.every) {
             let scene = SceneFile::load(&path)?;
             files += 1;
+            files_used.push(path.display().to_string());
             bad_lines += scene.bad_lines;
             let t = scene.tracks();
             agent_seconds += t.values().map(Vec::len).sum::<usize>();
@@ -278,6 +289,9 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
     let n_levels = levels.levels.len();
     let mut scores = vec![[Score::default(), Score::default(), Score::default()]; n_levels];
     let mut level_events = vec![0usize; n_levels];
+    // the model's alerts at each threshold k / N (k = 1..=N), for the precision-recall curve
+    let mut sweep = vec![vec![Score::default(); samples]; n_levels];
+    let mut event_list: Vec<Value> = Vec::new();
     let mut wc_events = 0usize;
     let mut wc_episodes = 0usize;
     for ((scene, a, b), ticks) in &by_pair {
@@ -291,16 +305,30 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
         for (li, level) in levels.levels.iter().enumerate() {
             let truth = &truths[of(&level.volume)];
             level_events[li] += score(&quiet, truth).events;
+            let mut outcomes = Vec::new();
             for (m, method_score) in scores[li].iter_mut().enumerate() {
-                let mut state = AlertState::default();
-                let seq: Vec<Tick> = ticks
-                    .iter()
-                    .map(|t| {
-                        let step = state.update(t.t_s, t.level_p[li][m], level.min_probability, &levels.hysteresis);
-                        Tick { t_s: t.t_s, active: step.active, raised: step.raised }
-                    })
-                    .collect();
+                let seq = alert_ticks(ticks, li, m, level.min_probability, &levels.hysteresis);
                 method_score.add(&score(&seq, truth));
+                if args.list_events {
+                    outcomes.push(events(&seq, truth));
+                }
+            }
+            if let Some(first) = outcomes.first() {
+                for (e, outcome) in first.iter().enumerate() {
+                    let mut row = json!({
+                        "level": level.name, "file": files_used[*scene], "a": a, "b": b,
+                        "start_s": outcome.episode.start_s, "end_s": outcome.episode.end_s,
+                    });
+                    for (m, method) in Method::ALL.iter().enumerate() {
+                        let o = &outcomes[m][e];
+                        row[method.name()] = json!({"warning_s": o.warning_s, "late": o.late});
+                    }
+                    event_list.push(row);
+                }
+            }
+            for (k, sweep_score) in sweep[li].iter_mut().enumerate() {
+                let min_p = (k + 1) as f64 / samples as f64;
+                sweep_score.add(&score(&alert_ticks(ticks, li, 0, min_p, &levels.hysteresis), truth));
             }
         }
     }
@@ -312,19 +340,19 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
         o.insert("max_time_to_loss_s".into(), json!(level.max_time_to_loss_s));
         o.insert("volume".into(), json!(level.volume));
         for (m, method) in Method::ALL.iter().enumerate() {
-            let s = &scores[li][m];
-            o.insert(
-                method.name().into(),
-                json!({
-                    "recall": (s.events > 0).then(|| s.detected as f64 / s.events as f64),
-                    "median_warning_s": median_s(&s.warnings_s),
-                    "false_alerts_per_hour": if flight_hours > 0.0 { s.false_alerts as f64 / flight_hours } else { 0.0 },
-                    "detected": s.detected,
-                    "late": s.late,
-                    "alerts": s.alerts,
-                    "false_alerts": s.false_alerts,
-                }),
-            );
+            o.insert(method.name().into(), figures(&scores[li][m], flight_hours));
+        }
+        if args.sweep {
+            let rows: Vec<Value> = sweep[li]
+                .iter()
+                .enumerate()
+                .map(|(k, s)| {
+                    let mut row = figures(s, flight_hours);
+                    row["min_probability"] = json!((k + 1) as f64 / samples as f64);
+                    row
+                })
+                .collect();
+            o.insert("model_sweep".into(), Value::Array(rows));
         }
         level_json.insert(level.name.clone(), Value::Object(o));
     }
@@ -335,10 +363,39 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
         "well_clear_episodes": wc_episodes,
         "hysteresis": levels.hysteresis,
     });
+    if args.list_events {
+        report["event_list"] = Value::Array(event_list);
+    }
     if let (Some(r), Some(c)) = (report.as_object_mut(), common.as_object()) {
         r.extend(c.clone());
     }
     Ok(report)
+}
+
+/// One level's alerts by one method along a pair's ticks, through the hysteresis.
+fn alert_ticks(ticks: &[PairTick], level: usize, method: usize, min_probability: f64, h: &Hysteresis) -> Vec<Tick> {
+    let mut state = AlertState::default();
+    ticks
+        .iter()
+        .map(|t| {
+            let step = state.update(t.t_s, t.level_p[level][method], min_probability, h);
+            Tick { t_s: t.t_s, active: step.active, raised: step.raised }
+        })
+        .collect()
+}
+
+/// The figures printed for one level and method.
+fn figures(s: &Score, flight_hours: f64) -> Value {
+    json!({
+        "recall": (s.events > 0).then(|| s.detected as f64 / s.events as f64),
+        "median_warning_s": median_s(&s.warnings_s),
+        "false_alerts_per_hour": if flight_hours > 0.0 { s.false_alerts as f64 / flight_hours } else { 0.0 },
+        "precision": (s.alerts > 0).then(|| (s.alerts - s.false_alerts) as f64 / s.alerts as f64),
+        "detected": s.detected,
+        "late": s.late,
+        "alerts": s.alerts,
+        "false_alerts": s.false_alerts,
+    })
 }
 
 /// The reliability table over the ticks at which the pair is not inside well-clear now.
