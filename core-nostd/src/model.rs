@@ -44,8 +44,9 @@ pub const MAX_GAT_HIDDEN: usize = if MCU { 144 } else { 512 };
 pub const MAX_GAT_WIDTH: usize = if MCU { 144 } else { 256 };
 /// Latent size Z.
 pub const MAX_LATENT: usize = if MCU { 32 } else { 256 };
-/// Decoder layer width.
-pub const MAX_DECODER: usize = if MCU { 192 } else { 512 };
+/// Decoder layer width (256 under `mcu-capacity`: the edge model of issue 17; the row
+/// buffers are sized by the dense input, 320, so this costs no RAM).
+pub const MAX_DECODER: usize = if MCU { 256 } else { 512 };
 /// Decoder layers.
 pub const MAX_DECODER_LAYERS: usize = 8;
 /// linear_decoder input P.

@@ -26,7 +26,7 @@ mod predict_scene;
 /// 4-aligned copy of the model file in flash (the reader views it in place).
 #[repr(C, align(4))]
 struct Aligned<T: ?Sized>(T);
-static MODEL: &Aligned<[u8]> = &Aligned(*include_bytes!("../../../models/m4-all.tjq8"));
+static MODEL: &Aligned<[u8]> = &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/model.tjq8")));
 
 /// Room for 8 agents (the receiver's scene size; the 3-agent scene uses the first three).
 static mut SCRATCH: Scratch<8> = Scratch::new();

@@ -57,8 +57,8 @@ use usart::Usart;
 /// 4-aligned copy of the model file in flash (the reader views it in place).
 #[repr(C, align(4))]
 struct Aligned<T: ?Sized>(T);
-static MODEL: &Aligned<[u8]> = &Aligned(*include_bytes!("../../../models/m4-all.tjq8"));
-const MODEL_NAME: &str = "models/m4-all.tjq8";
+static MODEL: &Aligned<[u8]> = &Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/model.tjq8")));
+const MODEL_NAME: &str = env!("TRAJAIR_FIRMWARE_MODEL_NAME");
 
 /// Aircraft in the tracker's table (a power of two).
 const AIRCRAFT: usize = 32;
