@@ -23,7 +23,7 @@ use trajair_core::model::{AgentInput, LatentKind, Model, Scratch, MAX_AGENTS};
 use crate::alerts::geometry::{interpolate, separation, Track1s, HORIZON_S, PREDICTED_POINTS};
 use crate::alerts::scoring::{events, median_s, score, Score, Tick, Truth};
 use crate::alerts::{AlertState, Hysteresis, LevelSet, Method, PairAssessment, Volume};
-use crate::commands::eval::sample_scene;
+use crate::commands::eval::{on_threads, sample_scene};
 use crate::trajair_data::{scene_files, SceneFile, WindowAgent, OBS_LEN};
 
 #[derive(clap::Args)]
@@ -241,37 +241,14 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
     let total = jobs.len();
     tracing::info!(files, windows, pair_windows = total, skipped, samples, "assessing pairs");
 
-    let threads = args.threads.clamp(1, 64);
-    let chunk = total.div_ceil(threads).max(1);
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<anyhow::Result<Vec<PairTick>>> = std::thread::scope(|sc| {
-        let handles: Vec<_> = jobs
-            .chunks(chunk)
-            .map(|part| {
-                let (model, done, levels, volumes) = (&model, &done, &levels, &volumes);
-                sc.spawn(move || -> anyhow::Result<Vec<PairTick>> {
-                    let mut scratch: Box<Scratch<MAX_AGENTS>> = Box::new(Scratch::new());
-                    let mut v = Vec::new();
-                    for job in part {
-                        v.extend(assess_window(model, &mut scratch, job, samples, args.seed.wrapping_add(job.index), levels, volumes)?);
-                        let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                        if d.is_multiple_of(2000) {
-                            tracing::info!("{d}/{total} windows with pairs");
-                        }
-                    }
-                    Ok(v)
-                })
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("worker panicked")))).collect()
-    });
+    let results = on_threads(&jobs, args.threads, 2000, "windows with pairs", |scratch, _, job| {
+        assess_window(&model, scratch, job, samples, args.seed.wrapping_add(job.index), &levels, &volumes)
+    })?;
     let mut by_pair: PairTicks = BTreeMap::new();
     let mut pair_ticks = 0usize;
-    for r in results {
-        for t in r? {
-            pair_ticks += 1;
-            by_pair.entry((t.scene, t.a, t.b)).or_default().push(t);
-        }
+    for t in results.into_iter().flatten() {
+        pair_ticks += 1;
+        by_pair.entry((t.scene, t.a, t.b)).or_default().push(t);
     }
     for ticks in by_pair.values_mut() {
         ticks.sort_by_key(|t| t.t_s);

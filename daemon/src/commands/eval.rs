@@ -171,50 +171,23 @@ pub fn evaluate(args: &Args, data: &std::path::Path) -> anyhow::Result<Report> {
     let skipped = windows.iter().filter(|w| w.len() > MAX_AGENTS).count();
     let total = windows.len();
     tracing::info!(windows = total, skipped, samples, "evaluating");
-    let threads = args.threads.clamp(1, 64);
-    let chunk = total.div_ceil(threads);
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<anyhow::Result<Vec<Option<WindowResult>>>> = std::thread::scope(|sc| {
-        let handles: Vec<_> = windows
-            .chunks(chunk)
-            .enumerate()
-            .map(|(ci, part)| {
-                let model = &model;
-                let done = &done;
-                sc.spawn(move || -> anyhow::Result<Vec<Option<WindowResult>>> {
-                    let mut scratch: Box<Scratch<MAX_AGENTS>> = Box::new(Scratch::new());
-                    let mut v = Vec::with_capacity(part.len());
-                    for (i, w) in part.iter().enumerate() {
-                        let index = (ci * chunk + i) as u64;
-                        if w.len() > MAX_AGENTS {
-                            v.push(None);
-                            continue;
-                        }
-                        v.push(Some(eval_window(model, &mut scratch, w, samples, args.seed.wrapping_add(index))?));
-                        let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                        if d.is_multiple_of(5000) {
-                            tracing::info!("{d}/{total} windows");
-                        }
-                    }
-                    Ok(v)
-                })
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("worker panicked")))).collect()
-    });
+    let results = on_threads(&windows, args.threads, 5000, "windows", |scratch, index, w| {
+        if w.len() > MAX_AGENTS {
+            return Ok(None);
+        }
+        eval_window(&model, scratch, w, samples, args.seed.wrapping_add(index as u64)).map(Some)
+    })?;
     let mut acc = WindowResult::default();
     let mut n = 0usize;
-    for r in results {
-        for w in r?.into_iter().flatten() {
-            acc.ade += w.ade;
-            acc.fde += w.fde;
-            acc.cv_ade += w.cv_ade;
-            acc.cv_fde += w.cv_fde;
-            acc.agent_min_ade_sum += w.agent_min_ade_sum;
-            acc.agent_min_fde_sum += w.agent_min_fde_sum;
-            acc.agents += w.agents;
-            n += 1;
-        }
+    for w in results.into_iter().flatten() {
+        acc.ade += w.ade;
+        acc.fde += w.fde;
+        acc.cv_ade += w.cv_ade;
+        acc.cv_fde += w.cv_fde;
+        acc.agent_min_ade_sum += w.agent_min_ade_sum;
+        acc.agent_min_fde_sum += w.agent_min_fde_sum;
+        acc.agents += w.agents;
+        n += 1;
     }
     let nf = n.max(1) as f64;
     let af = acc.agents.max(1) as f64;
@@ -248,6 +221,49 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!("{}", serde_json::to_string(&report)?);
     Ok(())
 }
+/// Runs `work` over `jobs` on `threads` scoped threads (1..=64), each with its own model
+/// scratch, and returns the results in job order; `work` gets the job's index (its seed's
+/// offset, so results do not depend on the thread count). Progress is logged every `every`
+/// jobs done.
+pub fn on_threads<J: Sync, R: Send>(
+    jobs: &[J],
+    threads: usize,
+    every: usize,
+    what: &str,
+    work: impl Fn(&mut Scratch<MAX_AGENTS>, usize, &J) -> anyhow::Result<R> + Sync,
+) -> anyhow::Result<Vec<R>> {
+    let total = jobs.len();
+    let chunk = total.div_ceil(threads.clamp(1, 64)).max(1);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let parts: Vec<anyhow::Result<Vec<R>>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = jobs
+            .chunks(chunk)
+            .enumerate()
+            .map(|(ci, part)| {
+                let (work, done) = (&work, &done);
+                sc.spawn(move || -> anyhow::Result<Vec<R>> {
+                    let mut scratch: Box<Scratch<MAX_AGENTS>> = Box::new(Scratch::new());
+                    let mut v = Vec::with_capacity(part.len());
+                    for (i, job) in part.iter().enumerate() {
+                        v.push(work(&mut scratch, ci * chunk + i, job)?);
+                        let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                        if d.is_multiple_of(every.max(1)) {
+                            tracing::info!("{d}/{total} {what}");
+                        }
+                    }
+                    Ok(v)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(anyhow::anyhow!("worker panicked")))).collect()
+    });
+    let mut out = Vec::with_capacity(total);
+    for part in parts {
+        out.extend(part?);
+    }
+    Ok(out)
+}
+
 
 fn parse_stride(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
