@@ -219,7 +219,16 @@ pub struct StoreConfig {
     pub retention_days: u32,
     /// 0: no cap. Otherwise the database stops growing here (SQLite `max_page_count`).
     pub max_bytes: u64,
+    /// Raw frames older than this (before the newest frame) are compacted into chunks.
+    pub recent_hours: u32,
+    /// The oldest frame chunks are deleted while the database is larger than this. Absent:
+    /// [`DEFAULT_BUDGET_SHARE`] of the filesystem holding `path`. 0: no budget.
+    pub budget_bytes: Option<u64>,
 }
+
+/// The default `store.budget_bytes`: this share of the database's filesystem (the rest is
+/// for the WAL, the OS and the rows the budget does not evict).
+pub const DEFAULT_BUDGET_SHARE: f64 = 0.8;
 
 impl Default for StoreConfig {
     fn default() -> Self {
@@ -228,6 +237,8 @@ impl Default for StoreConfig {
             batch_ms: 1000,
             retention_days: 0,
             max_bytes: 0,
+            recent_hours: 24,
+            budget_bytes: None,
         }
     }
 }

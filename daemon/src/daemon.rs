@@ -337,12 +337,22 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
     let Settings { config, window, site, clock, predictor } = settings;
     let registry = Registry::new();
     let store_counters = StoreCounters::register(&registry);
+    let budget_bytes = match config.store.budget_bytes {
+        Some(bytes) => bytes,
+        None => store::chunks::filesystem_share(&config.store.path, crate::config::DEFAULT_BUDGET_SHARE).unwrap_or_else(|| {
+            tracing::warn!(path = %config.store.path.display(), "cannot read the filesystem's size: no store.budget_bytes by default");
+            0
+        }),
+    };
+    tracing::info!(budget_bytes, recent_hours = config.store.recent_hours, "store tiers");
     let store = store::spawn_writer(
         StoreSettings {
             path: config.store.path.clone(),
             max_bytes: config.store.max_bytes,
             retention_days: config.store.retention_days,
             max_batch_rows: 50_000,
+            recent_s: f64::from(config.store.recent_hours) * 3600.0,
+            budget_bytes,
         },
         4096,
         store_counters.clone(),

@@ -13,6 +13,13 @@
 //! What was committed before stays committed. A size cap (`max_bytes`, SQLite's
 //! `max_page_count`) makes "full" happen at a chosen size, which is also how CI tests it.
 //! Retention: rows older than `retention_days` are deleted once an hour.
+//!
+//! Two tiers of raw frames (issue 13, [`chunks`]): frames older than `recent_s` before the
+//! newest frame stored are packed into compressed chunks, and when the database passes
+//! `budget_bytes` the oldest chunks are deleted (counted and logged; recording goes on).
+//! Both run in the writer's idle time, one bounded transaction per step, only while no
+//! command is waiting, so a live commit waits at most one step.
+pub mod chunks;
 pub mod predictions;
 pub mod query;
 pub mod read;
@@ -56,6 +63,20 @@ pub struct StoreCounters {
     pub commit_latency: Arc<Histogram>,
     /// Commands waiting for the writer.
     pub queue_depth: Gauge,
+    /// Issue 13: chunks written by compaction and the frames they took from `raw_frames`.
+    pub chunks_written: Counter,
+    pub frames_compacted: Counter,
+    /// Chunks (and their frames) deleted because the database passed `store.budget_bytes`.
+    pub chunks_evicted: Counter,
+    pub frames_evicted: Counter,
+    /// Compaction steps that failed (rolled back, their rows kept).
+    pub compaction_errors: Counter,
+    /// Longest compaction or eviction step, seconds (the most a live batch waited for one).
+    pub max_step_s: Gauge,
+    /// Pages in use times the page size, after the last step or commit.
+    pub db_bytes: Gauge,
+    /// The budget in force (0: none).
+    pub budget_bytes: Gauge,
 }
 
 impl StoreCounters {
@@ -78,6 +99,14 @@ impl StoreCounters {
             ticks: r.counter("trajaird_store_ticks_total", "Batch ticks the writer took.", Some(("store", "ticks"))),
             commit_latency: r.histogram("trajaird_db_commit_seconds", "Store transaction commit time."),
             queue_depth: r.gauge_with("trajaird_queue_depth", "Items waiting in each internal queue.", &[("queue", "store")], Some(("store", "queue_depth"))),
+            chunks_written: r.counter("trajaird_store_chunks_total", "Compressed frame chunks written by compaction.", Some(("store", "chunks_written"))),
+            frames_compacted: r.counter("trajaird_store_frames_compacted_total", "Raw frames moved from rows into compressed chunks.", Some(("store", "frames_compacted"))),
+            chunks_evicted: r.counter("trajaird_store_chunks_evicted_total", "Oldest frame chunks deleted because the database passed store.budget_bytes.", Some(("store", "chunks_evicted"))),
+            frames_evicted: r.counter("trajaird_store_frames_evicted_total", "Raw frames in the chunks deleted for store.budget_bytes.", Some(("store", "frames_evicted"))),
+            compaction_errors: r.counter("trajaird_store_compaction_errors_total", "Compaction steps that failed and were rolled back (rows kept).", Some(("store", "compaction_errors"))),
+            max_step_s: r.gauge("trajaird_store_max_step_seconds", "Longest compaction or eviction step.", Some(("store", "max_step_s"))),
+            db_bytes: r.gauge("trajaird_store_bytes", "Database pages in use, bytes (what store.budget_bytes counts).", Some(("store", "db_bytes"))),
+            budget_bytes: r.gauge("trajaird_store_budget_bytes", "store.budget_bytes in force (0: none).", Some(("store", "budget_bytes"))),
         }
     }
 }
@@ -92,6 +121,19 @@ pub struct StoreSettings {
     pub retention_days: u32,
     /// Commit early when this many rows are pending (bounds memory at 3 Mbaud).
     pub max_batch_rows: usize,
+    /// Raw frames older than this many seconds before the newest stored frame are compacted
+    /// into chunks; `f64::INFINITY` never compacts.
+    pub recent_s: f64,
+    /// 0 = no budget; otherwise the oldest chunks are deleted while the database's pages in
+    /// use pass this many bytes.
+    pub budget_bytes: u64,
+}
+
+impl StoreSettings {
+    /// Settings without compaction, budget, cap or retention (tests and tools).
+    pub fn plain(path: PathBuf) -> Self {
+        StoreSettings { path, max_bytes: 0, retention_days: 0, max_batch_rows: 10_000, recent_s: f64::INFINITY, budget_bytes: 0 }
+    }
 }
 
 /// Errors opening the store (at start-up, before the daemon reports ready).
@@ -157,8 +199,18 @@ impl StoreHandle {
 /// Opens the database and starts the writer thread. `queue` bounds the commands in flight.
 pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters) -> Result<StoreHandle, StoreError> {
     let conn = open(&settings)?;
+    // Data time, not the wall clock: the tiers follow the frames (replays, injected clocks).
+    let newest_frame: f64 = conn
+        .query_row("SELECT max(t) FROM (SELECT max(rx_time) AS t FROM raw_frames UNION ALL SELECT max(t_end) FROM frame_chunks)", [], |r| r.get::<_, Option<f64>>(0))
+        .map_err(|source| StoreError::Configure { path: settings.path.clone(), source })?
+        .unwrap_or(f64::NEG_INFINITY);
+    stats.budget_bytes.set_u64(settings.budget_bytes);
     let (sender, receiver) = mpsc::channel(queue);
     let writer = Writer {
+        newest_frame,
+        maintenance_idle: false,
+        compaction_paused_until: None,
+        budget_log: BudgetLog::default(),
         conn,
         settings,
         stats: stats.clone(),
@@ -217,7 +269,26 @@ struct Writer {
     /// The last commit refused as full (monotonic): recovery waits [`FULL_RECOVERY`] after it.
     last_full_failure: Option<Instant>,
     dropped_at_full_start: u64,
+    /// Newest rx_time committed: the tiers' "now".
+    newest_frame: f64,
+    /// Set when a maintenance step found nothing to do; cleared by the next batch commit.
+    maintenance_idle: bool,
+    /// After a failed compaction step, compaction waits until then (rows stay rows).
+    compaction_paused_until: Option<Instant>,
+    budget_log: BudgetLog,
 }
+
+/// Eviction is logged at its first chunk and then at most once an hour, with totals.
+#[derive(Default)]
+struct BudgetLog {
+    last: Option<Instant>,
+    chunks: u64,
+    frames: u64,
+    no_chunks_warned: bool,
+}
+
+/// How long compaction rests after a failed step.
+const COMPACTION_BACKOFF: Duration = Duration::from_secs(600);
 
 fn now_unix() -> f64 {
     std::time::SystemTime::now()
@@ -228,7 +299,23 @@ fn now_unix() -> f64 {
 
 impl Writer {
     fn run(mut self, mut receiver: mpsc::Receiver<StoreCommand>) {
-        while let Some(command) = receiver.blocking_recv() {
+        loop {
+            // Maintenance only while nothing waits: a command arriving meanwhile waits for
+            // at most the one bounded step in progress.
+            let command = match receiver.try_recv() {
+                Ok(command) => command,
+                Err(mpsc::error::TryRecvError::Disconnected) => break,
+                Err(mpsc::error::TryRecvError::Empty) => {
+                    if !self.maintenance_idle && self.maintenance_step() {
+                        continue;
+                    }
+                    self.maintenance_idle = true;
+                    match receiver.blocking_recv() {
+                        Some(command) => command,
+                        None => break,
+                    }
+                }
+            };
             self.stats.queue_depth.set_u64(receiver.len() as u64);
             match command {
                 StoreCommand::Frames(rows) => self.pending.frames.extend(rows),
@@ -277,6 +364,9 @@ impl Writer {
         let started = Instant::now();
         match write_batch(&mut self.conn, &batch) {
             Ok(()) => {
+                let newest = batch.frames.iter().map(|f| f.rx_time).fold(f64::NEG_INFINITY, f64::max);
+                self.newest_frame = self.newest_frame.max(newest);
+                self.maintenance_idle = false;
                 let micros = started.elapsed().as_micros() as u64;
                 let s = &self.stats;
                 s.frames_committed
@@ -340,6 +430,90 @@ impl Writer {
         }
     }
 
+    /// One bounded step of compaction, or else of budget eviction. Returns whether it did
+    /// something (so the next idle moment tries again).
+    fn maintenance_step(&mut self) -> bool {
+        let started = Instant::now();
+        let did = self.compaction_step() || self.eviction_step();
+        let secs = started.elapsed().as_secs_f64();
+        if did && secs > self.stats.max_step_s.get() {
+            self.stats.max_step_s.set(secs);
+        }
+        did
+    }
+
+    fn compaction_step(&mut self) -> bool {
+        if self.compaction_paused_until.is_some_and(|t| Instant::now() < t) || !self.settings.recent_s.is_finite() {
+            return false;
+        }
+        let cutoff = self.newest_frame - self.settings.recent_s;
+        match chunks::compact_step(&mut self.conn, cutoff) {
+            Ok(Some(done)) => {
+                self.stats.chunks_written.fetch_add(1, Ordering::Relaxed);
+                self.stats.frames_compacted.fetch_add(done.frames as u64, Ordering::Relaxed);
+                true
+            }
+            Ok(None) => false,
+            Err(error) => {
+                self.stats.compaction_errors.fetch_add(1, Ordering::Relaxed);
+                self.compaction_paused_until = Some(Instant::now() + COMPACTION_BACKOFF);
+                let full = matches!(&error, chunks::CompactError::Sql(e) if is_full(e));
+                if full {
+                    tracing::warn!(%error, "compaction step refused: the database is full; rows kept, retrying later");
+                } else {
+                    tracing::error!(%error, "compaction step failed and was rolled back; rows kept, retrying in 10 minutes");
+                }
+                false
+            }
+        }
+    }
+
+    fn eviction_step(&mut self) -> bool {
+        let used = match chunks::used_bytes(&self.conn) {
+            Ok(used) => used,
+            Err(error) => {
+                tracing::warn!(%error, "cannot read the database size");
+                return false;
+            }
+        };
+        self.stats.db_bytes.set_u64(used);
+        let budget = self.settings.budget_bytes;
+        if budget == 0 || used <= budget {
+            self.budget_log.no_chunks_warned = false;
+            return false;
+        }
+        match chunks::evict_oldest(&self.conn) {
+            Ok(Some(e)) => {
+                self.stats.chunks_evicted.fetch_add(1, Ordering::Relaxed);
+                self.stats.frames_evicted.fetch_add(e.frames, Ordering::Relaxed);
+                let log = &mut self.budget_log;
+                log.chunks += 1;
+                log.frames += e.frames;
+                if log.last.is_none_or(|t| t.elapsed() >= Duration::from_secs(3600)) {
+                    tracing::warn!(
+                        used, budget, chunks = log.chunks, frames = log.frames, oldest_kept_after = e.t_start,
+                        "store.budget_bytes reached: the oldest frame chunks are deleted (totals since the last such line)"
+                    );
+                    log.last = Some(Instant::now());
+                    log.chunks = 0;
+                    log.frames = 0;
+                }
+                true
+            }
+            Ok(None) => {
+                if !self.budget_log.no_chunks_warned {
+                    self.budget_log.no_chunks_warned = true;
+                    tracing::warn!(used, budget, "store.budget_bytes passed but no frame chunk is left to delete; recording goes on");
+                }
+                false
+            }
+            Err(error) => {
+                tracing::warn!(%error, "evicting a frame chunk failed");
+                false
+            }
+        }
+    }
+
     fn recovered_from_full(&mut self, since: f64) {
         self.stats.disk_full.set_bool(false);
         let dropped =
@@ -367,6 +541,8 @@ impl Writer {
             ("events", "time"),
             ("predictions", "t0"),
             ("prediction_scores", "t0"),
+            // A chunk goes once its newest frame is past the retention.
+            ("frame_chunks", "t_end"),
         ] {
             match self
                 .conn
@@ -509,12 +685,7 @@ mod tests {
     }
 
     fn settings(dir: &Path, max_bytes: u64) -> StoreSettings {
-        StoreSettings {
-            path: dir.join("t.sqlite"),
-            max_bytes,
-            retention_days: 0,
-            max_batch_rows: 10_000,
-        }
+        StoreSettings { max_bytes, ..StoreSettings::plain(dir.join("t.sqlite")) }
     }
 
     fn temp_dir(name: &str) -> PathBuf {
@@ -632,4 +803,164 @@ mod tests {
         assert_eq!(count("SELECT count(*) FROM fixes"), 1);
         assert_eq!(count("SELECT address FROM fixes"), 2);
     }
+
+    /// Frames of several kinds over `seconds` from `t0`, `per_second` a second; the ids the
+    /// writer gives them follow this order.
+    fn mixed_frames(t0: f64, seconds: u32, per_second: u32) -> Vec<RawFrameRow> {
+        use crate::input_format::InputFormat;
+        use trajair_core::framing::FrameKind;
+        let df17 = |a: u32| -> Vec<u8> {
+            let mut b = vec![0x8d, (a >> 16) as u8, (a >> 8) as u8, a as u8, 0x58, 0x1b, 0x84, 0x5e, 0x1c, 0x42, 0x61];
+            let c = trajair_core::modes::crc::checksum(&b);
+            b.extend_from_slice(&[(c >> 16) as u8, (c >> 8) as u8, c as u8]);
+            b
+        };
+        let mut out = Vec::new();
+        for s in 0..seconds {
+            for k in 0..per_second {
+                let t = t0 + f64::from(s) + f64::from(k) / f64::from(per_second) + 1e-7 * f64::from(k % 7);
+                let i = s * per_second + k;
+                let (format, kind, bytes, rssi) = match k % 4 {
+                    0 | 1 => (InputFormat::Beast, FrameKind::ModeSLong, df17(0x100000 + i % 5), None),
+                    2 => (InputFormat::Beast, FrameKind::ModeAc, vec![0x12, i as u8], None),
+                    _ => (InputFormat::Uat, FrameKind::UatDownlink, vec![(i % 3) as u8; 18], Some(-(i as f32) / 7.0)),
+                };
+                out.push(RawFrameRow {
+                    rx_time: t,
+                    format,
+                    kind,
+                    device_ticks: (k % 5 != 0).then_some(u64::from(i) * 40_000),
+                    signal: (k % 3 != 0).then_some((i % 256) as u8),
+                    rssi,
+                    rs_errors: rssi.map(|_| (i % 4) as u8),
+                    bytes,
+                });
+            }
+        }
+        out
+    }
+
+    fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
+        let started = Instant::now();
+        while !done() {
+            assert!(started.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    fn query_all(path: &Path, address: Option<u32>) -> Result<Vec<Vec<serde_json::Value>>, query::QueryError> {
+        let reader = read::Reader::open(path, 1, "frames").unwrap();
+        let q = query::Query { table: query::QueryTable::Frames, from: 0.0, to: 1e12, address };
+        let mut out = Vec::new();
+        reader.query(&q, |r| {
+            out.push(r.to_vec());
+            Ok(())
+        })?;
+        Ok(out)
+    }
+
+    /// Writes `frames` with the given settings and waits until the writer has nothing left
+    /// to compact or evict.
+    fn write_and_settle(s: StoreSettings, frames: &[RawFrameRow]) -> StoreCounters {
+        let handle = spawn_writer(s, 16, counters()).unwrap();
+        for batch in frames.chunks(500) {
+            handle.sender.blocking_send(StoreCommand::Frames(batch.to_vec())).unwrap();
+            handle.sender.blocking_send(StoreCommand::Tick).unwrap();
+        }
+        let stats = handle.stats.clone();
+        wait_for("the commits", || stats.frames_committed.load(Ordering::Relaxed) == frames.len() as u64);
+        // Idle steps run until one finds nothing; a settled writer stops changing counters.
+        let mut last = (u64::MAX, u64::MAX);
+        wait_for("compaction and eviction to settle", || {
+            std::thread::sleep(Duration::from_millis(200));
+            let now = (stats.frames_compacted.load(Ordering::Relaxed), stats.chunks_evicted.load(Ordering::Relaxed));
+            std::mem::replace(&mut last, now) == now
+        });
+        handle.shutdown();
+        stats
+    }
+
+    #[test]
+    fn compaction_keeps_every_frame_and_the_query_output_identical() {
+        let dir = temp_dir("compact");
+        // 3 hours at 40 frames/s; the last hour stays rows.
+        let frames = mixed_frames(1_700_000_000.0, 3 * 3600, 40);
+        let rows_only = StoreSettings::plain(dir.join("rows.sqlite"));
+        write_and_settle(rows_only, &frames);
+        let tiers = StoreSettings { recent_s: 3600.0, ..StoreSettings::plain(dir.join("tiers.sqlite")) };
+        let stats = write_and_settle(tiers, &frames);
+        let compacted = stats.frames_compacted.load(Ordering::Relaxed);
+        // Everything whose 60 s slice ended an hour before the newest frame.
+        let newest = frames.iter().map(|f| f.rx_time).fold(0.0, f64::max);
+        let old_enough = frames.iter().filter(|f| chunks::slice_start(f.rx_time) + chunks::SLICE_S <= newest - 3600.0).count() as u64;
+        assert_eq!(compacted, old_enough);
+        assert!(stats.chunks_written.load(Ordering::Relaxed) >= 3 * 120, "a chunk per kind and minute at least");
+        let conn = open_read_only(&dir.join("tiers.sqlite")).unwrap();
+        let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
+        assert_eq!(count("SELECT count(*) FROM raw_frames") as u64, frames.len() as u64 - compacted);
+        assert_eq!(count("SELECT sum(count) FROM frame_chunks") as u64, compacted);
+        assert_eq!(count("SELECT max(count) FROM frame_chunks") as usize, chunks::MAX_CHUNK_FRAMES.min(60 * 20));
+        let before = query_all(&dir.join("rows.sqlite"), None).unwrap();
+        let after = query_all(&dir.join("tiers.sqlite"), None).unwrap();
+        assert_eq!(before.len(), frames.len());
+        assert!(before == after, "the query gives the same records in the same order over both tiers");
+        // One aircraft: the chunks of other kinds and addresses are skipped, the rest match.
+        let one = query_all(&dir.join("tiers.sqlite"), Some(0x100003)).unwrap();
+        assert_eq!(one, query_all(&dir.join("rows.sqlite"), Some(0x100003)).unwrap());
+        assert_eq!(one.len(), frames.iter().enumerate().filter(|(i, _)| (*i as u32 % 40) % 4 < 2 && (*i as u32) % 5 == 3).count());
+    }
+
+    #[test]
+    fn hex_query_skips_chunks_without_the_address_and_a_corrupt_chunk_is_a_clear_error() {
+        let dir = temp_dir("skip");
+        let frames = mixed_frames(1_700_000_000.0, 600, 20);
+        let s = StoreSettings { recent_s: 0.0, ..StoreSettings::plain(dir.join("t.sqlite")) };
+        write_and_settle(s, &frames);
+        let conn = Connection::open(dir.join("t.sqlite")).unwrap();
+        // Break the data of every Mode A/C chunk (they hold no address, so --hex never needs them).
+        let broken = conn.execute("UPDATE frame_chunks SET data = x'00112233' WHERE kind = 0", []).unwrap();
+        assert!(broken >= 9);
+        drop(conn);
+        let one = query_all(&dir.join("t.sqlite"), Some(0x100001)).unwrap();
+        assert!(!one.is_empty(), "frames of the aircraft are read, the broken chunks skipped");
+        match query_all(&dir.join("t.sqlite"), None) {
+            Err(query::QueryError::Chunk(chunks::ChunkError::Zstd { .. })) => {}
+            other => panic!("a corrupt chunk must be a clear error, got {:?}", other.map(|v| v.len())),
+        }
+    }
+
+    #[test]
+    fn past_the_budget_the_oldest_chunks_go_first_and_are_counted() {
+        let dir = temp_dir("budget");
+        let frames = mixed_frames(1_700_000_000.0, 4 * 3600, 40);
+        let path = dir.join("t.sqlite");
+        // First without a budget, to know the compacted size; then the writer reopens with a
+        // budget halfway between the recent rows' size and that.
+        let s = StoreSettings { recent_s: 1800.0, ..StoreSettings::plain(path.clone()) };
+        write_and_settle(s.clone(), &frames);
+        let conn = open_read_only(&path).unwrap();
+        let full = chunks::used_bytes(&conn).unwrap();
+        let chunk_bytes: i64 = conn.query_row("SELECT sum(length(data) + length(addresses)) FROM frame_chunks", [], |r| r.get(0)).unwrap();
+        drop(conn);
+        let budget = full - chunk_bytes as u64 / 2;
+        let stats = write_and_settle(StoreSettings { budget_bytes: budget, ..s }, &[]);
+        let evicted_chunks = stats.chunks_evicted.load(Ordering::Relaxed);
+        let evicted_frames = stats.frames_evicted.load(Ordering::Relaxed);
+        assert!(evicted_chunks > 0, "4 hours do not fit in 3 MB");
+        let conn = open_read_only(&path).unwrap();
+        assert!(chunks::used_bytes(&conn).unwrap() <= budget);
+        let left = query_all(&path, None).unwrap();
+        assert_eq!(left.len() as u64 + evicted_frames, frames.len() as u64, "every frame kept or counted as evicted");
+        // What is left is the newest part of the record, without holes: the evicted frames
+        // were the oldest (a chunk is one kind, so the kinds' boundaries differ by a slice).
+        let oldest_left = left.iter().map(|r| r[0].as_f64().unwrap()).fold(f64::INFINITY, f64::min);
+        let kept_after: Vec<f64> = frames.iter().map(|f| f.rx_time).filter(|&t| t >= chunks::slice_start(oldest_left) + chunks::SLICE_S).collect();
+        let left_times: std::collections::HashSet<u64> = left.iter().map(|r| r[0].as_f64().unwrap().to_bits()).collect();
+        assert!(kept_after.iter().all(|t| left_times.contains(&t.to_bits())), "nothing newer than the oldest kept slice is missing");
+        let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
+        let recent_rows = frames.iter().filter(|f| chunks::slice_start(f.rx_time) + chunks::SLICE_S > frames.last().unwrap().rx_time - 1800.0).count();
+        assert_eq!(count("SELECT count(*) FROM raw_frames") as usize, recent_rows, "the budget never touches the recent rows");
+        assert_eq!(stats.compaction_errors.load(Ordering::Relaxed), 0);
+    }
+
 }

@@ -6,9 +6,16 @@
 //! points decoded from their f32 blob (`store::predictions`) into `[sample][12][x, y, z]`
 //! km in the runway frame. Frames carry no address column: `--hex` keeps the Mode S and UAT
 //! frames whose decoded address is it (Mode A/C and GDL 90 have none to match).
+//!
+//! Frames are read from both tiers (issue 13): the rows of `raw_frames` and the chunks of
+//! `frame_chunks` (`store::chunks`), merged by frame id, so the records and their order are
+//! the same before and after compaction (the stored order, which is the order received).
+//! Chunks are decoded one at a time as the merge reaches them; with `--hex`, a chunk whose
+//! address set lacks the aircraft is skipped without reading its data.
 use rusqlite::types::ValueRef;
 use serde_json::Value;
 
+use super::chunks::{self, ChunkError, StoredFrame};
 use super::read::{ReadError, Reader};
 use trajair_core::tracks::NON_ICAO_FLAG;
 
@@ -43,7 +50,8 @@ pub fn columns(table: QueryTable) -> &'static [&'static str] {
 
 fn sql(table: QueryTable, by_address: bool) -> &'static str {
     match (table, by_address) {
-        (QueryTable::Frames, _) => "SELECT rx_time, f.name, k.name, device_ticks, signal, rssi, rs_errors, bytes FROM raw_frames \
+        // The id and kind code first, for the merge with the chunks and the address match.
+        (QueryTable::Frames, _) => "SELECT raw_frames.id, kind, rx_time, f.name, k.name, device_ticks, signal, rssi, rs_errors, bytes FROM raw_frames \
              JOIN input_formats f ON f.code = format JOIN frame_kinds k ON k.code = kind \
              WHERE rx_time >= ?1 AND rx_time < ?2 ORDER BY raw_frames.id",
         (QueryTable::Fixes, false) => "SELECT time, address | (address_type << 24), lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, \
@@ -104,19 +112,170 @@ fn points(blob: &[u8]) -> Value {
     )
 }
 
-/// The address a frame is from, where its kind carries one (Mode S via the core decoder's
-/// address, AP parity included; UAT downlink from its header).
-fn frame_address(kind: &str, bytes: &[u8]) -> Option<u32> {
-    match kind {
-        "mode_s_short" | "mode_s_long" => trajair_core::modes::decode(bytes, &trajair_core::modes::DecodeOptions::default()).ok().map(|m| m.address),
-        "uat_downlink" => trajair_core::uat::decode_downlink(bytes).ok().map(|d| d.header.address),
-        _ => None,
+/// A chunk the merge has opened: its remaining frames in the query's range, by id.
+struct OpenChunk {
+    format: String,
+    kind: String,
+    frames: Vec<StoredFrame>,
+    at: usize,
+}
+
+impl OpenChunk {
+    fn head(&self) -> Option<i64> {
+        self.frames.get(self.at).map(|f| f.id)
     }
+}
+
+/// A chunk's row without its data (read only when the merge opens it).
+struct ChunkMeta {
+    id: i64,
+    kind_code: i64,
+    id_first: i64,
+    format: Option<String>,
+    kind: Option<String>,
+    addresses: Vec<u8>,
+    encoding: i64,
+    raw_bytes: i64,
+}
+
+fn frame_record(format: &str, kind: &str, f: &StoredFrame) -> Vec<Value> {
+    let int = |v: Option<i64>| v.map_or(Value::Null, Value::from);
+    vec![
+        plain(ValueRef::Real(f.rx_time)),
+        Value::from(format),
+        Value::from(kind),
+        int(f.device_ticks),
+        int(f.signal),
+        f.rssi.map_or(Value::Null, |r| plain(ValueRef::Real(r))),
+        int(f.rs_errors),
+        plain(ValueRef::Blob(&f.bytes)),
+    ]
 }
 
 impl Reader {
     /// Streams the query's records to `sink` in stored order; returns how many.
-    pub fn query(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+    pub fn query(&self, q: &Query, sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+        if q.table == QueryTable::Frames {
+            return self.query_frames(q, sink);
+        }
+        self.query_rows(q, sink)
+    }
+
+    /// The chunks that may hold frames of `[from, to)`, by first id (none before schema 4).
+    fn chunk_metas(&self, q: &Query) -> Result<Vec<ChunkMeta>, QueryError> {
+        if self.version()? < 4 {
+            return Ok(Vec::new());
+        }
+        let mut st = self.prepare(
+            "SELECT c.id, c.kind, c.id_first, f.name, k.name, c.addresses, c.encoding, c.raw_bytes FROM frame_chunks c \
+             LEFT JOIN input_formats f ON f.code = c.format LEFT JOIN frame_kinds k ON k.code = c.kind \
+             WHERE c.t_start >= ?1 - ?3 AND c.t_start < ?2 AND c.t_end >= ?1 ORDER BY c.id_first, c.id",
+        )?;
+        let rows = st
+            .query_map(rusqlite::params![q.from, q.to, chunks::MAX_CHUNK_SPAN_S], |r| {
+                Ok(ChunkMeta {
+                    id: r.get(0)?,
+                    kind_code: r.get(1)?,
+                    id_first: r.get(2)?,
+                    format: r.get(3)?,
+                    kind: r.get(4)?,
+                    addresses: r.get(5)?,
+                    encoding: r.get(6)?,
+                    raw_bytes: r.get(7)?,
+                })
+            })
+            .map_err(|e| self.query_error(e))?;
+        let mut out = Vec::new();
+        for row in rows {
+            let meta = row.map_err(|e| self.query_error(e))?;
+            // With --hex, a chunk whose address set lacks the aircraft has none of its frames.
+            if q.address.is_some_and(|a| !chunks::set_contains(&meta.addresses, a)) {
+                continue;
+            }
+            out.push(meta);
+        }
+        Ok(out)
+    }
+
+    /// Decodes one chunk, keeping the frames the query selects.
+    fn open_chunk(&self, meta: ChunkMeta, q: &Query) -> Result<Option<OpenChunk>, QueryError> {
+        // Like the rows' JOIN: a chunk of a format or kind without a name is not listed.
+        let (Some(format), Some(kind)) = (meta.format, meta.kind) else { return Ok(None) };
+        let data: Vec<u8> = self
+            .prepare("SELECT data FROM frame_chunks WHERE id = ?1")?
+            .query_row([meta.id], |r| r.get(0))
+            .map_err(|e| self.query_error(e))?;
+        let mut frames = chunks::decode(meta.id, meta.kind_code, meta.encoding, meta.raw_bytes, &data)?;
+        frames.retain(|f| {
+            f.rx_time >= q.from && f.rx_time < q.to && q.address.is_none_or(|a| chunks::frame_address(meta.kind_code, &f.bytes) == Some(a & 0xff_ffff))
+        });
+        frames.sort_by_key(|f| f.id);
+        Ok(Some(OpenChunk { format, kind, frames, at: 0 }))
+    }
+
+    /// Frames of both tiers, merged by id (see the module documentation).
+    fn query_frames(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+        let mut metas = self.chunk_metas(q)?.into_iter().peekable();
+        let mut st = self.prepare(sql(QueryTable::Frames, false))?;
+        let mut rows = st.query(rusqlite::params![q.from, q.to]).map_err(|e| self.query_error(e))?;
+        // The next selected row of raw_frames: (id, record).
+        let mut next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
+            while let Some(row) = rows.next().map_err(|e| self.query_error(e))? {
+                let id: i64 = row.get(0).map_err(|e| self.query_error(e))?;
+                let kind: i64 = row.get(1).map_err(|e| self.query_error(e))?;
+                if let Some(want) = q.address {
+                    let bytes = match row.get_ref(9).map_err(|e| self.query_error(e))? {
+                        ValueRef::Blob(b) => b,
+                        _ => &[],
+                    };
+                    if chunks::frame_address(kind, bytes) != Some(want & 0xff_ffff) {
+                        continue;
+                    }
+                }
+                let record = (2..10).map(|i| row.get_ref(i).map(plain)).collect::<rusqlite::Result<Vec<_>>>().map_err(|e| self.query_error(e))?;
+                return Ok(Some((id, record)));
+            }
+            Ok(None)
+        };
+        let mut row = next_row()?;
+        let mut open: Vec<OpenChunk> = Vec::new();
+        let mut n = 0;
+        loop {
+            let smallest_at_hand = |open: &[OpenChunk], row: &Option<(i64, Vec<Value>)>| {
+                let chunk_head = open.iter().filter_map(OpenChunk::head).min().unwrap_or(i64::MAX);
+                chunk_head.min(row.as_ref().map_or(i64::MAX, |r| r.0))
+            };
+            // Open every chunk that may hold a frame before the smallest id at hand (a chunk
+            // holds no id below its id_first).
+            while metas.peek().is_some_and(|m| m.id_first <= smallest_at_hand(&open, &row)) {
+                let meta = metas.next().expect("peeked");
+                if let Some(chunk) = self.open_chunk(meta, q)? {
+                    open.push(chunk);
+                }
+                open.retain(|c| c.head().is_some());
+            }
+            open.retain(|c| c.head().is_some());
+            let smallest_chunk = open.iter().enumerate().filter_map(|(i, c)| c.head().map(|id| (id, i))).min();
+            let record = match (smallest_chunk, &row) {
+                (None, None) => break,
+                (Some((id, i)), r) if r.as_ref().is_none_or(|r| id < r.0) => {
+                    let c = &mut open[i];
+                    c.at += 1;
+                    frame_record(&c.format, &c.kind, &c.frames[c.at - 1])
+                }
+                _ => {
+                    let (_, record) = row.take().expect("a row is smaller");
+                    row = next_row()?;
+                    record
+                }
+            };
+            sink(&record).map_err(QueryError::Output)?;
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    fn query_rows(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
         let by_address = q.address.is_some() && q.table != QueryTable::Frames && q.table != QueryTable::Metar;
         let mut st = self.prepare(sql(q.table, by_address))?;
         let mut rows = match (by_address, q.address) {
@@ -137,18 +296,6 @@ impl Reader {
                     _ => plain(v),
                 });
             }
-            if q.table == QueryTable::Frames {
-                if let Some(want) = q.address {
-                    let kind = record[2].as_str().unwrap_or_default().to_string();
-                    let bytes = match row.get_ref(7).map_err(|e| self.query_error(e))? {
-                        ValueRef::Blob(b) => b,
-                        _ => &[],
-                    };
-                    if frame_address(&kind, bytes) != Some(want & 0xff_ffff) {
-                        continue;
-                    }
-                }
-            }
             sink(&record).map_err(QueryError::Output)?;
             n += 1;
         }
@@ -163,4 +310,7 @@ pub enum QueryError {
     Read(#[from] ReadError),
     #[error("writing the output: {0}")]
     Output(std::io::Error),
+    #[error("{0}: the frames of this chunk cannot be read")]
+    Chunk(#[from] ChunkError),
 }
+

@@ -63,6 +63,11 @@ impl Reader {
         self.q(self.conn.prepare(sql))
     }
 
+    /// The database's schema version (`PRAGMA user_version`).
+    pub fn version(&self) -> Result<u32, ReadError> {
+        self.q(self.conn.pragma_query_value(None, "user_version", |r| r.get(0)))
+    }
+
     pub(super) fn query_error(&self, source: rusqlite::Error) -> ReadError {
         ReadError::Query { path: self.path.clone(), source }
     }

@@ -122,6 +122,11 @@ CREATE TABLE sites (
     description TEXT NOT NULL       -- site::SiteDescription as JSON: airport, elevation, receiver, runways
 );
 "#,
+},
+Migration {
+    // Issue 13's compacted tier lives with its code in `store::chunks`.
+    description: super::chunks::MIGRATION_DESCRIPTION,
+    sql: super::chunks::MIGRATION_SQL,
 }];
 
 /// Schema version this build writes.
