@@ -534,6 +534,15 @@ mod tests {
     }
 
     #[test]
+    fn store_tier_keys_default_to_a_day_of_rows_and_the_filesystem_share() {
+        let c = parse("[input]\ndevice = \"/dev/adsb\"\n").unwrap();
+        assert_eq!((c.store.recent_hours, c.store.budget_bytes), (24, None));
+        let c = parse("[input]\ndevice = \"/dev/adsb\"\n[store]\nrecent_hours = 6\nbudget_bytes = 60000000000\n").unwrap();
+        assert_eq!((c.store.recent_hours, c.store.budget_bytes), (6, Some(60_000_000_000)));
+        assert!(parse("[store]\nbudget_gb = 1\n").is_err(), "unknown keys are refused");
+    }
+
+    #[test]
     fn the_shipped_example_config_is_valid() {
         let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/trajaird.toml"));
         let c = Config::from_file(path).unwrap();

@@ -332,6 +332,8 @@ fn accelerated_soak_30_days_within_the_budget() {
     evicted += stats.frames_evicted.load(Ordering::Relaxed);
     let chunks_evicted = stats.chunks_evicted.load(Ordering::Relaxed);
     max_step = max_step.max(stats.max_step_s.get());
+    let steps = stats.step_latency.read();
+    let commits = stats.commit_latency.read();
     handle.shutdown();
     let write_time = started.elapsed();
 
@@ -369,7 +371,17 @@ fn accelerated_soak_30_days_within_the_budget() {
     let page_size: i64 = conn.query_row("PRAGMA page_size", [], |r| r.get(0)).unwrap();
     eprintln!("soak: {} days, {} s of 300 frames/s an hour: {sent} frames sent, {compacted} compacted, {evicted} evicted in {chunks_evicted} chunks", soak.days, soak.burst_s);
     eprintln!("soak: written in {:.1} s; database {used} bytes (budget {budget}, largest seen {max_size}); page size {page_size}", write_time.as_secs_f64());
-    eprintln!("soak: longest maintenance step {:.1} ms", max_step * 1e3);
+    let share = |r: &trajaird::telemetry::HistogramReading, le: f64| {
+        r.cumulative.iter().find(|(b, _)| (*b - le).abs() < 1e-12).map_or(0.0, |(_, n)| *n as f64 / r.count.max(1) as f64 * 100.0)
+    };
+    eprintln!(
+        "soak: maintenance steps (last writer): {} taken, {:.1} % within 5 ms, {:.1} % within 10 ms, {:.2} % within 25 ms; longest {:.1} ms",
+        steps.count, share(&steps, 0.005), share(&steps, 0.01), share(&steps, 0.025), max_step * 1e3
+    );
+    eprintln!(
+        "soak: batch commits (last writer): {} taken, {:.1} % within 5 ms, {:.1} % within 10 ms, {:.2} % within 25 ms",
+        commits.count, share(&commits, 0.005), share(&commits, 0.01), share(&commits, 0.025)
+    );
     eprintln!("soak: chunk payload {:.2} bytes a frame ({in_chunks} frames in chunks)", frames_in_chunks_bytes as f64 / in_chunks.max(1) as f64);
     // Each table over the days of data it holds (fixes: all 30; chunks: those kept).
     for (names, span_sql) in [
@@ -381,6 +393,8 @@ fn accelerated_soak_30_days_within_the_budget() {
         let days = conn.query_row(span_sql, [], |r| r.get::<_, Option<f64>>(0)).unwrap().unwrap_or(0.0) / 86_400.0;
         eprintln!("soak: {:<14} {bytes:>10} bytes over {days:5.2} days of data = {:>9.0} bytes a day", names[0], bytes as f64 / days.max(1.0 / 24.0));
     }
+    let fixes: i64 = conn.query_row("SELECT count(*) FROM fixes", [], |r| r.get(0)).unwrap();
+    eprintln!("soak: a fix row takes {:.1} bytes (fixes + its two indexes, dbstat pages)", pages(&conn, &["fixes", "fixes_time", "fixes_address_time"]) as f64 / fixes as f64);
     eprintln!("soak: query of one compacted hour ({n} frames): {:.1} ms", latency.as_secs_f64() * 1e3);
 }
 

@@ -1,6 +1,6 @@
 //! The compacted tier of the raw frames (issue 13): older rows of `raw_frames` packed into
 //! zstd chunks in table `frame_chunks` (migration 4), one chunk per input format, frame kind
-//! and [`SLICE_S`] time slice (at most [`MAX_CHUNK_FRAMES`] frames).
+//! and [`SLICE_S`] time slice, of the rows one step took (at most [`MAX_STEP_ROWS`]).
 //!
 //! A chunk keeps every column of its rows exactly, `id` included, so a reader over both
 //! tiers gives the same records in the same (`id`) order as before compaction:
@@ -19,15 +19,15 @@
 //! oldest chunks when the database passes its budget ([`evict_oldest`]); each step is one
 //! transaction, so a crash at any point leaves every frame exactly once, as a row or in a
 //! chunk.
-use rusqlite::{params, Connection, OptionalExtension};
+use rusqlite::{params, Connection};
 
 use trajair_core::framing::FrameKind;
 use trajair_core::modes::crc;
 
 /// Length of the time slice a chunk covers, seconds (chunks never straddle a slice).
 pub const SLICE_S: f64 = 60.0;
-/// A chunk's frames at most: bounds one compaction step's work (a few ms here).
-pub const MAX_CHUNK_FRAMES: usize = 4096;
+/// Rows one compaction step takes at most: bounds its work (a few ms here), and so a chunk.
+pub const MAX_STEP_ROWS: usize = 4096;
 /// The widest time span any chunk may cover; readers look this far back for overlaps.
 pub const MAX_CHUNK_SPAN_S: f64 = 3600.0;
 /// zstd level: 3 is zstd's default, fast enough for a step of a few ms.
@@ -41,7 +41,7 @@ const MAX_RAW_BYTES: usize = 64 << 20;
 pub const MIGRATION_DESCRIPTION: &str = "frame_chunks: older raw frames compacted into zstd chunks (issue 13)";
 pub const MIGRATION_SQL: &str = r#"
 -- Raw frames older than store.recent_hours, packed by store::chunks (a row per format,
--- kind and 60 s slice, at most 4096 frames). Every column of raw_frames is kept exactly.
+-- kind and 60 s slice of one compaction step's rows). Every column of raw_frames is kept exactly.
 CREATE TABLE frame_chunks (
     id INTEGER PRIMARY KEY,
     format INTEGER NOT NULL REFERENCES input_formats(code),
@@ -367,6 +367,7 @@ pub fn decode(chunk: i64, kind: i64, encoding: i64, raw_bytes: i64, data: &[u8])
 #[derive(Debug, Default, Clone, Copy, PartialEq)]
 pub struct Compacted {
     pub frames: usize,
+    pub chunks: usize,
     pub stored_bytes: usize,
 }
 
@@ -386,82 +387,111 @@ pub fn slice_start(t: f64) -> f64 {
     (t / SLICE_S).floor() * SLICE_S
 }
 
-/// One bounded step: packs the rows of the oldest (format, kind, slice) whose slice ended
-/// before `cutoff` (at most [`MAX_CHUNK_FRAMES`]) into a chunk, in one transaction that also
-/// deletes them. `Ok(None)`: nothing is old enough.
+/// One bounded step: takes the oldest rows by id (at most [`MAX_STEP_ROWS`], up to the
+/// first whose slice ends after `cutoff`), packs them into a chunk per (format, kind,
+/// slice), and in the same transaction inserts the chunks and deletes that run of ids.
+/// Reading in id order needs no sort and the delete is one id range, so a step costs its
+/// rows and nothing more. `Ok(None)`: nothing is old enough.
 pub fn compact_step(conn: &mut Connection, cutoff: f64) -> Result<Option<Compacted>, CompactError> {
     let tx = conn.transaction()?;
-    let oldest: Option<(f64, i64, i64)> = tx
-        .query_row("SELECT rx_time, format, kind FROM raw_frames ORDER BY rx_time LIMIT 1", [], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
-        .optional()?;
-    let Some((oldest_time, format, kind)) = oldest else { return Ok(None) };
-    let start = slice_start(oldest_time);
-    if start + SLICE_S > cutoff || cutoff.is_nan() {
-        return Ok(None);
-    }
-    let frames: Vec<StoredFrame> = {
-        let mut st = tx.prepare_cached(
-            "SELECT id, rx_time, device_ticks, signal, rssi, rs_errors, bytes FROM raw_frames \
-             WHERE rx_time >= ?1 AND rx_time < ?2 AND format = ?3 AND kind = ?4 ORDER BY id LIMIT ?5",
-        )?;
-        let rows = st.query_map(params![start, start + SLICE_S, format, kind, MAX_CHUNK_FRAMES as i64], |r| {
-            Ok(StoredFrame { id: r.get(0)?, rx_time: r.get(1)?, device_ticks: r.get(2)?, signal: r.get(3)?, rssi: r.get(4)?, rs_errors: r.get(5)?, bytes: r.get(6)? })
-        })?;
-        rows.collect::<rusqlite::Result<_>>()?
-    };
-    let chunk = encode(format, kind, &frames).map_err(CompactError::Compress)?;
-    // Deleting rows is only safe once their chunk is known to give them back, bit for bit.
-    match decode(0, kind, ENCODING_V1, chunk.raw_bytes as i64, &chunk.data) {
-        Ok(back) if back == frames && back.iter().zip(&frames).all(|(a, b)| a.rx_time.to_bits() == b.rx_time.to_bits()) => {}
-        Ok(_) => return Err(CompactError::RoundTrip { count: frames.len(), t_start: chunk.t_start, detail: "values differ".into() }),
-        Err(e) => return Err(CompactError::RoundTrip { count: frames.len(), t_start: chunk.t_start, detail: e.to_string() }),
-    }
-    tx.prepare_cached(
-        "INSERT INTO frame_chunks (format, kind, t_start, t_end, id_first, id_last, count, addresses, encoding, raw_bytes, data) \
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)",
-    )?
-    .execute(params![
-        chunk.format,
-        chunk.kind,
-        chunk.t_start,
-        chunk.t_end,
-        chunk.id_first,
-        chunk.id_last,
-        chunk.count as i64,
-        chunk.addresses,
-        ENCODING_V1,
-        chunk.raw_bytes as i64,
-        chunk.data
-    ])?;
+    // (format, kind, slice index) -> its frames in id order.
+    let mut groups: std::collections::BTreeMap<(i64, i64, i64), Vec<StoredFrame>> = Default::default();
+    let mut run: Option<(i64, i64)> = None;
     {
-        let mut delete = tx.prepare_cached("DELETE FROM raw_frames WHERE id = ?1")?;
-        for f in &frames {
-            delete.execute([f.id])?;
+        let mut st = tx.prepare_cached(
+            "SELECT id, rx_time, format, kind, device_ticks, signal, rssi, rs_errors, bytes FROM raw_frames ORDER BY id LIMIT ?1",
+        )?;
+        let mut rows = st.query([MAX_STEP_ROWS as i64])?;
+        while let Some(r) = rows.next()? {
+            let frame = StoredFrame { id: r.get(0)?, rx_time: r.get(1)?, device_ticks: r.get(4)?, signal: r.get(5)?, rssi: r.get(6)?, rs_errors: r.get(7)?, bytes: r.get(8)? };
+            // The live writer's ids follow time: the first row still recent ends the run
+            // (an older row behind it waits for a later step).
+            let start = slice_start(frame.rx_time);
+            if start + SLICE_S > cutoff || cutoff.is_nan() || !start.is_finite() {
+                break;
+            }
+            run = Some((run.map_or(frame.id, |r| r.0), frame.id));
+            let slice = (start / SLICE_S) as i64;
+            groups.entry((r.get(2)?, r.get(3)?, slice)).or_default().push(frame);
         }
     }
+    let Some((first_id, last_id)) = run else { return Ok(None) };
+    let mut done = Compacted::default();
+    for ((format, kind, _), frames) in &groups {
+        let chunk = encode(*format, *kind, frames).map_err(CompactError::Compress)?;
+        // Deleting rows is only safe once their chunk is known to give them back, bit for bit.
+        match decode(0, *kind, ENCODING_V1, chunk.raw_bytes as i64, &chunk.data) {
+            Ok(back) if back == *frames && back.iter().zip(frames).all(|(a, b)| a.rx_time.to_bits() == b.rx_time.to_bits()) => {}
+            Ok(_) => return Err(CompactError::RoundTrip { count: frames.len(), t_start: chunk.t_start, detail: "values differ".into() }),
+            Err(e) => return Err(CompactError::RoundTrip { count: frames.len(), t_start: chunk.t_start, detail: e.to_string() }),
+        }
+        tx.prepare_cached(
+            "INSERT INTO frame_chunks (format, kind, t_start, t_end, id_first, id_last, count, addresses, encoding, raw_bytes, data) \
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)",
+        )?
+        .execute(params![
+            chunk.format,
+            chunk.kind,
+            chunk.t_start,
+            chunk.t_end,
+            chunk.id_first,
+            chunk.id_last,
+            chunk.count as i64,
+            chunk.addresses,
+            ENCODING_V1,
+            chunk.raw_bytes as i64,
+            chunk.data
+        ])?;
+        done.frames += frames.len();
+        done.chunks += 1;
+        done.stored_bytes += chunk.data.len() + chunk.addresses.len();
+    }
+    // The run is every row from the smallest id on, so the id range holds exactly them.
+    let deleted = tx.prepare_cached("DELETE FROM raw_frames WHERE id >= ?1 AND id <= ?2")?.execute([first_id, last_id])?;
+    if deleted != done.frames {
+        return Err(CompactError::RoundTrip { count: done.frames, t_start: 0.0, detail: format!("{deleted} rows in the id range") });
+    }
     tx.commit()?;
-    Ok(Some(Compacted { frames: frames.len(), stored_bytes: chunk.data.len() + chunk.addresses.len() }))
+    Ok(Some(done))
 }
 
-/// A chunk deleted for the budget.
+/// What one eviction deleted.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Evicted {
-    pub chunk: i64,
+    pub chunks: u64,
     pub frames: u64,
-    pub t_start: f64,
+    /// The first frame time of the newest chunk deleted.
+    pub up_to: f64,
 }
 
-/// Deletes the oldest chunk (by its first frame's time). `Ok(None)`: there is none.
-pub fn evict_oldest(conn: &Connection) -> rusqlite::Result<Option<Evicted>> {
-    let oldest: Option<Evicted> = conn
-        .query_row("SELECT id, count, t_start FROM frame_chunks ORDER BY t_start, id LIMIT 1", [], |r| {
-            Ok(Evicted { chunk: r.get(0)?, frames: r.get::<_, i64>(1)? as u64, t_start: r.get(2)? })
-        })
-        .optional()?;
-    if let Some(e) = oldest {
-        conn.execute("DELETE FROM frame_chunks WHERE id = ?1", [e.chunk])?;
+/// The most chunks one eviction step deletes (bounds its work).
+pub const MAX_EVICT_CHUNKS: usize = 64;
+
+/// Deletes the oldest chunks (by first frame time), as many as hold `over` bytes of blob
+/// and address set, at least one and at most [`MAX_EVICT_CHUNKS`], in one statement.
+/// `Ok(None)`: there is no chunk.
+pub fn evict_oldest(conn: &Connection, over: u64) -> rusqlite::Result<Option<Evicted>> {
+    let mut st = conn.prepare_cached("SELECT id, count, t_start, length(data) + length(addresses) FROM frame_chunks ORDER BY t_start, id LIMIT ?1")?;
+    let oldest = st
+        .query_map([MAX_EVICT_CHUNKS as i64], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, f64>(2)?, r.get::<_, i64>(3)?)))?
+        .collect::<rusqlite::Result<Vec<_>>>()?;
+    let mut freed = 0u64;
+    let mut victims = Vec::new();
+    for (id, count, t_start, size) in oldest {
+        if freed >= over && !victims.is_empty() {
+            break;
+        }
+        freed += size.max(0) as u64;
+        victims.push((id, count, t_start));
     }
-    Ok(oldest)
+    let Some(&(_, _, up_to)) = victims.last() else { return Ok(None) };
+    let mut delete = conn.prepare_cached("DELETE FROM frame_chunks WHERE id = ?1")?;
+    let tx = conn.unchecked_transaction()?;
+    for (id, _, _) in &victims {
+        delete.execute([id])?;
+    }
+    tx.commit()?;
+    Ok(Some(Evicted { chunks: victims.len() as u64, frames: victims.iter().map(|v| v.1.max(0) as u64).sum(), up_to }))
 }
 
 /// The database's size as its budget counts it: pages in use (free pages excluded).

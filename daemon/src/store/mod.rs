@@ -73,6 +73,8 @@ pub struct StoreCounters {
     pub compaction_errors: Counter,
     /// Longest compaction or eviction step, seconds (the most a live batch waited for one).
     pub max_step_s: Gauge,
+    /// Time of each compaction or eviction step that did something.
+    pub step_latency: Arc<Histogram>,
     /// Pages in use times the page size, after the last step or commit.
     pub db_bytes: Gauge,
     /// The budget in force (0: none).
@@ -105,6 +107,7 @@ impl StoreCounters {
             frames_evicted: r.counter("trajaird_store_frames_evicted_total", "Raw frames in the chunks deleted for store.budget_bytes.", Some(("store", "frames_evicted"))),
             compaction_errors: r.counter("trajaird_store_compaction_errors_total", "Compaction steps that failed and were rolled back (rows kept).", Some(("store", "compaction_errors"))),
             max_step_s: r.gauge("trajaird_store_max_step_seconds", "Longest compaction or eviction step.", Some(("store", "max_step_s"))),
+            step_latency: r.histogram("trajaird_store_step_seconds", "Time of each compaction or eviction step (one transaction)."),
             db_bytes: r.gauge("trajaird_store_bytes", "Database pages in use, bytes (what store.budget_bytes counts).", Some(("store", "db_bytes"))),
             budget_bytes: r.gauge("trajaird_store_budget_bytes", "store.budget_bytes in force (0: none).", Some(("store", "budget_bytes"))),
         }
@@ -211,6 +214,7 @@ pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters)
         maintenance_idle: false,
         compaction_paused_until: None,
         budget_log: BudgetLog::default(),
+        evict_first: false,
         conn,
         settings,
         stats: stats.clone(),
@@ -276,6 +280,8 @@ struct Writer {
     /// After a failed compaction step, compaction waits until then (rows stay rows).
     compaction_paused_until: Option<Instant>,
     budget_log: BudgetLog,
+    /// Whose turn it is in [`Writer::maintenance_step`].
+    evict_first: bool,
 }
 
 /// Eviction is logged at its first chunk and then at most once an hour, with totals.
@@ -430,14 +436,25 @@ impl Writer {
         }
     }
 
-    /// One bounded step of compaction, or else of budget eviction. Returns whether it did
-    /// something (so the next idle moment tries again).
+    /// One bounded step of compaction or of budget eviction, taking turns while both have
+    /// work (compaction frees the most, but eviction must not wait for a backlog to clear).
+    /// Returns whether it did something (so the next idle moment tries again).
     fn maintenance_step(&mut self) -> bool {
         let started = Instant::now();
-        let did = self.compaction_step() || self.eviction_step();
+        self.evict_first = !self.evict_first;
+        type Step = fn(&mut Writer) -> bool;
+        let (first, second): (Step, Step) = if self.evict_first {
+            (Writer::eviction_step, Writer::compaction_step)
+        } else {
+            (Writer::compaction_step, Writer::eviction_step)
+        };
+        let did = first(self) || second(self);
         let secs = started.elapsed().as_secs_f64();
-        if did && secs > self.stats.max_step_s.get() {
-            self.stats.max_step_s.set(secs);
+        if did {
+            self.stats.step_latency.observe(secs);
+            if secs > self.stats.max_step_s.get() {
+                self.stats.max_step_s.set(secs);
+            }
         }
         did
     }
@@ -449,7 +466,7 @@ impl Writer {
         let cutoff = self.newest_frame - self.settings.recent_s;
         match chunks::compact_step(&mut self.conn, cutoff) {
             Ok(Some(done)) => {
-                self.stats.chunks_written.fetch_add(1, Ordering::Relaxed);
+                self.stats.chunks_written.fetch_add(done.chunks as u64, Ordering::Relaxed);
                 self.stats.frames_compacted.fetch_add(done.frames as u64, Ordering::Relaxed);
                 true
             }
@@ -482,16 +499,16 @@ impl Writer {
             self.budget_log.no_chunks_warned = false;
             return false;
         }
-        match chunks::evict_oldest(&self.conn) {
+        match chunks::evict_oldest(&self.conn, used - budget) {
             Ok(Some(e)) => {
-                self.stats.chunks_evicted.fetch_add(1, Ordering::Relaxed);
+                self.stats.chunks_evicted.fetch_add(e.chunks, Ordering::Relaxed);
                 self.stats.frames_evicted.fetch_add(e.frames, Ordering::Relaxed);
                 let log = &mut self.budget_log;
-                log.chunks += 1;
+                log.chunks += e.chunks;
                 log.frames += e.frames;
                 if log.last.is_none_or(|t| t.elapsed() >= Duration::from_secs(3600)) {
                     tracing::warn!(
-                        used, budget, chunks = log.chunks, frames = log.frames, oldest_kept_after = e.t_start,
+                        used, budget, chunks = log.chunks, frames = log.frames, deleted_up_to = e.up_to,
                         "store.budget_bytes reached: the oldest frame chunks are deleted (totals since the last such line)"
                     );
                     log.last = Some(Instant::now());
@@ -899,7 +916,9 @@ mod tests {
         let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
         assert_eq!(count("SELECT count(*) FROM raw_frames") as u64, frames.len() as u64 - compacted);
         assert_eq!(count("SELECT sum(count) FROM frame_chunks") as u64, compacted);
-        assert_eq!(count("SELECT max(count) FROM frame_chunks") as usize, chunks::MAX_CHUNK_FRAMES.min(60 * 20));
+        // A chunk is one kind of one slice: at most the 20 Mode S frames a second of 60 s.
+        assert!(count("SELECT max(count) FROM frame_chunks") <= 60 * 20);
+        assert_eq!(count("SELECT count(*) FROM frame_chunks WHERE CAST(t_start / 60 AS INT) != CAST(t_end / 60 AS INT)"), 0);
         let before = query_all(&dir.join("rows.sqlite"), None).unwrap();
         let after = query_all(&dir.join("tiers.sqlite"), None).unwrap();
         assert_eq!(before.len(), frames.len());
