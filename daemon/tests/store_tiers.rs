@@ -259,7 +259,7 @@ fn accelerated_soak_30_days_within_the_budget() {
     let mut budget = 0u64;
     let mut max_size = 0u64;
     let mut max_step = 0.0f64;
-    let (check_day, check_hour) = (soak.days - 5, 12u32);
+    let (check_day, check_hour) = (soak.days - 3, 12u32);
     let mut before: Option<(String, String)> = None;
     let started = Instant::now();
     for day in 0..soak.days {
@@ -332,6 +332,9 @@ fn accelerated_soak_30_days_within_the_budget() {
     evicted += stats.frames_evicted.load(Ordering::Relaxed);
     let chunks_evicted = stats.chunks_evicted.load(Ordering::Relaxed);
     max_step = max_step.max(stats.max_step_s.get());
+    assert_eq!(stats.compaction_errors.load(Ordering::Relaxed), 0, "no compaction step failed");
+    let rows_left_old: i64 = Connection::open(&db).unwrap().query_row("SELECT count(*) FROM raw_frames WHERE rx_time < ?1", [T0 + f64::from(soak.days) * 86_400.0 - 2.0 * 86_400.0], |r| r.get(0)).unwrap();
+    eprintln!("soak: rows older than 2 days left uncompacted: {rows_left_old}");
     let steps = stats.step_latency.read();
     let commits = stats.commit_latency.read();
     handle.shutdown();
