@@ -237,7 +237,16 @@ pub struct StoreConfig {
     pub retention_days: u32,
     /// 0: no cap. Otherwise the database stops growing here (SQLite `max_page_count`).
     pub max_bytes: u64,
+    /// Raw frames older than this (before the newest frame) are compacted into chunks.
+    pub recent_hours: u32,
+    /// The oldest frame chunks are deleted while the database is larger than this. Absent:
+    /// [`DEFAULT_BUDGET_SHARE`] of the filesystem holding `path`. 0: no budget.
+    pub budget_bytes: Option<u64>,
 }
+
+/// The default `store.budget_bytes`: this share of the database's filesystem (the rest is
+/// for the WAL, the OS and the rows the budget does not evict).
+pub const DEFAULT_BUDGET_SHARE: f64 = 0.8;
 
 impl Default for StoreConfig {
     fn default() -> Self {
@@ -246,6 +255,8 @@ impl Default for StoreConfig {
             batch_ms: 1000,
             retention_days: 0,
             max_bytes: 0,
+            recent_hours: 24,
+            budget_bytes: None,
         }
     }
 }
@@ -538,6 +549,15 @@ mod tests {
         assert_eq!(c.input.baud, 3_000_000);
         assert!(c.metar_url().contains("ids=KBTP"));
         assert!(c.validate().is_ok());
+    }
+
+    #[test]
+    fn store_tier_keys_default_to_a_day_of_rows_and_the_filesystem_share() {
+        let c = parse("[input]\ndevice = \"/dev/adsb\"\n").unwrap();
+        assert_eq!((c.store.recent_hours, c.store.budget_bytes), (24, None));
+        let c = parse("[input]\ndevice = \"/dev/adsb\"\n[store]\nrecent_hours = 6\nbudget_bytes = 60000000000\n").unwrap();
+        assert_eq!((c.store.recent_hours, c.store.budget_bytes), (6, Some(60_000_000_000)));
+        assert!(parse("[store]\nbudget_gb = 1\n").is_err(), "unknown keys are refused");
     }
 
     #[test]
