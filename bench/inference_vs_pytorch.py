@@ -17,6 +17,13 @@ windows with that many agents) as best of 5 samples, each on one thread:
     loop under `torch.no_grad()`, to show how much of (a) is autograd bookkeeping.
 (b) **optimised PyTorch** -- train/'s `TrajAirNet.samples` of the same weights: agents
     batched, encoder (TCN, wind, GAT) once per scene, decoder for 5 z, `torch.no_grad()`.
+(d) **ONNX Runtime** -- the engine a deployment would pick: the same float weights
+    exported by `torch.onnx.export` (one graph per scene size: encoder once, the 5 z
+    batched through the decoder, as (b)), run by onnxruntime's CPU provider on one thread
+    (intra- and inter-op threads 1, all graph optimisations on). Its output is checked
+    against (b) on the same z before timing (max difference asserted below 1e-4 km). Needs
+    `pip install -r bench/requirements-ort.txt` in train/.venv (not in the training lock:
+    nothing at run time or in training uses it); without it, (d) is reported not run.
 (c) **Rust int8** -- `core-nostd/examples/bench_scene.rs` on the int8 export of the same
     weights: encoder once, decoder 5 times, one run per matrix path this CPU has (AVX2,
     AVX-VNNI, AVX-512 VNNI, NEON, NEON + sdot, each when the CPU has it; the portable path
@@ -102,6 +109,50 @@ def time_optimised(model, o, wd, m, reps, gen):
     return minmed(ts)
 
 
+class SceneGraph(torch.nn.Module):
+    """What (b) and (d) compute for one scene: encoder once, decoder for each of the k z."""
+
+    def __init__(self, model):
+        super().__init__()
+        self.model = model
+
+    def forward(self, obs, wind, mask, z):
+        c, frame = self.model.encode(obs, wind, mask)
+        return self.model.decode(z[:, :, None, :], c, obs, frame)
+
+
+def time_onnxruntime(model, o, wd, m, reps, tmp, n):
+    """(d): export the scene graph for n agents, check it against PyTorch, time it."""
+    try:
+        import onnxruntime as ort
+    except ImportError:
+        return None
+    graph = SceneGraph(model).eval()
+    z = torch.randn(5, 1, model.cfg.z_dim, generator=torch.Generator().manual_seed(2))
+    path = os.path.join(tmp, f"scene-{n}.onnx")
+    torch.onnx.export(graph, (o, wd, m, z), path, dynamo=False, opset_version=18,
+                      input_names=["obs", "wind", "mask", "z"], output_names=["positions"])
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 1
+    options.inter_op_num_threads = 1
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    session = ort.InferenceSession(path, options, providers=["CPUExecutionProvider"])
+    names = {i.name for i in session.get_inputs()}  # an input the graph does not read is dropped
+    feed = {k: v.numpy() for k, v in {"obs": o, "wind": wd, "mask": m, "z": z}.items() if k in names}
+    with torch.no_grad():
+        want = graph(o, wd, m, z).numpy()
+    diff = float(np.abs(session.run(None, feed)[0] - want).max())
+    assert diff < 1e-4, f"ONNX Runtime and PyTorch disagree by {diff} km on the {n}-agent scene"
+    for _ in range(3):
+        session.run(None, feed)
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        session.run(None, feed)
+        ts.append((time.perf_counter() - t0) * 1e3)
+    return minmed(ts)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", required=True, help="a TrajAir test split directory")
@@ -134,7 +185,7 @@ def main():
     assert model.cfg.frame == "absolute" and model.cfg.latent == "cvae", "not the paper configuration"
     sd = reference_weights(model)
 
-    scenes, ref_times, nograd_times, opt_times = [], [], [], []
+    scenes, ref_times, nograd_times, opt_times, ort_times = [], [], [], [], []
     for n, w in zip(counts, chosen):
         obs, _, wind, mask = pad_windows(windows, [w], n)
         scenes.append({"obs": np.asarray(obs[0]).tolist(), "wind": np.asarray(wind[0]).tolist()})
@@ -154,13 +205,14 @@ def main():
         ref_times.append(time_reference(sd, x, ctx, args.reps, gen))
         nograd_times.append(time_reference(sd, x, ctx, args.reps, gen, grad=False))
         opt_times.append(time_optimised(model, o, wd, m, args.reps, gen))
+        ort_times.append(time_onnxruntime(model, o, wd, m, args.reps, tmp, n))
     scene_file = os.path.join(tmp, "scenes.json")
     with open(scene_file, "w") as f:
         json.dump(scenes, f)
 
     build_cmd = ["cargo", "build", "--quiet", "--release", "-p", "trajair-core", "--features", "std", "--example", "bench_scene"]
     subprocess.run(build_cmd, cwd=ROOT, check=True)
-    exe = os.path.join(ROOT, "target", "release", "examples", "bench_scene")
+    exe = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target")), "release", "examples", "bench_scene")
     rust = {}
     for p in (["portable"] if args.portable else []) + RUST_PATHS:
         run = subprocess.run([exe, q8, scene_file, str(args.reps * 4), p], cwd=ROOT, capture_output=True, text=True)
@@ -180,18 +232,27 @@ def main():
     print("(a') the same reference loop under torch.no_grad() (not how test.py runs it)")
     print("(b) optimised = train/ model: agents batched, encoder once, no_grad")
     print("(c) Rust int8 = core-nostd, encoder once, decoder 5x; one column per matrix path")
+    have_ort = all(t is not None for t in ort_times)
+    print("(d) ONNX Runtime = the same float weights exported, CPU provider, 1 thread" + ("" if have_ort else ": not run (pip install -r bench/requirements-ort.txt)"))
     names = list(rust)
-    head = "agents | (a) reference min / median ms | (a') no_grad min / median ms | (b) optimised min / median ms | " + " | ".join(f"Rust {p} min / median ms" for p in names)
+    head = "agents | (a) reference min / median ms | (a') no_grad min / median ms | (b) optimised min / median ms | "
+    head += ("(d) ONNX Runtime min / median ms | " if have_ort else "") + " | ".join(f"Rust {p} min / median ms" for p in names)
     head += " | " + " | ".join(f"(a)/{p}" for p in names) + " | " + " | ".join(f"(a')/{p}" for p in names) + " | " + " | ".join(f"(b)/{p}" for p in names)
+    if have_ort:
+        head += " | " + " | ".join(f"(d)/{p}" for p in names)
     print(head)
     result = []
     for i, n in enumerate(counts):
         (rmin, rmed), (nmin, nmed), (omin, omed) = ref_times[i], nograd_times[i], opt_times[i]
         cells = [f"{n}", f"{rmin:.3f} / {rmed:.3f}", f"{nmin:.3f} / {nmed:.3f}", f"{omin:.3f} / {omed:.3f}"]
+        if have_ort:
+            cells.append(f"{ort_times[i][0]:.3f} / {ort_times[i][1]:.3f}")
         cells += [f"{rust[p][i]['min_ms']:.3f} / {rust[p][i]['median_ms']:.3f}" for p in names]
         cells += [f"{rmin / rust[p][i]['min_ms']:.1f}x" for p in names]
         cells += [f"{nmin / rust[p][i]['min_ms']:.1f}x" for p in names]
         cells += [f"{omin / rust[p][i]['min_ms']:.1f}x" for p in names]
+        if have_ort:
+            cells += [f"{ort_times[i][0] / rust[p][i]['min_ms']:.1f}x" for p in names]
         print(" | ".join(cells))
         result.append(
             {
@@ -208,6 +269,9 @@ def main():
                 "speedup_vs_optimised": {p: omin / rust[p][i]["min_ms"] for p in names},
             }
         )
+        if have_ort:
+            result[-1]["onnxruntime_min_ms"], result[-1]["onnxruntime_median_ms"] = ort_times[i]
+            result[-1]["speedup_vs_onnxruntime"] = {p: ort_times[i][0] / rust[p][i]["min_ms"] for p in names}
     print(json.dumps({"config": args.config, "load_average": load, "scenes": result}))
 
 
