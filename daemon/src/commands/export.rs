@@ -26,9 +26,11 @@ use trajair_core::metar::{self, civil_from_days, days_from_civil, WindHistory, W
 use trajair_core::resample::{GapFill, Resampler, Sample, TrackPoint};
 use trajair_core::scene::{FrameClock, Placement, SceneRow, SceneSegmenter};
 
+/// `--db FILE --from T --to T`: a recorder database and a time range, as `export` and
+/// `query` both take them.
 #[derive(clap::Args)]
-pub struct Args {
-    /// The recorder's SQLite database.
+pub struct DbRange {
+    /// The recorder's SQLite database (read-only; a running daemon may keep writing it).
     #[arg(long)]
     pub db: PathBuf,
     /// Start (inclusive): Unix seconds or UTC `YYYY-MM-DDTHH:MM:SS[Z]`.
@@ -37,6 +39,23 @@ pub struct Args {
     /// End (exclusive), same forms.
     #[arg(long)]
     pub to: String,
+}
+
+impl DbRange {
+    /// `[from, to)` in UTC Unix seconds; `--to` must come after `--from`.
+    pub fn seconds(&self) -> anyhow::Result<(f64, f64)> {
+        let (from, to) = (parse_time(&self.from)?, parse_time(&self.to)?);
+        if to <= from {
+            bail!("--to ({}) must be after --from ({})", self.to, self.from);
+        }
+        Ok((from, to))
+    }
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub range: DbRange,
     /// Output folder (created).
     #[arg(long)]
     pub out: PathBuf,
@@ -126,11 +145,8 @@ impl WindLookup {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (from, to) = (parse_time(&args.from)?, parse_time(&args.to)?);
-    if to <= from {
-        bail!("--to ({}) must be after --from ({})", args.to, args.from);
-    }
-    let reader = Reader::open(&args.db, 1, "recorded data")?;
+    let (from, to) = args.range.seconds()?;
+    let reader = Reader::open(&args.range.db, 1, "recorded data")?;
     // The site the data was recorded at (the last one the database names; KBTP before sites
     // were stored): its frame and TrajAir's filters relative to it.
     let site = match reader.sites()?.pop() {
@@ -141,7 +157,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let fixes = reader.fixes_between(from, to)?;
     let identities = reader.callsigns_before(to)?;
     let mut winds = WindLookup { reports: read_winds(&reader, &frame)?, previous: (0.0, 0.0) };
-    tracing::info!(fixes = fixes.len(), metars = winds.reports.len(), "exporting {} .. {}", args.from, args.to);
+    tracing::info!(fixes = fixes.len(), metars = winds.reports.len(), "exporting {} .. {}", args.range.from, args.range.to);
 
     // Raw CSV: one `MM-DD-YY_adsb` folder per day of the data itself (the UTC day of each
     // row's Date column, as TrajAir's recorder started a folder a day), so `--from 0` or a

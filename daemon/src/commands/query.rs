@@ -3,12 +3,11 @@
 //! JSON lines carry the columns by name; CSV has a header line, RFC 4180 quoting, and
 //! prediction points as a JSON array in one field.
 use std::io::Write;
-use std::path::PathBuf;
 
 use anyhow::Context;
 use serde_json::Value;
 
-use crate::commands::export::parse_time;
+use crate::commands::export::DbRange;
 use crate::store::query::{columns, parse_hex, Query, QueryError, QueryTable};
 use crate::store::read::Reader;
 
@@ -20,15 +19,8 @@ pub enum OutputFormat {
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The recorder's SQLite database (read-only; a running daemon may keep writing it).
-    #[arg(long)]
-    pub db: PathBuf,
-    /// Start (inclusive): Unix seconds or UTC `YYYY-MM-DDTHH:MM:SS[Z]`.
-    #[arg(long)]
-    pub from: String,
-    /// End (exclusive), same forms.
-    #[arg(long)]
-    pub to: String,
+    #[command(flatten)]
+    pub range: DbRange,
     /// One aircraft, as tar1090 writes it (`a1b2c3`, `~a1b2c3` for non-ICAO).
     #[arg(long)]
     pub hex: Option<String>,
@@ -52,14 +44,13 @@ fn csv_field(v: &Value) -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (from, to) = (parse_time(&args.from)?, parse_time(&args.to)?);
-    anyhow::ensure!(to > from, "--to ({}) must be after --from ({})", args.to, args.from);
+    let (from, to) = args.range.seconds()?;
     let address = match &args.hex {
         Some(h) => Some(parse_hex(h).with_context(|| format!("--hex {h:?} is not an address (6 hex digits, ~ for non-ICAO)"))?),
         None => None,
     };
     let needed = if args.what == QueryTable::Predictions { 2 } else { 1 };
-    let reader = Reader::open(&args.db, needed, "predictions")?;
+    let reader = Reader::open(&args.range.db, needed, "predictions")?;
     let names = columns(args.what);
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::with_capacity(1 << 16, stdout.lock());
