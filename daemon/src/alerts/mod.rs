@@ -16,11 +16,13 @@
 //!   approach; the three methods ([`Method`]): the model's samples, a constant-velocity
 //!   projection (DAIDALUS-like), and the separation now (Stratux-like).
 //! * [`levels`]: configurable alert levels and the per-pair hysteresis state machine.
+//! * [`live`]: the live loop's alerts: opened, updated, closed and scored per pair.
 //! * [`scoring`]: loss episodes from the true 1 Hz separations, detections, warning times
 //!   and false alerts.
 pub mod assessment;
 pub mod geometry;
 pub mod levels;
+pub mod live;
 pub mod scoring;
 
 pub use assessment::{Method, PairAssessment};
