@@ -277,6 +277,32 @@ pub struct Config {
     pub status: StatusConfig,
     /// Predict loop, HTTP server and Beast output (issue 7).
     pub serve: ServeConfig,
+    /// Live conflict advisories (issue 15).
+    pub alerts: AlertsConfig,
+}
+
+/// `[alerts]`: the live conflict advisories computed by the predict loop. The levels and
+/// hysteresis default to `alerts::LevelSet::default()` (advisory, caution, warning), the
+/// same as `trajaird alerts-eval`; a `[[alerts.levels]]` list replaces them all.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AlertsConfig {
+    pub enabled: bool,
+    pub levels: Vec<crate::alerts::Level>,
+    pub hysteresis: crate::alerts::Hysteresis,
+}
+
+impl Default for AlertsConfig {
+    fn default() -> Self {
+        let d = crate::alerts::LevelSet::default();
+        AlertsConfig { enabled: true, levels: d.levels, hysteresis: d.hysteresis }
+    }
+}
+
+impl AlertsConfig {
+    pub fn level_set(&self) -> crate::alerts::LevelSet {
+        crate::alerts::LevelSet { levels: self.levels.clone(), hysteresis: self.hysteresis }
+    }
 }
 
 /// Loopback by default: the page and the API are for the site, not the internet.
@@ -421,6 +447,8 @@ pub enum ConfigError {
     Range { key: &'static str, value: u64, lo: u64, hi: u64 },
     #[error("serve.allowed_hosts: {0:?} is not a host name (no port, no scheme)")]
     AllowedHost(String),
+    #[error("alerts: {0}")]
+    Alerts(#[from] crate::alerts::AlertError),
 }
 
 impl Config {
@@ -503,6 +531,9 @@ impl Config {
         let site = Site::build(&self.site.description())?;
         if self.serve.enabled {
             self.serve.validate()?;
+        }
+        if self.alerts.enabled {
+            self.alerts.level_set().validate()?;
         }
         let window = Window::new(&self.site.time_zone, &self.window.start, &self.window.end)?;
         Ok(Checked { window, site })
@@ -614,6 +645,16 @@ mod tests {
         assert!(check("[serve]\nenabled = false\nsamples = 0\n").is_ok(), "[serve] is checked only when serving");
         let auto = parse(&format!("{base}format = \"auto\"\n")).unwrap();
         assert_eq!(auto.input.format, None);
+        assert_eq!(parse(base).unwrap().alerts.level_set(), crate::alerts::LevelSet::default(), "[alerts] defaults are the alerts module's");
+        assert!(matches!(check("[alerts.hysteresis]\nmargin = 2.0\n"), Err(ConfigError::Alerts(_))));
+        assert!(check("[alerts]\nenabled = false\nlevels = []\n").is_ok(), "[alerts] is checked only when enabled");
+        let e = check("[alerts]\nlevels = []\n").unwrap_err();
+        assert_eq!(e.to_string(), "alerts: no alert levels");
+        let one = parse(&format!("{base}[[alerts.levels]]\nname = \"near\"\nmin_probability = 0.6\nmax_time_to_loss_s = 45\nvolume = {{ horizontal_m = 300.0, vertical_m = 90.0 }}\n[alerts.hysteresis]\nhold_s = 20\n")).unwrap();
+        one.validate().unwrap();
+        let set = one.alerts.level_set();
+        assert_eq!((set.levels.len(), set.levels[0].name.as_str(), set.levels[0].volume.horizontal_m, set.hysteresis.hold_s, set.hysteresis.margin), (1, "near", 300.0, 20, 0.1));
+        assert!(parse(&format!("{base}[[alerts.levels]]\nname = \"x\"\nmin_probabilty = 0.5\n")).is_err(), "a typo in a level is an error");
         let beast = parse(&format!("{base}format = \"beast\"\n")).unwrap();
         assert_eq!(beast.input.format, Some(InputFormat::Beast));
     }

@@ -298,6 +298,9 @@ async fn predict_task(
                     {
                         return;
                     }
+                    if !out.alerts.is_empty() && store.send(StoreCommand::Alerts(out.alerts)).await.is_err() {
+                        return;
+                    }
                 }
                 if let Some(hub) = &hub {
                     for row in &batch.frames {
@@ -587,7 +590,10 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
             },
             ..PredictConfig::default()
         };
-        let pipeline = LivePipeline::new(predict_config, predictor, PredictCounters::register(&registry), site.clone());
+        let mut pipeline = LivePipeline::new(predict_config, predictor, PredictCounters::register(&registry), site.clone());
+        if config.alerts.enabled {
+            pipeline = pipeline.with_alerts(config.alerts.level_set(), &registry).map_err(|e| anyhow::anyhow!("alerts: {e}"))?;
+        }
         let skipped = registry.counter("trajaird_live_batches_skipped_total", "Frame batches the predict loop missed (still recorded).", Some(("predict", "batches_skipped")));
         let frames_queue = registry.gauge_with("trajaird_queue_depth", "Items waiting in each internal queue.", &[("queue", "frames")], None);
         chain.push(tokio::spawn(predict_task(

@@ -228,6 +228,17 @@ pub struct Snapshot {
     pub stale_after_s: f64,
     /// Disk and input state at this snapshot (the page's banner).
     pub health: Health,
+    /// Conflict alerts up now, in pair order (`/api/alerts`, the page).
+    pub alerts: Vec<ActiveAlert>,
+}
+
+/// An alert up now: the stored row with the pair's addresses as readsb writes them.
+#[derive(Debug, Clone, Serialize)]
+pub struct ActiveAlert {
+    pub hex_a: String,
+    pub hex_b: String,
+    #[serde(flatten)]
+    pub alert: crate::alerts::live::AlertRow,
 }
 
 impl Snapshot {
@@ -245,6 +256,7 @@ impl Snapshot {
             accuracy: AccuracyReport::default(),
             stale_after_s: 15.0,
             health: Health::default(),
+            alerts: Vec::new(),
         }
     }
 }

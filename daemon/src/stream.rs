@@ -87,6 +87,8 @@ pub enum StoreCommand {
     Site { since: f64, description: String },
     /// Predictions and live-accuracy scores of one predict tick.
     Predictions(Vec<PredictionRow>, Vec<ScoreRow>),
+    /// Alerts opened, updated, closed or scored at one predict tick (each upserted whole).
+    Alerts(Vec<crate::alerts::live::AlertRow>),
     /// Commit what is pending (sent about once a second).
     Tick,
     /// Commit, then `PRAGMA wal_checkpoint(TRUNCATE)` (sent at the end of each window).

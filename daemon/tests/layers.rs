@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 
 /// Every top-level module, lowest first.
 const ORDER: &[(&str, &str)] = &[
+    // first: it uses no other module, and config, records and live use its types
+    ("alerts", "data"),
     ("input_format", "data"),
     ("records", "data"),
     ("stream", "data"),
@@ -16,7 +18,6 @@ const ORDER: &[(&str, &str)] = &[
     ("telemetry", "data"),
     ("live", "data"),
     ("trajair_data", "data"),
-    ("alerts", "data"),
     ("listener", "mechanisms"),
     ("synth", "mechanisms"),
     ("store", "services"),

@@ -13,6 +13,7 @@ use super::{AlertError, Volume};
 use super::geometry::HORIZON_S;
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Level {
     pub name: String,
     pub min_probability: f64,
@@ -46,6 +47,7 @@ impl Level {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct Hysteresis {
     /// Seconds the probability must stay clearly below the threshold before lowering.
     pub hold_s: i64,

@@ -35,6 +35,7 @@ pub const M_PER_FT: f64 = 0.3048;
 /// A protected volume around each aircraft: a loss is horizontal separation below
 /// `horizontal_m` and vertical separation below `vertical_m`, both at once.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Volume {
     pub horizontal_m: f64,
     pub vertical_m: f64,

@@ -8,8 +8,9 @@
 //! - `/api/site` (the site: field, runways and their pattern sides, the frame), `/api/snapshot`
 //!   (everything else the page draws), `/api/predictions` (latest best-of-N per
 //!   aircraft, lat/lon/alt and runway frame), `/api/aircraft` (live aircraft with their 1 Hz
-//!   tracks), `/api/accuracy` (live ADE/FDE per hour and day), `/api/stream` (server-sent
-//!   events: one `snapshot` event per published snapshot).
+//!   tracks), `/api/accuracy` (live ADE/FDE per hour and day), `/api/alerts` (the conflict
+//!   alerts up now), `/api/stream` (server-sent events: one `snapshot` event and one
+//!   `alerts` event per published snapshot).
 //! - `/metrics`: Prometheus text exposition format 0.0.4 ([`metrics`]).
 //! - `/healthz`: 200 while the pipeline publishes and the box is healthy; 503 with the
 //!   reason once its snapshot is older than [`HEALTHY_SNAPSHOT_AGE_S`], while the store is
@@ -215,6 +216,7 @@ pub fn router(state: AppState, hosts: HostPolicy) -> Router {
         .route("/api/predictions", get(api_predictions))
         .route("/api/aircraft", get(api_aircraft))
         .route("/api/accuracy", get(api_accuracy))
+        .route("/api/alerts", get(api_alerts))
         .route("/api/stream", get(api_stream))
         .route("/metrics", get(metrics_text))
         .route("/healthz", get(healthz))
@@ -314,16 +316,30 @@ async fn api_accuracy(State(s): State<AppState>) -> Response {
     )
 }
 
+/// The alerts body: `/api/alerts` and the SSE `alerts` event.
+fn alerts_json(snap: &Snapshot) -> serde_json::Value {
+    serde_json::json!({ "now": snap.now, "model_id": snap.model_id, "alerts": snap.alerts })
+}
+
+async fn api_alerts(State(s): State<AppState>) -> Response {
+    let snap = s.snapshot();
+    with_type(Json(alerts_json(&snap)), "application/json")
+}
+
 async fn api_stream(State(s): State<AppState>) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {
     s.counters.requests.inc();
     // WatchStream yields the current snapshot first, then each newer one; a slow client
-    // simply skips intermediate snapshots (watch keeps only the latest).
-    let stream = WatchStream::new(s.live.clone()).map(|snap| {
-        let event = Event::default().event("snapshot").id(snap.seq.to_string());
-        Ok(event.json_data(&*snap).unwrap_or_else(|e| {
-            Event::default().event("error").data(format!("snapshot serialisation failed: {e}"))
-        }))
+    // simply skips intermediate snapshots (watch keeps only the latest). Each snapshot is
+    // sent as a `snapshot` event and as an `alerts` event with the same id (two watch
+    // streams merged: each carries every snapshot its reader keeps up with).
+    let failed = |e: axum::Error| Event::default().event("error").data(format!("serialisation failed: {e}"));
+    let snapshots = WatchStream::new(s.live.clone()).map(move |snap| {
+        Ok(Event::default().event("snapshot").id(snap.seq.to_string()).json_data(&*snap).unwrap_or_else(failed))
     });
+    let alerts = WatchStream::new(s.live.clone()).map(move |snap| {
+        Ok(Event::default().event("alerts").id(snap.seq.to_string()).json_data(alerts_json(&snap)).unwrap_or_else(failed))
+    });
+    let stream = snapshots.merge(alerts);
     Sse::new(stream).keep_alive(KeepAlive::default())
 }
 

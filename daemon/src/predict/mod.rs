@@ -7,7 +7,9 @@
 //! tick (1 Hz): close the seconds before now; every aircraft with the 11 s window ending
 //! at the last closed second joins the scene (split into scenes of <= 8, the core's
 //! capacity); the predictor draws N samples (best-of-N); predictions go to the page and to
-//! the store; scenes whose 120 s have passed are scored (live accuracy).
+//! the store; scenes whose 120 s have passed are scored (live accuracy); every pair of
+//! each scene is assessed from the scene's joint samples and the alerts (`alerts::live`)
+//! advance one tick (opened, updated, closed, scored 120 s after opening).
 //! ```
 //!
 //! The window end e is the last closed second (`floor(now) - 1`), so a frame is in a served
@@ -35,6 +37,10 @@ use crate::stream::{AircraftUpdate, LiveBatch};
 use crate::telemetry::{Counter, Gauge, Histogram, Registry};
 use trajair_core::model::MAX_AGENTS;
 use crate::site::Site;
+use crate::alerts::geometry::interpolate;
+use crate::alerts::live::{pair_key, AlertRow, LiveAlerts, PairTick};
+use crate::alerts::{AlertError, LevelSet, PairAssessment, Track1s};
+use std::collections::BTreeMap;
 use trajair_core::resample::{AgentHistories, GapFill, Resampler, Sample, TrackPoint as Point1Hz};
 use trajair_core::tracks::NON_ICAO_FLAG;
 
@@ -167,6 +173,33 @@ impl PredictCounters {
 pub struct TickOutput {
     pub predictions: Vec<PredictionRow>,
     pub scores: Vec<ScoreRow>,
+    /// Alerts opened, updated, closed or scored at this tick (upserted by the store).
+    pub alerts: Vec<AlertRow>,
+}
+
+/// The live alerts' counters: per level, raises, alerts up now, and the scored ones that
+/// were followed by a loss (hits) or not (false alerts).
+#[derive(Debug, Clone)]
+pub struct AlertCounters {
+    opened: BTreeMap<String, Counter>,
+    active: BTreeMap<String, Gauge>,
+    hits: BTreeMap<String, Counter>,
+    false_alerts: BTreeMap<String, Counter>,
+    /// Pair assessments that could not be used (counted, never a panic).
+    pub discarded: Counter,
+}
+
+impl AlertCounters {
+    pub fn register(r: &Registry, levels: &LevelSet) -> Self {
+        let per_level = |f: &dyn Fn(&str) -> Counter| levels.levels.iter().map(|l| (l.name.clone(), f(&l.name))).collect::<BTreeMap<_, _>>();
+        AlertCounters {
+            opened: per_level(&|l| r.counter_with("trajaird_alerts_opened_total", "Alert levels raised (a pair's alert rising to the level).", &[("level", l)], None)),
+            active: levels.levels.iter().map(|l| (l.name.clone(), r.gauge_with("trajaird_alerts_active", "Alerts up now, by their current level.", &[("level", &l.name)], None))).collect(),
+            hits: per_level(&|l| r.counter_with("trajaird_alerts_hits_total", "Alerts scored 120 s after opening whose pair lost the first level's volume, by highest level.", &[("level", l)], None)),
+            false_alerts: per_level(&|l| r.counter_with("trajaird_alerts_false_total", "Alerts scored 120 s after opening whose pair did not lose the first level's volume, by highest level.", &[("level", l)], None)),
+            discarded: r.counter("trajaird_alerts_discarded_total", "Pair assessments the alerts could not use.", Some(("alerts", "discarded"))),
+        }
+    }
 }
 
 struct PendingScene {
@@ -205,6 +238,10 @@ pub struct LivePipeline {
     epoch: u64,
     /// Event time of the last prediction the receiver firmware sent (an `mcu` input).
     last_firmware_prediction: Option<f64>,
+    /// The live alerts, when enabled ([`LivePipeline::with_alerts`]).
+    alerts: Option<(LiveAlerts, AlertCounters)>,
+    /// Alert rows closed by a new epoch, sent with the next tick's output.
+    alerts_closed_by_reset: Vec<AlertRow>,
 }
 
 fn point_array(p: &RunwayPoint) -> [f64; 3] {
@@ -236,7 +273,16 @@ impl LivePipeline {
             next_tick: None,
             epoch: 0,
             last_firmware_prediction: None,
+            alerts: None,
+            alerts_closed_by_reset: Vec::new(),
         }
+    }
+
+    /// Computes live alerts with `levels`, counted in `registry`.
+    pub fn with_alerts(mut self, levels: LevelSet, registry: &Registry) -> Result<Self, AlertError> {
+        let counters = AlertCounters::register(registry, &levels);
+        self.alerts = Some((LiveAlerts::new(levels)?, counters));
+        Ok(self)
     }
 
     /// Whether the host predicts at event time `now` (see [`crate::config::HostPredict`]).
@@ -299,6 +345,10 @@ impl LivePipeline {
         self.tracks.clear();
         self.unserved.clear();
         self.pending.clear();
+        let last = self.last_scene_second;
+        if let Some((alerts, _)) = self.alerts.as_mut() {
+            self.alerts_closed_by_reset.extend(alerts.reset(last));
+        }
     }
 
     fn store_point(&mut self, p: Point1Hz) {
@@ -424,9 +474,12 @@ impl LivePipeline {
             self.store_point(p);
         }
         let end = now.floor() as i64 - 1;
+        out.alerts.append(&mut self.alerts_closed_by_reset);
         if end > self.last_scene_second {
             self.last_scene_second = end;
-            self.predict_scenes(end, now, &mut out);
+            let mut pairs = Vec::new();
+            self.predict_scenes(end, now, &mut out, &mut pairs);
+            self.advance_alerts(end, &pairs, &mut out);
         }
         self.score(end, &mut out);
         self.forget(now, end);
@@ -435,7 +488,59 @@ impl LivePipeline {
         out
     }
 
-    fn predict_scenes(&mut self, end: i64, now: f64, out: &mut TickOutput) {
+    /// One alerts tick at the scene second `end` with the pairs assessed in it.
+    fn advance_alerts(&mut self, end: i64, pairs: &[PairTick], out: &mut TickOutput) {
+        let model_id = self.predictor.id().to_string();
+        let Some((alerts, counters)) = self.alerts.as_mut() else { return };
+        let tracks = &self.tracks;
+        let position = |address: u32, second: i64| {
+            let t = tracks.get(&address)?;
+            let i = t.partition_point(|(s, _)| *s < second);
+            t.get(i).filter(|(s, _)| *s == second).map(|(_, p)| point_array(p))
+        };
+        let ev = alerts.tick(end, pairs, &model_id, position);
+        for level in &ev.raised {
+            if let Some(c) = counters.opened.get(level) {
+                c.inc();
+            }
+        }
+        for (level, lost) in &ev.scored {
+            if let Some(c) = if *lost { counters.hits.get(level) } else { counters.false_alerts.get(level) } {
+                c.inc();
+            }
+        }
+        counters.discarded.add(ev.discarded as u64);
+        for (level, gauge) in &counters.active {
+            gauge.set_u64(alerts.active().filter(|a| &a.level == level).count() as u64);
+        }
+        out.alerts.extend(ev.rows);
+    }
+
+    /// Every pair of one scene, assessed from its joint samples (sample k of every
+    /// aircraft together) for each volume the alert levels use.
+    fn assess_scene(&self, agents: &[SceneAgent], predictions: &[Vec<Track12>], pairs: &mut Vec<PairTick>) {
+        let Some((alerts, counters)) = self.alerts.as_ref() else { return };
+        // tracks[agent][sample]: the last observed point joined to the 12 predicted, at 1 s
+        let tracks: Vec<Vec<Track1s>> = agents
+            .iter()
+            .enumerate()
+            .map(|(a, agent)| predictions.iter().map(|sample| interpolate(agent.obs[OBS_LEN - 1], &sample[a])).collect())
+            .collect();
+        for i in 0..agents.len() {
+            for j in i + 1..agents.len() {
+                let by_volume: Result<Vec<PairAssessment>, AlertError> = alerts.volumes().iter().map(|v| PairAssessment::from_samples(&tracks[i], &tracks[j], *v)).collect();
+                match by_volume {
+                    Ok(by_volume) => pairs.push(PairTick { pair: pair_key(agents[i].address, agents[j].address), by_volume }),
+                    Err(e) => {
+                        counters.discarded.inc();
+                        tracing::warn!(error = %e, "pair not assessed");
+                    }
+                }
+            }
+        }
+    }
+
+    fn predict_scenes(&mut self, end: i64, now: f64, out: &mut TickOutput, pairs: &mut Vec<PairTick>) {
         if !self.host_predicts(now) {
             return;
         }
@@ -496,6 +601,7 @@ impl LivePipeline {
                 });
                 self.counters.predictions.inc();
             }
+            self.assess_scene(&agents, &predictions, pairs);
             self.pending.push_back(PendingScene {
                 t0: end,
                 seed,
@@ -609,6 +715,12 @@ impl LivePipeline {
         let mut predictions: Vec<AircraftPrediction> = self.latest.values().cloned().collect();
         predictions.sort_by(|a, b| a.hex.cmp(&b.hex));
         let scene_samples = self.predictor.samples(self.config.samples);
+        let alerts = self
+            .alerts
+            .iter()
+            .flat_map(|(a, _)| a.active())
+            .map(|a| crate::live::ActiveAlert { hex_a: hex_of(a.address_a), hex_b: hex_of(a.address_b), alert: a.clone() })
+            .collect();
         Snapshot {
             now,
             seq: self.seq,
@@ -622,6 +734,7 @@ impl LivePipeline {
             accuracy: self.accuracy.report(self.pending.len() as u64),
             stale_after_s: self.config.aircraft_stale_after_s,
             health: crate::live::Health::default(),
+            alerts,
         }
     }
 }

@@ -13,6 +13,7 @@
 //! What was committed before stays committed. A size cap (`max_bytes`, SQLite's
 //! `max_page_count`) makes "full" happen at a chosen size, which is also how CI tests it.
 //! Retention: rows older than `retention_days` are deleted once an hour.
+pub mod alerts;
 pub mod predictions;
 pub mod query;
 pub mod read;
@@ -192,6 +193,7 @@ struct Pending {
     sites: Vec<(f64, String)>,
     predictions: Vec<PredictionRow>,
     scores: Vec<ScoreRow>,
+    alerts: Vec<crate::alerts::live::AlertRow>,
 }
 
 impl Pending {
@@ -204,6 +206,7 @@ impl Pending {
             + self.sites.len()
             + self.predictions.len()
             + self.scores.len()
+            + self.alerts.len()
     }
 }
 
@@ -239,6 +242,7 @@ impl Writer {
                     self.pending.predictions.extend(p);
                     self.pending.scores.extend(s);
                 }
+                StoreCommand::Alerts(rows) => self.pending.alerts.extend(rows),
                 StoreCommand::Event { time, kind, detail } => {
                     self.pending.events.push((time, kind, detail))
                 }
@@ -367,6 +371,7 @@ impl Writer {
             ("events", "time"),
             ("predictions", "t0"),
             ("prediction_scores", "t0"),
+            ("alerts", "opened_time"),
         ] {
             match self
                 .conn
@@ -477,6 +482,7 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
         }
     }
     predictions::insert(&tx, &batch.predictions, &batch.scores)?;
+    alerts::upsert(&tx, &batch.alerts)?;
     tx.commit()
 }
 

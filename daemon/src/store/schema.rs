@@ -122,6 +122,11 @@ CREATE TABLE sites (
     description TEXT NOT NULL       -- site::SiteDescription as JSON: airport, elevation, receiver, runways
 );
 "#,
+},
+Migration {
+    // Issue 15's live alerts live with their writer code in `store::alerts`.
+    description: super::alerts::MIGRATION_DESCRIPTION,
+    sql: super::alerts::MIGRATION_SQL,
 }];
 
 /// Schema version this build writes.

@@ -1,0 +1,211 @@
+//! Hardware-in-the-loop for issue 15's live half: two aircraft converging head-on into a
+//! near miss, synthesised to Beast by `trajaird synth`, replayed through a pty into a real
+//! `trajaird run` on a fast clock. Checked from outside: the alert opens before the real
+//! loss of well-clear, is served on `/api/alerts` and as an SSE `alerts` event, is counted
+//! in `/metrics`, is stored in the `alerts` table, and is scored (lost = 1, with the loss
+//! second) once 120 s of event time have passed after its opening. Two more aircraft fly
+//! 3 km to either side and never come close: any alert the model's futures raise for them
+//! (one mode of five is an advisory) must be scored as not lost.
+mod hil_support;
+
+use std::io::{Read, Write};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use hil_support::*;
+
+/// Scene frames (1 Hz) of the constructed scene.
+const FRAMES: i64 = 200;
+/// A and B head-on along y = 0 / y = 0.05 km at 40 m/s each from x = -/+3.5 km, 0.6 km
+/// up: well-clear (457.2 m) is lost when 7 km - 80 m/s t < 457 m, i.e. from frame 82, and
+/// they pass 50 m apart at frame 87.5.
+const LOSS_FRAME: i64 = 82;
+
+/// The scene file: A (0xA00001) and B (0xA00002) converge; C (0xA00003) and D (0xA00004)
+/// fly parallel 3 km apart, north of them, and never come close.
+fn write_scene(path: &Path) {
+    let mut text = String::new();
+    for f in 0..FRAMES {
+        let t = f as f64;
+        for (id, x, y, z) in [
+            (0xA00001, -3.5 + 0.04 * t, 0.0, 0.6),
+            (0xA00002, 3.5 - 0.04 * t, 0.05, 0.6),
+            (0xA00003, -3.0 + 0.03 * t, 3.0, 0.5),
+            (0xA00004, -3.0 + 0.03 * t, -3.0, 0.5),
+        ] {
+            text.push_str(&format!("{f} {id} {x:.3} {y:.3} {z:.3} 0 0\n"));
+        }
+    }
+    std::fs::write(path, text).unwrap();
+}
+
+/// Reads the SSE stream until an `alerts` event with at least one alert arrives.
+fn sse_alerts_event(port: u16, timeout: Duration) -> Option<serde_json::Value> {
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
+    s.set_read_timeout(Some(Duration::from_millis(500))).ok()?;
+    s.write_all(b"GET /api/stream HTTP/1.1\r\nHost: localhost\r\n\r\n").ok()?;
+    let started = Instant::now();
+    let mut raw = Vec::new();
+    let mut buf = [0u8; 65536];
+    while started.elapsed() < timeout {
+        if let Ok(n) = s.read(&mut buf) {
+            raw.extend_from_slice(&buf[..n]);
+        }
+        let text = String::from_utf8_lossy(&raw);
+        for event in text.split("\n\n") {
+            if !event.contains("event: alerts") {
+                continue;
+            }
+            let data: String = event.lines().filter_map(|l| l.strip_prefix("data: ")).collect();
+            if let Ok(v) = serde_json::from_str::<serde_json::Value>(&data) {
+                if v["alerts"].as_array().is_some_and(|a| !a.is_empty()) {
+                    return Some(v);
+                }
+            }
+        }
+    }
+    None
+}
+
+/// One row of the `alerts` table.
+#[derive(Debug, Clone)]
+struct StoredAlert {
+    pair: (u32, u32),
+    opened: f64,
+    closed: Option<f64>,
+    highest: String,
+    max_probability: f64,
+    scored: bool,
+    lost: Option<bool>,
+    loss_time: Option<f64>,
+    seen_s: Option<u32>,
+    model: String,
+}
+
+#[test]
+fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
+    let dir = scratch("alerts-hil");
+    let scene = dir.join("near-miss.txt");
+    write_scene(&scene);
+    let capture = dir.join("near-miss.beast");
+    let out = std::process::Command::new(BIN)
+        .args(["synth", "--format", "beast", "--seed", "3", "--scene"])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "synth: {}", String::from_utf8_lossy(&out.stderr));
+
+    let cable = Cable::new(&dir);
+    let speed = test_speed(10);
+    let clock = format!("{}@{speed}", jiff::Timestamp::now());
+    let daemon = Daemon::start(&dir, &cable.dongle, &["--no-window", "--debug-clock", &clock, "--http", ANY_PORT, "--seed", "7"]);
+    let http = daemon.port("http");
+    daemon.wait_for("the input to connect", Duration::from_secs(20), |s| s["input"]["connected"] == true);
+    let replay_thread = {
+        let (capture, tty) = (capture.clone(), cable.replay_tty.clone());
+        std::thread::spawn(move || replay(&capture, &tty, &["--speed", &speed.to_string()]))
+    };
+
+    // Poll /api/alerts while the replay runs: the first served alert of the pair.
+    let started = Instant::now();
+    let mut first_served: Option<serde_json::Value> = None;
+    let mut sse = None;
+    let mut pairs_seen = std::collections::BTreeSet::new();
+    let mut first_fix_time: Option<f64> = None;
+    while started.elapsed() < Duration::from_secs(120) && !replay_thread.is_finished() {
+        if first_fix_time.is_none() {
+            if let Some(a) = get_json(http, "/api/aircraft") {
+                first_fix_time = a["tracks"].as_array().and_then(|t| t.iter().flat_map(|t| t["points"].as_array().into_iter().flatten()).filter_map(|p| p["t"].as_f64()).reduce(f64::min));
+            }
+        }
+        if let Some(v) = get_json(http, "/api/alerts") {
+            for a in v["alerts"].as_array().unwrap() {
+                let pair = (a["hex_a"].as_str().unwrap().to_string(), a["hex_b"].as_str().unwrap().to_string());
+                pairs_seen.insert(pair.clone());
+                if first_served.is_none() && pair == ("a00001".into(), "a00002".into()) {
+                    first_served = Some(a.clone());
+                    sse = sse_alerts_event(http, Duration::from_secs(5));
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    replay_thread.join().unwrap();
+    let served = first_served.expect("an alert was served on /api/alerts during the replay");
+    eprintln!("first served alert: {served}");
+    eprintln!("pairs alerted: {pairs_seen:?}");
+    assert_eq!(served["model_id"], "models/m4-all.tjq8");
+    for key in ["level", "probability", "time_to_loss_s", "closest_horizontal_m", "opened_time", "highest_level"] {
+        assert!(!served[key].is_null(), "{key} in {served}");
+    }
+    let sse = sse.expect("an SSE `alerts` event with the alert");
+    assert!(sse["alerts"].as_array().unwrap().iter().any(|a| a["hex_a"] == "a00001" && a["hex_b"] == "a00002"), "{sse}");
+
+    // Scoring needs 120 s of event time after the opening: the silent line's watermarks
+    // keep the clock going after the replay.
+    let t = Instant::now();
+    while metric(http, "trajaird_alerts_hits_total") < 1.0 {
+        assert!(t.elapsed() < Duration::from_secs(60), "not scored: {}", http_get(http, "/metrics").unwrap().1);
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    // Alerts the model raised for the other pairs are scored as false alerts in their turn.
+    let others_alerted = pairs_seen.iter().filter(|p| p.0 != "a00001" || p.1 != "a00002").count();
+    while others_alerted > 0 && metric(http, "trajaird_alerts_false_total") < 1.0 {
+        assert!(t.elapsed() < Duration::from_secs(90), "the other pairs' alerts not scored: {}", http_get(http, "/metrics").unwrap().1);
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    assert!(metric(http, "trajaird_alerts_opened_total") >= 1.0);
+    assert_eq!(metric(http, "trajaird_alerts_discarded_total"), 0.0);
+    assert!(daemon.stop().success());
+
+    let conn = rusqlite::Connection::open(dir.join("trajaird.sqlite")).unwrap();
+    let rows: Vec<StoredAlert> = conn
+        .prepare("SELECT address_a, address_b, opened_time, closed_time, highest_level, max_probability, scored, lost, loss_time, seen_s, model_id FROM alerts ORDER BY opened_time")
+        .unwrap()
+        .query_map([], |r| {
+            Ok(StoredAlert {
+                pair: (r.get(0)?, r.get(1)?),
+                opened: r.get(2)?,
+                closed: r.get(3)?,
+                highest: r.get(4)?,
+                max_probability: r.get(5)?,
+                scored: r.get(6)?,
+                lost: r.get(7)?,
+                loss_time: r.get(8)?,
+                seen_s: r.get(9)?,
+                model: r.get(10)?,
+            })
+        })
+        .unwrap()
+        .map(Result::unwrap)
+        .collect();
+    eprintln!("alerts table: {rows:?}");
+    let (near, others): (Vec<_>, Vec<_>) = rows.into_iter().partition(|r| r.pair == (0xA00001, 0xA00002));
+    for r in &others {
+        assert!(r.lost != Some(true), "a pair 3 km apart scored as lost: {r:?}");
+    }
+    eprintln!("other pairs: {} alert(s), {} scored, all not lost", others.len(), others.iter().filter(|r| r.scored).count());
+    let first = near.first().expect("the converging pair's alert is stored");
+    let StoredAlert { opened, closed, ref highest, max_probability: max_p, scored, lost, loss_time, seen_s: seen, ref model, .. } = *first;
+    assert_eq!(model.as_str(), "models/m4-all.tjq8");
+    assert!(scored && lost == Some(true), "scored as lost: {first:?}");
+    let loss_time = loss_time.unwrap();
+    assert!(opened < loss_time, "opened at {opened}, loss at {loss_time}");
+    assert!(closed.is_some_and(|c| c > opened), "closed after the pass");
+    assert!(max_p > 0.0 && seen.is_some_and(|s| s > 60));
+    assert!(["advisory", "caution", "warning"].contains(&highest.as_str()));
+    assert_eq!(opened, served["opened_time"].as_f64().unwrap(), "the served alert is the stored one");
+    // The stored 1 Hz fixes say when the pair really lost well-clear: the scored loss
+    // second is within a second of the scene's loss frame, measured from the first fix.
+    let first_fix = first_fix_time.unwrap_or_else(|| conn.query_row("SELECT min(time) FROM fixes", [], |r| r.get(0)).unwrap());
+    eprintln!(
+        "HIL: alert opened {:.0} s before the loss of well-clear (opened at scene second {:.0}, loss at {:.0}, scene loss frame {LOSS_FRAME}); highest level {highest}, max probability {max_p:.2}; {} alert row(s)",
+        loss_time - opened,
+        opened - first_fix,
+        loss_time - first_fix,
+        near.len()
+    );
+    assert!(((loss_time - first_fix) - LOSS_FRAME as f64).abs() <= 2.0, "loss second {} after the first fix, scene says {LOSS_FRAME}", loss_time - first_fix);
+}
