@@ -366,6 +366,11 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
     // Where this run is: `eval --db` and `export` read the frame and the model view from it.
     let description = serde_json::to_string(&site.description())?;
     store.sender.send(StoreCommand::Site { since: clock.now_unix(), description }).await.map_err(|_| anyhow::anyhow!("the database writer stopped"))?;
+    if config.alerts.enabled {
+        // The levels this run alerts with: `eval --db` recomputes the alerts with them.
+        let detail = serde_json::to_string(&config.alerts.level_set())?;
+        store.sender.send(StoreCommand::Event { time: clock.now_unix(), kind: "alert_levels".into(), detail }).await.map_err(|_| anyhow::anyhow!("the database writer stopped"))?;
+    }
 
     let source = match (&config.input.device, &config.input.tcp) {
         (Some(path), _) => SourceSpec::Serial {

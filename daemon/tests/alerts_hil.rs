@@ -207,5 +207,19 @@ fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
         loss_time - first_fix,
         near.len()
     );
+    // Offline recomputation from the recorded fixes (`eval --db`): the same predictions,
+    // so the same alerts, every stored row equal to the offline alert's state at a tick.
+    let offline = eval_db(&dir.join("trajaird.sqlite"));
+    eprintln!("eval --db: predictions {}, alerts {}", offline["live"], offline["alerts"]);
+    assert_eq!(offline["live"]["predictions_differ"], 0);
+    let a = &offline["alerts"];
+    assert_eq!(a["stored"].as_u64(), Some(near.len() as u64 + others.len() as u64));
+    assert_eq!((a["equal"].as_u64(), a["differ"].as_u64(), a["only_live"].as_u64(), a["only_offline"].as_u64()), (a["stored"].as_u64(), Some(0), Some(0), Some(0)), "{a}");
+    assert!(a["offline_lost"].as_u64() >= Some(1));
+    // The comparison can fail: a copy with one alert's opening probability changed.
+    let tampered = dir.join("tampered.sqlite");
+    std::fs::copy(dir.join("trajaird.sqlite"), &tampered).unwrap();
+    rusqlite::Connection::open(&tampered).unwrap().execute("UPDATE alerts SET max_probability = max_probability + 1e-9 WHERE opened_time = ?1", [opened]).unwrap();
+    assert_eq!(eval_db(&tampered)["alerts"]["differ"], 1, "a tampered row is caught");
     assert!(((loss_time - first_fix) - LOSS_FRAME as f64).abs() <= 2.0, "loss second {} after the first fix, scene says {LOSS_FRAME}", loss_time - first_fix);
 }

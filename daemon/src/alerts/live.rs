@@ -22,7 +22,7 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use super::assessment::PairAssessment;
-use super::geometry::{separation, HORIZON_S};
+use super::geometry::{interpolate, separation, Track1s, HORIZON_S, PREDICTED_POINTS};
 use super::levels::{AlertState, LevelSet};
 use super::{AlertError, Volume};
 
@@ -40,6 +40,31 @@ pub fn pair_key(a: u32, b: u32) -> PairKey {
 pub struct PairTick {
     pub pair: PairKey,
     pub by_volume: Vec<PairAssessment>,
+}
+
+/// Every pair of one scene, assessed for each of `volumes` from the scene's joint samples:
+/// `agents[a]` is aircraft a's address and last observed point (t = 0), `predictions[k][a]`
+/// its 12 predicted points (10 s apart) in sample k. The live loop and `eval --db` both call
+/// this, so an offline recomputation assesses exactly what the live loop did. Returns the
+/// pairs and the number that could not be assessed (mismatched samples).
+pub fn assess_scene(volumes: &[Volume], agents: &[(u32, [f64; 3])], predictions: &[Vec<[[f64; 3]; PREDICTED_POINTS]>]) -> (Vec<PairTick>, usize) {
+    let (mut pairs, mut discarded) = (Vec::new(), 0);
+    // tracks[agent][sample]: the last observed point joined to the 12 predicted, at 1 s
+    let tracks: Vec<Vec<Track1s>> = agents
+        .iter()
+        .enumerate()
+        .map(|(a, (_, last))| predictions.iter().filter_map(|sample| sample.get(a)).map(|p| interpolate(*last, p)).collect())
+        .collect();
+    for i in 0..agents.len() {
+        for j in i + 1..agents.len() {
+            let by_volume: Result<Vec<PairAssessment>, AlertError> = volumes.iter().map(|v| PairAssessment::from_samples(&tracks[i], &tracks[j], *v)).collect();
+            match by_volume {
+                Ok(by_volume) => pairs.push(PairTick { pair: pair_key(agents[i].0, agents[j].0), by_volume }),
+                Err(_) => discarded += 1,
+            }
+        }
+    }
+    (pairs, discarded)
 }
 
 /// One alert as stored and served: the `alerts` table's row (upserted on

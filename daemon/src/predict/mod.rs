@@ -37,9 +37,8 @@ use crate::stream::{AircraftUpdate, LiveBatch};
 use crate::telemetry::{Counter, Gauge, Histogram, Registry};
 use trajair_core::model::MAX_AGENTS;
 use crate::site::Site;
-use crate::alerts::geometry::interpolate;
-use crate::alerts::live::{pair_key, AlertRow, LiveAlerts, PairTick};
-use crate::alerts::{AlertError, LevelSet, PairAssessment, Track1s};
+use crate::alerts::live::{AlertRow, LiveAlerts, PairTick};
+use crate::alerts::{AlertError, LevelSet};
 use std::collections::BTreeMap;
 use trajair_core::resample::{AgentHistories, GapFill, Resampler, Sample, TrackPoint as Point1Hz};
 use trajair_core::tracks::NON_ICAO_FLAG;
@@ -520,24 +519,13 @@ impl LivePipeline {
     /// aircraft together) for each volume the alert levels use.
     fn assess_scene(&self, agents: &[SceneAgent], predictions: &[Vec<Track12>], pairs: &mut Vec<PairTick>) {
         let Some((alerts, counters)) = self.alerts.as_ref() else { return };
-        // tracks[agent][sample]: the last observed point joined to the 12 predicted, at 1 s
-        let tracks: Vec<Vec<Track1s>> = agents
-            .iter()
-            .enumerate()
-            .map(|(a, agent)| predictions.iter().map(|sample| interpolate(agent.obs[OBS_LEN - 1], &sample[a])).collect())
-            .collect();
-        for i in 0..agents.len() {
-            for j in i + 1..agents.len() {
-                let by_volume: Result<Vec<PairAssessment>, AlertError> = alerts.volumes().iter().map(|v| PairAssessment::from_samples(&tracks[i], &tracks[j], *v)).collect();
-                match by_volume {
-                    Ok(by_volume) => pairs.push(PairTick { pair: pair_key(agents[i].address, agents[j].address), by_volume }),
-                    Err(e) => {
-                        counters.discarded.inc();
-                        tracing::warn!(error = %e, "pair not assessed");
-                    }
-                }
-            }
+        let last: Vec<(u32, [f64; 3])> = agents.iter().map(|a| (a.address, a.obs[OBS_LEN - 1])).collect();
+        let (assessed, discarded) = crate::alerts::live::assess_scene(alerts.volumes(), &last, predictions);
+        if discarded > 0 {
+            counters.discarded.add(discarded as u64);
+            tracing::warn!(discarded, "pairs not assessed (mismatched samples)");
         }
+        pairs.extend(assessed);
     }
 
     fn predict_scenes(&mut self, end: i64, now: f64, out: &mut TickOutput, pairs: &mut Vec<PairTick>) {

@@ -20,6 +20,8 @@ pub enum ReadError {
     Query { path: String, source: rusqlite::Error },
     #[error("{path}: a stored site cannot be read: {message}")]
     Site { path: String, message: String },
+    #[error("{path}: a stored alert_levels event cannot be read: {message}")]
+    AlertLevels { path: String, message: String },
 }
 
 /// A recorder database opened read-only, its schema version checked (`needed` or later).
@@ -181,5 +183,56 @@ impl Reader {
         let mut st = self.q(self.conn.prepare("SELECT time FROM events WHERE kind = 'stream_start' ORDER BY id"))?;
         let rows = self.q(st.query_map([], |r| r.get::<_, f64>(0)))?;
         self.q(rows.collect())
+    }
+
+    /// The alert levels the daemon ran with (`alert_levels` events, JSON of
+    /// `alerts::LevelSet`), oldest first: (time, levels).
+    pub fn alert_levels(&self) -> Result<Vec<(f64, crate::alerts::LevelSet)>, ReadError> {
+        let mut st = self.q(self.conn.prepare("SELECT time, detail FROM events WHERE kind = 'alert_levels' ORDER BY id"))?;
+        let rows = self.q(st.query_map([], |r| Ok((r.get::<_, f64>(0)?, r.get::<_, String>(1)?))))?;
+        let mut out = Vec::new();
+        for row in rows {
+            let (time, text) = self.q(row)?;
+            let levels = serde_json::from_str(&text).map_err(|e| ReadError::AlertLevels { path: self.path.clone(), message: e.to_string() })?;
+            out.push((time, levels));
+        }
+        Ok(out)
+    }
+
+    /// Every stored alert, in opening order; None when the database has no `alerts` table
+    /// (recorded before the live alerts).
+    pub fn alerts(&self) -> Result<Option<Vec<crate::alerts::live::AlertRow>>, ReadError> {
+        let exists: i64 = self.q(self.conn.query_row("SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'alerts'", [], |r| r.get(0)))?;
+        if exists == 0 {
+            return Ok(None);
+        }
+        let mut st = self.q(self.conn.prepare(
+            "SELECT address_a, address_b, opened_time, updated_time, closed_time, level, highest_level, probability, max_probability,
+                    time_to_loss_s, closest_t_s, closest_horizontal_m, closest_vertical_m, model_id, scored, lost, loss_time, seen_s
+             FROM alerts ORDER BY opened_time, address_a, address_b",
+        ))?;
+        let rows = self.q(st.query_map([], |r| {
+            Ok(crate::alerts::live::AlertRow {
+                address_a: r.get(0)?,
+                address_b: r.get(1)?,
+                opened_time: r.get(2)?,
+                updated_time: r.get(3)?,
+                closed_time: r.get(4)?,
+                level: r.get(5)?,
+                highest_level: r.get(6)?,
+                probability: r.get(7)?,
+                max_probability: r.get(8)?,
+                time_to_loss_s: r.get(9)?,
+                closest_t_s: r.get(10)?,
+                closest_horizontal_m: r.get(11)?,
+                closest_vertical_m: r.get(12)?,
+                model_id: r.get(13)?,
+                scored: r.get(14)?,
+                lost: r.get(15)?,
+                loss_time: r.get(16)?,
+                seen_s: r.get(17)?,
+            })
+        }))?;
+        Ok(Some(self.q(rows.collect())?))
     }
 }

@@ -18,8 +18,16 @@
 //!    trajairnet.md 1.6: joint best-of-N over the agents whose 120 s afterwards were all
 //!    known), averaged per UTC hour and day.
 //!
+//! 4. the conflict alerts (when the database has an `alerts` table): every pair of every
+//!    recomputed scene assessed as the live loop does (`alerts::live::assess_scene`), the
+//!    alerts advanced once per second of each epoch with the levels the daemon stored (its
+//!    `alert_levels` event; the defaults without one), scored on the tracks as known at each
+//!    tick, closed at the epoch's end as the live loop's reset does.
+//!
 //! The report counts how many stored predictions and scores the offline results equal bit
-//! for bit (points compared as the f32 the store keeps, scores as f64).
+//! for bit (points compared as the f32 the store keeps, scores as f64), and how many stored
+//! alert rows equal, field for field, the offline alert's state at some tick (a stored row
+//! is the alert's last state when the daemon stopped, offline runs on past it).
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
@@ -76,6 +84,83 @@ pub struct DbReport {
     pub hourly: Vec<Bucket>,
     pub daily: Vec<Bucket>,
     pub live: Agreement,
+    /// The alerts' agreement; None when the database has no `alerts` table.
+    pub alerts: Option<AlertsAgreement>,
+}
+
+/// How the offline alerts compare with the stored ones.
+#[derive(Serialize, Debug, Default, Clone, PartialEq)]
+pub struct AlertsAgreement {
+    /// Stored alert rows of the model.
+    pub stored: usize,
+    /// Stored rows equal, field for field (f64 bit for bit), to the offline alert's state at
+    /// some tick.
+    pub equal: usize,
+    pub differ: usize,
+    /// Alerts (pair and opening second) only stored, or only offline.
+    pub only_live: usize,
+    pub only_offline: usize,
+    /// Offline alerts and how many of them were scored, and lost.
+    pub offline: usize,
+    pub offline_scored: usize,
+    pub offline_lost: usize,
+}
+
+/// Per epoch, per scene second, the pairs the recomputed scenes assessed.
+type ScenePairs = BTreeMap<usize, BTreeMap<i64, Vec<crate::alerts::live::PairTick>>>;
+
+/// The alert levels in force at `t`: the last `alert_levels` event at or before it, else
+/// the first, else the defaults.
+fn levels_at(events: &[(f64, crate::alerts::LevelSet)], t: f64) -> crate::alerts::LevelSet {
+    events.iter().rev().find(|(at, _)| *at <= t).or(events.first()).map(|(_, l)| l.clone()).unwrap_or_default()
+}
+
+/// Runs the alerts over each epoch's seconds as the live loop does and compares them with
+/// the stored rows of `model_id`.
+fn recompute_alerts(epochs: &[Epoch], pairs: &ScenePairs, levels: &[(f64, crate::alerts::LevelSet)], model_id: &str, stored: &[crate::alerts::live::AlertRow]) -> anyhow::Result<AlertsAgreement> {
+    use crate::alerts::live::{AlertRow, LiveAlerts};
+    let stored: Vec<&AlertRow> = stored.iter().filter(|r| r.model_id == model_id).collect();
+    let stored_last = stored.iter().map(|r| r.closed_time.unwrap_or(r.updated_time) as i64).max();
+    let key = |r: &AlertRow| (r.address_a, r.address_b, r.opened_time as i64);
+    let mut versions: BTreeMap<(u32, u32, i64), Vec<AlertRow>> = BTreeMap::new();
+    for (e, by_second) in pairs {
+        let (Some(epoch), Some((&first, _)), Some((&last_scene, _))) = (epochs.get(*e), by_second.first_key_value(), by_second.last_key_value()) else { continue };
+        let mut alerts = LiveAlerts::new(levels_at(levels, epoch.start)).map_err(|e| anyhow::anyhow!("stored alert levels: {e}"))?;
+        // The live loop's last scene second of an epoch is the second before the next
+        // epoch's first stamp; the last epoch runs on until every alert could be scored.
+        let next = epochs.get(e + 1).map(|n| n.start.floor() as i64 - 1);
+        let last = next.unwrap_or_else(|| last_scene.max(stored_last.unwrap_or(last_scene)) + crate::alerts::geometry::HORIZON_S as i64 + 1);
+        let none = Vec::new();
+        for second in first..=last {
+            let known_by = tick_time(second + 1);
+            let position = |address: u32, q: i64| epoch.tracks.get(&address)?.get(&q).filter(|k| k.at <= known_by).map(|k| k.point);
+            let ev = alerts.tick(second, by_second.get(&second).unwrap_or(&none), model_id, position);
+            for row in ev.rows {
+                versions.entry(key(&row)).or_default().push(row);
+            }
+        }
+        if next.is_some() {
+            for row in alerts.reset(last) {
+                versions.entry(key(&row)).or_default().push(row);
+            }
+        }
+    }
+    let mut a = AlertsAgreement { stored: stored.len(), ..AlertsAgreement::default() };
+    let mut seen = std::collections::BTreeSet::new();
+    for r in &stored {
+        seen.insert(key(r));
+        match versions.get(&key(r)) {
+            None => a.only_live += 1,
+            Some(v) if v.iter().any(|o| o == *r) => a.equal += 1,
+            Some(_) => a.differ += 1,
+        }
+    }
+    a.only_offline = versions.keys().filter(|k| !seen.contains(k)).count();
+    a.offline = versions.len();
+    let finals: Vec<&AlertRow> = versions.values().filter_map(|v| v.last()).collect();
+    a.offline_scored = finals.iter().filter(|r| r.scored).count();
+    a.offline_lost = finals.iter().filter(|r| r.lost == Some(true)).count();
+    Ok(a)
 }
 
 struct StoredRow {
@@ -301,6 +386,9 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
     let mut hourly: BTreeMap<i64, (u64, f64, f64)> = BTreeMap::new();
     let mut daily: BTreeMap<i64, (u64, f64, f64)> = BTreeMap::new();
     let mut offline_scored = std::collections::HashSet::new();
+    let stored_alerts = reader.alerts()?;
+    let alert_levels = reader.alert_levels()?;
+    let mut scene_pairs: ScenePairs = BTreeMap::new();
     for (i, scene) in scenes.iter().enumerate() {
         if i % 1000 == 999 {
             tracing::info!("{}/{} scenes", i + 1, scenes.len());
@@ -308,7 +396,8 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         let empty = Track::new();
         // Predicted at the tick of second t0 + 1, in the epoch that had started before it.
         let predicted_at = tick_time(scene.t0 + 1);
-        let epoch = epochs.iter().rev().find(|e| e.start < predicted_at).or(epochs.first());
+        let epoch_index = epochs.iter().rposition(|e| e.start < predicted_at).unwrap_or(0);
+        let epoch = epochs.get(epoch_index);
         let agent_tracks: Vec<&Track> =
             scene.rows.iter().map(|r| epoch.and_then(|e| e.tracks.get(&r.address)).unwrap_or(&empty)).collect();
         let Some(obs) = agent_tracks.iter().map(|t| observed(t, scene.t0)).collect::<Option<Vec<_>>>() else {
@@ -322,6 +411,12 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         }
         let view = epoch.map_or(ModelView::IDENTITY, |e| e.site.model_view);
         let predictions = predict_scene(model, &mut scratch, &obs, scene.wind, scene.samples, scene.seed, &view)?;
+        if stored_alerts.is_some() {
+            let volumes = levels_at(&alert_levels, epoch.map_or(f64::NEG_INFINITY, |e| e.start)).volumes();
+            let last: Vec<(u32, [f64; 3])> = scene.rows.iter().zip(&obs).map(|(r, o)| (r.address, o[OBS_LEN - 1])).collect();
+            let (pairs, _) = crate::alerts::live::assess_scene(&volumes, &last, &predictions);
+            scene_pairs.entry(epoch_index).or_default().entry(scene.t0).or_default().extend(pairs);
+        }
         for (a, row) in scene.rows.iter().enumerate() {
             let per_sample: Vec<[[f64; 3]; PRED_POINTS]> = predictions.iter().map(|s| s[a]).collect();
             let offline = encode_points(&per_sample);
@@ -356,6 +451,10 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         }
     }
     agreement.scores_only_live = live_scores.keys().filter(|k| !offline_scored.contains(k)).count();
+    let alerts = match &stored_alerts {
+        Some(stored) => Some(recompute_alerts(&epochs, &scene_pairs, &alert_levels, model_id, stored)?),
+        None => None,
+    };
     let n = scored.max(1) as f64;
     Ok(DbReport {
         scenes: scenes.len(),
@@ -369,6 +468,7 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         hourly: buckets(&hourly),
         daily: buckets(&daily),
         live: agreement,
+        alerts,
     })
 }
 
