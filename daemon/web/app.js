@@ -15,6 +15,10 @@ const RUNWAY_WIDTH_KM = 0.03;
 const MIN_FONT_CSS_PX = 11;
 const SAMPLE_COLOURS = ["#d7301f", "#1f78b4", "#33a02c", "#ff7f00", "#6a3d9a", "#b15928", "#e7298a", "#1b9e77"];
 const PATTERN_COLOURS = ["#8fb3d9", "#d9b38f", "#9cc98c", "#c99cc0", "#8cc9c2", "#c9c38c"];
+// Conflict alert levels (the daemon's defaults; a configured level of another name is
+// drawn in ALERT_OTHER_COLOUR).
+const ALERT_COLOURS = { advisory: "#c9a000", caution: "#f07800", warning: "#d00000" };
+const ALERT_OTHER_COLOUR = "#a000a0";
 
 const canvas = document.getElementById("scene");
 const ctx = canvas.getContext("2d");
@@ -458,6 +462,7 @@ function draw(snap) {
     ctx.globalAlpha = 1;
   }
   drawRunways(labels);
+  const alertsDrawn = drawAlerts(snap, shown, labels);
   for (const { a, seen, stale } of shown) {
     const hex = hexOf(a);
     ctx.globalAlpha = stale ? 0.35 : 1;
@@ -478,6 +483,8 @@ function draw(snap) {
   labels.draw();
   const d = document.body.dataset;
   d.aircraftDrawn = aircraftDrawn;
+  d.alertsDrawn = alertsDrawn.length;
+  d.alertLevels = alertsDrawn.join(" ");
   d.predictionsDrawn = predictionsDrawn;
   d.predictedTracksDrawn = samplesDrawn;
   d.labelsDrawn = labels.placed.length;
@@ -490,6 +497,43 @@ function draw(snap) {
   listLabels(labels.placed);
   d.updated = snap.seq;
   return { aircraftDrawn, predictionsDrawn };
+}
+
+// Each alerted pair: a line between the two aircraft in the level's colour, labelled with
+// the level, the probability and the predicted seconds to loss. Returns the levels drawn.
+function drawAlerts(snap, shown, labels) {
+  const u = unit;
+  const at = new Map(shown.map(({ a }) => [hexOf(a), a.runway_km]));
+  const drawn = [];
+  for (const al of snap.alerts || []) {
+    const pa = at.get(al.hex_a), pb = at.get(al.hex_b);
+    if (!pa || !pb) continue;
+    const colour = ALERT_COLOURS[al.level] || ALERT_OTHER_COLOUR;
+    ctx.strokeStyle = colour; ctx.lineWidth = 3 * u; ctx.setLineDash([8 * u, 4 * u]);
+    ctx.beginPath(); ctx.moveTo(sx(pa[0]), sy(pa[1])); ctx.lineTo(sx(pb[0]), sy(pb[1])); ctx.stroke();
+    ctx.setLineDash([]);
+    const mid = [(sx(pa[0]) + sx(pb[0])) / 2, (sy(pa[1]) + sy(pb[1])) / 2];
+    const loss = al.time_to_loss_s === null || al.time_to_loss_s === undefined ? "" : ", loss in " + al.time_to_loss_s + " s";
+    labels.add({ text: al.level + " " + Math.round(al.probability * 100) + "%" + loss, sizeCss: 13, colour, alpha: 1,
+      anchor: mid, prefer: 330, gap: 6 * u, owner: "alert-" + al.hex_a + "-" + al.hex_b, order: 1 });
+    drawn.push(al.level);
+  }
+  return drawn;
+}
+
+function fillAlerts(snap) {
+  const body = document.querySelector("#alerts tbody");
+  body.replaceChildren();
+  for (const al of snap.alerts || []) {
+    const tr = document.createElement("tr");
+    tr.style.color = ALERT_COLOURS[al.level] || ALERT_OTHER_COLOUR;
+    const closest = Math.round(al.closest_horizontal_m) + " m / " + Math.round(al.closest_vertical_m / 0.3048) + " ft in " + al.closest_t_s + " s";
+    for (const v of [al.hex_a + " " + al.hex_b, al.level, Math.round(al.probability * 100) + "%", al.time_to_loss_s ?? "", closest]) {
+      const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
+    }
+    body.appendChild(tr);
+  }
+  document.getElementById("count-alerts").textContent = (snap.alerts || []).length;
 }
 
 // The map's labels as text, for a screen reader and for the page test: each with its box
@@ -575,6 +619,7 @@ async function refresh() {
     lastSnap = snap;
     const drawn = draw(snap);
     fillTables(snap, drawn);
+    fillAlerts(snap);
     lastOk = Date.now();
     const age = Date.now() / 1000 - snap.now;
     st.textContent = "model " + (snap.model_id || "none") + ", snapshot " + snap.seq + ", " + drawn.aircraftDrawn + " aircraft, " + drawn.predictionsDrawn + " predicted" + (age > 5 ? " (snapshot " + fmtAge(age) + " old)" : "");

@@ -316,6 +316,30 @@ async fn api_accuracy(State(s): State<AppState>) -> Response {
     )
 }
 
+/// A stream of event pairs sent one event after the other, in order.
+struct EventPairs<S> {
+    inner: std::pin::Pin<Box<S>>,
+    next: Option<Event>,
+}
+
+impl<S: Stream<Item = (Event, Event)>> Stream for EventPairs<S> {
+    type Item = Result<Event, Infallible>;
+
+    fn poll_next(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>) -> std::task::Poll<Option<Self::Item>> {
+        if let Some(e) = self.next.take() {
+            return std::task::Poll::Ready(Some(Ok(e)));
+        }
+        match self.inner.as_mut().poll_next(cx) {
+            std::task::Poll::Ready(Some((first, second))) => {
+                self.next = Some(second);
+                std::task::Poll::Ready(Some(Ok(first)))
+            }
+            std::task::Poll::Ready(None) => std::task::Poll::Ready(None),
+            std::task::Poll::Pending => std::task::Poll::Pending,
+        }
+    }
+}
+
 /// The alerts body: `/api/alerts` and the SSE `alerts` event.
 fn alerts_json(snap: &Snapshot) -> serde_json::Value {
     serde_json::json!({ "now": snap.now, "model_id": snap.model_id, "alerts": snap.alerts })
@@ -330,16 +354,15 @@ async fn api_stream(State(s): State<AppState>) -> Sse<impl Stream<Item = Result<
     s.counters.requests.inc();
     // WatchStream yields the current snapshot first, then each newer one; a slow client
     // simply skips intermediate snapshots (watch keeps only the latest). Each snapshot is
-    // sent as a `snapshot` event and as an `alerts` event with the same id (two watch
-    // streams merged: each carries every snapshot its reader keeps up with).
+    // sent as a `snapshot` event, then an `alerts` event, both with its sequence number.
     let failed = |e: axum::Error| Event::default().event("error").data(format!("serialisation failed: {e}"));
-    let snapshots = WatchStream::new(s.live.clone()).map(move |snap| {
-        Ok(Event::default().event("snapshot").id(snap.seq.to_string()).json_data(&*snap).unwrap_or_else(failed))
+    let pairs = WatchStream::new(s.live.clone()).map(move |snap| {
+        let id = snap.seq.to_string();
+        let snapshot = Event::default().event("snapshot").id(id.clone()).json_data(&*snap).unwrap_or_else(failed);
+        let alerts = Event::default().event("alerts").id(id).json_data(alerts_json(&snap)).unwrap_or_else(failed);
+        (snapshot, alerts)
     });
-    let alerts = WatchStream::new(s.live.clone()).map(move |snap| {
-        Ok(Event::default().event("alerts").id(snap.seq.to_string()).json_data(alerts_json(&snap)).unwrap_or_else(failed))
-    });
-    let stream = snapshots.merge(alerts);
+    let stream = EventPairs { inner: Box::pin(pairs), next: None };
     Sse::new(stream).keep_alive(KeepAlive::default())
 }
 

@@ -599,6 +599,48 @@ async fn sse_stream_sends_the_current_then_each_new_snapshot() {
     assert_eq!(v["predictions"][0]["samples"].as_array().unwrap().len(), 2);
 }
 
+/// `/api/alerts` serves the snapshot's alerts, and the SSE stream follows every `snapshot`
+/// event with an `alerts` event of the same id.
+#[tokio::test]
+async fn alerts_are_served_and_streamed_after_each_snapshot() {
+    let mut snap = fixture_snapshot(unix_now());
+    let row = crate::alerts::live::AlertRow {
+        address_a: 0xA1279F,
+        address_b: 0xA127A0,
+        opened_time: 100.0,
+        updated_time: 104.0,
+        closed_time: None,
+        level: "caution".into(),
+        highest_level: "caution".into(),
+        probability: 0.6,
+        max_probability: 0.8,
+        time_to_loss_s: Some(42),
+        closest_t_s: 50,
+        closest_horizontal_m: 120.5,
+        closest_vertical_m: 15.0,
+        model_id: "m".into(),
+        scored: false,
+        lost: None,
+        loss_time: None,
+        seen_s: None,
+    };
+    snap.alerts.push(crate::live::ActiveAlert { hex_a: "a1279f".into(), hex_b: "a127a0".into(), alert: row });
+    let server = start(snap).await;
+    let v = get_json(server.addr, "/api/alerts").await;
+    let a = &v["alerts"][0];
+    assert_eq!((a["hex_a"].as_str(), a["hex_b"].as_str(), a["level"].as_str()), (Some("a1279f"), Some("a127a0"), Some("caution")));
+    assert_eq!((a["probability"].as_f64(), a["time_to_loss_s"].as_u64(), a["closest_horizontal_m"].as_f64(), a["opened_time"].as_f64()), (Some(0.6), Some(42), Some(120.5), Some(100.0)));
+    let mut stream = tokio::net::TcpStream::connect(server.addr).await.unwrap();
+    stream.write_all(b"GET /api/stream HTTP/1.1\r\nHost: localhost\r\n\r\n").await.unwrap();
+    let mut buf = Vec::new();
+    let body = read_event(&mut stream, &mut buf, "event: alerts").await;
+    let snapshot_at = body.find("event: snapshot").expect("a snapshot event");
+    let alerts_at = body.find("event: alerts").unwrap();
+    assert!(snapshot_at < alerts_at, "the snapshot comes first: {body}");
+    let body = read_event(&mut stream, &mut buf, "\"a127a0\"").await;
+    assert!(body[alerts_at..].contains("id: 3"), "{body}");
+}
+
 #[tokio::test]
 async fn the_page_and_its_assets_are_served_from_the_binary() {
     let server = start(fixture_snapshot(unix_now())).await;
@@ -902,6 +944,58 @@ async fn browser_draws_known_aircraft_and_their_predicted_tracks() {
     let dom = load_page(format!("http://{}/", server.addr), png).await;
     assert_eq!(dom_count(&dom, "data-degraded"), 1, "{dom}");
     assert!(dom.contains("Degraded: store full") && dom.contains("input lost"), "banner text: {dom}");
+}
+
+/// The page draws an alerted pair: the predict loop, with the default alert levels, is fed
+/// two aircraft converging head-on (3 km apart, closing at 100 m/s) until their alert is
+/// up; the page draws one alert line and labels it with the level, the probability and the
+/// seconds to loss, and lists it in the alerts table.
+#[tokio::test]
+#[ignore = "needs chromium (tests/ci.d/50-browser.sh runs it)"]
+async fn browser_draws_an_alerted_pair_with_its_level_probability_and_time_to_loss() {
+    use crate::predict::{model::Int8Predictor, LivePipeline, PredictConfig};
+    use trajair_core::frame::RunwayPoint;
+    let now = unix_now().floor();
+    let registry = crate::telemetry::Registry::new();
+    let mut p = LivePipeline::new(PredictConfig::default(), Box::new(Int8Predictor::default_model().unwrap()), crate::predict::PredictCounters::register(&registry), crate::site::Site::kbtp())
+        .with_alerts(crate::alerts::LevelSet::default(), &registry)
+        .unwrap();
+    for k in 0..14i64 {
+        let s = now as i64 - 14 + k;
+        let t = k as f64;
+        p.on_track_point(0xA1B2C3, s, RunwayPoint { x_km: -1.5 + 0.05 * t, y_km: 0.5, z_km: 0.6 });
+        p.on_track_point(0xA1B2C4, s, RunwayPoint { x_km: 1.5 - 0.05 * t, y_km: 0.52, z_km: 0.6 });
+        p.tick(s as f64 + 1.05);
+    }
+    let mut snap = p.snapshot(now + 0.05, std::time::Instant::now());
+    assert_eq!(snap.alerts.len(), 1, "the converging pair is alerted");
+    let alert = snap.alerts[0].clone();
+    assert_eq!((alert.hex_a.as_str(), alert.hex_b.as_str()), ("a1b2c3", "a1b2c4"));
+    assert_eq!(registry.value("trajaird_alerts_active", &[("level", &alert.alert.level)]), Some(1.0));
+    for hex in ["a1b2c3", "a1b2c4"] {
+        let last = *snap.tracks.iter().find(|t| t.hex == hex).unwrap().points.last().unwrap();
+        let mut a = crate::live::tests::test_aircraft(u32::from_str_radix(hex, 16).unwrap());
+        a.alt_baro = Some(AltBaro::Feet((last.z_km / 0.0003048) as i32));
+        a.last_seen_unix = now - 0.5;
+        a.last_pos_unix = Some(now - 0.5);
+        a.runway_km = Some([last.x_km, last.y_km, last.z_km]);
+        snap.aircraft.push(a);
+    }
+    let server = start(snap).await;
+    let served = get_json(server.addr, "/api/alerts").await;
+    assert_eq!(served["alerts"][0]["level"], alert.alert.level.as_str());
+    let png = artifact_dir().join("page-alert.png");
+    let _ = std::fs::remove_file(&png);
+    let dom = load_page(format!("http://{}/", server.addr), png.clone()).await;
+    assert_eq!(dom_count(&dom, "data-alerts-drawn"), 1, "{dom}");
+    assert_eq!(dom_attr(&dom, "data-alert-levels"), alert.alert.level);
+    let want = format!("{} {}%, loss in {} s", alert.alert.level, (alert.alert.probability * 100.0).round(), alert.alert.time_to_loss_s.unwrap());
+    let labels = map_labels(&dom);
+    assert!(labels.iter().any(|l| l.text == want), "label {want:?} in {labels:?}");
+    assert_eq!(dom_count(&dom, "data-label-overlaps"), 0);
+    assert!(dom.contains("a1b2c3 a1b2c4"), "alerts table filled");
+    let bytes = std::fs::read(&png).expect("screenshot written");
+    assert!(bytes.len() > 10_000 && bytes.starts_with(b"\x89PNG"));
 }
 
 /// A label on the page's map, from its hidden list (`#map-labels`): text, box (x, y, w, h)
