@@ -230,6 +230,8 @@ pub struct Snapshot {
     pub health: Health,
     /// Conflict alerts up now, in pair order (`/api/alerts`, the page).
     pub alerts: Vec<ActiveAlert>,
+    /// ACAS RA reports of the last 10 minutes, oldest first (`/api/acas`).
+    pub acas: Vec<crate::records::AcasRaRow>,
 }
 
 /// An alert up now: the stored row with the pair's addresses as readsb writes them.
@@ -257,6 +259,7 @@ impl Snapshot {
             stale_after_s: 15.0,
             health: Health::default(),
             alerts: Vec::new(),
+            acas: Vec::new(),
         }
     }
 }

@@ -61,6 +61,56 @@ pub struct IdentityRow {
     pub squawk: Option<String>,
 }
 
+/// One ACAS resolution advisory report seen (ES type 28 subtype 2, DF16 MV or DF20/21 MB
+/// with BDS 3,0), as stored in `acas_ra` and served on `/api/acas`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct AcasRaRow {
+    /// When the frame was read, UTC Unix s.
+    pub time: f64,
+    /// The reporting aircraft (24 bits).
+    pub address: u32,
+    /// The downlink format that carried it (16, 17, 18, 20 or 21).
+    pub df: u8,
+    /// ARA (14 bits), RAC (4 bits), RA terminated, multiple threat encounter, TTI, raw.
+    pub ara: u16,
+    pub rac: u8,
+    pub rat: bool,
+    pub mte: bool,
+    pub tti: u8,
+    /// `none`, `single` or `multiple_threats` (ARA bit 9 and MTE).
+    pub advisory: &'static str,
+    /// The ARA and RAC bits set, by their (pyModeS) names, comma-separated.
+    pub active: String,
+    /// The threat: its address (TTI 1), or altitude, range and bearing (TTI 2).
+    pub threat_address: Option<u32>,
+    pub threat_altitude_ft: Option<i32>,
+    pub threat_range_nm: Option<f32>,
+    pub threat_bearing_deg: Option<f32>,
+}
+
+impl AcasRaRow {
+    pub fn new(time: f64, address: u32, df: u8, ra: &trajair_core::modes::commb::AcasRa) -> Self {
+        use trajair_core::modes::commb::{Advisory, Threat};
+        let (advisory, bits): (&'static str, Vec<(&'static str, bool)>) = match ra.advisory() {
+            Advisory::None => ("none", Vec::new()),
+            Advisory::Single(r) => ("single", r.flags().to_vec()),
+            Advisory::MultipleThreats(r) => ("multiple_threats", r.flags().to_vec()),
+        };
+        let active = bits.iter().chain(ra.rac.flags().iter()).filter(|(_, on)| *on).map(|(n, _)| *n).collect::<Vec<_>>().join(",");
+        let (mut threat_address, mut threat_altitude_ft, mut threat_range_nm, mut threat_bearing_deg) = (None, None, None, None);
+        match ra.threat {
+            Threat::None => {}
+            Threat::Address(a) => threat_address = Some(a),
+            Threat::Position { altitude_ft, range, bearing, .. } => {
+                threat_altitude_ft = altitude_ft;
+                threat_range_nm = range.nm();
+                threat_bearing_deg = bearing.deg();
+            }
+        }
+        AcasRaRow { time, address, df, ara: ra.ara.0, rac: ra.rac.0, rat: ra.rat, mte: ra.mte, tti: ra.tti, advisory, active, threat_address, threat_altitude_ft, threat_range_nm, threat_bearing_deg }
+    }
+}
+
 /// One fetched METAR, parsed or not.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MetarRow {

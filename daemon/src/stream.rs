@@ -59,6 +59,8 @@ pub struct LiveBatch {
     pub frames: Vec<RawFrameRow>,
     /// The fixes the tracker made of these frames, in order (also what the recorder stores).
     pub fixes: Vec<FixRow>,
+    /// The ACAS RA reports these frames carried, in order.
+    pub acas: Vec<crate::records::AcasRaRow>,
     /// The state, after this batch, of every aircraft these frames touched.
     pub aircraft: Vec<AircraftUpdate>,
     /// Predictions the receiver firmware sent (an `mcu` input), in host time.
@@ -87,6 +89,8 @@ pub enum StoreCommand {
     Site { since: f64, description: String },
     /// Predictions and live-accuracy scores of one predict tick.
     Predictions(Vec<PredictionRow>, Vec<ScoreRow>),
+    /// ACAS RA reports seen (recorded inside the window only).
+    AcasRa(Vec<crate::records::AcasRaRow>),
     /// Alerts opened, updated, closed or scored at one predict tick (each upserted whole).
     Alerts(Vec<crate::alerts::live::AlertRow>),
     /// Commit what is pending (sent about once a second).

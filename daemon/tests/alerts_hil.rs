@@ -223,3 +223,63 @@ fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
     assert_eq!(eval_db(&tampered)["alerts"]["differ"], 1, "a tampered row is caught");
     assert!(((loss_time - first_fix) - LOSS_FRAME as f64).abs() <= 2.0, "loss second {} after the first fix, scene says {LOSS_FRAME}", loss_time - first_fix);
 }
+
+/// ACAS RAs seen live: the same scene synthesised with an RA for A at scene second 30
+/// (`synth --acas-ra`: 5 s active, then 18 s terminated, each second as an ES 28/2
+/// broadcast, a DF16 coordination reply and a DF20 Comm-B BDS 3,0 reply) is replayed into
+/// the daemon: every report is counted, stored in `acas_ra` field by field, and served on
+/// `/api/acas`.
+#[test]
+fn acas_ras_are_decoded_live_stored_counted_and_served() {
+    let dir = scratch("acas-hil");
+    let scene = dir.join("near-miss.txt");
+    write_scene(&scene);
+    let capture = dir.join("acas.beast");
+    let out = std::process::Command::new(BIN)
+        .args(["synth", "--format", "beast", "--seed", "3", "--acas-ra", "10485761@30", "--scene"])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "synth: {}", String::from_utf8_lossy(&out.stderr));
+    let cable = Cable::new(&dir);
+    let speed = test_speed(10);
+    let clock = format!("{}@{speed}", jiff::Timestamp::now());
+    let daemon = Daemon::start(&dir, &cable.dongle, &["--no-window", "--debug-clock", &clock, "--http", ANY_PORT]);
+    let http = daemon.port("http");
+    daemon.wait_for("the input to connect", Duration::from_secs(20), |s| s["input"]["connected"] == true);
+    replay(&capture, &cable.replay_tty, &["--speed", &speed.to_string()]);
+    // 23 s of reports, three a second
+    let expected = 3 * (5 + 18);
+    let t = Instant::now();
+    while metric(http, "trajaird_acas_ra_total") < expected as f64 {
+        assert!(t.elapsed() < Duration::from_secs(30), "RAs counted: {}", metric(http, "trajaird_acas_ra_total"));
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    assert_eq!(metric(http, "trajaird_acas_ra_total"), expected as f64);
+    assert_eq!(metric(http, "trajaird_acas_ra_invalid_total"), 0.0);
+    let served = get_json(http, "/api/acas").expect("/api/acas");
+    let served = served["acas_ra"].as_array().unwrap().clone();
+    assert_eq!(served.len(), expected, "every report of the last 10 minutes served");
+    assert!(served.iter().all(|r| r["address"] == 0xA00001));
+    assert!(daemon.stop().success());
+
+    let conn = rusqlite::Connection::open(dir.join("trajaird.sqlite")).unwrap();
+    let count = |sql: &str| -> i64 { conn.query_row(sql, [], |r| r.get(0)).unwrap() };
+    assert_eq!(count("SELECT count(*) FROM acas_ra"), expected as i64);
+    assert_eq!(count("SELECT count(*) FROM acas_ra WHERE address != 10485761"), 0);
+    for df in [16, 17, 20] {
+        assert_eq!(count(&format!("SELECT count(*) FROM acas_ra WHERE df = {df}")), 23, "DF{df}");
+        assert_eq!(count(&format!("SELECT count(*) FROM acas_ra WHERE df = {df} AND rat = 1")), 18, "DF{df} terminated");
+    }
+    // Active: a corrective, positive RA against one threat (ARA bit 9), no RACs, no MTE.
+    assert_eq!(count("SELECT count(*) FROM acas_ra WHERE rat = 0 AND advisory = 'single' AND mte = 0 AND active LIKE 'corrective%positive'"), 15);
+    // The threat: by address in the ES broadcast and the Comm-B reply (TTI 1), none in DF16.
+    assert_eq!(count("SELECT count(*) FROM acas_ra WHERE df IN (17, 20) AND tti = 1 AND threat_address IN (10485762, 10485763, 10485764)"), 46);
+    assert_eq!(count("SELECT count(*) FROM acas_ra WHERE df = 16 AND tti = 0 AND threat_address IS NULL"), 23);
+    let (first, last): (f64, f64) = conn.query_row("SELECT min(time), max(time) FROM acas_ra", [], |r| Ok((r.get(0)?, r.get(1)?))).unwrap();
+    eprintln!("ACAS HIL: {expected} RA reports over {:.1} s stored, counted and served", last - first);
+    assert!((last - first - 22.0).abs() < 1.5, "the reports span the event's 23 seconds: {}", last - first);
+}

@@ -9,7 +9,7 @@
 //!   (everything else the page draws), `/api/predictions` (latest best-of-N per
 //!   aircraft, lat/lon/alt and runway frame), `/api/aircraft` (live aircraft with their 1 Hz
 //!   tracks), `/api/accuracy` (live ADE/FDE per hour and day), `/api/alerts` (the conflict
-//!   alerts up now), `/api/stream` (server-sent events: one `snapshot` event and one
+//!   alerts up now), `/api/acas` (ACAS RA reports of the last 10 minutes), `/api/stream` (server-sent events: one `snapshot` event and one
 //!   `alerts` event per published snapshot).
 //! - `/metrics`: Prometheus text exposition format 0.0.4 ([`metrics`]).
 //! - `/healthz`: 200 while the pipeline publishes and the box is healthy; 503 with the
@@ -217,6 +217,7 @@ pub fn router(state: AppState, hosts: HostPolicy) -> Router {
         .route("/api/aircraft", get(api_aircraft))
         .route("/api/accuracy", get(api_accuracy))
         .route("/api/alerts", get(api_alerts))
+        .route("/api/acas", get(api_acas))
         .route("/api/stream", get(api_stream))
         .route("/metrics", get(metrics_text))
         .route("/healthz", get(healthz))
@@ -348,6 +349,11 @@ fn alerts_json(snap: &Snapshot) -> serde_json::Value {
 async fn api_alerts(State(s): State<AppState>) -> Response {
     let snap = s.snapshot();
     with_type(Json(alerts_json(&snap)), "application/json")
+}
+
+async fn api_acas(State(s): State<AppState>) -> Response {
+    let snap = s.snapshot();
+    with_type(Json(serde_json::json!({ "now": snap.now, "acas_ra": snap.acas })), "application/json")
 }
 
 async fn api_stream(State(s): State<AppState>) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {

@@ -41,6 +41,10 @@ pub struct IngestCounters {
     pub fixes: Counter,
     /// Identity changes (callsign, category, squawk) seen.
     pub identities: Counter,
+    /// ACAS resolution advisory reports decoded (ES 28/2, DF16 VDS 3,0, Comm-B BDS 3,0).
+    pub acas_ra: Counter,
+    /// Messages announcing an RA report that does not decode (TTI 3, reserved bits, ACAS X layout).
+    pub acas_ra_invalid: Counter,
     /// Aircraft in the table now.
     pub aircraft: Gauge,
     /// Addresses that entered the table (tar1090's `tracks.all`).
@@ -97,6 +101,8 @@ impl IngestCounters {
             gdl90_rejected: r.counter("trajaird_gdl90_rejected_total", "GDL 90 messages that did not decode.", Some(("decode", "gdl90_rejected"))),
             fixes: r.counter("trajaird_fixes_total", "Position fixes the tracker made.", Some(("decode", "fixes"))),
             identities: r.counter("trajaird_identities_total", "Identity changes (callsign, category, squawk) seen.", Some(("decode", "identities"))),
+            acas_ra: r.counter("trajaird_acas_ra_total", "ACAS resolution advisory reports decoded (ES 28/2, DF16 VDS 3,0, Comm-B BDS 3,0).", Some(("decode", "acas_ra"))),
+            acas_ra_invalid: r.counter("trajaird_acas_ra_invalid_total", "Messages announcing an ACAS RA report that does not decode.", Some(("decode", "acas_ra_invalid"))),
             aircraft: r.gauge("trajaird_aircraft", "Aircraft in the tracker's table.", Some(("decode", "aircraft"))),
             aircraft_seen: r.counter("trajaird_tracks_total", "Aircraft that entered the tracker's table (tar1090 tracks.all).", None),
             cpr_airborne: r.counter("trajaird_cpr_airborne_total", "ES airborne position messages decoded.", None),

@@ -267,6 +267,7 @@ impl Ingest {
         if !rows.is_empty() {
             self.tracker.process(&rows, &self.counters, &mut fixes, &mut identities, &mut touched);
         }
+        let acas = std::mem::take(&mut self.tracker.acas);
         if self.frames.receiver_count() > 0 {
             let aircraft = touched
                 .iter()
@@ -282,6 +283,7 @@ impl Ingest {
                 epoch: self.epoch,
                 frames: if recording { rows.clone() } else { std::mem::take(&mut rows) },
                 fixes: fixes.clone(),
+                acas: acas.clone(),
                 aircraft,
                 firmware_predictions: std::mem::take(&mut self.firmware_predictions),
             };
@@ -303,6 +305,9 @@ impl Ingest {
                 if self.store.send(StoreCommand::Identity(identity)).await.is_err() {
                     return false;
                 }
+            }
+            if !acas.is_empty() && self.store.send(StoreCommand::AcasRa(acas)).await.is_err() {
+                return false;
             }
             self.counters.frames_recorded.add(n);
         } else {

@@ -85,6 +85,8 @@ pub struct TrackStage {
     last_eviction: f64,
     signal: HashMap<u32, SignalLevels>,
     pub(super) clock: ArrivalClock,
+    /// ACAS RA reports seen since the ingest task last took them.
+    pub(super) acas: Vec<crate::records::AcasRaRow>,
 }
 
 fn count_position_kind(msg: &modes::Message, c: &IngestCounters) {
@@ -138,6 +140,7 @@ impl TrackStage {
             last_eviction: 0.0,
             signal: HashMap::new(),
             clock: ArrivalClock::default(),
+            acas: Vec::new(),
         }
     }
 
@@ -201,6 +204,16 @@ impl TrackStage {
             let before = self.identity(address);
             if self.table.get(address).is_none() {
                 c.aircraft_seen.inc();
+            }
+            if let Decoded::ModeS(msg) = &decoded {
+                match msg.acas_ra() {
+                    Some(Ok(ra)) => {
+                        c.acas_ra.inc();
+                        self.acas.push(crate::records::AcasRaRow::new(row.rx_time, address & 0xff_ffff, msg.df, &ra));
+                    }
+                    Some(Err(_)) => c.acas_ra_invalid.inc(),
+                    None => {}
+                }
             }
             let t = self.clock.time_of(row.rx_time, row.device_ticks);
             let fix = match &decoded {

@@ -241,7 +241,15 @@ pub struct LivePipeline {
     alerts: Option<(LiveAlerts, AlertCounters)>,
     /// Alert rows closed by a new epoch, sent with the next tick's output.
     alerts_closed_by_reset: Vec<AlertRow>,
+    /// The ACAS RA reports seen in the last [`ACAS_SHOWN_S`], oldest first (`/api/acas`).
+    acas: VecDeque<crate::records::AcasRaRow>,
 }
+
+/// ACAS RA reports are served for this long after they were seen (an RA is reported for
+/// 18 s after it terminates).
+pub const ACAS_SHOWN_S: f64 = 600.0;
+/// At most this many RA reports are served (the newest).
+pub const ACAS_SHOWN_MAX: usize = 500;
 
 fn point_array(p: &RunwayPoint) -> [f64; 3] {
     [p.x_km, p.y_km, p.z_km]
@@ -274,6 +282,7 @@ impl LivePipeline {
             last_firmware_prediction: None,
             alerts: None,
             alerts_closed_by_reset: Vec::new(),
+            acas: VecDeque::new(),
         }
     }
 
@@ -363,6 +372,10 @@ impl LivePipeline {
     pub fn on_batch(&mut self, batch: &LiveBatch) {
         for update in &batch.aircraft {
             self.aircraft.insert(update.state.address, *update);
+        }
+        self.acas.extend(batch.acas.iter().cloned());
+        while self.acas.len() > ACAS_SHOWN_MAX || self.acas.front().is_some_and(|r| batch.watermark - r.time > ACAS_SHOWN_S) {
+            self.acas.pop_front();
         }
         if batch.epoch != self.epoch {
             self.reset();
@@ -723,6 +736,7 @@ impl LivePipeline {
             stale_after_s: self.config.aircraft_stale_after_s,
             health: crate::live::Health::default(),
             alerts,
+            acas: self.acas.iter().cloned().collect(),
         }
     }
 }

@@ -1,4 +1,5 @@
-//! Storage of the live conflict alerts (issue 15) in the recorder's SQLite database.
+//! Storage of the live conflict alerts and the ACAS resolution advisories seen (issue 15)
+//! in the recorder's SQLite database.
 //!
 //! [`MIGRATION_SQL`] is this module's migration, appended to `store::schema::MIGRATIONS`.
 //! An alert is one row, keyed by its pair and opening tick: the predict loop sends the
@@ -7,7 +8,7 @@
 use crate::alerts::live::AlertRow;
 use rusqlite::{params, Connection};
 
-pub const MIGRATION_DESCRIPTION: &str = "alerts: live conflict advisories (opened, updated, closed, highest level, probability, pair, model) and their scores";
+pub const MIGRATION_DESCRIPTION: &str = "alerts: live conflict advisories (opened, updated, closed, highest level, probability, pair, model) and their scores; acas_ra: ACAS RA reports seen";
 pub const MIGRATION_SQL: &str = r#"
 CREATE TABLE alerts (
     id INTEGER PRIMARY KEY,
@@ -32,7 +33,39 @@ CREATE TABLE alerts (
     UNIQUE (address_a, address_b, opened_time)
 );
 CREATE INDEX alerts_opened_time ON alerts (opened_time);
+
+-- Every ACAS resolution advisory report decoded (ES TC 28/2, DF16 VDS 3,0, DF20/21 BDS 3,0).
+CREATE TABLE acas_ra (
+    id INTEGER PRIMARY KEY,
+    time REAL NOT NULL,             -- frame read, UTC Unix s
+    address INTEGER NOT NULL,       -- the reporting aircraft
+    df INTEGER NOT NULL,            -- downlink format that carried it
+    ara INTEGER NOT NULL,           -- active RAs, 14 bits (MB 9-22)
+    rac INTEGER NOT NULL,           -- RACs received, 4 bits
+    rat INTEGER NOT NULL,           -- RA terminated
+    mte INTEGER NOT NULL,           -- multiple threat encounter
+    tti INTEGER NOT NULL,           -- threat type indicator (0 none, 1 address, 2 position)
+    advisory TEXT NOT NULL CHECK (advisory IN ('none', 'single', 'multiple_threats')),
+    active TEXT NOT NULL,           -- ARA and RAC bits set, by name, comma-separated
+    threat_address INTEGER,         -- TTI 1
+    threat_altitude_ft INTEGER,     -- TTI 2
+    threat_range_nm REAL,
+    threat_bearing_deg REAL
+);
+CREATE INDEX acas_ra_time ON acas_ra (time);
 "#;
+
+/// Inserts ACAS RA rows inside the caller's transaction.
+pub fn insert_acas(conn: &Connection, rows: &[crate::records::AcasRaRow]) -> rusqlite::Result<()> {
+    let mut s = conn.prepare_cached(
+        "INSERT INTO acas_ra (time, address, df, ara, rac, rat, mte, tti, advisory, active, threat_address, threat_altitude_ft, threat_range_nm, threat_bearing_deg)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)",
+    )?;
+    for r in rows {
+        s.execute(params![r.time, r.address, r.df, r.ara, r.rac, r.rat, r.mte, r.tti, r.advisory, r.active, r.threat_address, r.threat_altitude_ft, r.threat_range_nm, r.threat_bearing_deg])?;
+    }
+    Ok(())
+}
 
 /// Upserts rows inside the caller's transaction.
 pub fn upsert(conn: &Connection, rows: &[AlertRow]) -> rusqlite::Result<()> {

@@ -194,6 +194,7 @@ struct Pending {
     predictions: Vec<PredictionRow>,
     scores: Vec<ScoreRow>,
     alerts: Vec<crate::alerts::live::AlertRow>,
+    acas: Vec<crate::records::AcasRaRow>,
 }
 
 impl Pending {
@@ -207,6 +208,7 @@ impl Pending {
             + self.predictions.len()
             + self.scores.len()
             + self.alerts.len()
+            + self.acas.len()
     }
 }
 
@@ -243,6 +245,7 @@ impl Writer {
                     self.pending.scores.extend(s);
                 }
                 StoreCommand::Alerts(rows) => self.pending.alerts.extend(rows),
+                StoreCommand::AcasRa(rows) => self.pending.acas.extend(rows),
                 StoreCommand::Event { time, kind, detail } => {
                     self.pending.events.push((time, kind, detail))
                 }
@@ -372,6 +375,7 @@ impl Writer {
             ("predictions", "t0"),
             ("prediction_scores", "t0"),
             ("alerts", "opened_time"),
+            ("acas_ra", "time"),
         ] {
             match self
                 .conn
@@ -483,6 +487,7 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
     }
     predictions::insert(&tx, &batch.predictions, &batch.scores)?;
     alerts::upsert(&tx, &batch.alerts)?;
+    alerts::insert_acas(&tx, &batch.acas)?;
     tx.commit()
 }
 
