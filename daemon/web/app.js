@@ -536,6 +536,27 @@ function fillAlerts(snap) {
   document.getElementById("count-alerts").textContent = (snap.alerts || []).length;
 }
 
+// The ACAS RA reports of the last 10 minutes, newest first (at most 10 rows).
+function fillAcas(snap) {
+  const body = document.querySelector("#acas tbody");
+  body.replaceChildren();
+  const ras = (snap.acas || []).slice(-10).reverse();
+  for (const r of ras) {
+    const tr = document.createElement("tr");
+    const what = (r.rat ? "terminated " : "") + r.advisory + (r.active ? " (" + r.active + ")" : "") + (r.mte ? ", multiple threats" : "");
+    let threat = "";
+    if (r.threat_address !== null && r.threat_address !== undefined) threat = r.threat_address.toString(16).padStart(6, "0");
+    else if (r.threat_range_nm !== null && r.threat_range_nm !== undefined) threat = r.threat_range_nm + " nm" + (r.threat_bearing_deg !== null ? " at " + r.threat_bearing_deg + "\u00b0" : "") + (r.threat_altitude_ft !== null ? ", " + r.threat_altitude_ft + " ft" : "");
+    const time = new Date(r.time * 1000).toISOString().slice(11, 19) + "Z";
+    for (const v of [time, r.address.toString(16).padStart(6, "0"), what, threat]) {
+      const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
+    }
+    body.appendChild(tr);
+  }
+  document.getElementById("count-acas").textContent = (snap.acas || []).length;
+  document.body.dataset.acasShown = ras.length;
+}
+
 // The map's labels as text, for a screen reader and for the page test: each with its box
 // (x y w h) and font size in CSS px.
 function listLabels(placed) {
@@ -620,6 +641,7 @@ async function refresh() {
     const drawn = draw(snap);
     fillTables(snap, drawn);
     fillAlerts(snap);
+    fillAcas(snap);
     lastOk = Date.now();
     const age = Date.now() / 1000 - snap.now;
     st.textContent = "model " + (snap.model_id || "none") + ", snapshot " + snap.seq + ", " + drawn.aircraftDrawn + " aircraft, " + drawn.predictionsDrawn + " predicted" + (age > 5 ? " (snapshot " + fmtAge(age) + " old)" : "");

@@ -981,7 +981,13 @@ async fn browser_draws_an_alerted_pair_with_its_level_probability_and_time_to_lo
         a.runway_km = Some([last.x_km, last.y_km, last.z_km]);
         snap.aircraft.push(a);
     }
+    // and an ACAS RA the tracker decoded (DF20 BDS 3,0: climb, threat by address)
+    let ra = trajair_core::modes::commb::acas_ra_report(0x30_0000_0000_0000 | (1 << (56 - 9)) | (1 << (56 - 10)) | (1 << (56 - 15)) | (1 << (56 - 30)) | (0xA1B2C4 << (56 - 54))).unwrap();
+    snap.acas.push(crate::records::AcasRaRow::new(now - 3.0, 0xA1B2C3, 20, &ra));
     let server = start(snap).await;
+    let acas = get_json(server.addr, "/api/acas").await;
+    assert_eq!((acas["acas_ra"][0]["advisory"].as_str(), acas["acas_ra"][0]["threat_address"].as_u64()), (Some("single"), Some(0xA1B2C4)));
+    assert_eq!(acas["acas_ra"][0]["active"], "corrective,positive");
     let served = get_json(server.addr, "/api/alerts").await;
     assert_eq!(served["alerts"][0]["level"], alert.alert.level.as_str());
     let png = artifact_dir().join("page-alert.png");
@@ -994,6 +1000,8 @@ async fn browser_draws_an_alerted_pair_with_its_level_probability_and_time_to_lo
     assert!(labels.iter().any(|l| l.text == want), "label {want:?} in {labels:?}");
     assert_eq!(dom_count(&dom, "data-label-overlaps"), 0);
     assert!(dom.contains("a1b2c3 a1b2c4"), "alerts table filled");
+    assert_eq!(dom_count(&dom, "data-acas-shown"), 1);
+    assert!(dom.contains("single (corrective,positive)"), "ACAS table filled");
     let bytes = std::fs::read(&png).expect("screenshot written");
     assert!(bytes.len() > 10_000 && bytes.starts_with(b"\x89PNG"));
 }
