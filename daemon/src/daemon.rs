@@ -298,6 +298,9 @@ async fn predict_task(
                     {
                         return;
                     }
+                    if !out.alerts.is_empty() && store.send(StoreCommand::Alerts(out.alerts)).await.is_err() {
+                        return;
+                    }
                 }
                 if let Some(hub) = &hub {
                     for row in &batch.frames {
@@ -373,6 +376,11 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
     // Where this run is: `eval --db` and `export` read the frame and the model view from it.
     let description = serde_json::to_string(&site.description())?;
     store.sender.send(StoreCommand::Site { since: clock.now_unix(), description }).await.map_err(|_| anyhow::anyhow!("the database writer stopped"))?;
+    if config.alerts.enabled {
+        // The levels this run alerts with: `eval --db` recomputes the alerts with them.
+        let detail = serde_json::to_string(&config.alerts.level_set())?;
+        store.sender.send(StoreCommand::Event { time: clock.now_unix(), kind: "alert_levels".into(), detail }).await.map_err(|_| anyhow::anyhow!("the database writer stopped"))?;
+    }
 
     let source = match (&config.input.device, &config.input.tcp) {
         (Some(path), _) => SourceSpec::Serial {
@@ -597,7 +605,10 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
             },
             ..PredictConfig::default()
         };
-        let pipeline = LivePipeline::new(predict_config, predictor, PredictCounters::register(&registry), site.clone());
+        let mut pipeline = LivePipeline::new(predict_config, predictor, PredictCounters::register(&registry), site.clone());
+        if config.alerts.enabled {
+            pipeline = pipeline.with_alerts(config.alerts.level_set(), &registry).map_err(|e| anyhow::anyhow!("alerts: {e}"))?;
+        }
         let skipped = registry.counter("trajaird_live_batches_skipped_total", "Frame batches the predict loop missed (still recorded).", Some(("predict", "batches_skipped")));
         let frames_queue = registry.gauge_with("trajaird_queue_depth", "Items waiting in each internal queue.", &[("queue", "frames")], None);
         chain.push(tokio::spawn(predict_task(

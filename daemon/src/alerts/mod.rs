@@ -16,11 +16,13 @@
 //!   approach; the three methods ([`Method`]): the model's samples, a constant-velocity
 //!   projection (DAIDALUS-like), and the separation now (Stratux-like).
 //! * [`levels`]: configurable alert levels and the per-pair hysteresis state machine.
+//! * [`live`]: the live loop's alerts: opened, updated, closed and scored per pair.
 //! * [`scoring`]: loss episodes from the true 1 Hz separations, detections, warning times
 //!   and false alerts.
 pub mod assessment;
 pub mod geometry;
 pub mod levels;
+pub mod live;
 pub mod scoring;
 
 pub use assessment::{Method, PairAssessment};
@@ -33,6 +35,7 @@ pub const M_PER_FT: f64 = 0.3048;
 /// A protected volume around each aircraft: a loss is horizontal separation below
 /// `horizontal_m` and vertical separation below `vertical_m`, both at once.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Volume {
     pub horizontal_m: f64,
     pub vertical_m: f64,

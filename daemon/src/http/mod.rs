@@ -8,8 +8,9 @@
 //! - `/api/site` (the site: field, runways and their pattern sides, the frame), `/api/snapshot`
 //!   (everything else the page draws), `/api/predictions` (latest best-of-N per
 //!   aircraft, lat/lon/alt and runway frame), `/api/aircraft` (live aircraft with their 1 Hz
-//!   tracks), `/api/accuracy` (live ADE/FDE per hour and day), `/api/stream` (server-sent
-//!   events: one `snapshot` event per published snapshot).
+//!   tracks), `/api/accuracy` (live ADE/FDE per hour and day), `/api/alerts` (the conflict
+//!   alerts up now), `/api/acas` (ACAS RA reports of the last 10 minutes), `/api/stream` (server-sent events: one `snapshot` event and one
+//!   `alerts` event per published snapshot).
 //! - `/metrics`: Prometheus text exposition format 0.0.4 ([`metrics`]).
 //! - `/healthz`: 200 while the pipeline publishes and the box is healthy; 503 with the
 //!   reason once its snapshot is older than [`HEALTHY_SNAPSHOT_AGE_S`], while the store is
@@ -215,6 +216,8 @@ pub fn router(state: AppState, hosts: HostPolicy) -> Router {
         .route("/api/predictions", get(api_predictions))
         .route("/api/aircraft", get(api_aircraft))
         .route("/api/accuracy", get(api_accuracy))
+        .route("/api/alerts", get(api_alerts))
+        .route("/api/acas", get(api_acas))
         .route("/api/stream", get(api_stream))
         .route("/metrics", get(metrics_text))
         .route("/healthz", get(healthz))
@@ -314,16 +317,58 @@ async fn api_accuracy(State(s): State<AppState>) -> Response {
     )
 }
 
+/// A stream of event pairs sent one event after the other, in order.
+struct EventPairs<S> {
+    inner: std::pin::Pin<Box<S>>,
+    next: Option<Event>,
+}
+
+impl<S: Stream<Item = (Event, Event)>> Stream for EventPairs<S> {
+    type Item = Result<Event, Infallible>;
+
+    fn poll_next(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>) -> std::task::Poll<Option<Self::Item>> {
+        if let Some(e) = self.next.take() {
+            return std::task::Poll::Ready(Some(Ok(e)));
+        }
+        match self.inner.as_mut().poll_next(cx) {
+            std::task::Poll::Ready(Some((first, second))) => {
+                self.next = Some(second);
+                std::task::Poll::Ready(Some(Ok(first)))
+            }
+            std::task::Poll::Ready(None) => std::task::Poll::Ready(None),
+            std::task::Poll::Pending => std::task::Poll::Pending,
+        }
+    }
+}
+
+/// The alerts body: `/api/alerts` and the SSE `alerts` event.
+fn alerts_json(snap: &Snapshot) -> serde_json::Value {
+    serde_json::json!({ "now": snap.now, "model_id": snap.model_id, "alerts": snap.alerts })
+}
+
+async fn api_alerts(State(s): State<AppState>) -> Response {
+    let snap = s.snapshot();
+    with_type(Json(alerts_json(&snap)), "application/json")
+}
+
+async fn api_acas(State(s): State<AppState>) -> Response {
+    let snap = s.snapshot();
+    with_type(Json(serde_json::json!({ "now": snap.now, "acas_ra": snap.acas })), "application/json")
+}
+
 async fn api_stream(State(s): State<AppState>) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {
     s.counters.requests.inc();
     // WatchStream yields the current snapshot first, then each newer one; a slow client
-    // simply skips intermediate snapshots (watch keeps only the latest).
-    let stream = WatchStream::new(s.live.clone()).map(|snap| {
-        let event = Event::default().event("snapshot").id(snap.seq.to_string());
-        Ok(event.json_data(&*snap).unwrap_or_else(|e| {
-            Event::default().event("error").data(format!("snapshot serialisation failed: {e}"))
-        }))
+    // simply skips intermediate snapshots (watch keeps only the latest). Each snapshot is
+    // sent as a `snapshot` event, then an `alerts` event, both with its sequence number.
+    let failed = |e: axum::Error| Event::default().event("error").data(format!("serialisation failed: {e}"));
+    let pairs = WatchStream::new(s.live.clone()).map(move |snap| {
+        let id = snap.seq.to_string();
+        let snapshot = Event::default().event("snapshot").id(id.clone()).json_data(&*snap).unwrap_or_else(failed);
+        let alerts = Event::default().event("alerts").id(id).json_data(alerts_json(&snap)).unwrap_or_else(failed);
+        (snapshot, alerts)
     });
+    let stream = EventPairs { inner: Box::pin(pairs), next: None };
     Sse::new(stream).keep_alive(KeepAlive::default())
 }
 

@@ -19,6 +19,7 @@
 //! `budget_bytes` the oldest chunks are deleted (counted and logged; recording goes on).
 //! Both run in the writer's idle time, one bounded transaction per step, only while no
 //! command is waiting, so a live commit waits at most one step.
+pub mod alerts;
 pub mod chunks;
 pub mod predictions;
 pub mod query;
@@ -248,6 +249,8 @@ struct Pending {
     sites: Vec<(f64, String)>,
     predictions: Vec<PredictionRow>,
     scores: Vec<ScoreRow>,
+    alerts: Vec<crate::alerts::live::AlertRow>,
+    acas: Vec<crate::records::AcasRaRow>,
 }
 
 impl Pending {
@@ -260,6 +263,8 @@ impl Pending {
             + self.sites.len()
             + self.predictions.len()
             + self.scores.len()
+            + self.alerts.len()
+            + self.acas.len()
     }
 }
 
@@ -332,6 +337,8 @@ impl Writer {
                     self.pending.predictions.extend(p);
                     self.pending.scores.extend(s);
                 }
+                StoreCommand::Alerts(rows) => self.pending.alerts.extend(rows),
+                StoreCommand::AcasRa(rows) => self.pending.acas.extend(rows),
                 StoreCommand::Event { time, kind, detail } => {
                     self.pending.events.push((time, kind, detail))
                 }
@@ -560,6 +567,8 @@ impl Writer {
             ("prediction_scores", "t0"),
             // A chunk goes once its newest frame is past the retention.
             ("frame_chunks", "t_end"),
+            ("alerts", "opened_time"),
+            ("acas_ra", "time"),
         ] {
             match self
                 .conn
@@ -670,6 +679,8 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
         }
     }
     predictions::insert(&tx, &batch.predictions, &batch.scores)?;
+    alerts::upsert(&tx, &batch.alerts)?;
+    alerts::insert_acas(&tx, &batch.acas)?;
     tx.commit()
 }
 
