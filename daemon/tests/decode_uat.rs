@@ -81,5 +81,9 @@ fn reference_decodes_field_by_field() {
     assert_eq!(long["alt_geom"], 37050, "secondary altitude, geometric");
     let summary = &lines[2]["summary"];
     assert_eq!(summary["uat_downlinks"], 2);
-    assert_eq!(summary["positions"], 2);
+    // Legacy uat2text lines carry no time: each is stamped when read, so whether the second
+    // position of the same aircraft passes readsb's speed check depends on the gap between
+    // the two reads. The first always counts; the second may.
+    let positions = summary["positions"].as_u64();
+    assert!(matches!(positions, Some(1 | 2)), "{summary}");
 }

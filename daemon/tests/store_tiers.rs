@@ -408,7 +408,12 @@ fn accelerated_soak_30_days_within_the_budget() {
 #[test]
 #[ignore = "needs TRAJAIRD_MEASURE_DB"]
 fn measure_bytes_per_frame_rows_and_chunks() {
-    let source = PathBuf::from(std::env::var("TRAJAIRD_MEASURE_DB").expect("TRAJAIRD_MEASURE_DB"));
+    // A measurement on a database the caller names, not a check of CI's: CI leaves it out
+    // (.config/nextest.toml); without the variable it says so and measures nothing.
+    let Ok(source) = std::env::var("TRAJAIRD_MEASURE_DB").map(PathBuf::from) else {
+        eprintln!("measure: TRAJAIRD_MEASURE_DB is not set: nothing measured");
+        return;
+    };
     let dir = scratch("measure");
     let db = dir.join("m.sqlite");
     {
