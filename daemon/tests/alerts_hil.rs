@@ -82,20 +82,29 @@ struct StoredAlert {
     model: String,
 }
 
-#[test]
-fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
-    let dir = scratch("alerts-hil");
+/// The constructed near-miss scene written to `dir` and synthesised to the Beast capture
+/// `name` there (`trajaird synth --seed 3` plus `extra`).
+fn synth_near_miss(dir: &std::path::Path, name: &str, extra: &[&str]) -> std::path::PathBuf {
     let scene = dir.join("near-miss.txt");
     write_scene(&scene);
-    let capture = dir.join("near-miss.beast");
+    let capture = dir.join(name);
     let out = std::process::Command::new(BIN)
-        .args(["synth", "--format", "beast", "--seed", "3", "--scene"])
+        .args(["synth", "--format", "beast", "--seed", "3"])
+        .args(extra)
+        .arg("--scene")
         .arg(&scene)
         .arg("--out")
         .arg(&capture)
         .output()
         .unwrap();
     assert!(out.status.success(), "synth: {}", String::from_utf8_lossy(&out.stderr));
+    capture
+}
+
+#[test]
+fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
+    let dir = scratch("alerts-hil");
+    let capture = synth_near_miss(&dir, "near-miss.beast", &[]);
 
     let cable = Cable::new(&dir);
     let speed = test_speed(10);
@@ -232,17 +241,7 @@ fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
 #[test]
 fn acas_ras_are_decoded_live_stored_counted_and_served() {
     let dir = scratch("acas-hil");
-    let scene = dir.join("near-miss.txt");
-    write_scene(&scene);
-    let capture = dir.join("acas.beast");
-    let out = std::process::Command::new(BIN)
-        .args(["synth", "--format", "beast", "--seed", "3", "--acas-ra", "10485761@30", "--scene"])
-        .arg(&scene)
-        .arg("--out")
-        .arg(&capture)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "synth: {}", String::from_utf8_lossy(&out.stderr));
+    let capture = synth_near_miss(&dir, "acas.beast", &["--acas-ra", "10485761@30"]);
     let cable = Cable::new(&dir);
     let speed = test_speed(10);
     let clock = format!("{}@{speed}", jiff::Timestamp::now());
