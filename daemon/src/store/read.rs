@@ -171,13 +171,19 @@ impl Reader {
         if version < 3 {
             return Ok(Vec::new());
         }
-        let mut st = self.q(self.conn.prepare("SELECT since, description FROM sites ORDER BY id"))?;
+        self.timed_json("SELECT since, description FROM sites ORDER BY id", |path, message| ReadError::Site { path, message })
+    }
+
+    /// Rows of (time, JSON text) from `sql`, the JSON parsed; a text that does not parse is
+    /// the error `bad` makes of the path and serde's message.
+    fn timed_json<T: serde::de::DeserializeOwned>(&self, sql: &str, bad: impl Fn(String, String) -> ReadError) -> Result<Vec<(f64, T)>, ReadError> {
+        let mut st = self.q(self.conn.prepare(sql))?;
         let rows = self.q(st.query_map([], |r| Ok((r.get::<_, f64>(0)?, r.get::<_, String>(1)?))))?;
         let mut out = Vec::new();
         for row in rows {
-            let (since, text) = self.q(row)?;
-            let d = serde_json::from_str(&text).map_err(|e| ReadError::Site { path: self.path.clone(), message: e.to_string() })?;
-            out.push((since, d));
+            let (time, text) = self.q(row)?;
+            let value = serde_json::from_str(&text).map_err(|e| bad(self.path.clone(), e.to_string()))?;
+            out.push((time, value));
         }
         Ok(out)
     }
@@ -193,15 +199,7 @@ impl Reader {
     /// The alert levels the daemon ran with (`alert_levels` events, JSON of
     /// `alerts::LevelSet`), oldest first: (time, levels).
     pub fn alert_levels(&self) -> Result<Vec<(f64, crate::alerts::LevelSet)>, ReadError> {
-        let mut st = self.q(self.conn.prepare("SELECT time, detail FROM events WHERE kind = 'alert_levels' ORDER BY id"))?;
-        let rows = self.q(st.query_map([], |r| Ok((r.get::<_, f64>(0)?, r.get::<_, String>(1)?))))?;
-        let mut out = Vec::new();
-        for row in rows {
-            let (time, text) = self.q(row)?;
-            let levels = serde_json::from_str(&text).map_err(|e| ReadError::AlertLevels { path: self.path.clone(), message: e.to_string() })?;
-            out.push((time, levels));
-        }
-        Ok(out)
+        self.timed_json("SELECT time, detail FROM events WHERE kind = 'alert_levels' ORDER BY id", |path, message| ReadError::AlertLevels { path, message })
     }
 
     /// Every stored alert, in opening order; None when the database has no `alerts` table
