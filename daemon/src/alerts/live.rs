@@ -67,6 +67,32 @@ pub fn assess_scene(volumes: &[Volume], agents: &[(u32, [f64; 3])], predictions:
     (pairs, discarded)
 }
 
+/// One scene's aircraft with their last two observed points: (address, 1 s before, last).
+pub type SceneEnds = Vec<(u32, [f64; 3], [f64; 3])>;
+
+/// The pairs whose aircraft were predicted in different scenes of one tick (more aircraft
+/// than a scene holds): no joint samples exist for them, so each is assessed with the
+/// constant-velocity projection (`cv_cpa`: one future, probability 0 or 1) from the last
+/// two observed points. `scenes[c]` lists scene c's aircraft as (address, the point 1 s
+/// before the last, the last). Returns the pairs and the number not assessed.
+pub fn assess_across_scenes(volumes: &[Volume], scenes: &[SceneEnds]) -> (Vec<PairTick>, usize) {
+    let (mut pairs, mut discarded) = (Vec::new(), 0);
+    for (c, scene) in scenes.iter().enumerate() {
+        for other in &scenes[c + 1..] {
+            for &(a, a_prev, a_now) in scene {
+                for &(b, b_prev, b_now) in other {
+                    let by_volume: Result<Vec<PairAssessment>, AlertError> = volumes.iter().map(|v| PairAssessment::constant_velocity(a_prev, a_now, b_prev, b_now, *v)).collect();
+                    match by_volume {
+                        Ok(by_volume) => pairs.push(PairTick { pair: pair_key(a, b), by_volume }),
+                        Err(_) => discarded += 1,
+                    }
+                }
+            }
+        }
+    }
+    (pairs, discarded)
+}
+
 /// One alert as stored and served: the `alerts` table's row (upserted on
 /// `(address_a, address_b, opened_time)`).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -395,6 +421,24 @@ mod tests {
         let ev = alerts.tick(120, &[], "m", truth);
         assert_eq!(ev.scored, vec![("caution".to_string(), false)]);
         assert_eq!((ev.rows[0].lost, ev.rows[0].loss_time, ev.rows[0].seen_s), (Some(false), None, Some(121)));
+    }
+
+    /// Across scenes only constant velocity is known: a pair in two scenes closing head-on
+    /// at 100 m/s from 2 km loses well-clear in 16 s (probability 1); one flying apart, never.
+    #[test]
+    fn pairs_across_scenes_are_assessed_at_constant_velocity_and_pairs_within_are_not() {
+        let volumes = LevelSet::default().volumes();
+        let scenes = vec![
+            vec![(1, [-0.05, 0.0, 0.6], [0.0, 0.0, 0.6]), (2, [0.0, 5.0, 0.6], [0.0, 5.0, 0.6])],
+            vec![(3, [2.05, 0.0, 0.6], [2.0, 0.0, 0.6])],
+        ];
+        let (pairs, discarded) = assess_across_scenes(&volumes, &scenes);
+        assert_eq!(discarded, 0);
+        let keys: Vec<PairKey> = pairs.iter().map(|p| p.pair).collect();
+        assert_eq!(keys, vec![(1, 3), (2, 3)], "1-2 share a scene: the model's samples assess them");
+        assert_eq!(pairs[0].by_volume[0].probability(), 1.0);
+        assert_eq!(pairs[0].by_volume[0].median_time_to_loss_s(), Some(16));
+        assert_eq!(pairs[1].by_volume[0].probability(), 0.0);
     }
 
     #[test]

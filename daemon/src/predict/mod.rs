@@ -541,6 +541,18 @@ impl LivePipeline {
         pairs.extend(assessed);
     }
 
+    /// The pairs split across this tick's scenes, at constant velocity (see
+    /// [`crate::alerts::live::assess_across_scenes`]); the scenes are the windows'
+    /// [`MAX_AGENTS`]-chunks in address order.
+    fn assess_across_scenes(&self, windows: &[(u32, [RunwayPoint; OBS_LEN])], pairs: &mut Vec<PairTick>) {
+        let Some((alerts, counters)) = self.alerts.as_ref() else { return };
+        let scenes: Vec<crate::alerts::live::SceneEnds> =
+            windows.chunks(MAX_AGENTS).map(|c| c.iter().map(|(a, w)| (*a, point_array(&w[OBS_LEN - 2]), point_array(&w[OBS_LEN - 1]))).collect()).collect();
+        let (across, discarded) = crate::alerts::live::assess_across_scenes(alerts.volumes(), &scenes);
+        counters.discarded.add(discarded as u64);
+        pairs.extend(across);
+    }
+
     fn predict_scenes(&mut self, end: i64, now: f64, out: &mut TickOutput, pairs: &mut Vec<PairTick>) {
         if !self.host_predicts(now) {
             return;
@@ -553,6 +565,9 @@ impl LivePipeline {
         windows.sort_unstable_by_key(|(a, _)| *a);
         let wind = self.wind_state(now);
         let samples = self.config.samples;
+        if windows.len() > MAX_AGENTS {
+            self.assess_across_scenes(&windows, pairs);
+        }
         for (chunk_index, chunk) in windows.chunks(MAX_AGENTS).enumerate() {
             let agents: Vec<SceneAgent> = chunk
                 .iter()

@@ -320,3 +320,34 @@ fn host_prediction_falls_back_when_the_firmware_sends_none() {
     });
     assert!(n > 40, "always: the host predicts every second with history ({n})");
 }
+
+/// Nine aircraft make two scenes (8 + 1, address order). A pair within the first scene is
+/// assessed from its samples, and the converging pair split across the scenes at constant
+/// velocity; both raise alerts, which the snapshot serves.
+#[test]
+fn alerts_cover_pairs_within_and_across_scenes() {
+    let registry = crate::telemetry::Registry::new();
+    let mut p = LivePipeline::new(PredictConfig { seed: 1234, ..PredictConfig::default() }, Box::new(ConstantVelocity), PredictCounters::register(&registry), crate::site::Site::kbtp())
+        .with_alerts(crate::alerts::LevelSet::default(), &registry)
+        .unwrap();
+    let mut rows = Vec::new();
+    for s in T_START..T_START + 14 {
+        let t = (s - T_START) as f64;
+        // 0xA00001 and 0xA00009 (scenes 1 and 2) head-on along y = 0, closing at 100 m/s
+        p.on_track_point(0xA00001, s, RunwayPoint { x_km: -1.5 + 0.05 * t, y_km: 0.0, z_km: 0.6 });
+        p.on_track_point(0xA00009, s, RunwayPoint { x_km: 1.5 - 0.05 * t, y_km: 0.0, z_km: 0.6 });
+        // 0xA00002 and 0xA00003 (both scene 1) head-on along y = 2 km
+        p.on_track_point(0xA00002, s, RunwayPoint { x_km: -1.5 + 0.05 * t, y_km: 2.0, z_km: 0.6 });
+        p.on_track_point(0xA00003, s, RunwayPoint { x_km: 1.5 - 0.05 * t, y_km: 2.0, z_km: 0.6 });
+        // the rest of scene 1 parked 1 km apart to the south, 300 m higher
+        for k in 4..=8u32 {
+            p.on_track_point(0xA00000 + k, s, RunwayPoint { x_km: -3.0 + f64::from(k), y_km: -3.0, z_km: 0.9 });
+        }
+        rows.extend(p.tick(s as f64 + 1.05).alerts);
+    }
+    let snap = p.snapshot(T_START as f64 + 14.05, Instant::now());
+    let pairs: Vec<(&str, &str)> = snap.alerts.iter().map(|a| (a.hex_a.as_str(), a.hex_b.as_str())).collect();
+    assert_eq!(pairs, vec![("a00001", "a00009"), ("a00002", "a00003")], "{:?}", snap.alerts);
+    assert!(rows.iter().all(|r| r.model_id == "constant-velocity"));
+    assert!(registry.value("trajaird_alerts_opened_total", &[("level", "advisory")]).is_some_and(|v| v >= 2.0));
+}

@@ -389,6 +389,9 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
     let stored_alerts = reader.alerts()?;
     let alert_levels = reader.alert_levels()?;
     let mut scene_pairs: ScenePairs = BTreeMap::new();
+    // per (epoch, t0): each scene's aircraft with their last two points, for the pairs
+    // split across scenes (assessed at constant velocity, as the live loop does)
+    let mut tick_scenes: BTreeMap<(usize, i64), Vec<crate::alerts::live::SceneEnds>> = BTreeMap::new();
     for (i, scene) in scenes.iter().enumerate() {
         if i % 1000 == 999 {
             tracing::info!("{}/{} scenes", i + 1, scenes.len());
@@ -416,6 +419,8 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
             let last: Vec<(u32, [f64; 3])> = scene.rows.iter().zip(&obs).map(|(r, o)| (r.address, o[OBS_LEN - 1])).collect();
             let (pairs, _) = crate::alerts::live::assess_scene(&volumes, &last, &predictions);
             scene_pairs.entry(epoch_index).or_default().entry(scene.t0).or_default().extend(pairs);
+            let ends = scene.rows.iter().zip(&obs).map(|(r, o)| (r.address, o[OBS_LEN - 2], o[OBS_LEN - 1])).collect();
+            tick_scenes.entry((epoch_index, scene.t0)).or_default().push(ends);
         }
         for (a, row) in scene.rows.iter().enumerate() {
             let per_sample: Vec<[[f64; 3]; PRED_POINTS]> = predictions.iter().map(|s| s[a]).collect();
@@ -451,6 +456,13 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         }
     }
     agreement.scores_only_live = live_scores.keys().filter(|k| !offline_scored.contains(k)).count();
+    for ((e, t0), scenes) in &tick_scenes {
+        if scenes.len() > 1 {
+            let volumes = levels_at(&alert_levels, epochs.get(*e).map_or(f64::NEG_INFINITY, |x| x.start)).volumes();
+            let (across, _) = crate::alerts::live::assess_across_scenes(&volumes, scenes);
+            scene_pairs.entry(*e).or_default().entry(*t0).or_default().extend(across);
+        }
+    }
     let alerts = match &stored_alerts {
         Some(stored) => Some(recompute_alerts(&epochs, &scene_pairs, &alert_levels, model_id, stored)?),
         None => None,
