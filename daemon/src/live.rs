@@ -232,6 +232,8 @@ pub struct Snapshot {
     pub alerts: Vec<ActiveAlert>,
     /// ACAS RA reports of the last 10 minutes, oldest first (`/api/acas`).
     pub acas: Vec<crate::records::AcasRaRow>,
+    /// The scored alerts per hour and day (`/api/alerts`).
+    pub alert_scores: crate::alerts::live::ScoreReport,
 }
 
 /// An alert up now: the stored row with the pair's addresses as readsb writes them.
@@ -260,6 +262,7 @@ impl Snapshot {
             health: Health::default(),
             alerts: Vec::new(),
             acas: Vec::new(),
+            alert_scores: Default::default(),
         }
     }
 }

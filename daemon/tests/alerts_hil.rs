@@ -157,6 +157,16 @@ fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
         std::thread::sleep(Duration::from_millis(200));
     }
     assert!(metric(http, "trajaird_alerts_opened_total") >= 1.0);
+    // The scores per hour and day, as served (the snapshot after the scoring tick).
+    let counted = || metric(http, "trajaird_alerts_hits_total") + metric(http, "trajaird_alerts_false_total");
+    let before = counted();
+    std::thread::sleep(Duration::from_millis(1500));
+    let scores = get_json(http, "/api/alerts").expect("/api/alerts")["scores"].clone();
+    let after = counted();
+    let sum = |period: &str, key: &str| -> u64 { scores[period].as_array().unwrap().iter().map(|b| b[key].as_u64().unwrap()).sum() };
+    assert!(sum("hourly", "lost") >= 1 && sum("daily", "lost") == sum("hourly", "lost"), "{scores}");
+    let scored = sum("daily", "scored") as f64;
+    assert!(before <= scored && scored <= after, "{before} <= {scored} <= {after}: {scores}");
     assert_eq!(metric(http, "trajaird_alerts_discarded_total"), 0.0);
     assert!(daemon.stop().success());
 

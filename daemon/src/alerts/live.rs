@@ -127,6 +127,53 @@ pub struct AlertRow {
     pub seen_s: Option<u32>,
 }
 
+/// Scored alerts of one level opened in one UTC hour or day.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ScoreBucket {
+    /// Start of the hour or day, UTC Unix s.
+    pub start: i64,
+    /// The alerts' highest level.
+    pub level: String,
+    pub scored: u64,
+    /// Followed by a loss of the first level's volume within 120 s (hits); the rest are
+    /// false alerts.
+    pub lost: u64,
+}
+
+/// The scored alerts per UTC hour (last 48) and day (last 14), by opening time and
+/// highest level.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ScoreReport {
+    pub hourly: Vec<ScoreBucket>,
+    pub daily: Vec<ScoreBucket>,
+}
+
+/// Running counts behind [`ScoreReport`].
+#[derive(Clone, Debug, Default)]
+pub struct ScoreSummary {
+    hourly: BTreeMap<(i64, String), (u64, u64)>,
+    daily: BTreeMap<(i64, String), (u64, u64)>,
+}
+
+impl ScoreSummary {
+    pub fn add(&mut self, opened_s: i64, level: &str, lost: bool) {
+        for (map, period, keep) in [(&mut self.hourly, 3600, 48), (&mut self.daily, 86_400, 14)] {
+            let e = map.entry((opened_s.div_euclid(period) * period, level.to_string())).or_default();
+            e.0 += 1;
+            e.1 += u64::from(lost);
+            while map.keys().map(|k| k.0).collect::<std::collections::BTreeSet<_>>().len() > keep {
+                let Some(first) = map.keys().next().map(|k| k.0) else { break };
+                map.retain(|k, _| k.0 != first);
+            }
+        }
+    }
+
+    pub fn report(&self) -> ScoreReport {
+        let buckets = |m: &BTreeMap<(i64, String), (u64, u64)>| m.iter().map(|((start, level), (scored, lost))| ScoreBucket { start: *start, level: level.clone(), scored: *scored, lost: *lost }).collect();
+        ScoreReport { hourly: buckets(&self.hourly), daily: buckets(&self.daily) }
+    }
+}
+
 /// What one tick did, for the counters.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TickEvents {
@@ -134,8 +181,8 @@ pub struct TickEvents {
     pub rows: Vec<AlertRow>,
     /// Level names raised at this tick (one entry per pair and level raised).
     pub raised: Vec<String>,
-    /// Alerts scored at this tick: (highest level, lost).
-    pub scored: Vec<(String, bool)>,
+    /// Alerts scored at this tick: (highest level, lost, opening second).
+    pub scored: Vec<(String, bool, i64)>,
     /// Assessments that could not be used (a level whose volume was not assessed): counted,
     /// never a panic.
     pub discarded: usize,
@@ -327,7 +374,7 @@ impl LiveAlerts {
             row.seen_s = Some(seen);
             let row = row.clone();
             self.closed_unscored.remove(&(key, opened));
-            ev.scored.push((row.highest_level.clone(), loss.is_some()));
+            ev.scored.push((row.highest_level.clone(), loss.is_some(), opened));
             let same = |r: &AlertRow| (r.address_a, r.address_b, r.opened_time as i64) == (key.0, key.1, opened);
             match ev.rows.iter_mut().find(|r| same(r)) {
                 Some(r) => *r = row,
@@ -388,7 +435,7 @@ mod tests {
                     assert_eq!((r.closed_time, r.highest_level.as_str(), r.scored), (Some(121.0), "warning", false));
                 }
                 225 => {
-                    assert_eq!(ev.scored, vec![("warning".to_string(), true)]);
+                    assert_eq!(ev.scored, vec![("warning".to_string(), true, 105)]);
                     let r = &ev.rows[0];
                     assert_eq!((r.scored, r.lost, r.loss_time, r.seen_s), (true, Some(true), Some(150.0), Some(121)));
                     assert_eq!(r.closed_time, Some(121.0), "the scored row keeps the close");
@@ -419,7 +466,7 @@ mod tests {
             assert!(alerts.tick(t, &[], "m", truth).rows.is_empty());
         }
         let ev = alerts.tick(120, &[], "m", truth);
-        assert_eq!(ev.scored, vec![("caution".to_string(), false)]);
+        assert_eq!(ev.scored, vec![("caution".to_string(), false, 0)]);
         assert_eq!((ev.rows[0].lost, ev.rows[0].loss_time, ev.rows[0].seen_s), (Some(false), None, Some(121)));
     }
 
@@ -439,6 +486,26 @@ mod tests {
         assert_eq!(pairs[0].by_volume[0].probability(), 1.0);
         assert_eq!(pairs[0].by_volume[0].median_time_to_loss_s(), Some(16));
         assert_eq!(pairs[1].by_volume[0].probability(), 0.0);
+    }
+
+    #[test]
+    fn scores_are_summed_per_utc_hour_and_day_by_level() {
+        let mut s = ScoreSummary::default();
+        let day = 1_765_756_800; // 2025-12-15 00:00 UTC
+        s.add(day + 10, "advisory", true);
+        s.add(day + 3599, "advisory", false);
+        s.add(day + 3600, "advisory", false);
+        s.add(day + 3600, "warning", true);
+        let r = s.report();
+        assert_eq!(r.hourly[0], ScoreBucket { start: day, level: "advisory".into(), scored: 2, lost: 1 });
+        assert_eq!(r.hourly.len(), 3);
+        assert_eq!(r.daily, vec![ScoreBucket { start: day, level: "advisory".into(), scored: 3, lost: 1 }, ScoreBucket { start: day, level: "warning".into(), scored: 1, lost: 1 }]);
+        for h in 0..60 {
+            s.add(day + 7200 + h * 3600, "caution", false);
+        }
+        let hours: std::collections::BTreeSet<i64> = s.report().hourly.iter().map(|b| b.start).collect();
+        assert_eq!(hours.len(), 48, "the last 48 hours kept");
+        assert_eq!(hours.first(), Some(&(day + 7200 + 12 * 3600)));
     }
 
     #[test]

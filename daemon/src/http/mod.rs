@@ -343,7 +343,7 @@ impl<S: Stream<Item = (Event, Event)>> Stream for EventPairs<S> {
 
 /// The alerts body: `/api/alerts` and the SSE `alerts` event.
 fn alerts_json(snap: &Snapshot) -> serde_json::Value {
-    serde_json::json!({ "now": snap.now, "model_id": snap.model_id, "alerts": snap.alerts })
+    serde_json::json!({ "now": snap.now, "model_id": snap.model_id, "alerts": snap.alerts, "scores": snap.alert_scores })
 }
 
 async fn api_alerts(State(s): State<AppState>) -> Response {

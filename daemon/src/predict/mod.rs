@@ -241,6 +241,8 @@ pub struct LivePipeline {
     alerts: Option<(LiveAlerts, AlertCounters)>,
     /// Alert rows closed by a new epoch, sent with the next tick's output.
     alerts_closed_by_reset: Vec<AlertRow>,
+    /// The scored alerts per hour and day.
+    alert_scores: crate::alerts::live::ScoreSummary,
     /// The ACAS RA reports seen in the last [`ACAS_SHOWN_S`], oldest first (`/api/acas`).
     acas: VecDeque<crate::records::AcasRaRow>,
 }
@@ -283,6 +285,7 @@ impl LivePipeline {
             alerts: None,
             alerts_closed_by_reset: Vec::new(),
             acas: VecDeque::new(),
+            alert_scores: Default::default(),
         }
     }
 
@@ -516,10 +519,11 @@ impl LivePipeline {
                 c.inc();
             }
         }
-        for (level, lost) in &ev.scored {
+        for (level, lost, opened) in &ev.scored {
             if let Some(c) = if *lost { counters.hits.get(level) } else { counters.false_alerts.get(level) } {
                 c.inc();
             }
+            self.alert_scores.add(*opened, level, *lost);
         }
         counters.discarded.add(ev.discarded as u64);
         for (level, gauge) in &counters.active {
@@ -752,6 +756,7 @@ impl LivePipeline {
             health: crate::live::Health::default(),
             alerts,
             acas: self.acas.iter().cloned().collect(),
+            alert_scores: self.alert_scores.report(),
         }
     }
 }
