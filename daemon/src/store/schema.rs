@@ -124,7 +124,12 @@ CREATE TABLE sites (
 "#,
 },
 Migration {
-    // Issue 15's live alerts live with their writer code in `store::alerts`.
+    // Issue 13's compacted tier lives with its code in `store::chunks`.
+    description: super::chunks::MIGRATION_DESCRIPTION,
+    sql: super::chunks::MIGRATION_SQL,
+},
+Migration {
+    // Issue 15's live alerts and ACAS RAs live with their writer code in `store::alerts`.
     description: super::alerts::MIGRATION_DESCRIPTION,
     sql: super::alerts::MIGRATION_SQL,
 }];
