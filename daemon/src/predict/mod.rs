@@ -241,6 +241,8 @@ pub struct LivePipeline {
     alerts: Option<(LiveAlerts, AlertCounters)>,
     /// Alert rows closed by a new epoch, sent with the next tick's output.
     alerts_closed_by_reset: Vec<AlertRow>,
+    /// The scored alerts per hour and day.
+    alert_scores: crate::alerts::live::ScoreSummary,
     /// The ACAS RA reports seen in the last [`ACAS_SHOWN_S`], oldest first (`/api/acas`).
     acas: VecDeque<crate::records::AcasRaRow>,
 }
@@ -283,6 +285,7 @@ impl LivePipeline {
             alerts: None,
             alerts_closed_by_reset: Vec::new(),
             acas: VecDeque::new(),
+            alert_scores: Default::default(),
         }
     }
 
@@ -516,10 +519,11 @@ impl LivePipeline {
                 c.inc();
             }
         }
-        for (level, lost) in &ev.scored {
+        for (level, lost, opened) in &ev.scored {
             if let Some(c) = if *lost { counters.hits.get(level) } else { counters.false_alerts.get(level) } {
                 c.inc();
             }
+            self.alert_scores.add(*opened, level, *lost);
         }
         counters.discarded.add(ev.discarded as u64);
         for (level, gauge) in &counters.active {
@@ -541,6 +545,18 @@ impl LivePipeline {
         pairs.extend(assessed);
     }
 
+    /// The pairs split across this tick's scenes, at constant velocity (see
+    /// [`crate::alerts::live::assess_across_scenes`]); the scenes are the windows'
+    /// [`MAX_AGENTS`]-chunks in address order.
+    fn assess_across_scenes(&self, windows: &[(u32, [RunwayPoint; OBS_LEN])], pairs: &mut Vec<PairTick>) {
+        let Some((alerts, counters)) = self.alerts.as_ref() else { return };
+        let scenes: Vec<crate::alerts::live::SceneEnds> =
+            windows.chunks(MAX_AGENTS).map(|c| c.iter().map(|(a, w)| (*a, point_array(&w[OBS_LEN - 2]), point_array(&w[OBS_LEN - 1]))).collect()).collect();
+        let (across, discarded) = crate::alerts::live::assess_across_scenes(alerts.volumes(), &scenes);
+        counters.discarded.add(discarded as u64);
+        pairs.extend(across);
+    }
+
     fn predict_scenes(&mut self, end: i64, now: f64, out: &mut TickOutput, pairs: &mut Vec<PairTick>) {
         if !self.host_predicts(now) {
             return;
@@ -553,6 +569,9 @@ impl LivePipeline {
         windows.sort_unstable_by_key(|(a, _)| *a);
         let wind = self.wind_state(now);
         let samples = self.config.samples;
+        if windows.len() > MAX_AGENTS {
+            self.assess_across_scenes(&windows, pairs);
+        }
         for (chunk_index, chunk) in windows.chunks(MAX_AGENTS).enumerate() {
             let agents: Vec<SceneAgent> = chunk
                 .iter()
@@ -737,6 +756,7 @@ impl LivePipeline {
             health: crate::live::Health::default(),
             alerts,
             acas: self.acas.iter().cloned().collect(),
+            alert_scores: self.alert_scores.report(),
         }
     }
 }
