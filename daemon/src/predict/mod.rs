@@ -21,6 +21,7 @@
 //! that runs it on the ingest broadcast is in `daemon`.
 pub mod accuracy;
 pub mod model;
+pub mod scenes;
 
 use crate::live::{
     AircraftPrediction, AircraftState, AircraftTrack, AltBaro, PredictedPoint, Snapshot, TrackPoint, WindState,
@@ -35,7 +36,6 @@ use trajair_core::frame::{LatLon, RunwayFrame, RunwayPoint, KM_PER_FT};
 use crate::records::{FixRow, PredictionRow, ScoreRow};
 use crate::stream::{AircraftUpdate, LiveBatch};
 use crate::telemetry::{Counter, Gauge, Histogram, Registry};
-use trajair_core::model::MAX_AGENTS;
 use crate::site::Site;
 use crate::alerts::live::{AlertRow, LiveAlerts, PairTick};
 use crate::alerts::{AlertError, LevelSet};
@@ -546,13 +546,12 @@ impl LivePipeline {
     }
 
     /// The pairs split across this tick's scenes, at constant velocity (see
-    /// [`crate::alerts::live::assess_across_scenes`]); the scenes are the windows'
-    /// [`MAX_AGENTS`]-chunks in address order.
-    fn assess_across_scenes(&self, windows: &[(u32, [RunwayPoint; OBS_LEN])], pairs: &mut Vec<PairTick>) {
+    /// [`crate::alerts::live::assess_across_scenes`]).
+    fn assess_across_scenes(&self, scenes: &[Vec<&(u32, [RunwayPoint; OBS_LEN])>], pairs: &mut Vec<PairTick>) {
         let Some((alerts, counters)) = self.alerts.as_ref() else { return };
-        let scenes: Vec<crate::alerts::live::SceneEnds> =
-            windows.chunks(MAX_AGENTS).map(|c| c.iter().map(|(a, w)| (*a, point_array(&w[OBS_LEN - 2]), point_array(&w[OBS_LEN - 1]))).collect()).collect();
-        let (across, discarded) = crate::alerts::live::assess_across_scenes(alerts.volumes(), &scenes);
+        let ends: Vec<crate::alerts::live::SceneEnds> =
+            scenes.iter().map(|c| c.iter().map(|(a, w)| (*a, point_array(&w[OBS_LEN - 2]), point_array(&w[OBS_LEN - 1]))).collect()).collect();
+        let (across, discarded) = crate::alerts::live::assess_across_scenes(alerts.volumes(), &ends);
         counters.discarded.add(discarded as u64);
         pairs.extend(across);
     }
@@ -569,10 +568,14 @@ impl LivePipeline {
         windows.sort_unstable_by_key(|(a, _)| *a);
         let wind = self.wind_state(now);
         let samples = self.config.samples;
-        if windows.len() > MAX_AGENTS {
-            self.assess_across_scenes(&windows, pairs);
+        // more aircraft than one scene holds: the ones about to come close share a scene
+        let ends: Vec<([f64; 3], [f64; 3])> = windows.iter().map(|(_, w)| (point_array(&w[OBS_LEN - 2]), point_array(&w[OBS_LEN - 1]))).collect();
+        let scenes: Vec<Vec<&(u32, [RunwayPoint; OBS_LEN])>> =
+            scenes::group_by_proximity(&ends).into_iter().map(|s| s.into_iter().map(|i| &windows[i]).collect()).collect();
+        if scenes.len() > 1 {
+            self.assess_across_scenes(&scenes, pairs);
         }
-        for (chunk_index, chunk) in windows.chunks(MAX_AGENTS).enumerate() {
+        for (chunk_index, chunk) in scenes.iter().enumerate() {
             let agents: Vec<SceneAgent> = chunk
                 .iter()
                 .map(|(address, w)| SceneAgent {

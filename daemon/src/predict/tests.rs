@@ -321,33 +321,78 @@ fn host_prediction_falls_back_when_the_firmware_sends_none() {
     assert!(n > 40, "always: the host predicts every second with history ({n})");
 }
 
-/// Nine aircraft make two scenes (8 + 1, address order). A pair within the first scene is
-/// assessed from its samples, and the converging pair split across the scenes at constant
-/// velocity; both raise alerts, which the snapshot serves.
+/// Nine aircraft make two scenes. By address order 0xA00001 and 0xA00009 would be split
+/// (8 + 1); by proximity the two converging pairs share a scene and the five parked
+/// aircraft make the other, so both pairs are assessed from their joint samples.
 #[test]
-fn alerts_cover_pairs_within_and_across_scenes() {
+fn alerts_cover_pairs_within_scenes_grouped_by_proximity() {
     let registry = crate::telemetry::Registry::new();
     let mut p = LivePipeline::new(PredictConfig { seed: 1234, ..PredictConfig::default() }, Box::new(ConstantVelocity), PredictCounters::register(&registry), crate::site::Site::kbtp())
         .with_alerts(crate::alerts::LevelSet::default(), &registry)
         .unwrap();
     let mut rows = Vec::new();
+    let mut predictions = Vec::new();
     for s in T_START..T_START + 14 {
         let t = (s - T_START) as f64;
-        // 0xA00001 and 0xA00009 (scenes 1 and 2) head-on along y = 0, closing at 100 m/s
+        // 0xA00001 and 0xA00009 head-on along y = 0, closing at 100 m/s
         p.on_track_point(0xA00001, s, RunwayPoint { x_km: -1.5 + 0.05 * t, y_km: 0.0, z_km: 0.6 });
         p.on_track_point(0xA00009, s, RunwayPoint { x_km: 1.5 - 0.05 * t, y_km: 0.0, z_km: 0.6 });
-        // 0xA00002 and 0xA00003 (both scene 1) head-on along y = 2 km
+        // 0xA00002 and 0xA00003 head-on along y = 2 km
         p.on_track_point(0xA00002, s, RunwayPoint { x_km: -1.5 + 0.05 * t, y_km: 2.0, z_km: 0.6 });
         p.on_track_point(0xA00003, s, RunwayPoint { x_km: 1.5 - 0.05 * t, y_km: 2.0, z_km: 0.6 });
-        // the rest of scene 1 parked 1 km apart to the south, 300 m higher
+        // the rest parked 1 km apart to the south, 300 m higher
         for k in 4..=8u32 {
             p.on_track_point(0xA00000 + k, s, RunwayPoint { x_km: -3.0 + f64::from(k), y_km: -3.0, z_km: 0.9 });
         }
-        rows.extend(p.tick(s as f64 + 1.05).alerts);
+        let out = p.tick(s as f64 + 1.05);
+        rows.extend(out.alerts);
+        predictions.extend(out.predictions);
     }
+    let last: Vec<_> = predictions.iter().filter(|r| r.t0 as i64 == T_START + 13).collect();
+    let seed_of = |a: u32| last.iter().find(|r| r.address == a).map(|r| (r.seed, r.scene_agents)).unwrap();
+    assert_eq!(last.len(), 9);
+    assert_eq!(seed_of(0xA00001), seed_of(0xA00009), "the converging pair is one scene");
+    assert_eq!(seed_of(0xA00001), seed_of(0xA00002));
+    assert_eq!(seed_of(0xA00001).1, 4);
+    assert_eq!(seed_of(0xA00004).1, 5);
+    assert_ne!(seed_of(0xA00001).0, seed_of(0xA00004).0);
     let snap = p.snapshot(T_START as f64 + 14.05, Instant::now());
     let pairs: Vec<(&str, &str)> = snap.alerts.iter().map(|a| (a.hex_a.as_str(), a.hex_b.as_str())).collect();
     assert_eq!(pairs, vec![("a00001", "a00009"), ("a00002", "a00003")], "{:?}", snap.alerts);
     assert!(rows.iter().all(|r| r.model_id == "constant-velocity"));
     assert!(registry.value("trajaird_alerts_opened_total", &[("level", "advisory")]).is_some_and(|v| v >= 2.0));
+}
+
+/// Two formations of eight (addresses interleaved) pass each other head-on 100 m apart
+/// vertically: each formation is one full scene, so every cross pair is split across the
+/// scenes and still raises an alert, assessed at constant velocity.
+#[test]
+fn pairs_split_across_full_scenes_still_alert() {
+    let registry = crate::telemetry::Registry::new();
+    let mut p = LivePipeline::new(PredictConfig { seed: 1234, ..PredictConfig::default() }, Box::new(ConstantVelocity), PredictCounters::register(&registry), crate::site::Site::kbtp())
+        .with_alerts(crate::alerts::LevelSet::default(), &registry)
+        .unwrap();
+    let mut predictions = Vec::new();
+    for s in T_START..T_START + 14 {
+        let t = (s - T_START) as f64;
+        for k in 0..8u32 {
+            let y = 0.01 * f64::from(k);
+            p.on_track_point(0xA00000 + 2 * k, s, RunwayPoint { x_km: -2.0 + 0.05 * t, y_km: y, z_km: 0.6 });
+            p.on_track_point(0xA00001 + 2 * k, s, RunwayPoint { x_km: 2.0 - 0.05 * t, y_km: y, z_km: 0.7 });
+        }
+        predictions.extend(p.tick(s as f64 + 1.05).predictions);
+    }
+    let last: Vec<_> = predictions.iter().filter(|r| r.t0 as i64 == T_START + 13).collect();
+    assert_eq!(last.len(), 16);
+    assert!(last.iter().all(|r| r.scene_agents == 8));
+    let seed_of = |a: u32| last.iter().find(|r| r.address == a).unwrap().seed;
+    assert!((0..8).all(|k| seed_of(0xA00000 + 2 * k) == seed_of(0xA00000)), "the even formation is one scene");
+    assert!((0..8).all(|k| seed_of(0xA00001 + 2 * k) == seed_of(0xA00001)), "the odd formation is the other");
+    assert_ne!(seed_of(0xA00000), seed_of(0xA00001));
+    let snap = p.snapshot(T_START as f64 + 14.05, Instant::now());
+    let cross = |a: &crate::live::ActiveAlert| {
+        let (x, y) = (u32::from_str_radix(&a.hex_a, 16).unwrap(), u32::from_str_radix(&a.hex_b, 16).unwrap());
+        x % 2 != y % 2
+    };
+    assert_eq!(snap.alerts.iter().filter(|a| cross(a)).count(), 64, "every cross pair: {:?}", snap.alerts.len());
 }
