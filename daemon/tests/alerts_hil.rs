@@ -9,7 +9,7 @@
 mod hil_support;
 
 use std::io::{Read, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use hil_support::*;
@@ -87,12 +87,17 @@ struct StoredAlert {
 fn synth_near_miss(dir: &std::path::Path, name: &str, extra: &[&str]) -> std::path::PathBuf {
     let scene = dir.join("near-miss.txt");
     write_scene(&scene);
+    synth_scene(dir, &scene, name, extra)
+}
+
+/// A TrajAir scene file synthesised to the Beast capture `name` in `dir`.
+fn synth_scene(dir: &Path, scene: &Path, name: &str, extra: &[&str]) -> std::path::PathBuf {
     let capture = dir.join(name);
     let out = std::process::Command::new(BIN)
         .args(["synth", "--format", "beast", "--seed", "3"])
         .args(extra)
         .arg("--scene")
-        .arg(&scene)
+        .arg(scene)
         .arg("--out")
         .arg(&capture)
         .output()
@@ -101,15 +106,50 @@ fn synth_near_miss(dir: &std::path::Path, name: &str, extra: &[&str]) -> std::pa
     capture
 }
 
+/// One near-miss HIL run: `scene` synthesised and replayed into `trajaird run` at `speed`;
+/// the pair `pair` loses well-clear `loss_s` seconds after the scene's first fix.
+struct NearMiss<'a> {
+    tag: &'a str,
+    scene: PathBuf,
+    pair: (u32, u32),
+    loss_s: f64,
+    speed: u32,
+    /// The page drawn while the alert is up: its DOM checked and this screenshot kept.
+    page_png: Option<&'a str>,
+}
+
+/// The constructed head-on pass, with two pairs that never come close (their alerts, if
+/// any, must be scored as not lost).
 #[test]
 fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
     let dir = scratch("alerts-hil");
-    let capture = synth_near_miss(&dir, "near-miss.beast", &[]);
+    let scene = dir.join("near-miss.txt");
+    write_scene(&scene);
+    near_miss_hil(&dir, &NearMiss { tag: "constructed", scene, pair: (0xA00001, 0xA00002), loss_s: LOSS_FRAME as f64, speed: test_speed(10), page_png: None });
+}
 
-    let cable = Cable::new(&dir);
-    let speed = test_speed(10);
+/// Issue 15's HIL: two real TrajAir tracks (7days1 test, traffic the shipped model never
+/// trained on) time-shifted into a near miss by `fixtures/trajair_near_miss.py`: 6130281
+/// (7.txt) departs and turns crosswind; 10584392 (24.txt, 21,164 s later, renamed A0B0B0)
+/// follows it into the turn, 135 m and 34 m apart at the closest. Well-clear is lost 101 s
+/// after the first fix. The alert must reach the real page (Chromium: drawn, screenshot
+/// kept), so the clock runs at 3x: the alert is up for tens of real seconds, longer than
+/// a Chromium start on a loaded machine.
+#[test]
+fn two_trajair_tracks_time_shifted_into_a_near_miss_are_alerted_drawn_stored_and_scored() {
+    let dir = scratch("alerts-hil-trajair");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/near-miss/7days1-test-7-24.txt");
+    near_miss_hil(&dir, &NearMiss { tag: "trajair", scene, pair: (0x5D8A69, 0xA0B0B0), loss_s: 101.0, speed: 3, page_png: Some("page-hil-near-miss-7days1-test-7-24.png") });
+}
+
+fn near_miss_hil(dir: &Path, nm: &NearMiss) {
+    let capture = synth_scene(dir, &nm.scene, "near-miss.beast", &[]);
+    let hex = |a: u32| format!("{a:06x}");
+    let (hex_a, hex_b) = (hex(nm.pair.0), hex(nm.pair.1));
+    let cable = Cable::new(dir);
+    let speed = nm.speed;
     let clock = format!("{}@{speed}", jiff::Timestamp::now());
-    let daemon = Daemon::start(&dir, &cable.dongle, &["--no-window", "--debug-clock", &clock, "--http", ANY_PORT, "--seed", "7"]);
+    let daemon = Daemon::start(dir, &cable.dongle, &["--no-window", "--debug-clock", &clock, "--http", ANY_PORT, "--seed", "7"]);
     let http = daemon.port("http");
     daemon.wait_for("the input to connect", Duration::from_secs(20), |s| s["input"]["connected"] == true);
     let replay_thread = {
@@ -123,7 +163,8 @@ fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
     let mut sse = None;
     let mut pairs_seen = std::collections::BTreeSet::new();
     let mut first_fix_time: Option<f64> = None;
-    while started.elapsed() < Duration::from_secs(120) && !replay_thread.is_finished() {
+    let mut page_checked = false;
+    while started.elapsed() < Duration::from_secs(400) && !replay_thread.is_finished() {
         if first_fix_time.is_none() {
             if let Some(a) = get_json(http, "/api/aircraft") {
                 first_fix_time = a["tracks"].as_array().and_then(|t| t.iter().flat_map(|t| t["points"].as_array().into_iter().flatten()).filter_map(|p| p["t"].as_f64()).reduce(f64::min));
@@ -133,15 +174,21 @@ fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
             for a in v["alerts"].as_array().unwrap() {
                 let pair = (a["hex_a"].as_str().unwrap().to_string(), a["hex_b"].as_str().unwrap().to_string());
                 pairs_seen.insert(pair.clone());
-                if first_served.is_none() && pair == ("a00001".into(), "a00002".into()) {
-                    first_served = Some(a.clone());
-                    sse = sse_alerts_event(http, Duration::from_secs(5));
+                if pair == (hex_a.clone(), hex_b.clone()) {
+                    if first_served.is_none() {
+                        first_served = Some(a.clone());
+                        sse = sse_alerts_event(http, Duration::from_secs(5));
+                    }
+                    if let (Some(png), false) = (nm.page_png, page_checked) {
+                        page_checked = page_draws_the_alert(http, dir, png, (&hex_a, &hex_b), a["opened_time"].as_f64().unwrap());
+                    }
                 }
             }
         }
         std::thread::sleep(Duration::from_millis(100));
     }
     replay_thread.join().unwrap();
+    assert!(nm.page_png.is_none() || page_checked, "the alert never stayed up through a Chromium page load");
     let served = first_served.expect("an alert was served on /api/alerts during the replay");
     eprintln!("first served alert: {served}");
     eprintln!("pairs alerted: {pairs_seen:?}");
@@ -150,7 +197,7 @@ fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
         assert!(!served[key].is_null(), "{key} in {served}");
     }
     let sse = sse.expect("an SSE `alerts` event with the alert");
-    assert!(sse["alerts"].as_array().unwrap().iter().any(|a| a["hex_a"] == "a00001" && a["hex_b"] == "a00002"), "{sse}");
+    assert!(sse["alerts"].as_array().unwrap().iter().any(|a| a["hex_a"] == hex_a.as_str() && a["hex_b"] == hex_b.as_str()), "{sse}");
 
     // Scoring needs 120 s of event time after the opening: the silent line's watermarks
     // keep the clock going after the replay.
@@ -160,7 +207,7 @@ fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
         std::thread::sleep(Duration::from_millis(200));
     }
     // Alerts the model raised for the other pairs are scored as false alerts in their turn.
-    let others_alerted = pairs_seen.iter().filter(|p| p.0 != "a00001" || p.1 != "a00002").count();
+    let others_alerted = pairs_seen.iter().filter(|p| p.0 != hex_a || p.1 != hex_b).count();
     while others_alerted > 0 && metric(http, "trajaird_alerts_false_total") < 1.0 {
         assert!(t.elapsed() < Duration::from_secs(90), "the other pairs' alerts not scored: {}", http_get(http, "/metrics").unwrap().1);
         std::thread::sleep(Duration::from_millis(200));
@@ -201,7 +248,7 @@ fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
         .map(Result::unwrap)
         .collect();
     eprintln!("alerts table: {rows:?}");
-    let (near, others): (Vec<_>, Vec<_>) = rows.into_iter().partition(|r| r.pair == (0xA00001, 0xA00002));
+    let (near, others): (Vec<_>, Vec<_>) = rows.into_iter().partition(|r| r.pair == nm.pair);
     for r in &others {
         assert!(r.lost != Some(true), "a pair 3 km apart scored as lost: {r:?}");
     }
@@ -218,11 +265,22 @@ fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
     assert_eq!(opened, served["opened_time"].as_f64().unwrap(), "the served alert is the stored one");
     // The scored loss second against the scene's loss frame, measured from the first fix.
     let first_fix = first_fix_time.unwrap_or_else(|| conn.query_row("SELECT min(time) FROM fixes", [], |r| r.get(0)).unwrap());
+    // The alert that was up when the loss began (an earlier one may have gone down again).
+    let at_loss = near.iter().find(|r| r.opened < loss_time && r.closed.is_none_or(|c| c >= loss_time)).expect("an alert was up when well-clear was lost");
     eprintln!(
-        "HIL: alert opened {:.0} s before the loss of well-clear (opened at scene second {:.0}, loss at {:.0}, scene loss frame {LOSS_FRAME}); highest level {highest}, max probability {max_p:.2}; {} alert row(s)",
+        "HIL ({}): the alert up at the loss opened {:.0} s before it and rose to {} (max probability {:.2})",
+        nm.tag,
+        loss_time - at_loss.opened,
+        at_loss.highest,
+        at_loss.max_probability
+    );
+    eprintln!(
+        "HIL ({}): alert opened {:.0} s before the loss of well-clear (opened at scene second {:.0}, loss at {:.0}, scene says {}); highest level {highest}, max probability {max_p:.2}; {} alert row(s)",
+        nm.tag,
         loss_time - opened,
         opened - first_fix,
         loss_time - first_fix,
+        nm.loss_s,
         near.len()
     );
     // Offline recomputation from the recorded fixes (`eval --db`): the same predictions,
@@ -241,7 +299,31 @@ fn a_replayed_near_miss_is_alerted_before_the_loss_served_stored_and_scored() {
     assert_eq!(eval_db(&tampered)["alerts"]["differ"], 1, "a tampered row is caught");
     // A sanity check against the scene (the exact check of the score is `eval --db` above,
     // from the stored fixes): within 5 s, as a replay stalled by load shifts the stamps.
-    assert!(((loss_time - first_fix) - LOSS_FRAME as f64).abs() <= 5.0, "loss second {} after the first fix, scene says {LOSS_FRAME}", loss_time - first_fix);
+    assert!(((loss_time - first_fix) - nm.loss_s).abs() <= 5.0, "loss second {} after the first fix, scene says {}", loss_time - first_fix, nm.loss_s);
+}
+
+/// The real page while the pair's alert is up: one Chromium load gives the screenshot (kept
+/// as a CI artefact) and the DOM, which must count the alert as drawn. The check holds only
+/// if the same alert (`opened`) was up before the load and is still up after it: then the
+/// page had it to draw all along. Returns whether the check was made (false: the alert went down
+/// meanwhile, try at its next tick; true also when Chromium is missing outside CI).
+fn page_draws_the_alert(http: u16, dir: &Path, png: &str, pair: (&str, &str), opened: f64) -> bool {
+    let up = || {
+        get_json(http, "/api/alerts").is_some_and(|v| {
+            v["alerts"].as_array().unwrap().iter().any(|a| a["hex_a"] == pair.0 && a["hex_b"] == pair.1 && a["opened_time"].as_f64() == Some(opened))
+        })
+    };
+    let profile = dir.join("chromium");
+    let png = screenshot_dir().join(png);
+    let Some(dom) = chromium_page(http, &profile, &["--dump-dom", &format!("--screenshot={}", png.display())]) else { return true };
+    if !up() {
+        eprintln!("page: the alert went down during the page load; trying again");
+        return false;
+    }
+    assert!(dom_count(&dom, "data-alerts-drawn") >= 1, "the page draws the alert: {dom}");
+    assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
+    eprintln!("page: alert drawn (levels {:?}), screenshot {}", dom_attr(&dom, "data-alert-levels"), png.display());
+    true
 }
 
 /// ACAS RAs seen live: the same scene synthesised with an RA for A at scene second 30

@@ -71,40 +71,12 @@ fn distance_to_track(p: [f64; 3], track: &[(i64, [f64; 3])]) -> f64 {
 /// predicted tracks drawn (counts the page puts in the DOM), screenshot kept as a CI
 /// artefact. Chromium is required in CI (CI=true), optional on a developer machine.
 fn page_in_chromium(http: u16) {
-    let exe = ["chromium", "chromium-browser"]
-        .into_iter()
-        .find(|c| std::process::Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success()));
-    let Some(exe) = exe else {
-        assert!(std::env::var_os("CI").is_none(), "chromium is required in CI");
-        eprintln!("chromium not installed: page check skipped");
-        return;
-    };
-    let shots = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/ci-artifacts");
-    std::fs::create_dir_all(&shots).unwrap();
     let profile = scratch("predict-hil-chromium");
-    let url = format!("http://127.0.0.1:{http}/");
-    let run = |extra: &str| {
-        let out = std::process::Command::new(exe)
-            .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--hide-scrollbars", "--window-size=1400,900", "--virtual-time-budget=3000"])
-            .arg(format!("--user-data-dir={}", profile.display()))
-            .arg(extra)
-            .arg(&url)
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "chromium: {}", String::from_utf8_lossy(&out.stderr));
-        String::from_utf8_lossy(&out.stdout).into_owned()
-    };
-    let dom = run("--dump-dom");
-    let count = |attr: &str| -> u64 {
-        let key = format!("{attr}=\"");
-        let at = dom.find(&key).unwrap_or_else(|| panic!("{attr} not in {dom}"));
-        dom[at + key.len()..].split('"').next().unwrap().parse().unwrap()
-    };
-    assert!(count("data-aircraft-drawn") >= 2, "{dom}");
-    assert!(count("data-predictions-drawn") >= 2);
-    assert!(count("data-predicted-tracks-drawn") >= 10);
-    let png = shots.join("page-hil-7days1-test-139.png");
-    run(&format!("--screenshot={}", png.display()));
+    let png = screenshot_dir().join("page-hil-7days1-test-139.png");
+    let Some(dom) = chromium_page(http, &profile, &["--dump-dom", &format!("--screenshot={}", png.display())]) else { return };
+    assert!(dom_count(&dom, "data-aircraft-drawn") >= 2, "{dom}");
+    assert!(dom_count(&dom, "data-predictions-drawn") >= 2);
+    assert!(dom_count(&dom, "data-predicted-tracks-drawn") >= 10);
     assert!(std::fs::metadata(&png).unwrap().len() > 10_000);
 }
 

@@ -629,3 +629,46 @@ pub fn raise_own_nofile() -> u64 {
     }
     r.rlim_cur
 }
+
+/// The daemon's page at `http` in headless Chromium, offline and quiet, with more arguments
+/// (`--dump-dom` returns the DOM after the page's first fetches and draws,
+/// `--screenshot=PNG` writes a picture; both work in one run). None when Chromium is not
+/// installed, which CI (CI set) does not accept.
+pub fn chromium_page(http: u16, profile: &Path, args: &[&str]) -> Option<String> {
+    let exe = ["chromium", "chromium-browser"]
+        .into_iter()
+        .find(|c| Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success()));
+    let Some(exe) = exe else {
+        assert!(std::env::var_os("CI").is_none(), "chromium is required in CI");
+        eprintln!("chromium not installed: page check skipped");
+        return None;
+    };
+    let out = Command::new(exe)
+        .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--hide-scrollbars", "--window-size=1400,900", "--virtual-time-budget=3000"])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .args(args)
+        .arg(format!("http://127.0.0.1:{http}/"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "chromium: {}", String::from_utf8_lossy(&out.stderr));
+    Some(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+/// The number in the DOM attribute `attr="N"` the page writes (counts of what it drew).
+pub fn dom_count(dom: &str, attr: &str) -> u64 {
+    dom_attr(dom, attr).parse().unwrap()
+}
+
+/// Where the HIL tests keep their screenshots (CI's artefacts).
+pub fn screenshot_dir() -> PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/ci-artifacts");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The text of the DOM attribute `attr="..."`.
+pub fn dom_attr<'a>(dom: &'a str, attr: &str) -> &'a str {
+    let key = format!("{attr}=\"");
+    let at = dom.find(&key).unwrap_or_else(|| panic!("{attr} not in {dom}"));
+    dom[at + key.len()..].split('"').next().unwrap()
+}
