@@ -242,6 +242,10 @@ pub struct StoreConfig {
     /// The oldest frame chunks are deleted while the database is larger than this. Absent:
     /// [`DEFAULT_BUDGET_SHARE`] of the filesystem holding `path`. 0: no budget.
     pub budget_bytes: Option<u64>,
+    /// Compacted predictions (older than `recent_hours`) keep their full samples when their
+    /// t0 second is a multiple of this; the other seconds' samples are dropped (the
+    /// metadata and scores are always kept). 0: keep all.
+    pub prediction_samples_every_s: u32,
 }
 
 /// The default `store.budget_bytes`: this share of the database's filesystem (the rest is
@@ -257,6 +261,7 @@ impl Default for StoreConfig {
             max_bytes: 0,
             recent_hours: 24,
             budget_bytes: None,
+            prediction_samples_every_s: 10,
         }
     }
 }
@@ -589,6 +594,18 @@ mod tests {
         let c = parse("[input]\ndevice = \"/dev/adsb\"\n[store]\nrecent_hours = 6\nbudget_bytes = 60000000000\n").unwrap();
         assert_eq!((c.store.recent_hours, c.store.budget_bytes), (6, Some(60_000_000_000)));
         assert!(parse("[store]\nbudget_gb = 1\n").is_err(), "unknown keys are refused");
+    }
+
+    #[test]
+    fn prediction_samples_every_s_defaults_to_10_and_0_keeps_all() {
+        let c = parse("[input]\ndevice = \"/dev/adsb\"\n").unwrap();
+        assert_eq!(c.store.prediction_samples_every_s, 10);
+        let c = parse("[input]\ndevice = \"/dev/adsb\"\n[store]\nprediction_samples_every_s = 0\n").unwrap();
+        assert_eq!(c.store.prediction_samples_every_s, 0);
+        let c = parse("[input]\ndevice = \"/dev/adsb\"\n[store]\nprediction_samples_every_s = 30\n").unwrap();
+        assert_eq!(c.store.prediction_samples_every_s, 30);
+        assert!(parse("[input]\ndevice = \"/dev/adsb\"\n[store]\nprediction_samples_every_s = -1\n").is_err(), "a negative interval is a parse error");
+        assert!(parse("[input]\ndevice = \"/dev/adsb\"\n[store]\nprediction_samples_every_s = \"10s\"\n").is_err());
     }
 
     #[test]

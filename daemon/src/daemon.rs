@@ -368,6 +368,7 @@ pub async fn run(settings: Settings, shutdown: impl Future<Output = ()>) -> anyh
             max_batch_rows: 50_000,
             recent_s: f64::from(config.store.recent_hours) * 3600.0,
             budget_bytes,
+            prediction_samples_every_s: config.store.prediction_samples_every_s,
         },
         4096,
         store_counters.clone(),

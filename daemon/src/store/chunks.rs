@@ -140,15 +140,15 @@ pub fn set_contains(set: &[u8], address: u32) -> bool {
     false
 }
 
-fn zigzag(v: i64) -> u64 {
+pub(crate) fn zigzag(v: i64) -> u64 {
     ((v << 1) ^ (v >> 63)) as u64
 }
 
-fn unzigzag(v: u64) -> i64 {
+pub(crate) fn unzigzag(v: u64) -> i64 {
     ((v >> 1) as i64) ^ -((v & 1) as i64)
 }
 
-fn put_varint(out: &mut Vec<u8>, mut v: u64) {
+pub(crate) fn put_varint(out: &mut Vec<u8>, mut v: u64) {
     while v >= 0x80 {
         out.push(v as u8 | 0x80);
         v >>= 7;
@@ -157,7 +157,7 @@ fn put_varint(out: &mut Vec<u8>, mut v: u64) {
 }
 
 /// A column of signed values as zigzag varint deltas from the previous one.
-fn put_deltas(out: &mut Vec<u8>, values: impl Iterator<Item = i64>) {
+pub(crate) fn put_deltas(out: &mut Vec<u8>, values: impl Iterator<Item = i64>) {
     let mut previous = 0i64;
     for v in values {
         put_varint(out, zigzag(v.wrapping_sub(previous)));
@@ -166,7 +166,7 @@ fn put_deltas(out: &mut Vec<u8>, values: impl Iterator<Item = i64>) {
 }
 
 /// A presence bitmap (bit i of byte i/8 set when row i has a value).
-fn put_presence<T>(out: &mut Vec<u8>, values: &[Option<T>]) {
+pub(crate) fn put_presence<T>(out: &mut Vec<u8>, values: &[Option<T>]) {
     let mut bits = vec![0u8; values.len().div_ceil(8)];
     for (i, v) in values.iter().enumerate() {
         if v.is_some() {
@@ -213,19 +213,20 @@ pub fn encode_columns(kind: i64, frames: &[StoredFrame]) -> Vec<u8> {
     out
 }
 
-/// Reads the layout back; every length and count is checked against what is left.
-struct Cursor<'a> {
-    data: &'a [u8],
-    at: usize,
-    chunk: i64,
+/// Reads the layout back; every length and count is checked against what is left (also the
+/// reader of `store::fix_chunks` and `store::prediction_chunks`, which share these columns).
+pub(crate) struct Cursor<'a> {
+    pub(crate) data: &'a [u8],
+    pub(crate) at: usize,
+    pub(crate) chunk: i64,
 }
 
 impl Cursor<'_> {
-    fn corrupt(&self, what: &'static str) -> ChunkError {
+    pub(crate) fn corrupt(&self, what: &'static str) -> ChunkError {
         ChunkError::Corrupt { chunk: self.chunk, what }
     }
 
-    fn varint(&mut self, what: &'static str) -> Result<u64, ChunkError> {
+    pub(crate) fn varint(&mut self, what: &'static str) -> Result<u64, ChunkError> {
         let mut v = 0u64;
         for shift in (0..64).step_by(7) {
             let b = *self.data.get(self.at).ok_or(self.corrupt(what))?;
@@ -238,14 +239,14 @@ impl Cursor<'_> {
         Err(self.corrupt(what))
     }
 
-    fn take(&mut self, n: usize, what: &'static str) -> Result<&[u8], ChunkError> {
+    pub(crate) fn take(&mut self, n: usize, what: &'static str) -> Result<&[u8], ChunkError> {
         let end = self.at.checked_add(n).filter(|&e| e <= self.data.len()).ok_or(self.corrupt(what))?;
         let s = &self.data[self.at..end];
         self.at = end;
         Ok(s)
     }
 
-    fn deltas(&mut self, n: usize, what: &'static str) -> Result<Vec<i64>, ChunkError> {
+    pub(crate) fn deltas(&mut self, n: usize, what: &'static str) -> Result<Vec<i64>, ChunkError> {
         let mut previous = 0i64;
         (0..n)
             .map(|_| {
@@ -255,14 +256,14 @@ impl Cursor<'_> {
             .collect()
     }
 
-    fn presence(&mut self, n: usize, what: &'static str) -> Result<Vec<bool>, ChunkError> {
+    pub(crate) fn presence(&mut self, n: usize, what: &'static str) -> Result<Vec<bool>, ChunkError> {
         let bits = self.take(n.div_ceil(8), what)?;
         Ok((0..n).map(|i| bits[i / 8] & (1 << (i % 8)) != 0).collect())
     }
 }
 
 /// Fills a nullable column from its presence bits and its present values in order.
-fn spread<T>(present: &[bool], values: Vec<T>) -> Vec<Option<T>> {
+pub(crate) fn spread<T>(present: &[bool], values: Vec<T>) -> Vec<Option<T>> {
     let mut values = values.into_iter();
     present.iter().map(|&p| if p { values.next() } else { None }).collect()
 }

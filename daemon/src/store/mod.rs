@@ -17,10 +17,19 @@
 //! Two tiers of raw frames (issue 13, [`chunks`]): frames older than `recent_s` before the
 //! newest frame stored are packed into compressed chunks, and when the database passes
 //! `budget_bytes` the oldest chunks are deleted (counted and logged; recording goes on).
-//! Both run in the writer's idle time, one bounded transaction per step, only while no
+//! Fixes and predictions past the recent tier are compacted likewise ([`fix_chunks`],
+//! [`prediction_chunks`]; predictions keep their points every `prediction_samples_every_s`).
+//! All of it runs in the writer's idle time, one bounded transaction per step, only while no
 //! command is waiting, so a live commit waits at most one step.
+//!
+//! The WAL is bounded: `journal_size_limit` truncates it after a checkpoint that resets it,
+//! and when maintenance has nothing left to do the writer runs `wal_checkpoint(TRUNCATE)`
+//! at most every [`CHECKPOINT_EVERY`] (it fails harmlessly while a reader holds the WAL;
+//! SQLite's own passive checkpoint every 1,000 pages goes on meanwhile).
 pub mod alerts;
 pub mod chunks;
+pub mod fix_chunks;
+pub mod prediction_chunks;
 pub mod predictions;
 pub mod query;
 pub mod read;
@@ -28,6 +37,10 @@ pub mod schema;
 
 /// How long commits must succeed after the last `SQLITE_FULL` before the store is back.
 pub const FULL_RECOVERY: Duration = Duration::from_secs(60);
+/// The idle-time WAL checkpoint runs at most this often.
+pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(30);
+/// `PRAGMA journal_size_limit`: the WAL is truncated to this after a checkpoint resets it.
+pub const JOURNAL_SIZE_LIMIT: i64 = 16 << 20;
 
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -80,6 +93,17 @@ pub struct StoreCounters {
     pub db_bytes: Gauge,
     /// The budget in force (0: none).
     pub budget_bytes: Gauge,
+    /// Fixes moved into `fix_chunks`, and the chunks written.
+    pub fixes_compacted: Counter,
+    pub fix_chunks_written: Counter,
+    /// Predictions moved into `prediction_chunks`, those of them that kept their points,
+    /// and the score rows that moved with them.
+    pub predictions_compacted: Counter,
+    pub predictions_with_samples: Counter,
+    pub scores_compacted: Counter,
+    /// `wal_checkpoint(TRUNCATE)` runs in idle time, and those a reader kept from finishing.
+    pub checkpoints: Counter,
+    pub checkpoints_busy: Counter,
 }
 
 impl StoreCounters {
@@ -111,6 +135,13 @@ impl StoreCounters {
             step_latency: r.histogram("trajaird_store_step_seconds", "Time of each compaction or eviction step (one transaction)."),
             db_bytes: r.gauge("trajaird_store_bytes", "Database pages in use, bytes (what store.budget_bytes counts).", Some(("store", "db_bytes"))),
             budget_bytes: r.gauge("trajaird_store_budget_bytes", "store.budget_bytes in force (0: none).", Some(("store", "budget_bytes"))),
+            fixes_compacted: r.counter("trajaird_store_fixes_compacted_total", "Fixes moved from rows into compressed per-aircraft minute chunks.", Some(("store", "fixes_compacted"))),
+            fix_chunks_written: r.counter("trajaird_store_fix_chunks_total", "Fix chunks written by compaction.", Some(("store", "fix_chunks_written"))),
+            predictions_compacted: r.counter("trajaird_store_predictions_compacted_total", "Predictions moved into compressed chunks.", Some(("store", "predictions_compacted"))),
+            predictions_with_samples: r.counter("trajaird_store_predictions_compacted_with_samples_total", "Compacted predictions that kept their points (store.prediction_samples_every_s).", Some(("store", "predictions_with_samples"))),
+            scores_compacted: r.counter("trajaird_store_scores_compacted_total", "Prediction score rows moved into the prediction chunks.", Some(("store", "scores_compacted"))),
+            checkpoints: r.counter("trajaird_store_wal_checkpoints_total", "WAL checkpoints (TRUNCATE) the writer ran in idle time.", Some(("store", "checkpoints"))),
+            checkpoints_busy: r.counter("trajaird_store_wal_checkpoints_busy_total", "Idle-time WAL checkpoints that a reader kept from finishing.", Some(("store", "checkpoints_busy"))),
         }
     }
 }
@@ -131,12 +162,15 @@ pub struct StoreSettings {
     /// 0 = no budget; otherwise the oldest chunks are deleted while the database's pages in
     /// use pass this many bytes.
     pub budget_bytes: u64,
+    /// Compacted predictions keep their points when their t0 second is a multiple of this
+    /// (0: all).
+    pub prediction_samples_every_s: u32,
 }
 
 impl StoreSettings {
     /// Settings without compaction, budget, cap or retention (tests and tools).
     pub fn plain(path: PathBuf) -> Self {
-        StoreSettings { path, max_bytes: 0, retention_days: 0, max_batch_rows: 10_000, recent_s: f64::INFINITY, budget_bytes: 0 }
+        StoreSettings { path, max_bytes: 0, retention_days: 0, max_batch_rows: 10_000, recent_s: f64::INFINITY, budget_bytes: 0, prediction_samples_every_s: 10 }
     }
 }
 
@@ -172,6 +206,7 @@ pub fn open(settings: &StoreSettings) -> Result<Connection, StoreError> {
     };
     conn.pragma_update(None, "journal_mode", "WAL").map_err(configure)?;
     conn.pragma_update(None, "synchronous", "NORMAL").map_err(configure)?;
+    conn.pragma_update(None, "journal_size_limit", JOURNAL_SIZE_LIMIT).map_err(configure)?;
     if settings.max_bytes > 0 {
         let page_size: i64 = conn
             .pragma_query_value(None, "page_size", |r| r.get(0))
@@ -213,7 +248,9 @@ pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters)
     let writer = Writer {
         newest_frame,
         maintenance_idle: false,
-        compaction_paused_until: None,
+        compaction_paused_until: [None; 3],
+        last_checkpoint: None,
+        compaction_turn: 0,
         budget_log: BudgetLog::default(),
         evict_first: false,
         conn,
@@ -282,8 +319,13 @@ struct Writer {
     newest_frame: f64,
     /// Set when a maintenance step found nothing to do; cleared by the next batch commit.
     maintenance_idle: bool,
-    /// After a failed compaction step, compaction waits until then (rows stay rows).
-    compaction_paused_until: Option<Instant>,
+    /// After a failed compaction step of frames, fixes or predictions, that compaction
+    /// waits until then (rows stay rows).
+    compaction_paused_until: [Option<Instant>; 3],
+    /// The last idle-time WAL checkpoint.
+    last_checkpoint: Option<Instant>,
+    /// Which compaction (frames, fixes, predictions) [`Writer::compaction_step`] tries first.
+    compaction_turn: usize,
     budget_log: BudgetLog,
     /// Whose turn it is in [`Writer::maintenance_step`].
     evict_first: bool,
@@ -319,6 +361,9 @@ impl Writer {
                 Err(mpsc::error::TryRecvError::Empty) => {
                     if !self.maintenance_idle && self.maintenance_step() {
                         continue;
+                    }
+                    if !self.maintenance_idle {
+                        self.idle_checkpoint();
                     }
                     self.maintenance_idle = true;
                     match receiver.blocking_recv() {
@@ -466,29 +511,78 @@ impl Writer {
         did
     }
 
+    /// One step of frame, fix or prediction compaction: the first with work, starting from
+    /// the one after the last step's (so a backlog of one kind does not starve the others).
     fn compaction_step(&mut self) -> bool {
-        if self.compaction_paused_until.is_some_and(|t| Instant::now() < t) || !self.settings.recent_s.is_finite() {
+        if !self.settings.recent_s.is_finite() {
             return false;
         }
         let cutoff = self.newest_frame - self.settings.recent_s;
-        match chunks::compact_step(&mut self.conn, cutoff) {
-            Ok(Some(done)) => {
-                self.stats.chunks_written.fetch_add(done.chunks as u64, Ordering::Relaxed);
-                self.stats.frames_compacted.fetch_add(done.frames as u64, Ordering::Relaxed);
-                true
+        // Predictions also wait for their scoring (120 s after t0) to be stored.
+        let scored_cutoff = self.newest_frame - self.settings.recent_s.max(prediction_chunks::SCORED_AFTER_S);
+        let every = self.settings.prediction_samples_every_s;
+        self.compaction_turn = (self.compaction_turn + 1) % 3;
+        for kind in (0..3).map(|k| (k + self.compaction_turn) % 3) {
+            if self.compaction_paused_until[kind].is_some_and(|t| Instant::now() < t) {
+                continue;
             }
-            Ok(None) => false,
-            Err(error) => {
-                self.stats.compaction_errors.fetch_add(1, Ordering::Relaxed);
-                self.compaction_paused_until = Some(Instant::now() + COMPACTION_BACKOFF);
-                let full = matches!(&error, chunks::CompactError::Sql(e) if is_full(e));
-                if full {
-                    tracing::warn!(%error, "compaction step refused: the database is full; rows kept, retrying later");
-                } else {
-                    tracing::error!(%error, "compaction step failed and was rolled back; rows kept, retrying in 10 minutes");
+            let s = &self.stats;
+            let result = match kind {
+                0 => chunks::compact_step(&mut self.conn, cutoff).map(|d| {
+                    d.map(|d| {
+                        s.chunks_written.fetch_add(d.chunks as u64, Ordering::Relaxed);
+                        s.frames_compacted.fetch_add(d.frames as u64, Ordering::Relaxed);
+                    })
+                }),
+                1 => fix_chunks::compact_step(&mut self.conn, cutoff).map(|d| {
+                    d.map(|d| {
+                        s.fix_chunks_written.fetch_add(d.chunks as u64, Ordering::Relaxed);
+                        s.fixes_compacted.fetch_add(d.fixes as u64, Ordering::Relaxed);
+                    })
+                }),
+                _ => prediction_chunks::compact_step(&mut self.conn, scored_cutoff, every).map(|d| {
+                    d.map(|d| {
+                        s.predictions_compacted.fetch_add(d.predictions as u64, Ordering::Relaxed);
+                        s.predictions_with_samples.fetch_add(d.with_samples as u64, Ordering::Relaxed);
+                        s.scores_compacted.fetch_add(d.scores as u64, Ordering::Relaxed);
+                    })
+                }),
+            };
+            match result {
+                Ok(Some(())) => return true,
+                Ok(None) => {}
+                Err(error) => {
+                    let what = ["frame", "fix", "prediction"][kind];
+                    self.stats.compaction_errors.fetch_add(1, Ordering::Relaxed);
+                    self.compaction_paused_until[kind] = Some(Instant::now() + COMPACTION_BACKOFF);
+                    let full = matches!(&error, chunks::CompactError::Sql(e) if is_full(e));
+                    if full {
+                        tracing::warn!(%error, what, "compaction step refused: the database is full; rows kept, retrying later");
+                    } else {
+                        tracing::error!(%error, what, "compaction step failed and was rolled back; rows kept, retrying in 10 minutes");
+                    }
                 }
-                false
             }
+        }
+        false
+    }
+
+    /// When maintenance has run dry: `wal_checkpoint(TRUNCATE)`, at most every
+    /// [`CHECKPOINT_EVERY`], so the WAL the steps grew goes back to zero bytes.
+    fn idle_checkpoint(&mut self) {
+        if self.last_checkpoint.is_some_and(|t| t.elapsed() < CHECKPOINT_EVERY) {
+            return;
+        }
+        self.last_checkpoint = Some(Instant::now());
+        // (busy, log frames, checkpointed frames); busy = 1 when a reader kept it from finishing.
+        match self.conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |r| r.get::<_, i64>(0)) {
+            Ok(0) => {
+                self.stats.checkpoints.fetch_add(1, Ordering::Relaxed);
+            }
+            Ok(_) => {
+                self.stats.checkpoints_busy.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(error) => tracing::warn!(%error, "idle-time WAL checkpoint failed"),
         }
     }
 
@@ -567,6 +661,8 @@ impl Writer {
             ("prediction_scores", "t0"),
             // A chunk goes once its newest frame is past the retention.
             ("frame_chunks", "t_end"),
+            ("fix_chunks", "t_last"),
+            ("prediction_chunks", "t_last"),
             ("alerts", "opened_time"),
             ("acas_ra", "time"),
         ] {

@@ -12,6 +12,12 @@
 //! the same before and after compaction (the stored order, which is the order received).
 //! Chunks are decoded one at a time as the merge reaches them; with `--hex`, a chunk whose
 //! address set lacks the aircraft is skipped without reading its data.
+//!
+//! Fixes and predictions likewise (`store::fix_chunks`, `store::prediction_chunks`): the
+//! rows and the chunks merged by id, a chunk decoded when the merge reaches its first id.
+//! Compacted fixes are exact, so their records equal the rows'. Compacted predictions keep
+//! their points only every `store.prediction_samples_every_s` seconds, in metres: the
+//! column `has_samples` says whether a record has them (`points` is null when not).
 use rusqlite::types::ValueRef;
 use serde_json::Value;
 
@@ -43,29 +49,19 @@ pub fn columns(table: QueryTable) -> &'static [&'static str] {
     match table {
         QueryTable::Frames => &["rx_time", "format", "kind", "device_ticks", "signal", "rssi", "rs_errors", "bytes"],
         QueryTable::Fixes => &["time", "hex", "lat", "lon", "alt_baro_ft", "alt_geom_ft", "gs_kt", "track_deg", "vert_rate_fpm", "on_ground", "source_kind"],
-        QueryTable::Predictions => &["t0", "hex", "scene_agents", "model_id", "seed", "samples", "wind_x", "wind_y", "wind_status", "wind_age_s", "points"],
+        QueryTable::Predictions => &["t0", "hex", "scene_agents", "model_id", "seed", "samples", "wind_x", "wind_y", "wind_status", "wind_age_s", "points", "has_samples"],
         QueryTable::Metar => &["fetch_time", "station", "raw", "parse_ok", "parse_error", "obs_time", "wind_dir_deg", "wind_speed_kt", "wind_gust_kt", "wind_variable"],
     }
 }
 
-fn sql(table: QueryTable, by_address: bool) -> &'static str {
-    match (table, by_address) {
-        // The id and kind code first, for the merge with the chunks and the address match.
-        (QueryTable::Frames, _) => "SELECT raw_frames.id, kind, rx_time, f.name, k.name, device_ticks, signal, rssi, rs_errors, bytes FROM raw_frames \
-             JOIN input_formats f ON f.code = format JOIN frame_kinds k ON k.code = kind \
-             WHERE rx_time >= ?1 AND rx_time < ?2 ORDER BY raw_frames.id",
-        (QueryTable::Fixes, false) => "SELECT time, address | (address_type << 24), lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, \
-             (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 ORDER BY id",
-        (QueryTable::Fixes, true) => "SELECT time, address | (address_type << 24), lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, \
-             (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 AND (address | (address_type << 24)) = ?3 ORDER BY id",
-        (QueryTable::Predictions, false) => "SELECT t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points \
-             FROM predictions WHERE t0 >= ?1 AND t0 < ?2 ORDER BY id",
-        (QueryTable::Predictions, true) => "SELECT t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points \
-             FROM predictions WHERE t0 >= ?1 AND t0 < ?2 AND address = ?3 ORDER BY id",
-        (QueryTable::Metar, _) => "SELECT fetch_time, station, raw, parse_ok, parse_error, obs_time, wind_dir_deg, wind_speed_kt, wind_gust_kt, wind_variable \
-             FROM metar WHERE fetch_time >= ?1 AND fetch_time < ?2 ORDER BY id",
-    }
-}
+/// The frames of the row tier in a range (the id and kind code first, for the merge with
+/// the chunks and the address match).
+const FRAMES_SQL: &str = "SELECT raw_frames.id, kind, rx_time, f.name, k.name, device_ticks, signal, rssi, rs_errors, bytes FROM raw_frames \
+     JOIN input_formats f ON f.code = format JOIN frame_kinds k ON k.code = kind \
+     WHERE rx_time >= ?1 AND rx_time < ?2 ORDER BY raw_frames.id";
+
+const METAR_SQL: &str = "SELECT fetch_time, station, raw, parse_ok, parse_error, obs_time, wind_dir_deg, wind_speed_kt, wind_gust_kt, wind_variable \
+     FROM metar WHERE fetch_time >= ?1 AND fetch_time < ?2 ORDER BY id";
 
 /// tar1090's hex of a tracker address.
 pub fn hex_of(address: u32) -> String {
@@ -155,10 +151,12 @@ fn frame_record(format: &str, kind: &str, f: &StoredFrame) -> Vec<Value> {
 impl Reader {
     /// Streams the query's records to `sink` in stored order; returns how many.
     pub fn query(&self, q: &Query, sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
-        if q.table == QueryTable::Frames {
-            return self.query_frames(q, sink);
+        match q.table {
+            QueryTable::Frames => self.query_frames(q, sink),
+            QueryTable::Fixes => self.query_fixes(q, sink),
+            QueryTable::Predictions => self.query_predictions(q, sink),
+            QueryTable::Metar => self.query_metar(q, sink),
         }
-        self.query_rows(q, sink)
     }
 
     /// The chunks that may hold frames of `[from, to)`, by first id (none before schema 4).
@@ -216,7 +214,7 @@ impl Reader {
     /// Frames of both tiers, merged by id (see the module documentation).
     fn query_frames(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
         let mut metas = self.chunk_metas(q)?.into_iter().peekable();
-        let mut st = self.prepare(sql(QueryTable::Frames, false))?;
+        let mut st = self.prepare(FRAMES_SQL)?;
         let mut rows = st.query(rusqlite::params![q.from, q.to]).map_err(|e| self.query_error(e))?;
         // The next selected row of raw_frames: (id, record).
         let mut next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
@@ -275,26 +273,16 @@ impl Reader {
         Ok(n)
     }
 
-    fn query_rows(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
-        let by_address = q.address.is_some() && q.table != QueryTable::Frames && q.table != QueryTable::Metar;
-        let mut st = self.prepare(sql(q.table, by_address))?;
-        let mut rows = match (by_address, q.address) {
-            (true, Some(a)) => st.query(rusqlite::params![q.from, q.to, a]),
-            _ => st.query(rusqlite::params![q.from, q.to]),
-        }
-        .map_err(|e| self.query_error(e))?;
+    fn query_metar(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+        let mut st = self.prepare(METAR_SQL)?;
+        let mut rows = st.query(rusqlite::params![q.from, q.to]).map_err(|e| self.query_error(e))?;
         let width = columns(q.table).len();
         let mut record: Vec<Value> = Vec::with_capacity(width);
         let mut n = 0;
         while let Some(row) = rows.next().map_err(|e| self.query_error(e))? {
             record.clear();
             for i in 0..width {
-                let v = row.get_ref(i).map_err(|e| self.query_error(e))?;
-                record.push(match (q.table, i, v) {
-                    (QueryTable::Fixes | QueryTable::Predictions, 1, ValueRef::Integer(a)) => Value::from(hex_of(a as u32)),
-                    (QueryTable::Predictions, 10, ValueRef::Blob(b)) => points(b),
-                    _ => plain(v),
-                });
+                record.push(plain(row.get_ref(i).map_err(|e| self.query_error(e))?));
             }
             sink(&record).map_err(QueryError::Output)?;
             n += 1;
@@ -312,5 +300,232 @@ pub enum QueryError {
     Output(std::io::Error),
     #[error("{0}: the frames of this chunk cannot be read")]
     Chunk(#[from] ChunkError),
+    #[error("fix_chunks: {0}")]
+    FixChunk(ChunkError),
+    #[error("prediction_chunks: {0}")]
+    PredictionChunk(ChunkError),
+}
+
+/// Merges a table's rows (ascending id, from `next_row`) with the records of its chunks
+/// (`metas` sorted by first id; `open` decodes one), opening a chunk only once the merge
+/// reaches its first id, so the records come out in id order whichever tier holds them.
+fn merge_by_id<R, M>(
+    mut next_row: impl FnMut() -> Result<Option<(i64, R)>, QueryError>,
+    metas: Vec<(i64, M)>,
+    mut open: impl FnMut(M) -> Result<Vec<(i64, R)>, QueryError>,
+    mut sink: impl FnMut(R) -> Result<(), QueryError>,
+) -> Result<u64, QueryError> {
+    let mut metas = metas.into_iter().peekable();
+    let mut row = next_row()?;
+    let mut chunks: Vec<std::collections::VecDeque<(i64, R)>> = Vec::new();
+    let mut n = 0;
+    loop {
+        loop {
+            let heads = chunks.iter().filter_map(|c| c.front().map(|r| r.0)).min().unwrap_or(i64::MAX);
+            let smallest = heads.min(row.as_ref().map_or(i64::MAX, |r| r.0));
+            if !metas.peek().is_some_and(|m| m.0 <= smallest) {
+                break;
+            }
+            let Some((_, meta)) = metas.next() else { break };
+            let mut records = open(meta)?;
+            records.sort_by_key(|r| r.0);
+            if !records.is_empty() {
+                chunks.push(records.into());
+            }
+        }
+        chunks.retain(|c| !c.is_empty());
+        let best = chunks.iter().enumerate().filter_map(|(i, c)| c.front().map(|r| (r.0, i))).min();
+        let record = match (best, &row) {
+            (None, None) => break,
+            (Some((id, i)), r) if r.as_ref().is_none_or(|r| id < r.0) => match chunks[i].pop_front() {
+                Some((_, record)) => record,
+                None => break,
+            },
+            _ => match row.take() {
+                Some((_, record)) => {
+                    row = next_row()?;
+                    record
+                }
+                None => break,
+            },
+        };
+        sink(record)?;
+        n += 1;
+    }
+    Ok(n)
+}
+
+impl Reader {
+    /// Frame kind names by code (for compacted fixes' `source_kind`).
+    fn kind_names(&self) -> Result<std::collections::HashMap<i64, String>, QueryError> {
+        let mut st = self.prepare("SELECT code, name FROM frame_kinds")?;
+        let rows = st.query_map([], |r| Ok((r.get(0)?, r.get(1)?))).map_err(|e| self.query_error(e))?;
+        Ok(rows.collect::<rusqlite::Result<_>>().map_err(|e| self.query_error(e))?)
+    }
+
+    fn record_of(&self, row: &rusqlite::Row<'_>, width: usize) -> Result<(i64, Vec<Value>), QueryError> {
+        let id: i64 = row.get(0).map_err(|e| self.query_error(e))?;
+        let mut record = Vec::with_capacity(width + 1);
+        for i in 0..width {
+            let v = row.get_ref(i + 1).map_err(|e| self.query_error(e))?;
+            record.push(match (i, v) {
+                (1, ValueRef::Integer(a)) => Value::from(hex_of(a as u32)),
+                (10, ValueRef::Blob(b)) => points(b),
+                _ => plain(v),
+            });
+        }
+        Ok((id, record))
+    }
+
+    /// Fixes of both tiers, merged by id.
+    fn query_fixes(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+        let metas: Vec<(i64, (i64, i64, i64, i64))> = if self.version()? < 6 {
+            Vec::new()
+        } else {
+            let (sql, by) = match q.address {
+                Some(_) => ("SELECT id_first, id, address | (address_type << 24), encoding, raw_bytes FROM fix_chunks WHERE address = ?4 AND address_type = ?5 AND t_first >= ?1 - ?3 AND t_first < ?2 AND t_last >= ?1 ORDER BY id_first", true),
+                None => ("SELECT id_first, id, address | (address_type << 24), encoding, raw_bytes FROM fix_chunks WHERE t_first >= ?1 - ?3 AND t_first < ?2 AND t_last >= ?1 ORDER BY id_first", false),
+            };
+            let mut st = self.prepare(sql)?;
+            let a = q.address.unwrap_or(0);
+            let map = |r: &rusqlite::Row<'_>| Ok((r.get(0)?, (r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?)));
+            let rows = if by {
+                st.query_map(rusqlite::params![q.from, q.to, super::fix_chunks::SLICE_S, a & 0xff_ffff, a >> 24], map)
+            } else {
+                st.query_map(rusqlite::params![q.from, q.to, super::fix_chunks::SLICE_S], map)
+            }
+            .map_err(|e| self.query_error(e))?;
+            rows.collect::<rusqlite::Result<_>>().map_err(|e| self.query_error(e))?
+        };
+        let kinds = if metas.is_empty() { Default::default() } else { self.kind_names()? };
+        let sql = match q.address {
+            Some(_) => "SELECT id, time, address | (address_type << 24), lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, \
+                 (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 AND (address | (address_type << 24)) = ?3 ORDER BY id",
+            None => "SELECT id, time, address | (address_type << 24), lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, \
+                 (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 ORDER BY id",
+        };
+        let mut st = self.prepare(sql)?;
+        let mut rows = match q.address {
+            Some(a) => st.query(rusqlite::params![q.from, q.to, a]).map_err(|e| self.query_error(e))?,
+            None => st.query(rusqlite::params![q.from, q.to]).map_err(|e| self.query_error(e))?,
+        };
+        let next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
+            match rows.next().map_err(|e| self.query_error(e))? {
+                Some(row) => Ok(Some(self.record_of(row, 11)?)),
+                None => Ok(None),
+            }
+        };
+        let open = |(chunk, address, encoding, raw_bytes): (i64, i64, i64, i64)| -> Result<Vec<(i64, Vec<Value>)>, QueryError> {
+            let data: Vec<u8> = self.prepare("SELECT data FROM fix_chunks WHERE id = ?1")?.query_row([chunk], |r| r.get(0)).map_err(|e| self.query_error(e))?;
+            let fixes = super::fix_chunks::decode(chunk, encoding, raw_bytes, &data).map_err(QueryError::FixChunk)?;
+            let real = |v: f64| plain(ValueRef::Real(v));
+            let int = |v: Option<i64>| v.map_or(Value::Null, Value::from);
+            let float = |v: Option<f64>| v.map_or(Value::Null, real);
+            Ok(fixes
+                .into_iter()
+                .filter(|f| f.time >= q.from && f.time < q.to)
+                .map(|f| {
+                    let kind = f.source_kind.and_then(|k| kinds.get(&k)).map_or(Value::Null, |n| Value::from(n.as_str()));
+                    let record = vec![
+                        real(f.time),
+                        Value::from(hex_of(address as u32)),
+                        real(f.lat),
+                        real(f.lon),
+                        int(f.alt_baro_ft),
+                        int(f.alt_geom_ft),
+                        float(f.gs_kt),
+                        float(f.track_deg),
+                        int(f.vert_rate_fpm),
+                        Value::from(f.on_ground),
+                        kind,
+                    ];
+                    (f.id, record)
+                })
+                .collect())
+        };
+        merge_by_id(next_row, metas, open, |r| sink(&r).map_err(QueryError::Output))
+    }
+
+    /// Predictions of both tiers, merged by id, with `has_samples`.
+    fn query_predictions(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+        let metas: Vec<(i64, (i64, String, i64, i64))> = if self.version()? < 6 {
+            Vec::new()
+        } else {
+            let mut st = self.prepare(
+                "SELECT id_first, id, model_id, addresses, encoding, raw_bytes FROM prediction_chunks WHERE t_first >= ?1 - ?3 AND t_first < ?2 AND t_last >= ?1 ORDER BY id_first",
+            )?;
+            let rows = st
+                .query_map(rusqlite::params![q.from, q.to, super::prediction_chunks::SLICE_S], |r| {
+                    Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, String>(2)?, r.get::<_, Vec<u8>>(3)?, r.get::<_, i64>(4)?, r.get::<_, i64>(5)?))
+                })
+                .map_err(|e| self.query_error(e))?;
+            let mut out = Vec::new();
+            for row in rows {
+                let (first, id, model, set, encoding, raw_bytes) = row.map_err(|e| self.query_error(e))?;
+                if q.address.is_some_and(|a| !super::prediction_chunks::set_contains(&set, a)) {
+                    continue;
+                }
+                out.push((first, (id, model, encoding, raw_bytes)));
+            }
+            out
+        };
+        let sql = match q.address {
+            Some(_) => "SELECT id, t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points, 1 \
+                 FROM predictions WHERE t0 >= ?1 AND t0 < ?2 AND address = ?3 ORDER BY id",
+            None => "SELECT id, t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points, 1 \
+                 FROM predictions WHERE t0 >= ?1 AND t0 < ?2 ORDER BY id",
+        };
+        let mut st = self.prepare(sql)?;
+        let mut rows = match q.address {
+            Some(a) => st.query(rusqlite::params![q.from, q.to, a]).map_err(|e| self.query_error(e))?,
+            None => st.query(rusqlite::params![q.from, q.to]).map_err(|e| self.query_error(e))?,
+        };
+        let next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
+            match rows.next().map_err(|e| self.query_error(e))? {
+                Some(row) => {
+                    let (id, mut record) = self.record_of(row, 12)?;
+                    record[11] = Value::Bool(true);
+                    Ok(Some((id, record)))
+                }
+                None => Ok(None),
+            }
+        };
+        let open = |(chunk, model, encoding, raw_bytes): (i64, String, i64, i64)| -> Result<Vec<(i64, Vec<Value>)>, QueryError> {
+            use super::prediction_chunks::Points;
+            let data: Vec<u8> = self.prepare("SELECT data FROM prediction_chunks WHERE id = ?1")?.query_row([chunk], |r| r.get(0)).map_err(|e| self.query_error(e))?;
+            let (predictions, _) = super::prediction_chunks::decode(chunk, encoding, raw_bytes, &data).map_err(QueryError::PredictionChunk)?;
+            let real = |v: f64| plain(ValueRef::Real(v));
+            Ok(predictions
+                .into_iter()
+                .filter(|p| p.t0 >= q.from && p.t0 < q.to && q.address.is_none_or(|a| p.address == i64::from(a)))
+                .map(|p| {
+                    let (points_value, has) = match &p.points {
+                        Points::Dropped => (Value::Null, false),
+                        Points::Metres(samples) => {
+                            let km = |m: i32| real(f64::from(m) / 1000.0);
+                            (Value::Array(samples.iter().map(|s| Value::Array(s.iter().map(|pt| Value::Array(pt.iter().map(|&m| km(m)).collect())).collect())).collect()), true)
+                        }
+                        Points::Raw(bytes) => (points(bytes), true),
+                    };
+                    let record = vec![
+                        real(p.t0),
+                        Value::from(hex_of(p.address as u32)),
+                        Value::from(p.scene_agents),
+                        Value::from(model.as_str()),
+                        Value::from(p.seed),
+                        Value::from(p.samples),
+                        real(p.wind_x),
+                        real(p.wind_y),
+                        Value::from(p.wind_status.as_str()),
+                        p.wind_age_s.map_or(Value::Null, real),
+                        points_value,
+                        Value::Bool(has),
+                    ];
+                    (p.id, record)
+                })
+                .collect())
+        };
+        merge_by_id(next_row, metas, open, |r| sink(&r).map_err(QueryError::Output))
+    }
 }
 

@@ -22,6 +22,8 @@ pub enum ReadError {
     Site { path: String, message: String },
     #[error("{path}: a stored alert_levels event cannot be read: {message}")]
     AlertLevels { path: String, message: String },
+    #[error("{path}: fix_chunks: {source}")]
+    FixChunk { path: String, source: super::chunks::ChunkError },
 }
 
 /// A recorder database opened read-only, its schema version checked (`needed` or later).
@@ -78,41 +80,91 @@ impl Reader {
         r.map_err(|source| ReadError::Query { path: self.path.clone(), source })
     }
 
-    fn fixes_where(&self, sql: &str, params: impl rusqlite::Params) -> Result<Vec<FixRow>, ReadError> {
+    fn fixes_where(&self, sql: &str, params: impl rusqlite::Params) -> Result<Vec<(i64, FixRow)>, ReadError> {
         let mut st = self.q(self.conn.prepare(sql))?;
         let rows = self.q(st.query_map(params, |r| {
-            Ok(FixRow {
-                time: r.get(0)?,
-                address: r.get::<_, i64>(1)? as u32 & 0xFF_FFFF,
-                non_icao: r.get::<_, i64>(2)? != 0,
-                lat: r.get(3)?,
-                lon: r.get(4)?,
-                alt_baro_ft: r.get(5)?,
-                alt_geom_ft: r.get(6)?,
-                gs_kt: r.get(7)?,
-                track_deg: r.get(8)?,
-                vert_rate_fpm: r.get(9)?,
-                on_ground: r.get::<_, i64>(10)? != 0,
-                source_kind: None,
-            })
+            Ok((
+                r.get(11)?,
+                FixRow {
+                    time: r.get(0)?,
+                    address: r.get::<_, i64>(1)? as u32 & 0xFF_FFFF,
+                    non_icao: r.get::<_, i64>(2)? != 0,
+                    lat: r.get(3)?,
+                    lon: r.get(4)?,
+                    alt_baro_ft: r.get(5)?,
+                    alt_geom_ft: r.get(6)?,
+                    gs_kt: r.get(7)?,
+                    track_deg: r.get(8)?,
+                    vert_rate_fpm: r.get(9)?,
+                    on_ground: r.get::<_, i64>(10)? != 0,
+                    source_kind: None,
+                },
+            ))
         }))?;
         self.q(rows.collect())
     }
 
-    /// Every fix, in the order stored (the order the live loop saw them).
-    pub fn fixes(&self) -> Result<Vec<FixRow>, ReadError> {
-        self.fixes_where(
-            "SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground FROM fixes ORDER BY id",
-            [],
-        )
+    /// The compacted fixes (issue 13, `store::fix_chunks`) of `[from, to)`, with their ids;
+    /// none before schema version 6.
+    fn compacted_fixes(&self, from: f64, to: f64) -> Result<Vec<(i64, FixRow)>, ReadError> {
+        if self.version()? < 6 {
+            return Ok(Vec::new());
+        }
+        let mut st = self.q(self.conn.prepare(
+            "SELECT id, address, address_type, encoding, raw_bytes, data FROM fix_chunks WHERE t_first >= ?1 - ?3 AND t_first < ?2 AND t_last >= ?1 ORDER BY id_first",
+        ))?;
+        let mut rows = self.q(st.query(rusqlite::params![from, to, super::fix_chunks::SLICE_S]))?;
+        let mut out = Vec::new();
+        while let Some(r) = self.q(rows.next())? {
+            let chunk: i64 = self.q(r.get(0))?;
+            let (address, address_type): (i64, i64) = (self.q(r.get(1))?, self.q(r.get(2))?);
+            let bad = |source| ReadError::FixChunk { path: self.path.clone(), source };
+            let data: Vec<u8> = self.q(r.get(5))?;
+            let fixes = super::fix_chunks::decode(chunk, self.q(r.get(3))?, self.q(r.get(4))?, &data).map_err(bad)?;
+            for f in fixes.into_iter().filter(|f| f.time >= from && f.time < to) {
+                let int = |v: Option<i64>| v.map(i32::try_from).transpose().map_err(|_| bad(super::chunks::ChunkError::Corrupt { chunk, what: "an integer out of range" }));
+                out.push((
+                    f.id,
+                    FixRow {
+                        time: f.time,
+                        address: address as u32 & 0xFF_FFFF,
+                        non_icao: address_type != 0,
+                        lat: f.lat,
+                        lon: f.lon,
+                        alt_baro_ft: int(f.alt_baro_ft)?,
+                        alt_geom_ft: int(f.alt_geom_ft)?,
+                        gs_kt: f.gs_kt,
+                        track_deg: f.track_deg,
+                        vert_rate_fpm: int(f.vert_rate_fpm)?,
+                        on_ground: f.on_ground != 0,
+                        source_kind: None,
+                    },
+                ));
+            }
+        }
+        Ok(out)
     }
 
-    /// The fixes of `[from, to)`, in time order.
+    /// Every fix of both tiers, in the order stored (the order the live loop saw them).
+    pub fn fixes(&self) -> Result<Vec<FixRow>, ReadError> {
+        let mut all = self.fixes_where(
+            "SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, id FROM fixes ORDER BY id",
+            [],
+        )?;
+        all.extend(self.compacted_fixes(f64::NEG_INFINITY, f64::INFINITY)?);
+        all.sort_by_key(|f| f.0);
+        Ok(all.into_iter().map(|f| f.1).collect())
+    }
+
+    /// The fixes of `[from, to)` in both tiers, in time order (then stored order).
     pub fn fixes_between(&self, from: f64, to: f64) -> Result<Vec<FixRow>, ReadError> {
-        self.fixes_where(
-            "SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground FROM fixes WHERE time >= ?1 AND time < ?2 ORDER BY time, id",
+        let mut all = self.fixes_where(
+            "SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, id FROM fixes WHERE time >= ?1 AND time < ?2 ORDER BY time, id",
             [from, to],
-        )
+        )?;
+        all.extend(self.compacted_fixes(from, to)?);
+        all.sort_by(|a, b| a.1.time.total_cmp(&b.1.time).then(a.0.cmp(&b.0)));
+        Ok(all.into_iter().map(|f| f.1).collect())
     }
 
     /// Callsigns by address, in time order, of the identity reports before `to`.

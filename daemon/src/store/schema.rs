@@ -132,6 +132,48 @@ Migration {
     // Issue 15's live alerts and ACAS RAs live with their writer code in `store::alerts`.
     description: super::alerts::MIGRATION_DESCRIPTION,
     sql: super::alerts::MIGRATION_SQL,
+},
+Migration {
+    // Issue 13's compacted fixes and predictions (`store::fix_chunks`, `store::prediction_chunks`).
+    description: "fix_chunks, prediction_chunks: older fixes and predictions compacted (issue 13)",
+    sql: r#"
+-- Fixes older than store.recent_hours: a row per aircraft and minute of one compaction
+-- step, every column of fixes kept exactly (store::fix_chunks).
+CREATE TABLE fix_chunks (
+    id INTEGER PRIMARY KEY,
+    address INTEGER NOT NULL,       -- 24-bit address, as fixes.address
+    address_type INTEGER NOT NULL,  -- as fixes.address_type
+    t_first REAL NOT NULL,          -- smallest fix time in the chunk
+    t_last REAL NOT NULL,           -- largest fix time in the chunk
+    id_first INTEGER NOT NULL,      -- smallest fixes.id in the chunk
+    id_last INTEGER NOT NULL,
+    count INTEGER NOT NULL,
+    encoding INTEGER NOT NULL,      -- layout of data (1: store::fix_chunks v1)
+    raw_bytes INTEGER NOT NULL,     -- length of data once decompressed
+    data BLOB NOT NULL              -- zstd of the delta-coded fixes
+);
+CREATE INDEX fix_chunks_t_first ON fix_chunks (t_first);
+CREATE INDEX fix_chunks_address_t_first ON fix_chunks (address, t_first);
+
+-- Predictions (and their scenes' scores) older than the recent tier and their scoring: a
+-- row per model and minute of one step; metadata and scores exact, points kept every
+-- store.prediction_samples_every_s seconds as integer metres (store::prediction_chunks).
+CREATE TABLE prediction_chunks (
+    id INTEGER PRIMARY KEY,
+    model_id TEXT NOT NULL,
+    t_first REAL NOT NULL,          -- smallest t0 in the chunk
+    t_last REAL NOT NULL,
+    id_first INTEGER NOT NULL,      -- smallest predictions.id in the chunk
+    id_last INTEGER NOT NULL,
+    count INTEGER NOT NULL,         -- predictions in the chunk
+    scores INTEGER NOT NULL,        -- prediction_scores rows in the chunk
+    addresses BLOB NOT NULL,        -- sorted distinct predictions.address, 4 bytes each, big-endian
+    encoding INTEGER NOT NULL,      -- layout of data (1: store::prediction_chunks v1)
+    raw_bytes INTEGER NOT NULL,
+    data BLOB NOT NULL
+);
+CREATE INDEX prediction_chunks_t_first ON prediction_chunks (t_first);
+"#,
 }];
 
 /// Schema version this build writes.
