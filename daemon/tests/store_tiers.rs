@@ -1,4 +1,4 @@
-//! Issue 13's two tiers of raw frames, end to end over the store writer:
+//! Issue 13's two tiers of raw frames, fixes and predictions, end to end over the store writer:
 //! - crash safety: a child process (this test binary, re-run with `STORE_TIERS_CHILD` set)
 //!   records frames through the writer with compaction on; it is killed with SIGKILL at 20
 //!   random points; after each kill the database must pass `PRAGMA integrity_check` and hold
@@ -7,7 +7,11 @@
 //! - an accelerated soak: 30 simulated days of 300 frames/s bursts through the store API,
 //!   with a budget: the size stays within it, frames read + evicted = frames stored, the
 //!   query and `trajaird export` give the same output before and after compaction; bytes a
-//!   day by table and the latency of a one-hour query are printed.
+//!   day by table and the latency of a one-hour query are printed, and the bytes this
+//!   process wrote (`/proc/self/io`) against what is stored, and the WAL's largest size;
+//! - fixes and predictions compacted at the design load (60 fixes/s, 5 aircraft
+//!   predicted) and the ulss7 load: exact fixes, every 10th second's samples, the bytes
+//!   each takes and the days that fit in 64 GB.
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::Ordering;
@@ -15,10 +19,10 @@ use std::time::{Duration, Instant};
 
 use rusqlite::Connection;
 use trajaird::input_format::InputFormat;
-use trajaird::records::{FixRow, RawFrameRow};
+use trajaird::records::{FixRow, PredictionRow, RawFrameRow, ScoreRow, WindStatus};
 use trajaird::store::query::{Query, QueryTable};
 use trajaird::store::read::Reader;
-use trajaird::store::{self, chunks, StoreCounters, StoreSettings};
+use trajaird::store::{self, chunks, prediction_chunks, StoreCounters, StoreSettings};
 use trajaird::stream::StoreCommand;
 use trajaird::telemetry::Registry;
 use trajair_core::framing::FrameKind;
@@ -60,6 +64,140 @@ fn counters() -> StoreCounters {
     StoreCounters::register(&Registry::new())
 }
 
+/// Fix `k` of aircraft `a` at `t` as the tracker makes it: the position on a circle of
+/// 2-6 km around KBTP, CPR-encoded and decoded globally (even and odd in turn), so its
+/// latitude and longitude are the f64 values the decoder gives; speed and track are f32
+/// widened, altitude in 25 ft steps, vertical rate in 64 fpm steps.
+fn tracker_fix(t: f64, a: u32, k: u64) -> FixRow {
+    use trajair_core::cpr::{self, LatLon};
+    let r_km = 2.0 + f64::from(a % 5);
+    let angle = t * (0.002 + f64::from(a % 7) * 1e-4) + f64::from(a);
+    let lat = 40.7776 + r_km / 111.2 * angle.cos();
+    let lon = -79.9496 + r_km / (111.2 * 40.7776f64.to_radians().cos()) * angle.sin();
+    let p = LatLon { lat, lon };
+    let odd = k % 2 == 1;
+    let (latest, other) = (cpr::encode(&p, odd, false).unwrap(), cpr::encode(&p, !odd, false).unwrap());
+    let decoded = cpr::global_airborne(&latest, &other).or_else(|_| cpr::local(&latest, false, &LatLon { lat: 40.7776, lon: -79.9496 })).unwrap();
+    // Speed and track as the decoder makes them from the velocity message's integer knots
+    // east and north (f32), which jitter by a knot from message to message.
+    let jitter = |salt: u64| ((k.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ salt).wrapping_mul(0xbf58_476d_1ce4_e5b9) >> 61) as f32 - 3.0;
+    let speed = 90.0 + f64::from(a) * 3.0;
+    let (ve, vn) = ((speed * angle.cos()).round() as f32 + jitter(1), (-speed * angle.sin()).round() as f32 + jitter(2));
+    let gs = (ve * ve + vn * vn).sqrt();
+    let track = ve.atan2(vn).to_degrees().rem_euclid(360.0);
+    FixRow {
+        time: t,
+        address: 0xa00000 + a,
+        non_icao: a % 11 == 10,
+        lat: decoded.lat,
+        lon: decoded.lon,
+        alt_baro_ft: Some(2000 + ((k / 4) % 40) as i32 * 25),
+        alt_geom_ft: (a % 3 == 0).then_some(2100 + ((k / 4) % 40) as i32 * 25),
+        gs_kt: Some(f64::from(gs)),
+        track_deg: Some(f64::from(track)),
+        vert_rate_fpm: Some(64 * ((k % 5) as i32 - 2)),
+        on_ground: false,
+        source_kind: Some(FrameKind::ModeSLong),
+    }
+}
+
+/// The predictions of second `t0` (integer seconds) for `aircraft` aircraft in one scene,
+/// points like the model's (f32 km along 12 steps of 10 s, 5 samples fanning out), and the
+/// scene's score row. `seed` identifies the scene.
+fn predictions_at(t0: f64, aircraft: u32, seed: u64) -> (Vec<PredictionRow>, ScoreRow) {
+    let rows = (0..aircraft)
+        .map(|a| {
+            let heading = t0 * 0.002 + f64::from(a);
+            let points = (0..5)
+                .map(|s| {
+                    let mut track = [[0.0; 3]; 12];
+                    for (k, p) in track.iter_mut().enumerate() {
+                        let d = 0.5 * (k + 1) as f64;
+                        let turn = heading + f64::from(s) * 0.05 * (k + 1) as f64;
+                        *p = [f64::from((d * turn.cos() + f64::from(a)) as f32), f64::from((d * turn.sin() - 1.0) as f32), f64::from((0.6 + 0.01 * (k as f64) * f64::from(s)) as f32)];
+                    }
+                    track
+                })
+                .collect();
+            PredictionRow {
+                t0,
+                address: 0xa00000 + a,
+                scene_agents: aircraft as usize,
+                model_id: "m4-all".into(),
+                seed,
+                samples: 5,
+                wind: [-3.25, 1.5],
+                wind_status: WindStatus::Fresh,
+                wind_age_s: Some(t0 - 1_796_999_000.0),
+                points,
+            }
+        })
+        .collect();
+    let score = ScoreRow { t0, model_id: "m4-all".into(), seed, agents: aircraft as usize, agents_scored: aircraft as usize, ade_km: 0.1 + (t0 % 97.0) * 1e-3, fde_km: 0.3 + (t0 % 89.0) * 1e-3 };
+    (rows, score)
+}
+
+/// The threads of this process named `db-writer` (the store's writer threads).
+fn writer_threads() -> std::collections::HashSet<String> {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else { return Default::default() };
+    dir.filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|tid| std::fs::read_to_string(format!("/proc/self/task/{tid}/comm")).is_ok_and(|c| c.trim() == "db-writer"))
+        .collect()
+}
+
+/// Spawns a writer and finds its thread (the `db-writer` thread that was not there before),
+/// so its own I/O can be read while other tests of this binary write too.
+fn spawn_watched(settings: StoreSettings) -> (store::StoreHandle, String) {
+    let before = writer_threads();
+    let handle = store::spawn_writer(settings, 64, counters()).unwrap();
+    let started = Instant::now();
+    loop {
+        if let Some(tid) = writer_threads().difference(&before).next() {
+            return (handle, tid.clone());
+        }
+        assert!(started.elapsed() < Duration::from_secs(5), "the writer thread did not appear");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// (write_bytes - cancelled_write_bytes, wchar) of thread `tid` of this process
+/// (/proc/self/task/TID/io): what it made the kernel write to the device, and what it
+/// passed to write calls.
+fn io_written(tid: &str) -> (u64, u64) {
+    let text = std::fs::read_to_string(format!("/proc/self/task/{tid}/io")).unwrap_or_default();
+    let field = |name: &str| text.lines().find_map(|l| l.strip_prefix(name)).and_then(|v| v.trim().parse::<u64>().ok()).unwrap_or(0);
+    (field("write_bytes:").saturating_sub(field("cancelled_write_bytes:")), field("wchar:"))
+}
+
+/// The seeds of every prediction and of every score stored, rows and chunks (the chunks
+/// decoded with the store's own decoder; the query over both tiers is checked elsewhere).
+fn stored_prediction_and_score_seeds(db: &Path) -> (Vec<u64>, Vec<u64>) {
+    let conn = Connection::open(db).unwrap();
+    let seeds = |sql: &str| -> Vec<u64> { conn.prepare(sql).unwrap().query_map([], |r| r.get::<_, i64>(0)).unwrap().map(|s| s.unwrap() as u64).collect() };
+    let mut predictions = seeds("SELECT seed FROM predictions");
+    let mut scores = seeds("SELECT seed FROM prediction_scores");
+    let mut st = conn.prepare("SELECT id, encoding, raw_bytes, data FROM prediction_chunks").unwrap();
+    let chunks = st.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?, r.get::<_, Vec<u8>>(3)?))).unwrap();
+    for c in chunks {
+        let (id, encoding, raw, data) = c.unwrap();
+        let (p, s) = prediction_chunks::decode(id, encoding, raw, &data).unwrap();
+        predictions.extend(p.iter().map(|p| p.seed as u64));
+        scores.extend(s.iter().map(|s| s.seed as u64));
+    }
+    (predictions, scores)
+}
+
+/// Checks `values` (sorted in place) are 0..n without a repeat; returns n.
+fn exactly_once_prefix(what: &str, kill: usize, values: &mut [u64]) -> u64 {
+    values.sort_unstable();
+    for w in values.windows(2) {
+        assert!(w[0] != w[1], "kill {kill}: {what} {} stored twice", w[0]);
+    }
+    assert!(values.iter().enumerate().all(|(k, &v)| v == k as u64), "kill {kill}: a hole in the {what}");
+    values.len() as u64
+}
+
 /// The device ticks of every frame in the database, through the query over both tiers.
 fn stored_ticks(db: &Path) -> Vec<u64> {
     let reader = Reader::open(db, 1, "frames").unwrap();
@@ -83,11 +221,37 @@ fn child(db: &Path) -> ! {
     let mut i = start;
     loop {
         let batch: Vec<RawFrameRow> = (i..i + 6000).map(|k| frame(k, 300)).collect();
+        // The same 20 s of data time: 60 fixes/s and 5 predictions (one scene) a second.
+        for f in kill_fixes(i / 5, i / 5 + 1200) {
+            handle.sender.blocking_send(StoreCommand::Fix(f)).unwrap();
+        }
+        let (p, s) = kill_predictions(i / 300, i / 300 + 20);
+        handle.sender.blocking_send(StoreCommand::Predictions(p, s)).unwrap();
         i += 6000;
         handle.sender.blocking_send(StoreCommand::Frames(batch)).unwrap();
         handle.sender.blocking_send(StoreCommand::Tick).unwrap();
         std::thread::sleep(Duration::from_millis(50));
     }
+}
+
+/// Fixes `from..to` of the kill test (60 a second of frame time), each named by its
+/// altitude (= its number).
+fn kill_fixes(from: u64, to: u64) -> Vec<FixRow> {
+    (from..to).map(|k| FixRow { alt_baro_ft: Some(k as i32), ..tracker_fix(T0 + k as f64 / 60.0, (k % 30) as u32, k / 30) }).collect()
+}
+
+/// The predictions and scores of seconds `from..to` of the kill test: 5 aircraft, one scene
+/// a second; prediction `5 s + a` has seed `5 s + a`, the score of second s seed `s`.
+fn kill_predictions(from: u64, to: u64) -> (Vec<PredictionRow>, Vec<ScoreRow>) {
+    let mut p = Vec::new();
+    let mut scores = Vec::new();
+    for s in from..to {
+        let (rows, mut score) = predictions_at(T0 + s as f64, 5, s);
+        p.extend(rows.into_iter().enumerate().map(|(a, r)| PredictionRow { seed: 5 * s + a as u64, ..r }));
+        score.seed = s;
+        scores.push(score);
+    }
+    (p, scores)
 }
 
 #[test]
@@ -100,8 +264,13 @@ fn kill_9_during_compaction_leaves_every_frame_exactly_once() {
     // An hour of old frames as rows, so the first children have plenty to compact.
     let old: u64 = 300 * 3600;
     let handle = store::spawn_writer(StoreSettings::plain(db.clone()), 64, counters()).unwrap();
-    for start in (0..old).step_by(10_000) {
-        handle.sender.blocking_send(StoreCommand::Frames((start..start + 10_000).map(|k| frame(k, 300)).collect())).unwrap();
+    for start in (0..old).step_by(6_000) {
+        handle.sender.blocking_send(StoreCommand::Frames((start..start + 6_000).map(|k| frame(k, 300)).collect())).unwrap();
+        for f in kill_fixes(start / 5, start / 5 + 1200) {
+            handle.sender.blocking_send(StoreCommand::Fix(f)).unwrap();
+        }
+        let (p, s) = kill_predictions(start / 300, start / 300 + 20);
+        handle.sender.blocking_send(StoreCommand::Predictions(p, s)).unwrap();
         handle.sender.blocking_send(StoreCommand::Tick).unwrap();
     }
     handle.shutdown();
@@ -115,6 +284,9 @@ fn kill_9_during_compaction_leaves_every_frame_exactly_once() {
     let mut next = old;
     let mut kills_with_chunks_growing = 0;
     let mut chunks_before = 0i64;
+    // The same for the fix and prediction chunks: kills that landed while those compacted.
+    let (mut fix_growing, mut prediction_growing) = (0, 0);
+    let (mut fix_chunks_before, mut prediction_chunks_before) = (0i64, 0i64);
     for kill in 0..20 {
         let mut c = Command::new(std::env::current_exe().unwrap())
             .args(["--exact", "kill_9_during_compaction_leaves_every_frame_exactly_once", "--nocapture", "--test-threads", "1"])
@@ -137,7 +309,22 @@ fn kill_9_during_compaction_leaves_every_frame_exactly_once() {
             kills_with_chunks_growing += 1;
         }
         chunks_before = chunk_count;
+        let fix_chunks: i64 = conn.query_row("SELECT count(*) FROM fix_chunks", [], |r| r.get(0)).unwrap();
+        let prediction_chunks: i64 = conn.query_row("SELECT count(*) FROM prediction_chunks", [], |r| r.get(0)).unwrap();
+        fix_growing += usize::from(fix_chunks > fix_chunks_before);
+        prediction_growing += usize::from(prediction_chunks > prediction_chunks_before);
+        (fix_chunks_before, prediction_chunks_before) = (fix_chunks, prediction_chunks);
         drop(conn);
+        // Fixes, predictions and scores: each exactly once, the old ones all and the child's
+        // as whole batches (a batch holds 1,200 fixes, 100 predictions and 20 scores).
+        let reader = Reader::open(&db, 1, "fixes").unwrap();
+        let mut fixes: Vec<u64> = reader.fixes().unwrap().iter().map(|f| f.alt_baro_ft.unwrap() as u64).collect();
+        let n_fixes = exactly_once_prefix("fixes", kill, &mut fixes);
+        let (mut predictions, mut scores) = stored_prediction_and_score_seeds(&db);
+        let n_predictions = exactly_once_prefix("predictions", kill, &mut predictions);
+        let n_scores = exactly_once_prefix("scores", kill, &mut scores);
+        assert!(n_fixes >= next / 5 && n_predictions >= next / 60 && n_scores >= next / 300, "kill {kill}: fixes or predictions lost");
+        eprintln!("kill {kill}: {n_fixes} fixes in {fix_chunks} chunks and rows, {n_predictions} predictions ({prediction_chunks} chunks), {n_scores} scores");
         let mut ticks = stored_ticks(&db);
         let n = ticks.len();
         ticks.sort_unstable();
@@ -151,6 +338,7 @@ fn kill_9_during_compaction_leaves_every_frame_exactly_once() {
         eprintln!("kill {kill}: {n} frames, {chunk_count} chunks");
     }
     assert!(kills_with_chunks_growing >= 10, "compaction ran between most kills ({kills_with_chunks_growing} of 20)");
+    assert!(fix_growing >= 5 && prediction_growing >= 5, "fix and prediction compaction ran between kills ({fix_growing} and {prediction_growing} of 20)");
     // Every frame's content is exactly as sent (the ticks say which frame it is).
     let reader = Reader::open(&db, 1, "frames").unwrap();
     let q = Query { table: QueryTable::Frames, from: 0.0, to: 1e12, address: None };
@@ -176,29 +364,17 @@ struct Soak {
     burst_s: u32,
 }
 
-fn fix(t: f64, address: u32, k: u32) -> FixRow {
-    FixRow {
-        time: t,
-        address,
-        non_icao: false,
-        lat: 40.7776 + f64::from(k % 100) * 1e-4,
-        lon: -79.9496 + f64::from(address % 10) * 1e-3,
-        alt_baro_ft: Some(2000 + (k % 50) as i32 * 25),
-        alt_geom_ft: None,
-        gs_kt: Some(90.0),
-        track_deg: Some(270.0),
-        vert_rate_fpm: None,
-        on_ground: false,
-        source_kind: Some(FrameKind::ModeSLong),
-    }
+fn query_text(db: &Path, from: f64, to: f64) -> (String, u64, Duration) {
+    query_table(db, QueryTable::Frames, from, to)
 }
 
-fn query_text(db: &Path, from: f64, to: f64) -> (String, u64, Duration) {
+/// A table's query output over `[from, to)`: one JSON array a record.
+fn query_table(db: &Path, table: QueryTable, from: f64, to: f64) -> (String, u64, Duration) {
     let started = Instant::now();
     let reader = Reader::open(db, 1, "frames").unwrap();
     let mut text = String::new();
     let n = reader
-        .query(&Query { table: QueryTable::Frames, from, to, address: None }, |r| {
+        .query(&Query { table, from, to, address: None }, |r| {
             text.push_str(&serde_json::Value::Array(r.to_vec()).to_string());
             text.push('\n');
             Ok(())
@@ -232,6 +408,9 @@ fn export(db: &Path, out: &Path, from: f64, to: f64) -> String {
     files
 }
 
+/// The compacted tables the budget never evicts, with their indexes.
+const OTHER_COMPACTED: [&str; 5] = ["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first", "prediction_chunks", "prediction_chunks_t_first"];
+
 /// Bytes of the pages of these tables and indexes (SQLite's dbstat).
 fn pages(conn: &Connection, names: &[&str]) -> u64 {
     names.iter().map(|n| conn.query_row("SELECT coalesce(sum(pgsize), 0) FROM dbstat WHERE name = ?1", [n], |r| r.get::<_, i64>(0)).unwrap() as u64).sum()
@@ -248,9 +427,11 @@ fn accelerated_soak_30_days_within_the_budget() {
     let recent_s = 6.0 * 3600.0;
     let spawn = |budget: u64| {
         let s = StoreSettings { recent_s, budget_bytes: budget, max_batch_rows: 50_000, ..StoreSettings::plain(db.clone()) };
-        store::spawn_writer(s, 64, counters()).unwrap()
+        spawn_watched(s)
     };
-    let mut handle = spawn(0);
+    let (mut handle, mut writer_tid) = spawn(0);
+    // Bytes the writers before the current one wrote (write_bytes, wchar).
+    let mut io_earlier = (0u64, 0u64);
     let mut sent = 0u64;
     // Frames sent to the writers before the current one (its counters start at 0).
     let mut sent_to_earlier = 0u64;
@@ -261,6 +442,11 @@ fn accelerated_soak_30_days_within_the_budget() {
     let mut max_step = 0.0f64;
     let (check_day, check_hour) = (soak.days - 3, 12u32);
     let mut before: Option<(String, String)> = None;
+    let mut fixes_before = String::new();
+    let mut predictions_before = String::new();
+    let (mut fixes_sent, mut predictions_sent) = (0u64, 0u64);
+    let wal = db.with_extension("sqlite-wal");
+    let mut max_wal = 0u64;
     let started = Instant::now();
     for day in 0..soak.days {
         for hour in 0..24u32 {
@@ -273,9 +459,15 @@ fn accelerated_soak_30_days_within_the_budget() {
                     .collect();
                 sent += rate;
                 handle.sender.blocking_send(StoreCommand::Frames(frames)).unwrap();
-                for a in 0..5u32 {
-                    handle.sender.blocking_send(StoreCommand::Fix(fix(t + 0.1 * f64::from(a), 0xa00000 + a, s))).unwrap();
+                // 60 fixes a second (30 aircraft at 2 Hz), 5 aircraft predicted in one scene.
+                for j in 0..60u32 {
+                    let f = tracker_fix(t + 0.5 * f64::from(j / 30) + 0.01 * f64::from(j % 30), j % 30, fixes_sent);
+                    fixes_sent += 1;
+                    handle.sender.blocking_send(StoreCommand::Fix(f)).unwrap();
                 }
+                let (p, score) = predictions_at(t, 5, predictions_sent);
+                predictions_sent += 5;
+                handle.sender.blocking_send(StoreCommand::Predictions(p, vec![score])).unwrap();
                 handle.sender.blocking_send(StoreCommand::Tick).unwrap();
             }
             let stats = handle.stats.clone();
@@ -294,23 +486,31 @@ fn accelerated_soak_30_days_within_the_budget() {
                 let day_start = T0 + f64::from(day) * 86_400.0;
                 // The export of the day up to the end of this hour (all written so far).
                 before = Some((text, export(&db, &dir.join("export-before"), day_start, hour_start + 3600.0)));
+                fixes_before = query_table(&db, QueryTable::Fixes, hour_start, hour_start + 3600.0).0;
+                predictions_before = query_table(&db, QueryTable::Predictions, hour_start, hour_start + 3600.0).0;
             }
+            max_wal = max_wal.max(std::fs::metadata(&wal).map_or(0, |m| m.len()));
         }
         if day == 2 {
             // Measured bytes a day so far -> a budget of about 12 days; the writer restarts
             // with it (as a reconfigured daemon would).
             let stats = handle.stats.clone();
             compacted += stats.frames_compacted.load(Ordering::Relaxed);
+            let io = io_written(&writer_tid);
+            io_earlier = (io_earlier.0 + io.0, io_earlier.1 + io.1);
             handle.shutdown();
-            // The budget: today's size, plus 27 more days of fixes (never evicted), plus 8
-            // more days of chunks: so the last ~11 days of frames fit and the rest must go.
+            // The budget: today's size, plus 27 more days of compacted fixes and predictions
+            // (never evicted), plus 8 more days of frame chunks: so the last ~11 days of
+            // frames fit and the rest must go.
             let conn = Connection::open(&db).unwrap();
             let used = chunks::used_bytes(&conn).unwrap();
-            let fix_day = pages(&conn, &["fixes", "fixes_time", "fixes_address_time"]) / 3;
+            // (The compacted fixes and predictions of the 2.75 days past the recent tier; the
+            // recent tier's rows are in `used` already and stay about that size.)
+            let fix_day = pages(&conn, &OTHER_COMPACTED) * 4 / 11;
             let chunk_day = pages(&conn, &["frame_chunks", "frame_chunks_t_start"]) * 4 / 11;
             budget = used + 27 * fix_day + 8 * chunk_day;
             eprintln!("after 3 days: {used} bytes, fixes {fix_day} a day, chunks {chunk_day} a day; budget {budget}");
-            handle = spawn(budget);
+            (handle, writer_tid) = spawn(budget);
             sent_to_earlier = sent;
         }
         let stats = handle.stats.clone();
@@ -337,8 +537,14 @@ fn accelerated_soak_30_days_within_the_budget() {
     eprintln!("soak: rows older than 2 days left uncompacted: {rows_left_old}");
     let steps = stats.step_latency.read();
     let commits = stats.commit_latency.read();
+    let (fixes_compacted, predictions_compacted, with_samples) =
+        (stats.fixes_compacted.load(Ordering::Relaxed), stats.predictions_compacted.load(Ordering::Relaxed), stats.predictions_with_samples.load(Ordering::Relaxed));
+    let (checkpoints, checkpoints_busy) = (stats.checkpoints.load(Ordering::Relaxed), stats.checkpoints_busy.load(Ordering::Relaxed));
+    let io_last = io_written(&writer_tid);
+    let io_total = (io_earlier.0 + io_last.0, io_earlier.1 + io_last.1);
     handle.shutdown();
     let write_time = started.elapsed();
+    max_wal = max_wal.max(std::fs::metadata(&wal).map_or(0, |m| m.len()));
 
     let conn = Connection::open(&db).unwrap();
     let used = chunks::used_bytes(&conn).unwrap();
@@ -368,7 +574,48 @@ fn accelerated_soak_30_days_within_the_budget() {
     assert!(text_before == text_after, "the hour's query output changed with compaction");
     let day_start = T0 + f64::from(check_day) * 86_400.0;
     let export_after = export(&db, &dir.join("export-after"), day_start, hour_start + 3600.0);
+    let mut lines: Vec<&str> = export_before.lines().filter(|l| !l.starts_with("==") && !l.starts_with("ID,")).collect();
+    let n_lines = lines.len();
+    lines.sort_unstable();
+    lines.dedup();
+    assert_eq!(lines.len(), n_lines, "a line of the export is there twice");
     assert!(export_before.len() > 1000 && export_before == export_after, "the export changed with compaction");
+    // Fixes: compacted, and the hour's query output is the same text.
+    let fix_chunks_there: i64 = conn.query_row("SELECT count(*) FROM fix_chunks WHERE t_first >= ?1 AND t_first < ?2", [hour_start, hour_start + 3600.0], |r| r.get(0)).unwrap();
+    assert!(fix_chunks_there >= 30, "the checked hour's fixes were compacted ({fix_chunks_there} chunks)");
+    let fixes_after = query_table(&db, QueryTable::Fixes, hour_start, hour_start + 3600.0).0;
+    assert_eq!(fixes_before.lines().count(), 60 * soak.burst_s as usize);
+    assert!(fixes_before == fixes_after, "the hour's fixes changed with compaction");
+    // Predictions: the metadata the same, the points of every 10th second within 0.5 m,
+    // the others dropped and flagged.
+    let predictions_after = query_table(&db, QueryTable::Predictions, hour_start, hour_start + 3600.0).0;
+    let (b, a): (Vec<serde_json::Value>, Vec<serde_json::Value>) =
+        (predictions_before.lines().map(|l| serde_json::from_str(l).unwrap()).collect(), predictions_after.lines().map(|l| serde_json::from_str(l).unwrap()).collect());
+    assert_eq!(b.len(), 5 * soak.burst_s as usize);
+    assert_eq!(a.len(), b.len());
+    let mut kept = 0;
+    for (b, a) in b.iter().zip(&a) {
+        assert_eq!(b.as_array().unwrap()[..10], a.as_array().unwrap()[..10], "prediction metadata changed with compaction");
+        assert_eq!(b[11], serde_json::Value::Bool(true));
+        let t0 = a[0].as_f64().unwrap();
+        if prediction_chunks::keeps_samples(t0, 10) {
+            kept += 1;
+            assert_eq!(a[11], serde_json::Value::Bool(true));
+            let flat = |v: &serde_json::Value| -> Vec<f64> { v.as_array().unwrap().iter().flat_map(|s| s.as_array().unwrap().iter().flat_map(|p| p.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()))).collect() };
+            let (pb, pa) = (flat(&b[10]), flat(&a[10]));
+            assert_eq!(pb.len(), 180);
+            assert!(pb.iter().zip(&pa).all(|(x, y)| (x - y).abs() <= 0.0005 + 1e-9), "kept points within half a metre");
+        } else {
+            assert_eq!((&a[10], &a[11]), (&serde_json::Value::Null, &serde_json::Value::Bool(false)));
+        }
+    }
+    assert!(kept > 0 && kept < a.len(), "some of the hour's predictions kept their samples, not all");
+    let scores_rows_old: i64 = conn.query_row("SELECT count(*) FROM prediction_scores WHERE t0 < ?1", [T0 + f64::from(soak.days - 1) * 86_400.0], |r| r.get(0)).unwrap();
+    let scores_in_chunks: i64 = conn.query_row("SELECT coalesce(sum(scores), 0) FROM prediction_chunks", [], |r| r.get(0)).unwrap();
+    assert_eq!(scores_rows_old, 0, "the old scores moved into the prediction chunks");
+    assert!(scores_in_chunks as u64 >= predictions_compacted / 5);
+    assert!(fixes_compacted > fixes_sent / 2 && predictions_compacted > predictions_sent / 2);
+    assert!(with_samples * 8 >= predictions_compacted / 10 && with_samples < predictions_compacted / 4, "{with_samples} of {predictions_compacted} kept samples");
 
     let frames_in_chunks_bytes: i64 = conn.query_row("SELECT coalesce(sum(length(data) + length(addresses)), 0) FROM frame_chunks", [], |r| r.get(0)).unwrap();
     let page_size: i64 = conn.query_row("PRAGMA page_size", [], |r| r.get(0)).unwrap();
@@ -390,14 +637,42 @@ fn accelerated_soak_30_days_within_the_budget() {
     for (names, span_sql) in [
         (&["raw_frames", "raw_frames_rx_time"][..], "SELECT max(rx_time) - min(rx_time) FROM raw_frames"),
         (&["frame_chunks", "frame_chunks_t_start"][..], "SELECT max(t_end) - min(t_start) FROM frame_chunks"),
-        (&["fixes", "fixes_time", "fixes_address_time"][..], "SELECT max(time) - min(time) FROM fixes"),
+        (&["fixes", "fixes_time"][..], "SELECT max(time) - min(time) FROM fixes"),
+        (&["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first"][..], "SELECT max(t_last) - min(t_first) FROM fix_chunks"),
+        (&["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"][..], "SELECT max(t0) - min(t0) FROM predictions"),
+        (&["prediction_chunks", "prediction_chunks_t_first"][..], "SELECT max(t_last) - min(t_first) FROM prediction_chunks"),
     ] {
         let bytes = pages(&conn, names);
         let days = conn.query_row(span_sql, [], |r| r.get::<_, Option<f64>>(0)).unwrap().unwrap_or(0.0) / 86_400.0;
         eprintln!("soak: {:<14} {bytes:>10} bytes over {days:5.2} days of data = {:>9.0} bytes a day", names[0], bytes as f64 / days.max(1.0 / 24.0));
     }
     let fixes: i64 = conn.query_row("SELECT count(*) FROM fixes", [], |r| r.get(0)).unwrap();
-    eprintln!("soak: a fix row takes {:.1} bytes (fixes + its two indexes, dbstat pages)", pages(&conn, &["fixes", "fixes_time", "fixes_address_time"]) as f64 / fixes as f64);
+    eprintln!("soak: a fix row takes {:.1} bytes (fixes + its time index, dbstat pages)", pages(&conn, &["fixes", "fixes_time"]) as f64 / fixes as f64);
+    let fixes_in_chunks: i64 = conn.query_row("SELECT coalesce(sum(count), 0) FROM fix_chunks", [], |r| r.get(0)).unwrap();
+    eprintln!(
+        "soak: {fixes_in_chunks} fixes in chunks at {:.1} bytes a fix (16 s of each aircraft's minute: see the design-load test for full minutes); {predictions_compacted} predictions compacted, {with_samples} with samples",
+        pages(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first"]) as f64 / fixes_in_chunks.max(1) as f64
+    );
+    // Card wear: what the writer threads wrote per simulated day (the checkpoints included:
+    // the writer runs them), read before each one stopped,
+    // against a day of data as first stored (the recent tier's rows: 6 h here, so x4) and
+    // as finally stored (every table over the days it holds).
+    let days = f64::from(soak.days);
+    let written_day = io_total.0 as f64 / days;
+    let wchar_day = io_total.1 as f64 / days;
+    let rows_day = pages(&conn, &["raw_frames", "raw_frames_rx_time", "fixes", "fixes_time", "predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]) as f64 * 4.0;
+    let compact_day = pages(&conn, &["frame_chunks", "frame_chunks_t_start"]) as f64 / (conn.query_row("SELECT max(t_end) - min(t_start) FROM frame_chunks", [], |r| r.get::<_, f64>(0)).unwrap() / 86_400.0)
+        + pages(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first", "prediction_chunks", "prediction_chunks_t_first"]) as f64 / (days - 0.25);
+    eprintln!(
+        "soak: written {written_day:.0} bytes a simulated day (write_bytes; {wchar_day:.0} by write calls) = {:.2}x a day as rows ({rows_day:.0}), {:.2}x a day compacted ({compact_day:.0})",
+        written_day / rows_day, written_day / compact_day
+    );
+    eprintln!("soak: largest WAL seen {max_wal} bytes; {checkpoints} idle checkpoints, {checkpoints_busy} kept busy (last writer)");
+    // Issue 13 aims at 3x; this run measures about 4.8x (README, "Card wear"): the bound
+    // here catches a regression (such as the random index writes that made it 9.3x), it
+    // does not claim the aim.
+    assert!(written_day <= 6.0 * rows_day, "the writer wrote {:.2}x a day's rows", written_day / rows_day);
+    assert!(max_wal <= 2 * store::JOURNAL_SIZE_LIMIT as u64, "the WAL reached {max_wal} bytes");
     eprintln!("soak: query of one compacted hour ({n} frames): {:.1} ms", latency.as_secs_f64() * 1e3);
 }
 
@@ -429,6 +704,11 @@ fn measure_bytes_per_frame_rows_and_chunks() {
         names.iter().map(|n| conn.query_row("SELECT coalesce(sum(pgsize), 0) FROM dbstat WHERE name = ?1", [n], |r| r.get::<_, i64>(0)).unwrap()).sum()
     };
     let row_bytes = bytes_of(&conn, &["raw_frames", "raw_frames_rx_time"]);
+    let fix_row_bytes = bytes_of(&conn, &["fixes", "fixes_time"]);
+    let prediction_row_bytes = bytes_of(&conn, &["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]);
+    let fixes: i64 = conn.query_row("SELECT count(*) FROM fixes", [], |r| r.get(0)).unwrap();
+    let predictions: i64 = conn.query_row("SELECT count(*) FROM predictions", [], |r| r.get(0)).unwrap();
+    let fixes_before = query_table(&db, QueryTable::Fixes, 0.0, 1e12).0;
     let payload: i64 = conn.query_row("SELECT sum(length(bytes)) FROM raw_frames", [], |r| r.get(0)).unwrap();
     let started = Instant::now();
     let mut steps = 0;
@@ -442,7 +722,12 @@ fn measure_bytes_per_frame_rows_and_chunks() {
         longest = longest.max(t.elapsed());
     }
     let took = started.elapsed();
+    while store::fix_chunks::compact_step(&mut conn, f64::INFINITY).unwrap().is_some() {}
+    while prediction_chunks::compact_step(&mut conn, f64::INFINITY, 10).unwrap().is_some() {}
     conn.execute_batch("VACUUM").unwrap();
+    let fix_chunk_bytes = bytes_of(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first"]);
+    let fix_chunk_rows: i64 = conn.query_row("SELECT count(*) FROM fix_chunks", [], |r| r.get(0)).unwrap();
+    let prediction_chunk_bytes = bytes_of(&conn, &["prediction_chunks", "prediction_chunks_t_first"]);
     let chunk_bytes = bytes_of(&conn, &["frame_chunks", "frame_chunks_t_start"]);
     let chunk_payload: i64 = conn.query_row("SELECT sum(length(data) + length(addresses)) FROM frame_chunks", [], |r| r.get(0)).unwrap();
     let rows_left: i64 = conn.query_row("SELECT count(*) FROM raw_frames", [], |r| r.get(0)).unwrap();
@@ -456,4 +741,122 @@ fn measure_bytes_per_frame_rows_and_chunks() {
     println!("measure: rows     {row_bytes} bytes = {:.1} bytes a frame (raw_frames + its rx_time index, dbstat pages)", row_bytes as f64 / f);
     println!("measure: chunks   {chunk_bytes} bytes = {:.1} bytes a frame (frame_chunks + index, pages); payload {:.2} a frame", chunk_bytes as f64 / f, chunk_payload as f64 / f);
     println!("measure: {steps} chunks in {:.0} ms, longest step {:.1} ms", took.as_secs_f64() * 1e3, longest.as_secs_f64() * 1e3);
+    assert!(fixes_before == query_table(&db, QueryTable::Fixes, 0.0, 1e12).0, "the fixes' query output changed with compaction");
+    let per = |bytes: i64, n: i64| bytes as f64 / n.max(1) as f64;
+    println!(
+        "measure: {fixes} fixes: rows {fix_row_bytes} bytes = {:.1} a fix; {fix_chunk_rows} fix chunks {fix_chunk_bytes} bytes = {:.1} a fix (fix_chunks + indexes, pages); output identical",
+        per(fix_row_bytes, fixes), per(fix_chunk_bytes, fixes)
+    );
+    println!(
+        "measure: {predictions} predictions (aircraft-seconds): rows and scores {prediction_row_bytes} bytes = {:.0} each; chunks {prediction_chunk_bytes} bytes = {:.1} each (every 10th second's samples)",
+        per(prediction_row_bytes, predictions), per(prediction_chunk_bytes, predictions)
+    );
+}
+
+/// Bytes of one load's tables after compaction, from dbstat pages after VACUUM.
+struct LoadFigures {
+    name: &'static str,
+    frames_per_s: u64,
+    fixes_per_s: u64,
+    predicted: u32,
+    fix_row: f64,
+    fix_chunk: f64,
+    prediction_row: f64,
+    prediction_chunk: f64,
+    frame_chunk_synthetic: f64,
+}
+
+/// Writes `seconds` of one load as rows, compacts all of it with the store's own steps
+/// (every 10th second's samples kept) and measures each table; the fixes' query output and
+/// the prediction metadata must not change.
+fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predicted: u32, seconds: u64) -> LoadFigures {
+    let dir = scratch(&format!("load-{name}"));
+    let db = dir.join("l.sqlite");
+    let handle = store::spawn_writer(StoreSettings::plain(db.clone()), 64, counters()).unwrap();
+    let aircraft = (fixes_per_s / 2).max(1) as u32;
+    let (mut fixes, mut frames) = (0u64, 0u64);
+    for s in 0..seconds {
+        let t = T0 + s as f64;
+        let batch: Vec<RawFrameRow> = (0..frames_per_s).map(|k| RawFrameRow { rx_time: t + k as f64 / frames_per_s as f64, ..frame(frames + k, frames_per_s) }).collect();
+        frames += frames_per_s;
+        handle.sender.blocking_send(StoreCommand::Frames(batch)).unwrap();
+        for j in 0..fixes_per_s {
+            let a = (j % u64::from(aircraft)) as u32;
+            let f = tracker_fix(t + j as f64 / fixes_per_s as f64 + 1e-4 * f64::from(a), a, fixes);
+            fixes += 1;
+            handle.sender.blocking_send(StoreCommand::Fix(f)).unwrap();
+        }
+        let (p, score) = predictions_at(t, predicted, s);
+        handle.sender.blocking_send(StoreCommand::Predictions(p, vec![score])).unwrap();
+        handle.sender.blocking_send(StoreCommand::Tick).unwrap();
+    }
+    handle.shutdown();
+    let fixes_before = query_table(&db, QueryTable::Fixes, 0.0, 1e12).0;
+    let predictions_before = query_table(&db, QueryTable::Predictions, 0.0, 1e12).0;
+    let mut conn = store::open(&StoreSettings::plain(db.clone())).unwrap();
+    conn.execute_batch("VACUUM").unwrap();
+    let fix_rows = pages(&conn, &["fixes", "fixes_time"]) as f64;
+    let prediction_rows = pages(&conn, &["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]) as f64;
+    while chunks::compact_step(&mut conn, f64::INFINITY).unwrap().is_some() {}
+    while store::fix_chunks::compact_step(&mut conn, f64::INFINITY).unwrap().is_some() {}
+    while prediction_chunks::compact_step(&mut conn, f64::INFINITY, 10).unwrap().is_some() {}
+    conn.execute_batch("VACUUM").unwrap();
+    let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
+    assert_eq!(count("SELECT count(*) FROM fixes") + count("SELECT count(*) FROM predictions") + count("SELECT count(*) FROM prediction_scores"), 0);
+    assert_eq!(count("SELECT sum(count) FROM fix_chunks") as u64, fixes);
+    let minutes = seconds.div_ceil(60) as i64;
+    assert!(count("SELECT count(*) FROM fix_chunks") <= minutes * i64::from(aircraft) + 2 * i64::from(aircraft), "about one row per aircraft and minute");
+    let figures = LoadFigures {
+        name,
+        frames_per_s,
+        fixes_per_s,
+        predicted,
+        fix_row: fix_rows / fixes as f64,
+        fix_chunk: pages(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first"]) as f64 / fixes as f64,
+        prediction_row: prediction_rows / (seconds * u64::from(predicted)) as f64,
+        prediction_chunk: pages(&conn, &["prediction_chunks", "prediction_chunks_t_first"]) as f64 / (seconds * u64::from(predicted)) as f64,
+        frame_chunk_synthetic: pages(&conn, &["frame_chunks", "frame_chunks_t_start"]) as f64 / frames as f64,
+    };
+    drop(conn);
+    assert!(fixes_before == query_table(&db, QueryTable::Fixes, 0.0, 1e12).0, "{name}: the fixes' query output changed with compaction");
+    let after = query_table(&db, QueryTable::Predictions, 0.0, 1e12).0;
+    let meta = |text: &str| -> Vec<serde_json::Value> { text.lines().map(|l| serde_json::Value::Array(serde_json::from_str::<Vec<serde_json::Value>>(l).unwrap()[..10].to_vec())).collect() };
+    assert!(meta(&predictions_before) == meta(&after), "{name}: prediction metadata changed with compaction");
+    figures
+}
+
+/// Issue 13's projection: fixes and predictions compacted at the design load (300
+/// frames/s, 60 fixes/s, 5 aircraft predicted) and the ulss7 load (115, 25, 2), 10 minutes
+/// of each: bytes a fix and an aircraft-second in both tiers, bytes a day by table, and the
+/// days that fit in 64 GB. Frames are counted at `TRAJAIRD_FRAME_BYTES` a frame (default
+/// 6.8, the ulss7 capture's chunks, README: the synthetic frames here compress better).
+#[test]
+fn design_load_fixes_and_predictions_fit_the_projection() {
+    let frame_bytes: f64 = std::env::var("TRAJAIRD_FRAME_BYTES").ok().and_then(|v| v.parse().ok()).unwrap_or(6.8);
+    // Rows of raw frames, ulss7 capture (README): what the recent tier costs a frame.
+    const FRAME_ROW_BYTES: f64 = 54.3;
+    const COLLECTION_S: f64 = 79_200.0;
+    const CARD: f64 = 64e9;
+    for load in [measure_load("design", 300, 60, 5, 600), measure_load("ulss7", 115, 25, 2, 600)] {
+        let day = |frames: f64, fixes: f64, predictions: f64| COLLECTION_S * (load.frames_per_s as f64 * frames + load.fixes_per_s as f64 * fixes + f64::from(load.predicted) * predictions);
+        let (frames_day, fixes_day, predictions_day) =
+            (COLLECTION_S * load.frames_per_s as f64 * frame_bytes, COLLECTION_S * load.fixes_per_s as f64 * load.fix_chunk, COLLECTION_S * f64::from(load.predicted) * load.prediction_chunk);
+        let compact_day = frames_day + fixes_day + predictions_day;
+        let recent = day(FRAME_ROW_BYTES, load.fix_row, load.prediction_row);
+        let days = (CARD - recent) / compact_day;
+        println!(
+            "load {}: {} frames/s, {} fixes/s, {} predicted: fix {:.1} B as a row, {:.1} B compacted; prediction {:.0} B an aircraft-second as rows, {:.1} B compacted (every 10th second's samples); synthetic frames {:.2} B in chunks",
+            load.name, load.frames_per_s, load.fixes_per_s, load.predicted, load.fix_row, load.fix_chunk, load.prediction_row, load.prediction_chunk, load.frame_chunk_synthetic
+        );
+        println!(
+            "load {}: a day of 22 h: frames {:.0} MB (at {frame_bytes} B), fixes {:.0} MB, predictions {:.0} MB = {:.0} MB compacted; the recent tier (a day of rows) {:.2} GB; {:.0} days in 64 GB",
+            load.name, frames_day / 1e6, fixes_day / 1e6, predictions_day / 1e6, compact_day / 1e6, recent / 1e9, days
+        );
+        assert!(load.fix_chunk <= 20.0, "{}: {:.1} B a compacted fix", load.name, load.fix_chunk);
+        assert!(load.prediction_chunk <= 60.0, "{}: {:.1} B a compacted aircraft-second", load.name, load.prediction_chunk);
+        match load.name {
+            "design" => assert!(compact_day <= 350e6 && days >= 180.0, "design load: {:.0} MB a day, {days:.0} days", compact_day / 1e6),
+            _ => assert!(days > 365.0, "ulss7 load: {days:.0} days"),
+        }
+    }
 }

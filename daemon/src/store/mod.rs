@@ -39,6 +39,10 @@ pub mod schema;
 pub const FULL_RECOVERY: Duration = Duration::from_secs(60);
 /// The idle-time WAL checkpoint runs at most this often.
 pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(30);
+/// Page size of a new database (SQLite's default is 4,096; see [`open`]).
+pub const PAGE_SIZE: i64 = 1024;
+/// WAL pages between SQLite's own passive checkpoints: 4 MiB of 1 KiB pages.
+pub const WAL_AUTOCHECKPOINT_PAGES: i64 = 4096;
 /// `PRAGMA journal_size_limit`: the WAL is truncated to this after a checkpoint resets it.
 pub const JOURNAL_SIZE_LIMIT: i64 = 16 << 20;
 
@@ -204,9 +208,19 @@ pub fn open(settings: &StoreSettings) -> Result<Connection, StoreError> {
         path: path.clone(),
         source,
     };
+    // A new database gets small pages (only possible before its first table and before WAL):
+    // each commit rewrites the last, partly filled leaf of every table and index it adds
+    // to, so with a commit a second the page size is what each commit writes beyond its rows.
+    // Databases written before keep theirs.
+    let pages: i64 = conn.pragma_query_value(None, "page_count", |r| r.get(0)).map_err(configure)?;
+    if pages == 0 {
+        conn.pragma_update(None, "page_size", PAGE_SIZE).map_err(configure)?;
+    }
     conn.pragma_update(None, "journal_mode", "WAL").map_err(configure)?;
     conn.pragma_update(None, "synchronous", "NORMAL").map_err(configure)?;
     conn.pragma_update(None, "journal_size_limit", JOURNAL_SIZE_LIMIT).map_err(configure)?;
+    // SQLite's passive checkpoint after this many WAL pages (its default is 1,000 pages).
+    conn.pragma_update(None, "wal_autocheckpoint", WAL_AUTOCHECKPOINT_PAGES).map_err(configure)?;
     if settings.max_bytes > 0 {
         let page_size: i64 = conn
             .pragma_query_value(None, "page_size", |r| r.get(0))

@@ -151,6 +151,8 @@ fn frame_record(format: &str, kind: &str, f: &StoredFrame) -> Vec<Value> {
 impl Reader {
     /// Streams the query's records to `sink` in stored order; returns how many.
     pub fn query(&self, q: &Query, sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+        // Both tiers in one snapshot (see `Reader::snapshot`).
+        let _snapshot = self.snapshot()?;
         match q.table {
             QueryTable::Frames => self.query_frames(q, sink),
             QueryTable::Fixes => self.query_fixes(q, sink),

@@ -72,6 +72,13 @@ impl Reader {
         self.q(self.conn.pragma_query_value(None, "user_version", |r| r.get(0)))
     }
 
+    /// A read transaction: the statements run while it lives see one state of the database,
+    /// so a compaction step that commits meanwhile (moving rows into chunks) cannot make a
+    /// reader of both tiers see a row twice or not at all. Dropping it ends it.
+    pub(super) fn snapshot(&self) -> Result<rusqlite::Transaction<'_>, ReadError> {
+        self.q(self.conn.unchecked_transaction())
+    }
+
     pub(super) fn query_error(&self, source: rusqlite::Error) -> ReadError {
         ReadError::Query { path: self.path.clone(), source }
     }
@@ -147,6 +154,7 @@ impl Reader {
 
     /// Every fix of both tiers, in the order stored (the order the live loop saw them).
     pub fn fixes(&self) -> Result<Vec<FixRow>, ReadError> {
+        let _snapshot = self.snapshot()?;
         let mut all = self.fixes_where(
             "SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, id FROM fixes ORDER BY id",
             [],
@@ -158,6 +166,7 @@ impl Reader {
 
     /// The fixes of `[from, to)` in both tiers, in time order (then stored order).
     pub fn fixes_between(&self, from: f64, to: f64) -> Result<Vec<FixRow>, ReadError> {
+        let _snapshot = self.snapshot()?;
         let mut all = self.fixes_where(
             "SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, id FROM fixes WHERE time >= ?1 AND time < ?2 ORDER BY time, id",
             [from, to],

@@ -152,6 +152,11 @@ CREATE TABLE fix_chunks (
     raw_bytes INTEGER NOT NULL,     -- length of data once decompressed
     data BLOB NOT NULL              -- zstd of the delta-coded fixes
 );
+-- The recent tier's fixes lose their (address, time) index: no reader used it (the --hex
+-- query reads the time range through fixes_time and filters), and with a commit a second
+-- it dirtied a random leaf page per aircraft per commit, the largest share of the card wear.
+DROP INDEX IF EXISTS fixes_address_time;
+
 CREATE INDEX fix_chunks_t_first ON fix_chunks (t_first);
 CREATE INDEX fix_chunks_address_t_first ON fix_chunks (address, t_first);
 
