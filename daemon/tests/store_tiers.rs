@@ -92,7 +92,7 @@ fn tracker_fix(t: f64, a: u32, k: u64) -> FixRow {
         lat: decoded.lat,
         lon: decoded.lon,
         alt_baro_ft: Some(2000 + ((k / 4) % 40) as i32 * 25),
-        alt_geom_ft: (a % 3 == 0).then_some(2100 + ((k / 4) % 40) as i32 * 25),
+        alt_geom_ft: a.is_multiple_of(3).then_some(2100 + ((k / 4) % 40) as i32 * 25),
         gs_kt: Some(f64::from(gs)),
         track_deg: Some(f64::from(track)),
         vert_rate_fpm: Some(64 * ((k % 5) as i32 - 2)),

@@ -233,9 +233,11 @@ pub fn decode_columns(chunk: i64, data: &[u8]) -> Result<(Vec<CompactPrediction>
                 let mut s = Vec::with_capacity(count);
                 for _ in 0..count {
                     let mut t = [[0i32; 3]; 12];
-                    for axis in 0..3 {
-                        for (k, v) in c.deltas(12, "points")?.into_iter().enumerate() {
-                            t[k][axis] = i32::try_from(v).map_err(|_| c.corrupt("point out of range"))?;
+                    // Each axis is a run of 12 deltas along the track (see encode_columns).
+                    let axes: [Vec<i64>; 3] = [c.deltas(12, "points")?, c.deltas(12, "points")?, c.deltas(12, "points")?];
+                    for (point, k) in t.iter_mut().zip(0..) {
+                        for (value, axis) in point.iter_mut().zip(&axes) {
+                            *value = i32::try_from(axis[k]).map_err(|_| c.corrupt("point out of range"))?;
                         }
                     }
                     s.push(t);
@@ -476,10 +478,10 @@ mod tests {
         assert_eq!(m.len(), 5);
         for (s, sample) in m.iter().enumerate() {
             for (k, p) in sample.iter().enumerate() {
-                for axis in 0..3 {
+                for (axis, m) in p.iter().enumerate() {
                     let at = ((s * 12 + k) * 3 + axis) * 4;
                     let km = f64::from(f32::from_le_bytes(b[at..at + 4].try_into().unwrap()));
-                    assert!((f64::from(p[axis]) / 1000.0 - km).abs() <= 0.0005 + 1e-12);
+                    assert!((f64::from(*m) / 1000.0 - km).abs() <= 0.0005 + 1e-12);
                 }
             }
         }

@@ -325,7 +325,7 @@ fn merge_by_id<R, M>(
         loop {
             let heads = chunks.iter().filter_map(|c| c.front().map(|r| r.0)).min().unwrap_or(i64::MAX);
             let smallest = heads.min(row.as_ref().map_or(i64::MAX, |r| r.0));
-            if !metas.peek().is_some_and(|m| m.0 <= smallest) {
+            if metas.peek().is_none_or(|m| m.0 > smallest) {
                 break;
             }
             let Some((_, meta)) = metas.next() else { break };
