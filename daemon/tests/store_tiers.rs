@@ -728,6 +728,9 @@ fn measure_bytes_per_frame_rows_and_chunks() {
     let fix_chunk_bytes = bytes_of(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first"]);
     let fix_chunk_rows: i64 = conn.query_row("SELECT count(*) FROM fix_chunks", [], |r| r.get(0)).unwrap();
     let prediction_chunk_bytes = bytes_of(&conn, &["prediction_chunks", "prediction_chunks_t_first"]);
+    // Blob payloads: on a small database the pages (at least one per table and index) hide them.
+    let fix_payload: i64 = conn.query_row("SELECT coalesce(sum(length(data)), 0) FROM fix_chunks", [], |r| r.get(0)).unwrap();
+    let prediction_payload: i64 = conn.query_row("SELECT coalesce(sum(length(data) + length(addresses)), 0) FROM prediction_chunks", [], |r| r.get(0)).unwrap();
     let chunk_bytes = bytes_of(&conn, &["frame_chunks", "frame_chunks_t_start"]);
     let chunk_payload: i64 = conn.query_row("SELECT sum(length(data) + length(addresses)) FROM frame_chunks", [], |r| r.get(0)).unwrap();
     let rows_left: i64 = conn.query_row("SELECT count(*) FROM raw_frames", [], |r| r.get(0)).unwrap();
@@ -744,12 +747,12 @@ fn measure_bytes_per_frame_rows_and_chunks() {
     assert!(fixes_before == query_table(&db, QueryTable::Fixes, 0.0, 1e12).0, "the fixes' query output changed with compaction");
     let per = |bytes: i64, n: i64| bytes as f64 / n.max(1) as f64;
     println!(
-        "measure: {fixes} fixes: rows {fix_row_bytes} bytes = {:.1} a fix; {fix_chunk_rows} fix chunks {fix_chunk_bytes} bytes = {:.1} a fix (fix_chunks + indexes, pages); output identical",
-        per(fix_row_bytes, fixes), per(fix_chunk_bytes, fixes)
+        "measure: {fixes} fixes: rows {fix_row_bytes} bytes = {:.1} a fix; {fix_chunk_rows} fix chunks {fix_chunk_bytes} bytes = {:.1} a fix (fix_chunks + indexes, pages), payload {:.1} a fix; output identical",
+        per(fix_row_bytes, fixes), per(fix_chunk_bytes, fixes), per(fix_payload, fixes)
     );
     println!(
-        "measure: {predictions} predictions (aircraft-seconds): rows and scores {prediction_row_bytes} bytes = {:.0} each; chunks {prediction_chunk_bytes} bytes = {:.1} each (every 10th second's samples)",
-        per(prediction_row_bytes, predictions), per(prediction_chunk_bytes, predictions)
+        "measure: {predictions} predictions (aircraft-seconds): rows and scores {prediction_row_bytes} bytes = {:.0} each; chunks {prediction_chunk_bytes} bytes = {:.1} each, payload {:.1} each (every 10th second's samples)",
+        per(prediction_row_bytes, predictions), per(prediction_chunk_bytes, predictions), per(prediction_payload, predictions)
     );
 }
 
