@@ -756,6 +756,19 @@ fn measure_bytes_per_frame_rows_and_chunks() {
     );
 }
 
+/// One aircraft's records of a table over `[from, to)`.
+fn query_hex(db: &Path, table: QueryTable, address: u32, from: f64, to: f64) -> Vec<Vec<serde_json::Value>> {
+    let reader = Reader::open(db, 1, "frames").unwrap();
+    let mut out = Vec::new();
+    reader
+        .query(&Query { table, from, to, address: Some(address) }, |r| {
+            out.push(r.to_vec());
+            Ok(())
+        })
+        .unwrap();
+    out
+}
+
 /// Bytes of one load's tables after compaction, from dbstat pages after VACUUM.
 struct LoadFigures {
     name: &'static str,
@@ -796,6 +809,12 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     handle.shutdown();
     let fixes_before = query_table(&db, QueryTable::Fixes, 0.0, 1e12).0;
     let predictions_before = query_table(&db, QueryTable::Predictions, 0.0, 1e12).0;
+    // One ICAO and one non-ICAO aircraft (tracker_fix: aircraft 10 is non-ICAO), and one
+    // predicted aircraft, over a time range inside the data.
+    let (from, to) = (T0 + 100.5, T0 + 400.0);
+    let one_icao = query_hex(&db, QueryTable::Fixes, 0xa00003, from, to);
+    let one_non_icao = query_hex(&db, QueryTable::Fixes, 0xa0000a | trajair_core::tracks::NON_ICAO_FLAG, from, to);
+    let one_predicted = query_hex(&db, QueryTable::Predictions, 0xa00001, from, to);
     let mut conn = store::open(&StoreSettings::plain(db.clone())).unwrap();
     conn.execute_batch("VACUUM").unwrap();
     let fix_rows = pages(&conn, &["fixes", "fixes_time"]) as f64;
@@ -822,6 +841,13 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     };
     drop(conn);
     assert!(fixes_before == query_table(&db, QueryTable::Fixes, 0.0, 1e12).0, "{name}: the fixes' query output changed with compaction");
+    assert!(one_icao.len() > 100 && one_icao == query_hex(&db, QueryTable::Fixes, 0xa00003, from, to), "{name}: --hex over compacted fixes");
+    if fixes_per_s > 20 {
+        assert!(one_non_icao.len() > 100 && one_non_icao == query_hex(&db, QueryTable::Fixes, 0xa0000a | trajair_core::tracks::NON_ICAO_FLAG, from, to), "{name}: --hex of a non-ICAO aircraft");
+    }
+    let after_one = query_hex(&db, QueryTable::Predictions, 0xa00001, from, to);
+    assert_eq!(one_predicted.len(), 299, "{name}: one prediction a second (101 ..= 399)");
+    assert!(one_predicted.iter().zip(&after_one).all(|(b, a)| b[..10] == a[..10]) && after_one.len() == 299, "{name}: --hex over compacted predictions");
     let after = query_table(&db, QueryTable::Predictions, 0.0, 1e12).0;
     let meta = |text: &str| -> Vec<serde_json::Value> { text.lines().map(|l| serde_json::Value::Array(serde_json::from_str::<Vec<serde_json::Value>>(l).unwrap()[..10].to_vec())).collect() };
     assert!(meta(&predictions_before) == meta(&after), "{name}: prediction metadata changed with compaction");

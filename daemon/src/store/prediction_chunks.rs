@@ -540,6 +540,54 @@ mod tests {
         }
     }
 
+    /// Predictions of 5 aircraft a second for `seconds` from `t0`, and a score a second, as
+    /// the writer stores them.
+    fn stored(seconds: u32) -> Connection {
+        use crate::records::{PredictionRow, ScoreRow, WindStatus};
+        let mut conn = Connection::open_in_memory().unwrap();
+        crate::store::schema::migrate(&mut conn).unwrap();
+        let t0 = 1_797_000_000.0;
+        let decoded = crate::store::predictions::decode_points(&blob(1)).unwrap();
+        let mut rows = Vec::new();
+        let mut scores = Vec::new();
+        for s in 0..seconds {
+            let t = t0 + f64::from(s);
+            for a in 0..5u32 {
+                rows.push(PredictionRow { t0: t, address: 0xa00000 + a, scene_agents: 5, model_id: "m".into(), seed: u64::from(s), samples: 5, wind: [1.0, 2.0], wind_status: WindStatus::Stale, wind_age_s: Some(3600.5), points: decoded.clone() });
+            }
+            scores.push(ScoreRow { t0: t, model_id: "m".into(), seed: u64::from(s), agents: 5, agents_scored: 4, ade_km: 0.25, fde_km: 0.5 });
+        }
+        let tx = conn.transaction().unwrap();
+        crate::store::predictions::insert(&tx, &rows, &scores).unwrap();
+        tx.commit().unwrap();
+        conn
+    }
+
+    #[test]
+    fn a_step_keeps_every_nth_seconds_points_moves_the_scores_and_stops_at_the_cutoff() {
+        for (every, kept) in [(10u32, 5 * 18), (0, 5 * 180), (1, 5 * 180), (7, 5 * 26)] {
+            let mut conn = stored(180);
+            let mut done = Compacted::default();
+            while let Some(d) = compact_step(&mut conn, f64::INFINITY, every).unwrap() {
+                done.predictions += d.predictions;
+                done.with_samples += d.with_samples;
+                done.scores += d.scores;
+                done.chunks += d.chunks;
+            }
+            assert_eq!((done.predictions, done.with_samples, done.scores), (900, kept, 180), "every {every}");
+            assert_eq!(done.chunks, 3, "a chunk per model and minute");
+            let left: i64 = conn.query_row("SELECT (SELECT count(*) FROM predictions) + (SELECT count(*) FROM prediction_scores)", [], |r| r.get(0)).unwrap();
+            assert_eq!(left, 0);
+        }
+        // Only whole minutes before the cutoff go.
+        let mut conn = stored(180);
+        let d = compact_step(&mut conn, 1_797_000_000.0 + 130.0, 10).unwrap().unwrap();
+        let first_minute_end = (1_797_000_000.0f64 / 60.0).floor() * 60.0 + 60.0;
+        let in_first_two = (0..180).filter(|s| 1_797_000_000.0 + f64::from(*s) < first_minute_end + 60.0).count();
+        assert_eq!(d.predictions, 5 * in_first_two);
+        assert!(compact_step(&mut conn, 1_797_000_000.0 + 130.0, 10).unwrap().is_none());
+    }
+
     #[test]
     fn address_sets_answer_membership() {
         let set: Vec<u8> = [5u32, 0xa1279f, 0x1a1279f].iter().flat_map(|a| a.to_be_bytes()).collect();
