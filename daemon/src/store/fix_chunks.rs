@@ -450,6 +450,53 @@ mod tests {
     }
 
     #[test]
+    fn steps_cut_at_a_minute_keep_every_fix_once_and_never_straddle_a_minute() {
+        let mut conn = Connection::open_in_memory().unwrap();
+        crate::store::schema::migrate(&mut conn).unwrap();
+        // 100 fixes a second of 4 aircraft for 150 s from a minute's start: 6,000 a minute,
+        // more than a step takes.
+        let t0 = 1_797_000_000.0;
+        let positions = tracker_positions();
+        {
+            let tx = conn.transaction().unwrap();
+            for i in 0..15_000u32 {
+                let p = &positions[i as usize % positions.len()];
+                tx.execute(
+                    "INSERT INTO fixes (time, address, address_type, lat, lon, alt_baro_ft, gs_kt, on_ground, source_kind) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, 0, 2)",
+                    params![t0 + f64::from(i) / 100.0, 0xa00000 + i % 4, i64::from(i % 4 == 3), p.lat, p.lon, i64::from(i), f64::from(i as f32 * 0.5)],
+                )
+                .unwrap();
+            }
+            tx.commit().unwrap();
+        }
+        // Nothing is old enough before the first minute ends; then minute by minute.
+        assert!(compact_step(&mut conn, t0 + 59.0).unwrap().is_none());
+        let mut steps = Vec::new();
+        while let Some(d) = compact_step(&mut conn, t0 + 120.0).unwrap() {
+            steps.push(d.fixes);
+        }
+        // Minute 0: 4,096 then 1,904 (cut before minute 1); minute 1: 4,096 then 1,904.
+        assert_eq!(steps, vec![4096, 1904, 4096, 1904]);
+        let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
+        assert_eq!(count("SELECT count(*) FROM fixes"), 3_000, "the last 30 s stay rows");
+        assert_eq!(count("SELECT sum(count) FROM fix_chunks"), 12_000);
+        assert_eq!(count("SELECT count(*) FROM fix_chunks WHERE CAST(t_first / 60 AS INT) != CAST(t_last / 60 AS INT)"), 0);
+        assert_eq!(count("SELECT count(DISTINCT address_type) FROM fix_chunks"), 2);
+        // Every fix back once, exactly.
+        let mut st = conn.prepare("SELECT id, encoding, raw_bytes, data FROM fix_chunks").unwrap();
+        let mut altitudes: Vec<i64> = st
+            .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?, r.get::<_, Vec<u8>>(3)?)))
+            .unwrap()
+            .flat_map(|c| {
+                let (id, e, raw, data) = c.unwrap();
+                decode(id, e, raw, &data).unwrap().into_iter().map(|f| f.alt_baro_ft.unwrap())
+            })
+            .collect();
+        altitudes.sort_unstable();
+        assert_eq!(altitudes, (0..12_000).collect::<Vec<i64>>());
+    }
+
+    #[test]
     fn corrupt_fix_chunks_are_errors_not_panics() {
         let fixes: Vec<StoredFix> = tracker_positions().iter().take(50).enumerate().map(|(i, p)| fix(i as i64, 1.8e9 + i as f64, p.lat, p.lon)).collect();
         let raw = encode_columns(&fixes);
