@@ -75,9 +75,9 @@ impl StoredFix {
 /// Grid codes: 0 is "raw f64 bits"; 1..=240 name (span, wrap, zones).
 const GRIDS: u8 = 240;
 
-/// (span, wrap, zones) of grid code `g` (1..=240).
+/// (span, wrap, zones) of grid code `g` (1..=240; callers never pass 0, which is taken as 1).
 fn grid(g: u8) -> (f64, bool, u32) {
-    let i = u32::from(g - 1);
+    let i = u32::from(g.saturating_sub(1));
     let zones = i % 60 + 1;
     let (span, wrap) = match i / 60 {
         0 => (360.0, false),
