@@ -161,11 +161,13 @@ fn spawn_watched(settings: StoreSettings) -> (store::StoreHandle, String) {
     }
 }
 
-/// (write_bytes - cancelled_write_bytes, wchar) of thread `tid` of this process
+/// (write_bytes - cancelled_write_bytes, wchar) of thread `tid` of this process ("self":
+/// the calling thread)
 /// (/proc/self/task/TID/io): what it made the kernel write to the device, and what it
 /// passed to write calls.
 fn io_written(tid: &str) -> (u64, u64) {
-    let text = std::fs::read_to_string(format!("/proc/self/task/{tid}/io")).unwrap_or_default();
+    let path = if tid == "self" { "/proc/thread-self/io".to_string() } else { format!("/proc/self/task/{tid}/io") };
+    let text = std::fs::read_to_string(path).unwrap_or_default();
     let field = |name: &str| text.lines().find_map(|l| l.strip_prefix(name)).and_then(|v| v.trim().parse::<u64>().ok()).unwrap_or(0);
     (field("write_bytes:").saturating_sub(field("cancelled_write_bytes:")), field("wchar:"))
 }
@@ -788,7 +790,7 @@ struct LoadFigures {
 fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predicted: u32, seconds: u64) -> LoadFigures {
     let dir = scratch(&format!("load-{name}"));
     let db = dir.join("l.sqlite");
-    let handle = store::spawn_writer(StoreSettings::plain(db.clone()), 64, counters()).unwrap();
+    let (handle, writer_tid) = spawn_watched(StoreSettings::plain(db.clone()));
     let aircraft = (fixes_per_s / 2).max(1) as u32;
     let (mut fixes, mut frames) = (0u64, 0u64);
     for s in 0..seconds {
@@ -806,6 +808,11 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
         handle.sender.blocking_send(StoreCommand::Predictions(p, vec![score])).unwrap();
         handle.sender.blocking_send(StoreCommand::Tick).unwrap();
     }
+    let stats = handle.stats.clone();
+    while stats.commits.load(Ordering::Relaxed) < seconds {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let rows_written = io_written(&writer_tid).0;
     handle.shutdown();
     let fixes_before = query_table(&db, QueryTable::Fixes, 0.0, 1e12).0;
     let predictions_before = query_table(&db, QueryTable::Predictions, 0.0, 1e12).0;
@@ -819,9 +826,18 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     conn.execute_batch("VACUUM").unwrap();
     let fix_rows = pages(&conn, &["fixes", "fixes_time"]) as f64;
     let prediction_rows = pages(&conn, &["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]) as f64;
+    let all_rows = pages(&conn, &["raw_frames", "raw_frames_rx_time"]) as f64 + fix_rows + prediction_rows;
+    let compaction_io_start = io_written("self");
     while chunks::compact_step(&mut conn, f64::INFINITY).unwrap().is_some() {}
     while store::fix_chunks::compact_step(&mut conn, f64::INFINITY).unwrap().is_some() {}
     while prediction_chunks::compact_step(&mut conn, f64::INFINITY, 10).unwrap().is_some() {}
+    conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |_| Ok(())).unwrap();
+    let compaction_written = io_written("self").0 - compaction_io_start.0;
+    println!(
+        "load {name}: wear: the writer wrote {:.2}x the rows it stored ({rows_written} bytes for {all_rows:.0}, a commit a second, continuous); compacting them all wrote {:.2}x more",
+        rows_written as f64 / all_rows,
+        compaction_written as f64 / all_rows
+    );
     conn.execute_batch("VACUUM").unwrap();
     let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
     assert_eq!(count("SELECT count(*) FROM fixes") + count("SELECT count(*) FROM predictions") + count("SELECT count(*) FROM prediction_scores"), 0);
