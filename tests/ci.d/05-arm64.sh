@@ -69,7 +69,7 @@ if [ "${TRAJAIR_ARM64_FULL:-0}" = 1 ]; then
 else
     echo "== arm64: the rest of the core's tests and the bench's test mode skipped (TRAJAIR_ARM64_FULL=1 runs them)"
 fi
-echo "== arm64: cross-build trajaird (profile ci-arm64: the core at opt-level 3, the rest at 1; Cargo.toml)"
+echo "== arm64: cross-build trajaird (profile ci-arm64: the core at opt-level 3, the rest at 0; Cargo.toml)"
 cargo build -q --release -p trajaird
 cargo build -q --profile ci-arm64 -p trajaird --target "$target"
 x86=("$tdir/release/trajaird")
