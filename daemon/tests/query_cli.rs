@@ -34,6 +34,9 @@ fn build(dir: &Path) -> PathBuf {
         .unwrap();
     }
     conn.execute("INSERT INTO metar (fetch_time, station, raw, parse_ok) VALUES (1050.0, 'KBTP', 'KBTP 151953Z 27012G20KT, odd \"text\"', 1)", []).unwrap();
+    conn.execute("INSERT INTO prediction_scores (t0, model_id, seed, agents, agents_scored, ade_km, fde_km) VALUES (1010.0, 'm', 7, 1, 1, 0.25, 0.5)", []).unwrap();
+    conn.execute("INSERT INTO identities (time, address, callsign, category, squawk) VALUES (1020.0, ?1, 'N123AB', 'A1', '1200')", [0x4840d6u32]).unwrap();
+    conn.execute("INSERT INTO identities (time, address, callsign) VALUES (1030.0, ?1, NULL)", [0xabcdefu32 | trajair_core::tracks::NON_ICAO_FLAG]).unwrap();
     db
 }
 
@@ -99,6 +102,19 @@ fn every_table_in_range_and_by_aircraft() {
     assert_eq!(lines.next().unwrap(), "fetch_time,station,raw,parse_ok,parse_error,obs_time,wind_dir_deg,wind_speed_kt,wind_gust_kt,wind_variable");
     assert_eq!(lines.next().unwrap(), "1050.0,KBTP,\"KBTP 151953Z 27012G20KT, odd \"\"text\"\"\",1,,,,,,");
     assert_eq!(lines.next(), None);
+    // Scores (per scene: no address) and identities (by hex, `~` for non-ICAO).
+    let (ok, out, err) = query(&db, &["--what", "scores", "--from", "1000", "--to", "1011", "--hex", "4840d6"]);
+    assert!(ok, "{err}");
+    assert_eq!(jsonl(&out), vec![serde_json::json!({"t0": 1010.0, "model_id": "m", "seed": 7, "agents": 1, "agents_scored": 1, "ade_km": 0.25, "fde_km": 0.5})]);
+    let (_, out, _) = query(&db, &["--what", "identities", "--from", "0", "--to", "5000"]);
+    let rows = jsonl(&out);
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0]["hex"], "4840d6");
+    assert_eq!(rows[0]["callsign"], "N123AB");
+    assert_eq!(rows[1]["hex"], "~abcdef");
+    assert_eq!(rows[1]["callsign"], serde_json::Value::Null);
+    let (_, out, _) = query(&db, &["--what", "identities", "--from", "0", "--to", "5000", "--hex", "~abcdef"]);
+    assert_eq!(jsonl(&out).len(), 1);
     // CSV of fixes: as many lines as JSON rows, plus the header.
     let (_, csv, _) = query(&db, &["--from", "0", "--to", "5000", "--format", "csv"]);
     assert_eq!(csv.lines().count(), 201);

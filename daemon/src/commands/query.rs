@@ -49,7 +49,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(h) => Some(parse_hex(h).with_context(|| format!("--hex {h:?} is not an address (6 hex digits, ~ for non-ICAO)"))?),
         None => None,
     };
-    let needed = if args.what == QueryTable::Predictions { 2 } else { 1 };
+    let needed = if matches!(args.what, QueryTable::Predictions | QueryTable::Scores) { 2 } else { 1 };
     let reader = Reader::open(&args.range.db, needed, "predictions")?;
     let names = columns(args.what);
     let stdout = std::io::stdout();

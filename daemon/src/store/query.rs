@@ -26,6 +26,9 @@ pub enum QueryTable {
     Fixes,
     Predictions,
     Metar,
+    /// `prediction_scores`: a scene's live ADE/FDE, by (t0, model_id, seed); no address.
+    Scores,
+    Identities,
 }
 
 /// One query: `[from, to)` in UTC Unix seconds, optionally one aircraft (tracker address,
@@ -45,6 +48,8 @@ pub fn columns(table: QueryTable) -> &'static [&'static str] {
         QueryTable::Fixes => &["time", "hex", "lat", "lon", "alt_baro_ft", "alt_geom_ft", "gs_kt", "track_deg", "vert_rate_fpm", "on_ground", "source_kind"],
         QueryTable::Predictions => &["t0", "hex", "scene_agents", "model_id", "seed", "samples", "wind_x", "wind_y", "wind_status", "wind_age_s", "points"],
         QueryTable::Metar => &["fetch_time", "station", "raw", "parse_ok", "parse_error", "obs_time", "wind_dir_deg", "wind_speed_kt", "wind_gust_kt", "wind_variable"],
+        QueryTable::Scores => &["t0", "model_id", "seed", "agents", "agents_scored", "ade_km", "fde_km"],
+        QueryTable::Identities => &["time", "hex", "callsign", "category", "squawk"],
     }
 }
 
@@ -64,6 +69,9 @@ fn sql(table: QueryTable, by_address: bool) -> &'static str {
              FROM predictions WHERE t0 >= ?1 AND t0 < ?2 AND address = ?3 ORDER BY id",
         (QueryTable::Metar, _) => "SELECT fetch_time, station, raw, parse_ok, parse_error, obs_time, wind_dir_deg, wind_speed_kt, wind_gust_kt, wind_variable \
              FROM metar WHERE fetch_time >= ?1 AND fetch_time < ?2 ORDER BY id",
+        (QueryTable::Scores, _) => "SELECT t0, model_id, seed, agents, agents_scored, ade_km, fde_km FROM prediction_scores WHERE t0 >= ?1 AND t0 < ?2 ORDER BY id",
+        (QueryTable::Identities, false) => "SELECT time, address, callsign, category, squawk FROM identities WHERE time >= ?1 AND time < ?2 ORDER BY id",
+        (QueryTable::Identities, true) => "SELECT time, address, callsign, category, squawk FROM identities WHERE time >= ?1 AND time < ?2 AND address = ?3 ORDER BY id",
     }
 }
 
@@ -276,7 +284,7 @@ impl Reader {
     }
 
     fn query_rows(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
-        let by_address = q.address.is_some() && q.table != QueryTable::Frames && q.table != QueryTable::Metar;
+        let by_address = q.address.is_some() && matches!(q.table, QueryTable::Fixes | QueryTable::Predictions | QueryTable::Identities);
         let mut st = self.prepare(sql(q.table, by_address))?;
         let mut rows = match (by_address, q.address) {
             (true, Some(a)) => st.query(rusqlite::params![q.from, q.to, a]),
@@ -291,7 +299,7 @@ impl Reader {
             for i in 0..width {
                 let v = row.get_ref(i).map_err(|e| self.query_error(e))?;
                 record.push(match (q.table, i, v) {
-                    (QueryTable::Fixes | QueryTable::Predictions, 1, ValueRef::Integer(a)) => Value::from(hex_of(a as u32)),
+                    (QueryTable::Fixes | QueryTable::Predictions | QueryTable::Identities, 1, ValueRef::Integer(a)) => Value::from(hex_of(a as u32)),
                     (QueryTable::Predictions, 10, ValueRef::Blob(b)) => points(b),
                     _ => plain(v),
                 });
