@@ -33,6 +33,8 @@ enum Command {
     Query(commands::query::Args),
     /// Score predicted conflict advisories against TrajAir scene files (issue 15).
     AlertsEval(commands::alerts_eval::Args),
+    /// Write one UTC day of the database as Parquet files (DIR/<table>/site=<SITE>/date=<D>/).
+    Archive(commands::archive::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -51,5 +53,6 @@ fn main() -> anyhow::Result<()> {
         Command::Site(args) => commands::site::run(args),
         Command::Query(args) => commands::query::run(args),
         Command::AlertsEval(args) => commands::alerts_eval::run(args),
+        Command::Archive(args) => commands::archive::run(args),
     }
 }

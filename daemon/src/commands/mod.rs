@@ -9,3 +9,4 @@ pub mod run;
 pub mod site;
 pub mod query;
 pub mod alerts_eval;
+pub mod archive;
