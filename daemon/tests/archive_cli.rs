@@ -445,3 +445,48 @@ fn empty_day_gives_zero_row_files_and_bad_arguments_clear_errors() {
     assert_eq!(files, again);
     assert_eq!(walk(&bad_out).len(), TABLES.len());
 }
+
+/// Runs `trajaird` and returns (success, stdout, peak resident set of that process in KiB,
+/// from wait4's rusage).
+fn run_measured(args: &[&str]) -> (bool, String, i64) {
+    // Reaped by wait4 below (for its rusage), not by Child::wait.
+    #[allow(clippy::zombie_processes)]
+    let mut child = Command::new(BIN).args(args).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let pid = child.id() as libc::pid_t;
+    let mut stdout = child.stdout.take().unwrap();
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut stdout, &mut text).unwrap();
+    let mut status = 0;
+    // SAFETY: an all-zero rusage is a valid value; wait4 fills it for our own child.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let waited = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    assert_eq!(waited, pid);
+    (libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0, text, usage.ru_maxrss)
+}
+
+#[test]
+fn a_large_day_streams_in_row_groups_of_65536() {
+    // 420,000 frames in three hours (the two before noon compacted), far more than a row group.
+    const BIG: Shape = Shape { site: "KBTP", hours: &[5, 6, 13], frames_per_hour: 140_000, fixes_per_hour: 30, base: 0xa3_0000 };
+    let dir = scratch("large");
+    let db = build(&dir, &BIG, true);
+    let out = dir.join("archive");
+    let (ok, stdout, max_rss_kib) = run_measured(&["archive", "--db", db.to_str().unwrap(), "--day", DAY, "--out", out.to_str().unwrap()]);
+    assert!(ok, "archive failed");
+    let files: Vec<Value> = stdout.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let frames = files.iter().find(|f| f["table"] == "frames").unwrap();
+    let n = 3 * 140_000 + 1;
+    assert_eq!(frames["rows"], n, "every frame of the day (and the one at midnight)");
+    // The file's own footer: row groups of 65,536 rows, the last one the rest.
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    let reader = SerializedFileReader::new(std::fs::File::open(frames["path"].as_str().unwrap()).unwrap()).unwrap();
+    let groups: Vec<i64> = reader.metadata().row_groups().iter().map(|g| g.num_rows()).collect();
+    let mut want = vec![65_536; n / 65_536];
+    want.push((n % 65_536) as i64);
+    assert_eq!(groups, want);
+    // Bounded memory: a row group's buffers, not the day. The day's frames as the query's
+    // records would be hundreds of MB (about 400 B each); the archive stays far below.
+    let db_bytes = std::fs::metadata(&db).unwrap().len();
+    eprintln!("large day: {n} frames, database {db_bytes} bytes, archive peak RSS {} MiB, frames file {} bytes", max_rss_kib / 1024, frames["bytes"]);
+    assert!(max_rss_kib < 100 * 1024, "peak RSS {max_rss_kib} KiB");
+}

@@ -34,7 +34,7 @@ use parquet::errors::ParquetError;
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use parquet::file::writer::SerializedFileWriter;
-use parquet::schema::types::Type;
+use parquet::schema::types::{ColumnPath, Type};
 use serde_json::Value;
 
 use crate::store::query::{columns, Query, QueryError, QueryTable};
@@ -215,6 +215,23 @@ fn schema(table: &'static str, names: &[&'static str], kinds: &[Kind]) -> Result
     Type::group_type_builder(table).with_fields(fields).build()
 }
 
+/// zstd (level 3) for every column; dictionaries for the columns that repeat (strings,
+/// integers) but not for the numbers that rarely do (times, reals, points), whose
+/// dictionary only adds its indices to the values: without them the ulss7 day is 9 %
+/// smaller and a prediction 35 % (README, "Archive").
+fn properties(names: &[&str], kinds: &[Kind]) -> Result<WriterProperties, ParquetError> {
+    let mut b = WriterProperties::builder().set_compression(Compression::ZSTD(ZstdLevel::try_new(3)?));
+    for (name, kind) in names.iter().zip(kinds) {
+        let path = match kind {
+            Kind::Points => vec![name.to_string(), "list".into(), "element".into()],
+            Kind::Real | Kind::Time => vec![name.to_string()],
+            _ => continue,
+        };
+        b = b.set_column_dictionary_enabled(ColumnPath::new(path), false);
+    }
+    Ok(b.build())
+}
+
 /// One column's values of the row group being filled.
 enum Buffer {
     Int(Vec<i64>),
@@ -342,7 +359,7 @@ pub struct Written {
 }
 
 impl TableWriter {
-    fn create(out: &Path, table: &'static str, site: &str, day: &str, schema: Arc<Type>, kinds: &[Kind], group_rows: usize) -> Result<TableWriter, ArchiveError> {
+    fn create(out: &Path, table: &'static str, site: &str, day: &str, (schema, properties): (Arc<Type>, Arc<WriterProperties>), kinds: &[Kind], group_rows: usize) -> Result<TableWriter, ArchiveError> {
         let dir = out.join(table).join(format!("site={site}")).join(format!("date={day}"));
         let io = |path: &Path| {
             let path = path.display().to_string();
@@ -352,11 +369,8 @@ impl TableWriter {
         let path = dir.join("part-0.parquet");
         let partial = dir.join("part-0.parquet.partial");
         let file = File::create(&partial).map_err(io(&partial))?;
-        let properties = WriterProperties::builder()
-            .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).map_err(|source| ArchiveError::Parquet { path: partial.display().to_string(), source })?))
-            .build();
         let parquet_error = |source| ArchiveError::Parquet { path: partial.display().to_string(), source };
-        let mut writer = SerializedFileWriter::new(BufWriter::with_capacity(1 << 20, file), schema, Arc::new(properties)).map_err(parquet_error)?;
+        let mut writer = SerializedFileWriter::new(BufWriter::with_capacity(1 << 20, file), schema, properties).map_err(parquet_error)?;
         for (key, value) in [("trajaird.table", table), ("trajaird.site", site), ("trajaird.date", day), ("trajaird.version", env!("CARGO_PKG_VERSION"))] {
             writer.append_key_value_metadata(KeyValue::new(key.to_string(), value.to_string()));
         }
@@ -457,7 +471,8 @@ fn archive_table(reader: &Reader, sites: &Sites, out: &Path, day: &str, (from, t
     if kinds.first() != Some(&Kind::Time) {
         return Err(ArchiveError::UnknownColumn { table: name, column: names.first().unwrap_or(&"").to_string() });
     }
-    let schema = Arc::new(schema(name, names, &kinds).map_err(|source| ArchiveError::Parquet { path: name.to_string(), source })?);
+    let format = (|| Ok::<_, ParquetError>((Arc::new(schema(name, names, &kinds)?), Arc::new(properties(names, &kinds)?))))()
+        .map_err(|source| ArchiveError::Parquet { path: name.to_string(), source })?;
     let mut writers: Vec<TableWriter> = Vec::new();
     let mut failure: Option<ArchiveError> = None;
     let mut row = 0u64;
@@ -470,7 +485,7 @@ fn archive_table(reader: &Reader, sites: &Sites, out: &Path, day: &str, (from, t
             let at = match writers.iter().position(|w| w.site == site) {
                 Some(i) => i,
                 None => {
-                    writers.push(TableWriter::create(out, name, site, day, schema.clone(), &kinds, row_group_rows(table))?);
+                    writers.push(TableWriter::create(out, name, site, day, format.clone(), &kinds, row_group_rows(table))?);
                     writers.len() - 1
                 }
             };
@@ -487,7 +502,7 @@ fn archive_table(reader: &Reader, sites: &Sites, out: &Path, day: &str, (from, t
     }
     result.map_err(ArchiveError::Query)?;
     if writers.is_empty() {
-        writers.push(TableWriter::create(out, name, sites.at(from), day, schema, &kinds, row_group_rows(table))?);
+        writers.push(TableWriter::create(out, name, sites.at(from), day, format, &kinds, row_group_rows(table))?);
     }
     writers.into_iter().map(|w| w.finish(name, day)).collect()
 }
