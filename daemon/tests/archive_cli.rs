@@ -440,6 +440,20 @@ fn empty_day_gives_zero_row_files_and_bad_arguments_clear_errors() {
     // ... which --site names.
     let files = archive(&no_site, DAY, &bad_out, &["--site", "KAGC"]);
     assert!(files.iter().all(|f| f["site"] == "KAGC") && rows(&files, "fixes") == u64::from(KAGC.fixes_per_hour) * KAGC.hours.len() as u64 * 3, "{files:?}");
+    // A database whose site changed at noon: each row goes to the site in effect at its
+    // time, a file per site seen (the frames of hours 12, 13 and 23 to the new one).
+    let moved_dir = dir.join("moved");
+    std::fs::create_dir_all(&moved_dir).unwrap();
+    let moved = build(&moved_dir, &KBTP, true);
+    let d = SiteDescription { airport: "KXYZ".into(), ..SiteDescription::kbtp() };
+    Connection::open(&moved).unwrap().execute("INSERT INTO sites (since, description) VALUES (?1, ?2)", params![D0 + 12.0 * 3600.0, serde_json::to_string(&d).unwrap()]).unwrap();
+    let moved_files = archive(&moved, DAY, &dir.join("moved-archive"), &[]);
+    let of = |table: &str, site: &str| moved_files.iter().find(|f| f["table"] == table && f["site"] == site).map(|f| f["rows"].as_u64().unwrap());
+    assert_eq!(of("frames", "KXYZ"), Some(3 * KBTP.frames_per_hour));
+    assert_eq!(of("frames", "KBTP"), Some(3 * KBTP.frames_per_hour + 1));
+    assert_eq!(of("fixes", "KXYZ"), Some(3 * 3 * u64::from(KBTP.fixes_per_hour)));
+    // The predictions are all of the morning: KBTP's file only.
+    assert!(of("predictions", "KBTP").is_some_and(|n| n > 0) && of("predictions", "KXYZ").is_none(), "{moved_files:?}");
     // Archiving a day again replaces its files (same content, no leftovers).
     let again = archive(&no_site, DAY, &bad_out, &["--site", "KAGC"]);
     assert_eq!(files, again);
