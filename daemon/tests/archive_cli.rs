@@ -4,8 +4,9 @@
 //! PyPI, `tests/duckdb/.venv`, made by `.ci/install.d/25-duckdb.sh`) then reads both sites'
 //! Parquet files as they are, and what it reads must equal `trajaird query` on each
 //! database: every row of every table, the README's hourly query and a join of predictions
-//! with their scores. A day without data gives zero-row files; bad arguments give clear
-//! errors and write nothing.
+//! with their scores. The same day with every frame still a row archives to the same
+//! bytes. A day without data gives zero-row files; bad arguments give clear errors and
+//! write nothing.
 use rusqlite::{params, Connection};
 use serde_json::{json, Value};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -82,10 +83,12 @@ struct Shape {
     fixes_per_hour: u32,
     /// Address base of the site's aircraft.
     base: u32,
+    /// Whether the frames before noon are compacted into chunks.
+    compact: bool,
 }
 
-const KBTP: Shape = Shape { site: "KBTP", hours: &[0, 3, 7, 12, 13, 23], frames_per_hour: 700, fixes_per_hour: 25, base: 0xa1_0000 };
-const KAGC: Shape = Shape { site: "KAGC", hours: &[1, 7, 8, 22], frames_per_hour: 900, fixes_per_hour: 31, base: 0xa2_0000 };
+const KBTP: Shape = Shape { site: "KBTP", hours: &[0, 3, 7, 12, 13, 23], frames_per_hour: 700, fixes_per_hour: 25, base: 0xa1_0000, compact: true };
+const KAGC: Shape = Shape { site: "KAGC", hours: &[1, 7, 8, 22], frames_per_hour: 900, fixes_per_hour: 31, base: 0xa2_0000, compact: true };
 
 /// A recorder database of one site: rows of every table on the day, a few just before and
 /// after it, and the frames before noon compacted into chunks.
@@ -181,6 +184,9 @@ fn build(dir: &Path, s: &Shape, with_site: bool) -> PathBuf {
     }
     tx.execute("INSERT INTO metar (fetch_time, station, raw, parse_ok, parse_error) VALUES (?1, ?2, 'garbled, \"text\"', 0, 'no wind group')", params![D0 + 600.0, s.site]).unwrap();
     tx.commit().unwrap();
+    if !s.compact {
+        return db;
+    }
     // The frames before noon go to chunks (compacted tier); the rest stay rows.
     while chunks::compact_step(&mut conn, D0 + 12.0 * 3600.0).unwrap().is_some() {}
     let chunked: i64 = conn.query_row("SELECT coalesce(sum(count), 0) FROM frame_chunks", [], |r| r.get(0)).unwrap();
@@ -454,6 +460,21 @@ fn empty_day_gives_zero_row_files_and_bad_arguments_clear_errors() {
     assert_eq!(of("fixes", "KXYZ"), Some(3 * 3 * u64::from(KBTP.fixes_per_hour)));
     // The predictions are all of the morning: KBTP's file only.
     assert!(of("predictions", "KBTP").is_some_and(|n| n > 0) && of("predictions", "KXYZ").is_none(), "{moved_files:?}");
+    // The same database with every frame still a row: the same files, byte for byte.
+    let rows_dir = dir.join("rows");
+    std::fs::create_dir_all(&rows_dir).unwrap();
+    let as_rows = build(&rows_dir, &Shape { compact: false, ..KBTP }, true);
+    let chunk_count: i64 = Connection::open(&as_rows).unwrap().query_row("SELECT count(*) FROM frame_chunks", [], |r| r.get(0)).unwrap();
+    assert_eq!(chunk_count, 0);
+    let (tiers_out, rows_out) = (dir.join("tiers-archive"), dir.join("rows-archive"));
+    archive(&db, DAY, &tiers_out, &[]);
+    archive(&as_rows, DAY, &rows_out, &[]);
+    let (a, b) = (walk(&tiers_out), walk(&rows_out));
+    assert_eq!(a.len(), TABLES.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.strip_prefix(&tiers_out).unwrap(), y.strip_prefix(&rows_out).unwrap());
+        assert!(std::fs::read(x).unwrap() == std::fs::read(y).unwrap(), "{}: compacted and raw frames archive alike", x.display());
+    }
     // Archiving a day again replaces its files (same content, no leftovers).
     let again = archive(&no_site, DAY, &bad_out, &["--site", "KAGC"]);
     assert_eq!(files, again);
@@ -481,7 +502,7 @@ fn run_measured(args: &[&str]) -> (bool, String, i64) {
 #[test]
 fn a_large_day_streams_in_row_groups_of_65536() {
     // 420,000 frames in three hours (the two before noon compacted), far more than a row group.
-    const BIG: Shape = Shape { site: "KBTP", hours: &[5, 6, 13], frames_per_hour: 140_000, fixes_per_hour: 30, base: 0xa3_0000 };
+    const BIG: Shape = Shape { site: "KBTP", hours: &[5, 6, 13], frames_per_hour: 140_000, fixes_per_hour: 30, base: 0xa3_0000, compact: true };
     let dir = scratch("large");
     let db = build(&dir, &BIG, true);
     let out = dir.join("archive");
