@@ -32,6 +32,9 @@ pub enum QueryTable {
     Fixes,
     Predictions,
     Metar,
+    /// `prediction_scores`: a scene's live ADE/FDE, by (t0, model_id, seed); no address.
+    Scores,
+    Identities,
 }
 
 /// One query: `[from, to)` in UTC Unix seconds, optionally one aircraft (tracker address,
@@ -51,6 +54,8 @@ pub fn columns(table: QueryTable) -> &'static [&'static str] {
         QueryTable::Fixes => &["time", "hex", "lat", "lon", "alt_baro_ft", "alt_geom_ft", "gs_kt", "track_deg", "vert_rate_fpm", "on_ground", "source_kind"],
         QueryTable::Predictions => &["t0", "hex", "scene_agents", "model_id", "seed", "samples", "wind_x", "wind_y", "wind_status", "wind_age_s", "points", "has_samples"],
         QueryTable::Metar => &["fetch_time", "station", "raw", "parse_ok", "parse_error", "obs_time", "wind_dir_deg", "wind_speed_kt", "wind_gust_kt", "wind_variable"],
+        QueryTable::Scores => &["t0", "model_id", "seed", "agents", "agents_scored", "ade_km", "fde_km"],
+        QueryTable::Identities => &["time", "hex", "callsign", "category", "squawk"],
     }
 }
 
@@ -62,6 +67,13 @@ const FRAMES_SQL: &str = "SELECT raw_frames.id, kind, rx_time, f.name, k.name, d
 
 const METAR_SQL: &str = "SELECT fetch_time, station, raw, parse_ok, parse_error, obs_time, wind_dir_deg, wind_speed_kt, wind_gust_kt, wind_variable \
      FROM metar WHERE fetch_time >= ?1 AND fetch_time < ?2 ORDER BY id";
+
+/// Identities stay rows (issue 13): by range, or by range and address (`?3`).
+const IDENTITIES_SQL: &str = "SELECT time, address, callsign, category, squawk FROM identities WHERE time >= ?1 AND time < ?2 ORDER BY id";
+const IDENTITIES_BY_ADDRESS_SQL: &str = "SELECT time, address, callsign, category, squawk FROM identities WHERE time >= ?1 AND time < ?2 AND address = ?3 ORDER BY id";
+
+/// The scores of the row tier (the id first, for the merge with the prediction chunks').
+const SCORES_SQL: &str = "SELECT id, t0, model_id, seed, agents, agents_scored, ade_km, fde_km FROM prediction_scores WHERE t0 >= ?1 AND t0 < ?2 ORDER BY id";
 
 /// tar1090's hex of a tracker address.
 pub fn hex_of(address: u32) -> String {
@@ -157,7 +169,12 @@ impl Reader {
             QueryTable::Frames => self.query_frames(q, sink),
             QueryTable::Fixes => self.query_fixes(q, sink),
             QueryTable::Predictions => self.query_predictions(q, sink),
-            QueryTable::Metar => self.query_metar(q, sink),
+            QueryTable::Metar => self.query_plain(q, METAR_SQL, None, sink),
+            QueryTable::Identities => match q.address {
+                Some(_) => self.query_plain(q, IDENTITIES_BY_ADDRESS_SQL, Some(1), sink),
+                None => self.query_plain(q, IDENTITIES_SQL, Some(1), sink),
+            },
+            QueryTable::Scores => self.query_scores(q, sink),
         }
     }
 
@@ -275,17 +292,69 @@ impl Reader {
         Ok(n)
     }
 
-    fn query_metar(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
-        let mut st = self.prepare(METAR_SQL)?;
-        let mut rows = st.query(rusqlite::params![q.from, q.to]).map_err(|e| self.query_error(e))?;
+    /// A table that is only rows: `sql` takes the range (and `?3`, the address, when the
+    /// query has one); column `hex_column` holds an address, written as tar1090's hex.
+    fn query_plain(&self, q: &Query, sql: &str, hex_column: Option<usize>, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+        let mut st = self.prepare(sql)?;
+        let mut rows = match q.address.filter(|_| sql.contains("?3")) {
+            Some(a) => st.query(rusqlite::params![q.from, q.to, a]),
+            None => st.query(rusqlite::params![q.from, q.to]),
+        }
+        .map_err(|e| self.query_error(e))?;
         let width = columns(q.table).len();
         let mut record: Vec<Value> = Vec::with_capacity(width);
         let mut n = 0;
         while let Some(row) = rows.next().map_err(|e| self.query_error(e))? {
             record.clear();
             for i in 0..width {
-                record.push(plain(row.get_ref(i).map_err(|e| self.query_error(e))?));
+                let v = row.get_ref(i).map_err(|e| self.query_error(e))?;
+                record.push(match v {
+                    ValueRef::Integer(a) if hex_column == Some(i) => Value::from(hex_of(a as u32)),
+                    _ => plain(v),
+                });
             }
+            sink(&record).map_err(QueryError::Output)?;
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// The live-accuracy scores of both tiers: the rows, and those moved into the
+    /// prediction chunks with their scenes (store::prediction_chunks), in id order.
+    fn query_scores(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+        let real = |v: f64| plain(ValueRef::Real(v));
+        let mut compacted: Vec<(i64, Vec<Value>)> = Vec::new();
+        if self.version()? >= 6 {
+            let mut st = self.prepare(
+                "SELECT id, model_id, encoding, raw_bytes, data FROM prediction_chunks WHERE t_first >= ?1 - ?3 AND t_first < ?2 AND t_last >= ?1 ORDER BY id_first",
+            )?;
+            let mut rows = st.query(rusqlite::params![q.from, q.to, super::prediction_chunks::SLICE_S]).map_err(|e| self.query_error(e))?;
+            while let Some(r) = rows.next().map_err(|e| self.query_error(e))? {
+                let chunk: i64 = r.get(0).map_err(|e| self.query_error(e))?;
+                let model: String = r.get(1).map_err(|e| self.query_error(e))?;
+                let (encoding, raw_bytes): (i64, i64) = (r.get(2).map_err(|e| self.query_error(e))?, r.get(3).map_err(|e| self.query_error(e))?);
+                let data: Vec<u8> = r.get(4).map_err(|e| self.query_error(e))?;
+                let (_, scores) = super::prediction_chunks::decode(chunk, encoding, raw_bytes, &data).map_err(QueryError::PredictionChunk)?;
+                compacted.extend(scores.into_iter().filter(|s| s.t0 >= q.from && s.t0 < q.to).map(|s| {
+                    (s.id, vec![real(s.t0), Value::from(model.as_str()), Value::from(s.seed), Value::from(s.agents), Value::from(s.agents_scored), real(s.ade_km), real(s.fde_km)])
+                }));
+            }
+        }
+        compacted.sort_by_key(|(id, _)| *id);
+        let mut st = self.prepare(SCORES_SQL)?;
+        let mut rows = st.query(rusqlite::params![q.from, q.to]).map_err(|e| self.query_error(e))?;
+        let mut chunked = compacted.into_iter().peekable();
+        let mut n = 0;
+        while let Some(row) = rows.next().map_err(|e| self.query_error(e))? {
+            let (id, record) = self.record_of(row, 7)?;
+            while let Some((_, earlier)) = chunked.next_if(|(c, _)| *c < id) {
+                sink(&earlier).map_err(QueryError::Output)?;
+                n += 1;
+            }
+            sink(&record).map_err(QueryError::Output)?;
+            n += 1;
+        }
+        for (_, record) in chunked {
             sink(&record).map_err(QueryError::Output)?;
             n += 1;
         }
