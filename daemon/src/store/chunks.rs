@@ -353,15 +353,23 @@ pub fn encode(format: i64, kind: i64, frames: &[StoredFrame]) -> std::io::Result
 
 /// The frames of a stored chunk (its `id`, `kind`, `encoding`, `raw_bytes` and `data`).
 pub fn decode(chunk: i64, kind: i64, encoding: i64, raw_bytes: i64, data: &[u8]) -> Result<Vec<StoredFrame>, ChunkError> {
-    if encoding != ENCODING_V1 {
-        return Err(ChunkError::Encoding { chunk, encoding });
+    decode_columns(chunk, kind, &decompress(chunk, (encoding, ENCODING_V1), raw_bytes, MAX_RAW_BYTES, data)?)
+}
+
+/// The uncompressed bytes of chunk `chunk` (frames, fixes or predictions), checked against
+/// its row: `encoding.0` must be the layout this build reads (`encoding.1`), and `raw_bytes`
+/// at most `max` and exactly what zstd gives back, so a corrupt row is an error, never a
+/// huge allocation or a short read.
+pub fn decompress(chunk: i64, encoding: (i64, i64), raw_bytes: i64, max: usize, data: &[u8]) -> Result<Vec<u8>, ChunkError> {
+    if encoding.0 != encoding.1 {
+        return Err(ChunkError::Encoding { chunk, encoding: encoding.0 });
     }
-    let capacity = usize::try_from(raw_bytes).ok().filter(|&n| n <= MAX_RAW_BYTES).ok_or(ChunkError::Corrupt { chunk, what: "raw_bytes out of range" })?;
+    let capacity = usize::try_from(raw_bytes).ok().filter(|&n| n <= max).ok_or(ChunkError::Corrupt { chunk, what: "raw_bytes out of range" })?;
     let raw = zstd::bulk::decompress(data, capacity).map_err(|e| ChunkError::Zstd { chunk, message: e.to_string() })?;
     if raw.len() != capacity {
         return Err(ChunkError::Corrupt { chunk, what: "decompressed length differs from raw_bytes" });
     }
-    decode_columns(chunk, kind, &raw)
+    Ok(raw)
 }
 
 /// What one compaction step did.

@@ -286,15 +286,7 @@ pub fn decode_columns(chunk: i64, data: &[u8]) -> Result<(Vec<CompactPrediction>
 
 /// The predictions and scores of a stored chunk.
 pub fn decode(chunk: i64, encoding: i64, raw_bytes: i64, data: &[u8]) -> Result<(Vec<CompactPrediction>, Vec<CompactScore>), ChunkError> {
-    if encoding != ENCODING_V1 {
-        return Err(ChunkError::Encoding { chunk, encoding });
-    }
-    let capacity = usize::try_from(raw_bytes).ok().filter(|&n| n <= MAX_RAW_BYTES).ok_or(ChunkError::Corrupt { chunk, what: "raw_bytes out of range" })?;
-    let raw = zstd::bulk::decompress(data, capacity).map_err(|e| ChunkError::Zstd { chunk, message: e.to_string() })?;
-    if raw.len() != capacity {
-        return Err(ChunkError::Corrupt { chunk, what: "decompressed length differs from raw_bytes" });
-    }
-    decode_columns(chunk, &raw)
+    decode_columns(chunk, &super::chunks::decompress(chunk, (encoding, ENCODING_V1), raw_bytes, MAX_RAW_BYTES, data)?)
 }
 
 /// What one prediction compaction step did.
