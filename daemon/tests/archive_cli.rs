@@ -242,6 +242,8 @@ fn expected_row(site: &str, table_name: &str, row: &serde_json::Map<String, Valu
                 flatten(p, &mut flat);
                 Value::Array(flat)
             }
+            // the query's flag is JSON true/false, the archive's an INT64 0/1
+            ("has_samples", Value::Bool(b)) => json!(i64::from(*b)),
             _ => v.clone(),
         });
     }

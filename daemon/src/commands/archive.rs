@@ -172,7 +172,7 @@ fn kind_of(name: &str) -> Option<Kind> {
     Some(match name {
         "rx_time" | "time" | "t0" | "fetch_time" | "obs_time" => Kind::Time,
         "device_ticks" | "signal" | "rs_errors" | "alt_baro_ft" | "alt_geom_ft" | "vert_rate_fpm" | "on_ground" | "scene_agents" | "seed" | "samples"
-        | "parse_ok" | "wind_dir_deg" | "wind_speed_kt" | "wind_gust_kt" | "wind_variable" | "agents" | "agents_scored" => Kind::Int,
+        | "parse_ok" | "wind_dir_deg" | "wind_speed_kt" | "wind_gust_kt" | "wind_variable" | "agents" | "agents_scored" | "has_samples" => Kind::Int,
         "rssi" | "lat" | "lon" | "gs_kt" | "track_deg" | "wind_x" | "wind_y" | "wind_age_s" | "ade_km" | "fde_km" => Kind::Real,
         "format" | "kind" | "hex" | "source_kind" | "model_id" | "wind_status" | "station" | "raw" | "parse_error" | "callsign" | "category" | "squawk" => Kind::Text,
         "bytes" => Kind::Bytes,
@@ -290,7 +290,8 @@ impl Column {
         }
         match (&mut self.buf, self.kind) {
             (Buffer::Int(out), Kind::Time) => out.push(v.as_f64().and_then(micros).ok_or_else(|| format!("{v} is not a time in Unix seconds"))?),
-            (Buffer::Int(out), _) => out.push(v.as_i64().ok_or_else(|| format!("{v} is not an integer"))?),
+            // a flag (`has_samples`) is 0 or 1, like the tables' own flags (`on_ground`)
+            (Buffer::Int(out), _) => out.push(v.as_i64().or_else(|| v.as_bool().map(i64::from)).ok_or_else(|| format!("{v} is not an integer"))?),
             (Buffer::Real(out), _) => out.push(v.as_f64().ok_or_else(|| format!("{v} is not a number"))?),
             (Buffer::Bytes(out), Kind::Bytes) => {
                 let text = v.as_str().ok_or_else(|| format!("{v} is not hex bytes"))?;
