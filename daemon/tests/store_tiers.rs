@@ -905,3 +905,71 @@ fn design_load_fixes_and_predictions_fit_the_projection() {
         }
     }
 }
+
+/// A measurement, not a check (ignored; left out of CI by .config/nextest.toml): `trajaird
+/// query` of one hour at the design rate (300 frames/s, 60 fixes/s: 1.08 M frames and
+/// 216,000 fixes in the hour), compacted and as rows, streaming JSON lines to a counting
+/// pipe. Prints frames and fixes per second of query time.
+/// `cargo test --release -p trajaird --test store_tiers measure_query -- --ignored --nocapture`
+#[test]
+#[ignore = "measurement: two hours at the design rate, minutes"]
+fn measure_query_of_a_full_rate_hour() {
+    use std::io::Read;
+    let (rate, fixes_per_s, hours) = (300u64, 60u32, 2u64);
+    let dir = scratch("full-hour");
+    let db = dir.join("t.sqlite");
+    // Everything older than an hour before the newest frame is compacted, so the first
+    // hour is chunks by the end and the second rows.
+    let (handle, _) = spawn_watched(StoreSettings { recent_s: 3600.0, max_batch_rows: 50_000, ..StoreSettings::plain(db.clone()) });
+    let mut fixes_sent = 0u64;
+    let started = Instant::now();
+    for s in 0..hours * 3600 {
+        let frames: Vec<RawFrameRow> = (0..rate).map(|k| frame(s * rate + k, rate)).collect();
+        handle.sender.blocking_send(StoreCommand::Frames(frames)).unwrap();
+        let t = T0 + s as f64;
+        for j in 0..fixes_per_s {
+            handle.sender.blocking_send(StoreCommand::Fix(tracker_fix(t + 0.5 * f64::from(j / 30) + 0.01 * f64::from(j % 30), j % 30, fixes_sent))).unwrap();
+            fixes_sent += 1;
+        }
+        handle.sender.blocking_send(StoreCommand::Tick).unwrap();
+    }
+    let stats = handle.stats.clone();
+    let mut last = u64::MAX;
+    loop {
+        std::thread::sleep(Duration::from_millis(500));
+        let now = stats.frames_committed.load(Ordering::Relaxed) + stats.frames_compacted.load(Ordering::Relaxed) + stats.fixes_compacted.load(Ordering::Relaxed);
+        if now == last && stats.frames_committed.load(Ordering::Relaxed) == hours * 3600 * rate {
+            break;
+        }
+        last = now;
+    }
+    let (compacted, fixes_compacted) = (stats.frames_compacted.load(Ordering::Relaxed), stats.fixes_compacted.load(Ordering::Relaxed));
+    handle.shutdown();
+    println!("written: {} frames, {fixes_sent} fixes in {:.0} s; compacted {compacted} frames, {fixes_compacted} fixes", hours * 3600 * rate, started.elapsed().as_secs_f64());
+    for (tier, from) in [("compacted", T0), ("rows", T0 + 3600.0)] {
+        for what in ["frames", "fixes"] {
+            let t = Instant::now();
+            let mut child = Command::new(env!("CARGO_BIN_EXE_trajaird"))
+                .args(["query", "--db"])
+                .arg(&db)
+                .args(["--from", &format!("{from}"), "--to", &format!("{}", from + 3600.0), "--what", what, "--format", "jsonl"])
+                .stdout(std::process::Stdio::piped())
+                .spawn()
+                .unwrap();
+            let mut out = child.stdout.take().unwrap();
+            let (mut lines, mut buf) = (0u64, vec![0u8; 1 << 16]);
+            loop {
+                let n = out.read(&mut buf).unwrap();
+                if n == 0 {
+                    break;
+                }
+                lines += buf[..n].iter().filter(|&&b| b == b'\n').count() as u64;
+            }
+            assert!(child.wait().unwrap().success());
+            let secs = t.elapsed().as_secs_f64();
+            let want = if what == "frames" { 3600 * rate } else { 3600 * u64::from(fixes_per_s) };
+            assert_eq!(lines, want, "{tier} {what}");
+            println!("query of one hour ({tier}): {lines} {what} in {secs:.2} s ({:.0} a second)", lines as f64 / secs);
+        }
+    }
+}

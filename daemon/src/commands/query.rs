@@ -58,11 +58,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         writeln!(out, "{}", names.join(","))?;
     }
     let format = args.format;
+    // Each JSON line is an object with the columns' names in sorted order (as a serde_json
+    // map writes them), written field by field: a map built per record cost more than the
+    // query itself on a busy hour.
+    let mut sorted: Vec<usize> = (0..names.len()).collect();
+    sorted.sort_by_key(|&i| names[i]);
+    let keys: Vec<String> = names.iter().map(|n| serde_json::to_string(n).expect("a column name is a plain string")).collect();
     let result = reader.query(&Query { table: args.what, from, to, address }, |record| match format {
         OutputFormat::Jsonl => {
-            let object: serde_json::Map<String, Value> = names.iter().map(|n| n.to_string()).zip(record.iter().cloned()).collect();
-            serde_json::to_writer(&mut out, &object)?;
-            out.write_all(b"\n")
+            out.write_all(b"{")?;
+            for (k, &i) in sorted.iter().enumerate() {
+                if k > 0 {
+                    out.write_all(b",")?;
+                }
+                out.write_all(keys[i].as_bytes())?;
+                out.write_all(b":")?;
+                serde_json::to_writer(&mut out, &record[i])?;
+            }
+            out.write_all(b"}\n")
         }
         OutputFormat::Csv => {
             let line: Vec<String> = record.iter().map(csv_field).collect();
