@@ -304,15 +304,21 @@ impl Reader {
         Ok(n)
     }
 
+    /// The rows of a prepared statement over the query's range (`?1`, `?2`) and, with an
+    /// address, `?3`.
+    fn range_rows<'s>(&self, st: &'s mut rusqlite::Statement<'_>, q: &Query, address: Option<u32>) -> Result<rusqlite::Rows<'s>, QueryError> {
+        Ok(match address {
+            Some(a) => st.query(rusqlite::params![q.from, q.to, a]),
+            None => st.query(rusqlite::params![q.from, q.to]),
+        }
+        .map_err(|e| self.query_error(e))?)
+    }
+
     /// A table that is only rows: `sql` takes the range (and `?3`, the address, when the
     /// query has one); column `hex_column` holds an address, written as tar1090's hex.
     fn query_plain(&self, q: &Query, sql: &str, hex_column: Option<usize>, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
         let mut st = self.prepare(sql)?;
-        let mut rows = match q.address.filter(|_| sql.contains("?3")) {
-            Some(a) => st.query(rusqlite::params![q.from, q.to, a]),
-            None => st.query(rusqlite::params![q.from, q.to]),
-        }
-        .map_err(|e| self.query_error(e))?;
+        let mut rows = self.range_rows(&mut st, q, q.address.filter(|_| sql.contains("?3")))?;
         let width = columns(q.table).len();
         let mut record: Vec<Value> = Vec::with_capacity(width);
         let mut n = 0;
@@ -488,10 +494,7 @@ impl Reader {
                  (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 ORDER BY id",
         };
         let mut st = self.prepare(sql)?;
-        let mut rows = match q.address {
-            Some(a) => st.query(rusqlite::params![q.from, q.to, a]).map_err(|e| self.query_error(e))?,
-            None => st.query(rusqlite::params![q.from, q.to]).map_err(|e| self.query_error(e))?,
-        };
+        let mut rows = self.range_rows(&mut st, q, q.address)?;
         let next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
             match rows.next().map_err(|e| self.query_error(e))? {
                 Some(row) => Ok(Some(self.record_of(row, 11)?)),
@@ -559,10 +562,7 @@ impl Reader {
                  FROM predictions WHERE t0 >= ?1 AND t0 < ?2 ORDER BY id",
         };
         let mut st = self.prepare(sql)?;
-        let mut rows = match q.address {
-            Some(a) => st.query(rusqlite::params![q.from, q.to, a]).map_err(|e| self.query_error(e))?,
-            None => st.query(rusqlite::params![q.from, q.to]).map_err(|e| self.query_error(e))?,
-        };
+        let mut rows = self.range_rows(&mut st, q, q.address)?;
         let next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
             match rows.next().map_err(|e| self.query_error(e))? {
                 Some(row) => {
