@@ -33,18 +33,23 @@ def weights(path):
     return torch.load(path, map_location="cpu", weights_only=False)["model_state_dict"]
 
 
+# The regularised run's flags (train/run_edge.sh): the observation noise is a random draw
+# per step, the one part of a step that must be re-drawn the same after a resume.
+REGULARISED = ("--weight-decay", "0.02", "--obs-noise-m", "15")
+
+
 def test_stopped_and_resumed_equals_straight_through(tmp_path):
     straight = tmp_path / "straight"
-    fit(straight)
+    fit(straight, *REGULARISED)
     chunked = tmp_path / "chunked"
     # --stop-after 0 minutes stops at the first synchronised check: step 20 of epoch 0.
-    out = fit(chunked, "--stop-after", "1e-6")
+    out = fit(chunked, "--stop-after", "1e-6", *REGULARISED)
     assert "stopped at epoch 0 step 20" in out
     ckpt = torch.load(chunked / "checkpoint.pt", map_location="cpu", weights_only=False)
     assert (ckpt["epoch"], ckpt["step_in_epoch"]) == (0, 20)
-    out = fit(chunked, "--resume", "--stop-after", "1e-6")
+    out = fit(chunked, "--resume", "--stop-after", "1e-6", *REGULARISED)
     assert "resumed at epoch 0 step 20" in out and "stopped at epoch 0 step 40" in out
-    out = fit(chunked, "--resume")
+    out = fit(chunked, "--resume", *REGULARISED)
     assert "done; best" in out
     a, b = weights(straight / "checkpoint.pt"), weights(chunked / "checkpoint.pt")
     assert a.keys() == b.keys()
@@ -55,8 +60,12 @@ def test_stopped_and_resumed_equals_straight_through(tmp_path):
     assert epoch_lines(straight) == epoch_lines(chunked)
     # And a different seed really trains differently (the comparison above can fail).
     other = tmp_path / "other"
-    fit(other, "--seed", "4")
+    fit(other, "--seed", "4", *REGULARISED)
     assert any(not torch.equal(a[k], weights(other / "checkpoint.pt")[k]) for k in a)
+    # The regularisation acts: without it the same seed ends elsewhere.
+    plain = tmp_path / "plain"
+    fit(plain)
+    assert any(not torch.equal(a[k], weights(plain / "checkpoint.pt")[k]) for k in a)
 
 
 def epoch_losses(path):

@@ -20,6 +20,9 @@ def main(argv=None) -> int:
     fit.add_argument("--epochs", type=int, default=10)
     fit.add_argument("--batch", type=int, default=64, help="windows per step")
     fit.add_argument("--lr", type=float, default=1e-3)
+    fit.add_argument("--weight-decay", type=float, default=0.0, help="decoupled (AdamW) weight decay")
+    fit.add_argument("--obs-noise-m", type=float, default=0.0,
+                     help="std of Gaussian noise added to the observed positions in training, metres")
     fit.add_argument("--clip", type=float, default=1.0, help="gradient norm clip (0 = off)")
     fit.add_argument("--wta-relax", type=float, default=0.05)
     fit.add_argument("--seed", type=int, default=0)

@@ -172,7 +172,9 @@ def run_fit(args) -> None:
 
     model = build(cfg, args.seed)
     say(f"parameters (inference path): {parameter_count(model)}")
-    optimizer = torch.optim.Adam(model.parameters(), lr=args.lr)
+    # Weight decay is decoupled (AdamW); at 0 AdamW's update is Adam's, bit for bit, and its
+    # state (the two moments) is the same, so older checkpoints resume under either.
+    optimizer = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     steps_per_epoch = math.ceil(len(train_w) / args.batch)
     total_steps = steps_per_epoch * args.epochs
 
@@ -263,6 +265,10 @@ def run_fit(args) -> None:
             global_idx = perm[i * args.batch : (i + 1) * args.batch]
             idx = global_idx[ddp.rank :: ddp.world]
             o, p, w, m = obs[idx], pred[idx], wind[idx], mask[idx]
+            if args.obs_noise_m:
+                # Receiver-like jitter on the observed track only (the futures stay the
+                # truth): drawn after the step's seed, so a resumed run draws the same.
+                o = o + torch.randn_like(o) * (args.obs_noise_m / 1000.0) * m[:, :, None, None]
             n_windows, n_agents = len(global_idx), mask[global_idx].sum()
             if cfg.latent == "modes":
                 loss = modes_loss(train_model(o, w, m), p, m, args.wta_relax, n_windows, n_agents)
