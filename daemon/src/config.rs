@@ -692,6 +692,14 @@ mod tests {
         let set = one.alerts.level_set();
         assert_eq!((set.levels.len(), set.levels[0].name.as_str(), set.levels[0].volume.horizontal_m, set.hysteresis.hold_s, set.hysteresis.margin), (1, "near", 300.0, 20, 0.1));
         assert!(parse(&format!("{base}[[alerts.levels]]\nname = \"x\"\nmin_probabilty = 0.5\n")).is_err(), "a typo in a level is an error");
+        // A level's calibration, as `alerts-eval --calibrate` prints it, for a named model.
+        let level = "[[alerts.levels]]\nname = \"near\"\nmin_probability = 0.6\nmax_time_to_loss_s = 45\nvolume = { horizontal_m = 300.0, vertical_m = 90.0 }\n";
+        let calibrated = parse(&format!("{base}{level}[alerts.levels.calibration]\nmodel_id = \"/var/lib/trajaird/site.tjq8\"\npoints = [[0.0, 0.01], [1.0, 0.5]]\n")).unwrap();
+        calibrated.validate().unwrap();
+        let c = calibrated.alerts.level_set().levels[0].calibration.clone().unwrap();
+        assert_eq!(c.apply("/var/lib/trajaird/site.tjq8", 0.5), Some(0.255));
+        let falling = format!("{base}{level}[alerts.levels.calibration]\nmodel_id = \"m\"\npoints = [[0.0, 0.5], [1.0, 0.1]]\n");
+        assert!(matches!(parse(&falling).unwrap().validate(), Err(ConfigError::Alerts(_))), "a falling calibration is refused");
         let beast = parse(&format!("{base}format = \"beast\"\n")).unwrap();
         assert_eq!(beast.input.format, Some(InputFormat::Beast));
     }

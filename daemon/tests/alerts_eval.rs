@@ -146,3 +146,65 @@ fn shared_7days1_test_is_sane() {
     }
     assert!(!v["levels"]["advisory"]["cv_cpa"]["recall"].is_null());
 }
+
+/// The per-level tables of --calibrate: by share of futures, over the ticks outside the
+/// level's volume, each followed (or not) by a loss within the level's time; the isotonic
+/// fit, gated by --min-losses; and the fitted levels read back by --levels apply to the
+/// same ticks as the fit (their Brier score is the fit's).
+#[test]
+fn calibration_per_level_fits_gates_and_reads_back() {
+    let d = fixtures();
+    let files = [d.join("1.txt"), d.join("2.txt")];
+    let by_file = ["--data", files[0].to_str().unwrap(), "--data", files[1].to_str().unwrap()];
+    let v = json(&[&["--model", "default", "--calibrate", "--min-losses", "1"][..], &by_file[..]].concat());
+    assert_eq!(v["files"], 2, "scene files are accepted as --data");
+    assert_eq!(v["model_id"], "models/m4-all.tjq8");
+    let levels = v["levels"].as_array().unwrap();
+    let names: Vec<&str> = levels.iter().map(|l| l["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["advisory", "caution", "warning"]);
+    let sum = |l: &serde_json::Value, key: &str| l["reliability"].as_array().unwrap().iter().map(|r| r[key].as_u64().unwrap()).sum::<u64>();
+    // advisory (well-clear within 120 s): A-B's 150 presents less the 9 inside
+    // (136..=144), of which 16..=135 lose it within 120 s; D-E 150 presents, never.
+    assert_eq!((sum(&levels[0], "ticks"), sum(&levels[0], "losses")), (141 + 150, 120));
+    // caution (well-clear within 60 s): presents 76..=135.
+    assert_eq!((sum(&levels[1], "ticks"), sum(&levels[1], "losses")), (141 + 150, 60));
+    for l in levels {
+        assert_eq!(l["reliability"].as_array().unwrap().len(), 6, "shares 0/5 ..= 5/5");
+        let points = l["fitted"]["points"].as_array().unwrap();
+        let p: Vec<f64> = points.iter().map(|x| f(&x[1])).collect();
+        assert!(p.windows(2).all(|w| w[0] <= w[1]), "{}: isotonic {p:?}", l["name"]);
+        assert!(l["brier_fitted"].is_null() || f(&l["brier_fitted"]) <= f(&l["brier_share"]) + 1e-12, "{l}");
+    }
+    let fitted_levels = v["calibrated_levels"].clone();
+    let advisory = &fitted_levels["levels"][0]["calibration"];
+    assert_eq!(advisory["model_id"], "models/m4-all.tjq8", "{fitted_levels}");
+    // Gated: no level of this fixture has 121 losses above share 0.
+    let gated = json(&[&["--model", "default", "--calibrate", "--min-losses", "121"][..], &by_file[..]].concat());
+    assert!(gated["calibrated_levels"]["levels"].as_array().unwrap().iter().all(|l| l.get("calibration").is_none()), "{gated}");
+    // Read back as --levels: each calibrated level's own calibration scores as its fit did.
+    let path = std::env::temp_dir().join(format!("trajaird-calibrated-levels-{}.json", std::process::id()));
+    std::fs::write(&path, fitted_levels.to_string()).unwrap();
+    let back = json(&[&["--model", "default", "--calibrate", "--levels", path.to_str().unwrap()][..], &by_file[..]].concat());
+    std::fs::remove_file(&path).unwrap();
+    for (l, b) in levels.iter().zip(back["levels"].as_array().unwrap()) {
+        if fitted_levels["levels"].as_array().unwrap().iter().any(|x| x["name"] == l["name"] && x.get("calibration").is_some()) {
+            assert!((f(&b["brier_calibrated"]) - f(&l["brier_fitted"])).abs() < 1e-12, "{b}");
+            let calibrated: Vec<f64> = b["reliability"].as_array().unwrap().iter().map(|r| f(&r["calibrated"])).collect();
+            assert!(calibrated.windows(2).all(|w| w[0] <= w[1]));
+        } else {
+            assert!(b["brier_calibrated"].is_null());
+        }
+    }
+    // A calibration for another model does not apply.
+    let mut other = fitted_levels.clone();
+    for l in other["levels"].as_array_mut().unwrap() {
+        if let Some(c) = l.get_mut("calibration") {
+            c["model_id"] = "some/other.tjq8".into();
+        }
+    }
+    let path = std::env::temp_dir().join(format!("trajaird-other-levels-{}.json", std::process::id()));
+    std::fs::write(&path, other.to_string()).unwrap();
+    let back = json(&[&["--model", "default", "--calibrate", "--levels", path.to_str().unwrap()][..], &by_file[..]].concat());
+    std::fs::remove_file(&path).unwrap();
+    assert!(back["levels"].as_array().unwrap().iter().all(|l| l["brier_calibrated"].is_null()));
+}

@@ -80,6 +80,10 @@ struct StoredAlert {
     loss_time: Option<f64>,
     seen_s: Option<u32>,
     model: String,
+    /// The last level, its probability (share of futures) and the calibrated one.
+    level: String,
+    probability: f64,
+    calibrated: Option<f64>,
 }
 
 /// The constructed near-miss scene written to `dir` and synthesised to the Beast capture
@@ -228,7 +232,7 @@ fn near_miss_hil(dir: &Path, nm: &NearMiss) {
 
     let conn = rusqlite::Connection::open(dir.join("trajaird.sqlite")).unwrap();
     let rows: Vec<StoredAlert> = conn
-        .prepare("SELECT address_a, address_b, opened_time, closed_time, highest_level, max_probability, scored, lost, loss_time, seen_s, model_id FROM alerts ORDER BY opened_time")
+        .prepare("SELECT address_a, address_b, opened_time, closed_time, highest_level, max_probability, scored, lost, loss_time, seen_s, model_id, level, probability, calibrated_probability FROM alerts ORDER BY opened_time")
         .unwrap()
         .query_map([], |r| {
             Ok(StoredAlert {
@@ -242,12 +246,24 @@ fn near_miss_hil(dir: &Path, nm: &NearMiss) {
                 loss_time: r.get(8)?,
                 seen_s: r.get(9)?,
                 model: r.get(10)?,
+                level: r.get(11)?,
+                probability: r.get(12)?,
+                calibrated: r.get(13)?,
             })
         })
         .unwrap()
         .map(Result::unwrap)
         .collect();
     eprintln!("alerts table: {rows:?}");
+    // The default model's advisory and caution levels carry a calibration, the warning
+    // level none (alerts::levels); the stored row has the last level's.
+    for r in &rows {
+        match (r.level.as_str(), r.calibrated) {
+            ("advisory" | "caution", Some(c)) => assert!((0.0..=1.0).contains(&c) && c <= r.probability.max(0.1), "{r:?}"),
+            ("warning", None) => {}
+            _ => panic!("calibrated probability for the default model's level: {r:?}"),
+        }
+    }
     let (near, others): (Vec<_>, Vec<_>) = rows.into_iter().partition(|r| r.pair == nm.pair);
     for r in &others {
         assert!(r.lost != Some(true), "a pair 3 km apart scored as lost: {r:?}");

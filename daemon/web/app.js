@@ -499,6 +499,15 @@ function draw(snap) {
   return { aircraftDrawn, predictionsDrawn };
 }
 
+// An alert's probability as shown: the calibrated one (an observed frequency) when the
+// level has a calibration for the model, else the share of futures, marked as such.
+function alertChance(al) {
+  if (al.calibrated_probability !== null && al.calibrated_probability !== undefined) {
+    return Math.round(al.calibrated_probability * 100) + "%";
+  }
+  return Math.round(al.probability * 100) + "% of futures";
+}
+
 // Each alerted pair: a line between the two aircraft in the level's colour, labelled with
 // the level, the probability and the predicted seconds to loss. Returns the levels drawn.
 function drawAlerts(snap, shown, labels) {
@@ -514,7 +523,7 @@ function drawAlerts(snap, shown, labels) {
     ctx.setLineDash([]);
     const mid = [(sx(pa[0]) + sx(pb[0])) / 2, (sy(pa[1]) + sy(pb[1])) / 2];
     const loss = al.time_to_loss_s === null || al.time_to_loss_s === undefined ? "" : ", loss in " + al.time_to_loss_s + " s";
-    labels.add({ text: al.level + " " + Math.round(al.probability * 100) + "%" + loss, sizeCss: 13, colour, alpha: 1,
+    labels.add({ text: al.level + " " + alertChance(al) + loss, sizeCss: 13, colour, alpha: 1,
       anchor: mid, prefer: 330, gap: 6 * u, owner: "alert-" + al.hex_a + "-" + al.hex_b, order: 1 });
     drawn.push(al.level);
   }
@@ -528,7 +537,8 @@ function fillAlerts(snap) {
     const tr = document.createElement("tr");
     tr.style.color = ALERT_COLOURS[al.level] || ALERT_OTHER_COLOUR;
     const closest = Math.round(al.closest_horizontal_m) + " m / " + Math.round(al.closest_vertical_m / 0.3048) + " ft in " + al.closest_t_s + " s";
-    for (const v of [al.hex_a + " " + al.hex_b, al.level, Math.round(al.probability * 100) + "%", al.time_to_loss_s ?? "", closest]) {
+    const cal = al.calibrated_probability === null || al.calibrated_probability === undefined ? "" : Math.round(al.calibrated_probability * 100) + "%";
+    for (const v of [al.hex_a + " " + al.hex_b, al.level, Math.round(al.probability * 100) + "%", cal, al.time_to_loss_s ?? "", closest]) {
       const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
     }
     body.appendChild(tr);

@@ -9,6 +9,7 @@
 //! hovering just under the threshold keeps it. A pair not seen for more than
 //! `forget_after_s` starts again lowered.
 use super::assessment::PairAssessment;
+use super::calibration::Calibration;
 use super::{AlertError, Volume};
 use super::geometry::HORIZON_S;
 
@@ -19,6 +20,11 @@ pub struct Level {
     pub min_probability: f64,
     pub max_time_to_loss_s: u32,
     pub volume: Volume,
+    /// The mapping from this level's share of futures to an observed frequency, measured
+    /// for one model on validation scenes (`alerts-eval --calibrate`); reported beside the
+    /// share, never used to raise the alert.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
 }
 
 impl Level {
@@ -41,6 +47,9 @@ impl Level {
         }
         if self.max_time_to_loss_s > HORIZON_S as u32 {
             return bad("max_time_to_loss_s beyond the 120 s horizon");
+        }
+        if let Some(c) = &self.calibration {
+            c.validate(&self.name)?;
         }
         self.volume.validate()
     }
@@ -80,7 +89,7 @@ impl Default for LevelSet {
     /// * `caution`: well-clear lost within 60 s in at least 40 %.
     /// * `warning`: NMAC within 30 s in at least 40 %.
     fn default() -> Self {
-        let level = |name: &str, p, t, volume| Level { name: name.into(), min_probability: p, max_time_to_loss_s: t, volume };
+        let level = |name: &str, p, t, volume| Level { name: name.into(), min_probability: p, max_time_to_loss_s: t, volume, calibration: default_calibration(name) };
         LevelSet {
             levels: vec![
                 level("advisory", 0.2, 120, Volume::WELL_CLEAR),
@@ -90,6 +99,23 @@ impl Default for LevelSet {
             hysteresis: Hysteresis::default(),
         }
     }
+}
+
+/// The predictor id of the compiled-in model (`predict::model::DEFAULT_MODEL_ID`, which a
+/// test keeps equal), for which the default levels carry their calibration.
+pub const DEFAULT_CALIBRATION_MODEL: &str = "models/m4-all.tjq8";
+
+/// The default levels' calibration for the compiled-in model: the isotonic fits measured by
+/// `alerts-eval --calibrate` on the 76 scene files m4-all held out for validation
+/// (docs/alerts/m4-all-validation-scenes.txt; README, "Calibration"). The warning level
+/// has none: 23 NMAC-loss ticks above share 0, under the 30 the command asks for.
+fn default_calibration(name: &str) -> Option<Calibration> {
+    let points: &[[f64; 2]] = match name {
+        "advisory" => &[[0.0, 0.0122], [0.2, 0.0851], [0.4, 0.1676], [0.6, 0.1676], [0.8, 0.2424], [1.0, 0.5778]],
+        "caution" => &[[0.0, 0.0029], [0.2, 0.0611], [0.4, 0.0615], [0.6, 0.2222], [0.8, 0.3103], [1.0, 0.8305]],
+        _ => return None,
+    };
+    Some(Calibration { model_id: DEFAULT_CALIBRATION_MODEL.to_string(), points: points.to_vec() })
 }
 
 impl LevelSet {
@@ -187,6 +213,19 @@ impl AlertState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_default_calibration_names_the_compiled_in_model_and_is_valid() {
+        assert_eq!(DEFAULT_CALIBRATION_MODEL, crate::predict::model::DEFAULT_MODEL_ID);
+        let d = LevelSet::default();
+        d.validate().unwrap();
+        let calibrated: Vec<&str> = d.levels.iter().filter(|l| l.calibration.is_some()).map(|l| l.name.as_str()).collect();
+        assert_eq!(calibrated, ["advisory", "caution"]);
+        // A bad calibration in a configured level is refused like any other bad setting.
+        let mut bad = d.clone();
+        bad.levels[0].calibration.as_mut().unwrap().points.reverse();
+        assert!(matches!(bad.validate(), Err(AlertError::BadLevel { .. })));
+    }
 
     fn run(probabilities: &[f64], min_p: f64, h: &Hysteresis) -> (Vec<bool>, usize) {
         let mut s = AlertState::default();

@@ -111,6 +111,10 @@ pub struct AlertRow {
     pub probability: f64,
     /// The highest probability it had at any tick while up (each tick at its level then).
     pub max_probability: f64,
+    /// `probability` through the current level's calibration, when it has one for the
+    /// model that made the predictions (an observed frequency; `probability` is the share
+    /// of futures).
+    pub calibrated_probability: Option<f64>,
     /// Median predicted seconds to loss of the current level's volume, if any sample loses it.
     pub time_to_loss_s: Option<u32>,
     /// Predicted closest approach (the closest sample) at the last tick: seconds from the
@@ -304,6 +308,7 @@ impl LiveAlerts {
                     highest_level: name.clone(),
                     probability: prob,
                     max_probability: prob,
+                    calibrated_probability: None,
                     time_to_loss_s: None,
                     closest_t_s: 0,
                     closest_horizontal_m: 0.0,
@@ -323,6 +328,7 @@ impl LiveAlerts {
             }
             row.probability = prob;
             row.max_probability = row.max_probability.max(prob);
+            row.calibrated_probability = self.levels.levels[i].calibration.as_ref().and_then(|c| c.apply(model_id, prob));
             row.time_to_loss_s = a.median_time_to_loss_s();
             row.closest_t_s = a.closest.t_s;
             row.closest_horizontal_m = a.closest.horizontal_m;
@@ -446,6 +452,27 @@ mod tests {
             }
         }
         assert_eq!(opened, vec![(105, "advisory".to_string()), (105, "caution".to_string()), (110, "warning".to_string())]);
+    }
+
+    /// The calibrated probability is the current level's calibration applied to its share,
+    /// for the model it was measured for only.
+    #[test]
+    fn the_calibrated_probability_follows_the_level_and_the_model() {
+        let model = crate::alerts::levels::DEFAULT_CALIBRATION_MODEL;
+        let truth = |_: u32, _: i64| -> Option<[f64; 3]> { None };
+        let mut alerts = LiveAlerts::new(LevelSet::default()).unwrap();
+        let ev = alerts.tick(0, &[tick_of(&alerts, A, NEAR)], model, truth);
+        let caution = LevelSet::default().levels[1].calibration.clone().unwrap();
+        assert_eq!(ev.rows[0].level, "caution");
+        assert_eq!(ev.rows[0].calibrated_probability, caution.apply(model, 1.0));
+        assert!(ev.rows[0].calibrated_probability.unwrap() < 1.0, "a share of 1 is not a certainty");
+        // Inside NMAC too: the warning level, which has no calibration.
+        let ev = alerts.tick(1, &[tick_of(&alerts, A, CLOSE)], model, truth);
+        assert_eq!((ev.rows[0].level.as_str(), ev.rows[0].calibrated_probability), ("warning", None));
+        // Another model's predictions: the default calibration does not apply.
+        let mut other = LiveAlerts::new(LevelSet::default()).unwrap();
+        let ev = other.tick(0, &[tick_of(&other, A, NEAR)], "models/other.tjq8", truth);
+        assert_eq!((ev.rows[0].level.as_str(), ev.rows[0].calibrated_probability), ("caution", None));
     }
 
     #[test]

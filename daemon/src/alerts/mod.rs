@@ -15,17 +15,20 @@
 //! * [`assessment`]: N joint samples of a pair -> probability, time to loss, closest
 //!   approach; the three methods ([`Method`]): the model's samples, a constant-velocity
 //!   projection (DAIDALUS-like), and the separation now (Stratux-like).
+//! * [`calibration`]: a level's mapping from the share of futures to an observed frequency.
 //! * [`levels`]: configurable alert levels and the per-pair hysteresis state machine.
 //! * [`live`]: the live loop's alerts: opened, updated, closed and scored per pair.
 //! * [`scoring`]: loss episodes from the true 1 Hz separations, detections, warning times
 //!   and false alerts.
 pub mod assessment;
+pub mod calibration;
 pub mod geometry;
 pub mod levels;
 pub mod live;
 pub mod scoring;
 
 pub use assessment::{Method, PairAssessment};
+pub use calibration::Calibration;
 pub use geometry::{Closest, PairGeometry, Track1s};
 pub use levels::{AlertState, Hysteresis, Level, LevelSet};
 

@@ -22,7 +22,8 @@ use trajair_core::model::{AgentInput, LatentKind, Model, Scratch, MAX_AGENTS};
 
 use crate::alerts::geometry::{interpolate, separation, Track1s, HORIZON_S, PREDICTED_POINTS};
 use crate::alerts::scoring::{events, median_s, score, Score, Tick, Truth};
-use crate::alerts::{AlertState, Hysteresis, LevelSet, Method, PairAssessment, Volume};
+use crate::alerts::calibration::{isotonic_fit, Bin};
+use crate::alerts::{AlertState, Calibration, Hysteresis, LevelSet, Method, PairAssessment, Volume};
 use crate::commands::eval::{on_threads, sample_scene};
 use crate::trajair_data::{scene_files, SceneFile, WindowAgent, OBS_LEN};
 
@@ -31,7 +32,7 @@ pub struct Args {
     /// int8 model file, or `default` (the compiled-in models/m4-all.tjq8).
     #[arg(long)]
     pub model: PathBuf,
-    /// Directory of TrajAir scene files (`*.txt`); repeat for several.
+    /// Directory of TrajAir scene files (`*.txt`), or one scene file; repeat for several.
     #[arg(long, required = true)]
     pub data: Vec<PathBuf>,
     /// Window stride in frames (windows of a pair are `stride` seconds apart), at least 1.
@@ -50,9 +51,18 @@ pub struct Args {
     /// validation slice of the train files for --calibrate.
     #[arg(long, default_value_t = 1, value_parser = parse_at_least_one)]
     pub every: usize,
-    /// Print the model's reliability table instead of the alert scores.
+    /// Print the model's reliability tables instead of the alert scores: well-clear within
+    /// 120 s in tenths, and per level by share of futures, with the isotonic calibration
+    /// fitted to them (`calibrated_levels`: the levels with it, for `--levels` or the
+    /// config's `[[alerts.levels]]`) and each level's own calibration, if it has one for
+    /// this model, checked against the observed frequencies.
     #[arg(long)]
     pub calibrate: bool,
+    /// With --calibrate: a level's fit goes into `calibrated_levels` only when at least this
+    /// many of its ticks with a share above 0 were followed by a loss (fewer is too little
+    /// evidence for a probability).
+    #[arg(long, default_value_t = 30)]
+    pub min_losses: usize,
     /// Also print, per level, the model's figures at every probability threshold k / N
     /// (`model_sweep`: the precision-recall curve over the threshold).
     #[arg(long)]
@@ -219,7 +229,8 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
     let mut jobs = Vec::new();
     let (mut windows, mut bad_lines, mut files, mut agent_seconds) = (0usize, 0usize, 0usize, 0usize);
     for dir in &args.data {
-        for path in scene_files(dir)?.into_iter().step_by(args.every) {
+        let paths = if dir.is_file() { vec![dir.clone()] } else { scene_files(dir)?.into_iter().step_by(args.every).collect() };
+        for path in paths {
             let scene = SceneFile::load(&path)?;
             files += 1;
             files_used.push(path.display().to_string());
@@ -259,7 +270,12 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
         "skipped_windows": skipped, "bad_lines": bad_lines, "stride": args.stride, "samples": samples, "seed": args.seed,
     });
     if args.calibrate {
-        return Ok(calibration(&by_pair, &tracks, common));
+        let model_id = if args.model == std::path::Path::new(crate::predict::model::DEFAULT_MODEL_ARG) && !args.model.exists() {
+            crate::predict::model::DEFAULT_MODEL_ID.to_string()
+        } else {
+            args.model.display().to_string()
+        };
+        return calibration(&by_pair, &tracks, common, &levels, samples, &model_id, args.min_losses);
     }
 
     // per pair: truth per volume, then each level x method along the ticks
@@ -375,8 +391,11 @@ fn figures(s: &Score, flight_hours: f64) -> Value {
     })
 }
 
-/// The reliability table over the ticks at which the pair is not inside well-clear now.
-fn calibration(by_pair: &PairTicks, tracks: &[SceneTracks], common: Value) -> Value {
+/// The reliability table over the ticks at which the pair is not inside well-clear now,
+/// and per level (`levels`) the one of its condition over the ticks not inside its volume
+/// now, by share of futures k / `samples`, with the isotonic fit and the level's own
+/// calibration (if it has one for `model_id`) beside the observed frequencies.
+fn calibration(by_pair: &PairTicks, tracks: &[SceneTracks], common: Value, levels: &LevelSet, samples: usize, model_id: &str, min_losses: usize) -> anyhow::Result<Value> {
     const BINS: usize = 10;
     let horizon = HORIZON_S as i64;
     // [bin] -> (ticks, sum of predicted, losses); cv: [said no, said yes]
@@ -411,9 +430,57 @@ fn calibration(by_pair: &PairTicks, tracks: &[SceneTracks], common: Value) -> Va
         .enumerate()
         .map(|(p, &(n, lost))| json!({"predicted": p, "ticks": n, "observed": (n > 0).then(|| lost as f64 / n as f64)}))
         .collect();
-    let mut report = json!({"reliability": rows, "cv_cpa": cv_rows});
+    let mut level_reports = Vec::new();
+    let mut calibrated_levels = levels.clone();
+    for (l, level) in levels.levels.iter().enumerate() {
+        let mut bins: Vec<Bin> = (0..=samples).map(|k| Bin { share: k as f64 / samples as f64, ..Bin::default() }).collect();
+        for ((scene, a, b), ticks) in by_pair {
+            let truth = Truth::new(true_inside(&tracks[*scene][a], &tracks[*scene][b], &level.volume));
+            for t in ticks.iter().filter(|t| t.level_p[l][2] < 1.0) {
+                let k = ((t.level_p[l][0] * samples as f64).round() as usize).min(samples);
+                bins[k].ticks += 1;
+                bins[k].losses += truth.loss_between(t.t_s + 1, t.t_s + i64::from(level.max_time_to_loss_s)) as usize;
+            }
+        }
+        let fitted = Calibration { model_id: model_id.to_string(), points: isotonic_fit(&bins) };
+        let own = level.calibration.as_ref().filter(|c| c.model_id == model_id);
+        // Brier scores of the raw share, the fit and the level's own calibration.
+        let brier = |p: &dyn Fn(f64) -> f64| {
+            let n: usize = bins.iter().map(|b| b.ticks).sum();
+            let sum: f64 = bins.iter().map(|b| {
+                let q = p(b.share);
+                b.losses as f64 * (1.0 - q).powi(2) + (b.ticks - b.losses) as f64 * q.powi(2)
+            }).sum();
+            (n > 0).then(|| sum / n as f64)
+        };
+        let table: Vec<Value> = bins
+            .iter()
+            .map(|b| {
+                json!({
+                    "share": b.share, "ticks": b.ticks, "losses": b.losses,
+                    "observed": (b.ticks > 0).then(|| b.losses as f64 / b.ticks as f64),
+                    "calibrated": own.and_then(|c| c.apply(model_id, b.share)),
+                })
+            })
+            .collect();
+        level_reports.push(json!({
+            "name": level.name, "max_time_to_loss_s": level.max_time_to_loss_s, "volume": level.volume,
+            "reliability": table,
+            "brier_share": brier(&|x| x),
+            "brier_fitted": if fitted.points.is_empty() { None } else { brier(&|x| fitted.apply(model_id, x).unwrap_or(x)) },
+            "brier_calibrated": own.and_then(|c| brier(&|x| c.apply(model_id, x).unwrap_or(x))),
+            "fitted": fitted.clone(),
+        }));
+        let evidence: usize = bins.iter().filter(|b| b.share > 0.0).map(|b| b.losses).sum();
+        let report = level_reports.last_mut().and_then(Value::as_object_mut).context("level report")?;
+        report.insert("losses_above_zero".into(), json!(evidence));
+        // Without the evidence the level keeps no calibration (not the one it came with:
+        // `calibrated_levels` is what this data supports).
+        calibrated_levels.levels[l].calibration = (evidence >= min_losses && !fitted.points.is_empty()).then_some(fitted);
+    }
+    let mut report = json!({"reliability": rows, "cv_cpa": cv_rows, "levels": level_reports, "calibrated_levels": calibrated_levels, "model_id": model_id, "min_losses": min_losses});
     if let (Some(r), Some(c)) = (report.as_object_mut(), common.as_object()) {
         r.extend(c.clone());
     }
-    report
+    Ok(report)
 }

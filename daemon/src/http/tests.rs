@@ -614,6 +614,7 @@ async fn alerts_are_served_and_streamed_after_each_snapshot() {
         highest_level: "caution".into(),
         probability: 0.6,
         max_probability: 0.8,
+        calibrated_probability: Some(0.2222),
         time_to_loss_s: Some(42),
         closest_t_s: 50,
         closest_horizontal_m: 120.5,
@@ -630,6 +631,7 @@ async fn alerts_are_served_and_streamed_after_each_snapshot() {
     let a = &v["alerts"][0];
     assert_eq!((a["hex_a"].as_str(), a["hex_b"].as_str(), a["level"].as_str()), (Some("a1279f"), Some("a127a0"), Some("caution")));
     assert_eq!((a["probability"].as_f64(), a["time_to_loss_s"].as_u64(), a["closest_horizontal_m"].as_f64(), a["opened_time"].as_f64()), (Some(0.6), Some(42), Some(120.5), Some(100.0)));
+    assert_eq!(a["calibrated_probability"].as_f64(), Some(0.2222));
     let mut stream = tokio::net::TcpStream::connect(server.addr).await.unwrap();
     stream.write_all(b"GET /api/stream HTTP/1.1\r\nHost: localhost\r\n\r\n").await.unwrap();
     let mut buf = Vec::new();

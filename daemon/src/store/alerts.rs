@@ -55,6 +55,13 @@ CREATE TABLE acas_ra (
 CREATE INDEX acas_ra_time ON acas_ra (time);
 "#;
 
+pub const CALIBRATED_DESCRIPTION: &str = "alerts.calibrated_probability: the level's probability through its calibration (issue 15)";
+pub const CALIBRATED_SQL: &str = r#"
+-- The current level's probability through the level's calibration for the model, NULL
+-- when the level has none for it (alerts::calibration).
+ALTER TABLE alerts ADD COLUMN calibrated_probability REAL;
+"#;
+
 /// Inserts ACAS RA rows inside the caller's transaction.
 pub fn insert_acas(conn: &Connection, rows: &[crate::records::AcasRaRow]) -> rusqlite::Result<()> {
     let mut s = conn.prepare_cached(
@@ -71,15 +78,15 @@ pub fn insert_acas(conn: &Connection, rows: &[crate::records::AcasRaRow]) -> rus
 pub fn upsert(conn: &Connection, rows: &[AlertRow]) -> rusqlite::Result<()> {
     let mut s = conn.prepare_cached(
         "INSERT INTO alerts (address_a, address_b, opened_time, updated_time, closed_time, level, highest_level, probability, max_probability,
-             time_to_loss_s, closest_t_s, closest_horizontal_m, closest_vertical_m, model_id, scored, lost, loss_time, seen_s)
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18)
+             time_to_loss_s, closest_t_s, closest_horizontal_m, closest_vertical_m, model_id, scored, lost, loss_time, seen_s, calibrated_probability)
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19)
          ON CONFLICT (address_a, address_b, opened_time) DO UPDATE SET
              updated_time = excluded.updated_time, closed_time = excluded.closed_time, level = excluded.level,
              highest_level = excluded.highest_level, probability = excluded.probability, max_probability = excluded.max_probability,
              time_to_loss_s = excluded.time_to_loss_s, closest_t_s = excluded.closest_t_s,
              closest_horizontal_m = excluded.closest_horizontal_m, closest_vertical_m = excluded.closest_vertical_m,
              model_id = excluded.model_id, scored = excluded.scored, lost = excluded.lost, loss_time = excluded.loss_time,
-             seen_s = excluded.seen_s",
+             seen_s = excluded.seen_s, calibrated_probability = excluded.calibrated_probability",
     )?;
     for r in rows {
         s.execute(params![
@@ -100,7 +107,8 @@ pub fn upsert(conn: &Connection, rows: &[AlertRow]) -> rusqlite::Result<()> {
             r.scored,
             r.lost,
             r.loss_time,
-            r.seen_s
+            r.seen_s,
+            r.calibrated_probability
         ])?;
     }
     Ok(())
@@ -114,6 +122,7 @@ mod tests {
     fn an_alert_is_one_row_holding_its_last_state() {
         let conn = Connection::open_in_memory().unwrap();
         conn.execute_batch(MIGRATION_SQL).unwrap();
+        conn.execute_batch(CALIBRATED_SQL).unwrap();
         let mut row = AlertRow {
             address_a: 0xA1,
             address_b: 0xB2,
@@ -124,6 +133,7 @@ mod tests {
             highest_level: "advisory".into(),
             probability: 0.2,
             max_probability: 0.2,
+            calibrated_probability: Some(0.07),
             time_to_loss_s: Some(80),
             closest_t_s: 90,
             closest_horizontal_m: 120.0,

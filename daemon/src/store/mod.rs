@@ -108,6 +108,11 @@ pub struct StoreCounters {
     /// `wal_checkpoint(TRUNCATE)` runs in idle time, and those a reader kept from finishing.
     pub checkpoints: Counter,
     pub checkpoints_busy: Counter,
+    /// `frames_committed` when maintenance last found nothing left to do (`u64::MAX`
+    /// before that): once it equals the frames sent, everything committed has been
+    /// compacted and evicted as far as it can be. Not a metric: what a test waits on to
+    /// know the writer has settled, whatever the machine's speed.
+    pub settled_after_frames: Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl StoreCounters {
@@ -146,6 +151,7 @@ impl StoreCounters {
             scores_compacted: r.counter("trajaird_store_scores_compacted_total", "Prediction score rows moved into the prediction chunks.", Some(("store", "scores_compacted"))),
             checkpoints: r.counter("trajaird_store_wal_checkpoints_total", "WAL checkpoints (TRUNCATE) the writer ran in idle time.", Some(("store", "checkpoints"))),
             checkpoints_busy: r.counter("trajaird_store_wal_checkpoints_busy_total", "Idle-time WAL checkpoints that a reader kept from finishing.", Some(("store", "checkpoints_busy"))),
+            settled_after_frames: Arc::new(std::sync::atomic::AtomicU64::new(u64::MAX)),
         }
     }
 }
@@ -378,6 +384,7 @@ impl Writer {
                     }
                     if !self.maintenance_idle {
                         self.idle_checkpoint();
+                        self.stats.settled_after_frames.store(self.stats.frames_committed.get(), Ordering::SeqCst);
                     }
                     self.maintenance_idle = true;
                     match receiver.blocking_recv() {
@@ -1007,13 +1014,8 @@ mod tests {
         }
         let stats = handle.stats.clone();
         wait_for("the commits", || stats.frames_committed.load(Ordering::Relaxed) == frames.len() as u64);
-        // Idle steps run until one finds nothing; a settled writer stops changing counters.
-        let mut last = (u64::MAX, u64::MAX);
-        wait_for("compaction and eviction to settle", || {
-            std::thread::sleep(Duration::from_millis(200));
-            let now = (stats.frames_compacted.load(Ordering::Relaxed), stats.chunks_evicted.load(Ordering::Relaxed));
-            std::mem::replace(&mut last, now) == now
-        });
+        // Idle steps run until one finds nothing left after the last commit.
+        wait_for("compaction and eviction to settle", || stats.settled_after_frames.load(Ordering::SeqCst) == frames.len() as u64);
         handle.shutdown();
         stats
     }

@@ -270,11 +270,14 @@ impl Reader {
         if exists == 0 {
             return Ok(None);
         }
-        let mut st = self.q(self.conn.prepare(
+        // A database written before the calibrated column (read, not migrated) has none.
+        let calibrated: i64 = self.q(self.conn.query_row("SELECT count(*) FROM pragma_table_info('alerts') WHERE name = 'calibrated_probability'", [], |r| r.get(0)))?;
+        let mut st = self.q(self.conn.prepare(&format!(
             "SELECT address_a, address_b, opened_time, updated_time, closed_time, level, highest_level, probability, max_probability,
-                    time_to_loss_s, closest_t_s, closest_horizontal_m, closest_vertical_m, model_id, scored, lost, loss_time, seen_s
+                    time_to_loss_s, closest_t_s, closest_horizontal_m, closest_vertical_m, model_id, scored, lost, loss_time, seen_s, {}
              FROM alerts ORDER BY opened_time, address_a, address_b",
-        ))?;
+            if calibrated > 0 { "calibrated_probability" } else { "NULL" }
+        )))?;
         let rows = self.q(st.query_map([], |r| {
             Ok(crate::alerts::live::AlertRow {
                 address_a: r.get(0)?,
@@ -295,6 +298,7 @@ impl Reader {
                 lost: r.get(15)?,
                 loss_time: r.get(16)?,
                 seen_s: r.get(17)?,
+                calibrated_probability: r.get(18)?,
             })
         }))?;
         Ok(Some(self.q(rows.collect())?))

@@ -179,6 +179,11 @@ CREATE TABLE prediction_chunks (
 );
 CREATE INDEX prediction_chunks_t_first ON prediction_chunks (t_first);
 "#,
+},
+Migration {
+    // Issue 15's calibrated alert probability (`store::alerts`).
+    description: super::alerts::CALIBRATED_DESCRIPTION,
+    sql: super::alerts::CALIBRATED_SQL,
 }];
 
 /// Schema version this build writes.
