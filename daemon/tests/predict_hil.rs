@@ -219,4 +219,33 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
     assert_eq!(report["scenes_incomplete_offline"], 0, "{report}");
     assert_eq!(report["live"]["predictions_equal"], rows, "{report}");
     assert_eq!(report["live"]["scores_differ"], 0, "{report}");
+    // The same over the compacted tier (issue 13): a copy with every fix and prediction
+    // compacted, points kept every 10th second. The scenes are rebuilt from the compacted
+    // fixes and score as before; the points kept equal the recomputed ones in metres.
+    let copy = dir.join("compacted.sqlite");
+    let _ = std::fs::remove_file(&copy);
+    let conn = rusqlite::Connection::open(dir.join("trajaird.sqlite")).unwrap();
+    conn.execute("VACUUM INTO ?1", [copy.to_str().unwrap()]).unwrap();
+    drop(conn);
+    let mut conn = trajaird::store::open(&trajaird::store::StoreSettings::plain(copy.clone())).unwrap();
+    while trajaird::store::fix_chunks::compact_step(&mut conn, f64::INFINITY).unwrap().is_some() {}
+    while trajaird::store::prediction_chunks::compact_step(&mut conn, f64::INFINITY, 10).unwrap().is_some() {}
+    let left: i64 = conn.query_row("SELECT (SELECT count(*) FROM fixes) + (SELECT count(*) FROM predictions) + (SELECT count(*) FROM prediction_scores)", [], |r| r.get(0)).unwrap();
+    assert_eq!(left, 0, "everything compacted");
+    drop(conn);
+    let compacted = eval_db(&copy);
+    let live = &compacted["live"];
+    assert_eq!(compacted["scenes_incomplete_offline"], 0, "{compacted}");
+    assert_eq!(live["predictions_differ"], 0, "{compacted}");
+    let (equal, without) = (live["predictions_equal"].as_i64().unwrap(), live["compacted_without_points"].as_i64().unwrap());
+    assert_eq!(equal + without, rows, "{compacted}");
+    assert_eq!(live["compacted_compared"].as_i64().unwrap(), equal, "all compared in metres");
+    assert!(equal > 0 && without > equal, "about one in ten kept: {equal} kept, {without} without points");
+    for key in ["scores_equal", "scores_differ", "scores_only_live", "scores_only_offline"] {
+        assert_eq!(live[key], report["live"][key], "{key}: {compacted}");
+    }
+    for key in ["scored_windows", "ade_km", "fde_km", "hourly", "daily"] {
+        assert_eq!(compacted[key], report[key], "{key}");
+    }
+    eprintln!("eval --db over the compacted copy: {equal} predictions kept and equal in metres, {without} without points, {} scores equal", live["scores_equal"]);
 }

@@ -24,6 +24,8 @@ pub enum ReadError {
     AlertLevels { path: String, message: String },
     #[error("{path}: fix_chunks: {source}")]
     FixChunk { path: String, source: super::chunks::ChunkError },
+    #[error("{path}: prediction_chunks: {source}")]
+    PredictionChunk { path: String, source: super::chunks::ChunkError },
 }
 
 /// A recorder database opened read-only, its schema version checked (`needed` or later).
@@ -42,7 +44,17 @@ pub struct StoredPrediction {
     pub seed: u64,
     pub samples: usize,
     pub wind: [f64; 2],
-    pub points: Vec<u8>,
+    pub points: StoredPoints,
+}
+
+/// A stored prediction's points, by tier.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StoredPoints {
+    /// The recent tier's `predictions.points`: f32 blob, as the live loop wrote it.
+    Row(Vec<u8>),
+    /// Compacted (`store::prediction_chunks`): integer metres, dropped by the interval, or
+    /// the bytes kept as they were.
+    Compacted(super::prediction_chunks::Points),
 }
 
 impl Reader {
@@ -197,32 +209,76 @@ impl Reader {
 
     /// The models that stored predictions.
     pub fn prediction_models(&self) -> Result<Vec<String>, ReadError> {
-        let mut st = self.q(self.conn.prepare("SELECT DISTINCT model_id FROM predictions"))?;
+        let union = if self.version()? >= 6 { " UNION SELECT DISTINCT model_id FROM prediction_chunks" } else { "" };
+        let mut st = self.q(self.conn.prepare(&format!("SELECT DISTINCT model_id FROM predictions{union}")))?;
         let rows = self.q(st.query_map([], |r| r.get::<_, String>(0)))?;
         self.q(rows.collect())
     }
 
-    /// The predictions `model_id` stored, in the order stored.
+    /// The predictions `model_id` stored, in both tiers, in the order stored.
     pub fn predictions(&self, model_id: &str) -> Result<Vec<StoredPrediction>, ReadError> {
-        let mut st = self.q(self.conn.prepare("SELECT t0, address, seed, samples, wind_x, wind_y, points FROM predictions WHERE model_id = ?1 ORDER BY id"))?;
+        let _snapshot = self.snapshot()?;
+        let mut st = self.q(self.conn.prepare("SELECT id, t0, address, seed, samples, wind_x, wind_y, points FROM predictions WHERE model_id = ?1 ORDER BY id"))?;
         let rows = self.q(st.query_map([model_id], |r| {
-            Ok(StoredPrediction {
-                t0: r.get(0)?,
-                address: r.get::<_, i64>(1)? as u32,
-                seed: r.get::<_, i64>(2)? as u64,
-                samples: r.get::<_, i64>(3)? as usize,
-                wind: [r.get(4)?, r.get(5)?],
-                points: r.get(6)?,
-            })
+            Ok((
+                r.get::<_, i64>(0)?,
+                StoredPrediction {
+                    t0: r.get(1)?,
+                    address: r.get::<_, i64>(2)? as u32,
+                    seed: r.get::<_, i64>(3)? as u64,
+                    samples: r.get::<_, i64>(4)? as usize,
+                    wind: [r.get(5)?, r.get(6)?],
+                    points: StoredPoints::Row(r.get(7)?),
+                },
+            ))
         }))?;
-        self.q(rows.collect())
+        let mut all: Vec<(i64, StoredPrediction)> = self.q(rows.collect())?;
+        let (compacted, _) = self.compacted_predictions(model_id)?;
+        all.extend(compacted.into_iter().map(|p| {
+            (
+                p.id,
+                StoredPrediction {
+                    t0: p.t0,
+                    address: p.address as u32,
+                    seed: p.seed as u64,
+                    samples: p.samples as usize,
+                    wind: [p.wind_x, p.wind_y],
+                    points: StoredPoints::Compacted(p.points),
+                },
+            )
+        }));
+        all.sort_by_key(|p| p.0);
+        Ok(all.into_iter().map(|p| p.1).collect())
     }
 
-    /// The live scores `model_id` stored: (t0, seed) -> (ADE, FDE).
+    /// The live scores `model_id` stored, in both tiers: (t0, seed) -> (ADE, FDE).
     pub fn scores(&self, model_id: &str) -> Result<StoredScores, ReadError> {
+        let _snapshot = self.snapshot()?;
         let mut st = self.q(self.conn.prepare("SELECT t0, seed, ade_km, fde_km FROM prediction_scores WHERE model_id = ?1"))?;
         let rows = self.q(st.query_map([model_id], |r| Ok(((r.get::<_, f64>(0)? as i64, r.get::<_, i64>(1)? as u64), (r.get(2)?, r.get(3)?)))))?;
-        self.q(rows.collect())
+        let mut scores: StoredScores = self.q(rows.collect())?;
+        let (_, compacted) = self.compacted_predictions(model_id)?;
+        scores.extend(compacted.into_iter().map(|s| ((s.t0 as i64, s.seed as u64), (s.ade_km, s.fde_km))));
+        Ok(scores)
+    }
+
+    /// Every compacted prediction and score of `model_id` (none before schema version 6).
+    fn compacted_predictions(&self, model_id: &str) -> Result<(Vec<super::prediction_chunks::CompactPrediction>, Vec<super::prediction_chunks::CompactScore>), ReadError> {
+        if self.version()? < 6 {
+            return Ok((Vec::new(), Vec::new()));
+        }
+        let mut st = self.q(self.conn.prepare("SELECT id, encoding, raw_bytes, data FROM prediction_chunks WHERE model_id = ?1 ORDER BY id_first"))?;
+        let mut rows = self.q(st.query([model_id]))?;
+        let (mut predictions, mut scores) = (Vec::new(), Vec::new());
+        while let Some(r) = self.q(rows.next())? {
+            let chunk: i64 = self.q(r.get(0))?;
+            let data: Vec<u8> = self.q(r.get(3))?;
+            let (p, s) = super::prediction_chunks::decode(chunk, self.q(r.get(1))?, self.q(r.get(2))?, &data)
+                .map_err(|source| ReadError::PredictionChunk { path: self.path.clone(), source })?;
+            predictions.extend(p);
+            scores.extend(s);
+        }
+        Ok((predictions, scores))
     }
 
     /// The sites the daemon ran with: (since, description), oldest first; none before

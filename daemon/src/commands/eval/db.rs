@@ -40,7 +40,8 @@ use crate::predict::{self, accuracy::best_of_n};
 use crate::records::FixRow;
 use crate::store::predictions::encode_points;
 use crate::site::{ModelView, Site};
-use crate::store::read::Reader;
+use crate::store::prediction_chunks::{to_metres, Points};
+use crate::store::read::{Reader, StoredPoints};
 
 const PRED_STEP_S: i64 = trajair_core::protocol::PREDICTION_STEP_S as i64;
 const HORIZON_S: i64 = trajair_core::protocol::HORIZON_S as i64;
@@ -57,9 +58,16 @@ pub struct Bucket {
 /// How the offline results compare with what the live loop stored.
 #[derive(Serialize, Debug, Default, Clone, PartialEq)]
 pub struct Agreement {
-    /// Stored prediction rows whose points equal the offline ones bit for bit.
+    /// Stored predictions whose points equal the offline ones: bit for bit as f32 for the
+    /// recent tier's rows, in integer metres (the compacted tier's unit, rounded as the
+    /// compactor rounds) for compacted ones that kept their points.
     pub predictions_equal: usize,
     pub predictions_differ: usize,
+    /// Of those equal or differing, the compacted ones compared in integer metres.
+    pub compacted_compared: usize,
+    /// Compacted predictions whose points the interval dropped (`store.prediction_samples_every_s`):
+    /// their scene is recomputed and scored, their points cannot be compared.
+    pub compacted_without_points: usize,
     /// Largest |live - offline| over every point of the rows that differ (km).
     pub max_point_diff_km: f64,
     pub scores_equal: usize,
@@ -165,7 +173,7 @@ fn recompute_alerts(epochs: &[Epoch], pairs: &ScenePairs, levels: &[(f64, crate:
 
 struct StoredRow {
     address: u32,
-    points: Vec<u8>,
+    points: StoredPoints,
 }
 
 struct StoredScene {
@@ -425,11 +433,35 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
         for (a, row) in scene.rows.iter().enumerate() {
             let per_sample: Vec<[[f64; 3]; PRED_POINTS]> = predictions.iter().map(|s| s[a]).collect();
             let offline = encode_points(&per_sample);
-            if offline == row.points {
+            let equal = match &row.points {
+                StoredPoints::Row(live) | StoredPoints::Compacted(Points::Raw(live)) => {
+                    let equal = offline == *live;
+                    if !equal {
+                        agreement.max_point_diff_km = agreement.max_point_diff_km.max(max_diff(live, &offline));
+                    }
+                    equal
+                }
+                StoredPoints::Compacted(Points::Metres(live)) => {
+                    agreement.compacted_compared += 1;
+                    let offline = to_metres(&offline);
+                    let equal = offline.as_ref() == Some(live);
+                    if !equal {
+                        let diff = offline.map_or(f64::INFINITY, |o| {
+                            o.iter().flatten().flatten().zip(live.iter().flatten().flatten()).map(|(a, b)| (i64::from(*a) - i64::from(*b)).abs() as f64 / 1000.0).fold(0.0, f64::max)
+                        });
+                        agreement.max_point_diff_km = agreement.max_point_diff_km.max(diff);
+                    }
+                    equal
+                }
+                StoredPoints::Compacted(Points::Dropped) => {
+                    agreement.compacted_without_points += 1;
+                    continue;
+                }
+            };
+            if equal {
                 agreement.predictions_equal += 1;
             } else {
                 agreement.predictions_differ += 1;
-                agreement.max_point_diff_km = agreement.max_point_diff_km.max(max_diff(&row.points, &offline));
             }
         }
         let truth: Vec<Option<[[f64; 3]; PRED_POINTS]>> = agent_tracks.iter().map(|t| truth(t, scene.t0)).collect();
