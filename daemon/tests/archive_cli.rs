@@ -7,6 +7,8 @@
 //! with their scores. The same day with every frame still a row archives to the same
 //! bytes. A day without data gives zero-row files; bad arguments give clear errors and
 //! write nothing.
+mod test_frames;
+
 use rusqlite::{params, Connection};
 use serde_json::{json, Value};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -63,18 +65,6 @@ fn duckdb(archive: &Path) -> Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
-/// A Mode S frame with a valid CRC: DF17 (long) or DF11 (short) of `address`.
-fn mode_s(long: bool, address: u32, i: u64) -> Vec<u8> {
-    let mut b = if long {
-        vec![0x8d, (address >> 16) as u8, (address >> 8) as u8, address as u8, 0x58, (i >> 8) as u8, i as u8, 0x5e, 0x1c, (i % 7) as u8, 0x61]
-    } else {
-        vec![0x5d, (address >> 16) as u8, (address >> 8) as u8, address as u8]
-    };
-    let c = trajair_core::modes::crc::checksum(&b);
-    b.extend_from_slice(&[(c >> 16) as u8, (c >> 8) as u8, c as u8]);
-    b
-}
-
 struct Shape {
     site: &'static str,
     /// Hours of the day with traffic.
@@ -112,8 +102,8 @@ fn build(dir: &Path, s: &Shape, with_site: bool) -> PathBuf {
         let i = i as u64;
         let address = s.base + (i % 5) as u32;
         match i % 4 {
-            0 => tx.execute("INSERT INTO raw_frames (rx_time, format, kind, device_ticks, signal, bytes) VALUES (?1, 0, 2, ?2, ?3, ?4)", params![t, (i * 12_000) as i64, (i * 7 % 256) as i64, mode_s(true, address, i)]),
-            1 => tx.execute("INSERT INTO raw_frames (rx_time, format, kind, device_ticks, signal, bytes) VALUES (?1, 0, 1, ?2, ?3, ?4)", params![t, (i * 12_000) as i64, (i * 3 % 256) as i64, mode_s(false, address, i)]),
+            0 => tx.execute("INSERT INTO raw_frames (rx_time, format, kind, device_ticks, signal, bytes) VALUES (?1, 0, 2, ?2, ?3, ?4)", params![t, (i * 12_000) as i64, (i * 7 % 256) as i64, test_frames::mode_s(true, address, i)]),
+            1 => tx.execute("INSERT INTO raw_frames (rx_time, format, kind, device_ticks, signal, bytes) VALUES (?1, 0, 1, ?2, ?3, ?4)", params![t, (i * 12_000) as i64, (i * 3 % 256) as i64, test_frames::mode_s(false, address, i)]),
             2 => tx.execute("INSERT INTO raw_frames (rx_time, format, kind, bytes) VALUES (?1, 0, 0, ?2)", params![t, vec![0x20 | (i % 8) as u8, (i % 256) as u8]]),
             _ => {
                 let mut uat = vec![0x08, (address >> 16) as u8, (address >> 8) as u8, address as u8];

@@ -17,6 +17,8 @@ use std::process::Command;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+mod test_frames;
+
 use rusqlite::Connection;
 use trajaird::input_format::InputFormat;
 use trajaird::records::{FixRow, PredictionRow, RawFrameRow, ScoreRow, WindStatus};
@@ -42,16 +44,7 @@ fn scratch(tag: &str) -> PathBuf {
 fn frame(i: u64, per_second: u64) -> RawFrameRow {
     let t = T0 + i as f64 / per_second as f64;
     let address = 0xa00000 + (i % 37) as u32;
-    let mode_s = |long: bool| {
-        let mut b = if long {
-            vec![0x8d, (address >> 16) as u8, (address >> 8) as u8, address as u8, 0x58, (i >> 8) as u8, i as u8, 0x5e, 0x1c, (i % 7) as u8, 0x61]
-        } else {
-            vec![0x5d, (address >> 16) as u8, (address >> 8) as u8, address as u8]
-        };
-        let c = trajair_core::modes::crc::checksum(&b);
-        b.extend_from_slice(&[(c >> 16) as u8, (c >> 8) as u8, c as u8]);
-        b
-    };
+    let mode_s = |long: bool| test_frames::mode_s(long, address, i);
     let (format, kind, bytes) = match i % 10 {
         0..=5 => (InputFormat::Beast, FrameKind::ModeSLong, mode_s(true)),
         6..=8 => (InputFormat::Beast, FrameKind::ModeSShort, mode_s(false)),
