@@ -98,3 +98,19 @@ def test_ddp_two_processes_follow_one(tmp_path):
 
     model = load_model(str(two / "best.pt"))
     assert set(model.state_dict()) == set(weights(one / "best.pt"))
+
+
+def test_modes_loss_weights_the_joint_and_final_terms():
+    from trajair_train.fit import modes_loss
+    torch.manual_seed(0)
+    pred = torch.randn(3, 4, 2, 12, 3)
+    truth = torch.randn(4, 2, 12, 3)
+    mask = torch.ones(4, 2, dtype=torch.bool)
+    base = modes_loss(pred, truth, mask, 0.05)
+    per_agent_only = modes_loss(pred, truth, mask, 0.05, joint_weight=0.0)
+    doubled = modes_loss(pred, truth, mask, 0.05, joint_weight=2.0)
+    # linear in the joint term: base = per_agent + joint, doubled = per_agent + 2 joint
+    assert torch.allclose(doubled - base, base - per_agent_only)
+    assert float(base - per_agent_only) > 0
+    # a heavier FDE term raises the loss of the same futures
+    assert float(modes_loss(pred, truth, mask, 0.05, fde_weight=1.0)) > float(base)

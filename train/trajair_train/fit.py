@@ -51,10 +51,10 @@ def padded_tensors(windows, max_agents: int):
     return as_t(obs), as_t(pred), as_t(wind), torch.from_numpy(mask)
 
 
-def sample_error(pred_k: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
-    """(K, B, A, 12, 3) vs (B, A, 12, 3) -> ADE + 0.5 FDE per (K, B, A)."""
+def sample_error(pred_k: torch.Tensor, truth: torch.Tensor, fde_weight: float = 0.5) -> torch.Tensor:
+    """(K, B, A, 12, 3) vs (B, A, 12, 3) -> ADE + fde_weight FDE per (K, B, A)."""
     dist_ = torch.sqrt(((pred_k - truth[None]) ** 2).sum(-1) + 1e-9)
-    return dist_.mean(-1) + 0.5 * dist_[..., -1]
+    return dist_.mean(-1) + fde_weight * dist_[..., -1]
 
 
 def _wta_weights(err: torch.Tensor, relax: float) -> torch.Tensor:
@@ -65,10 +65,12 @@ def _wta_weights(err: torch.Tensor, relax: float) -> torch.Tensor:
     return weights.detach()
 
 
-def modes_loss(pred_k, truth, mask, relax: float, n_windows=None, n_agents=None) -> torch.Tensor:
-    """Joint best mode per window plus each agent's best mode. `n_windows`/`n_agents` are the
-    normalisers (the global batch's counts under DDP; this batch's by default)."""
-    err = sample_error(pred_k, truth)  # (K, B, A)
+def modes_loss(pred_k, truth, mask, relax: float, n_windows=None, n_agents=None, joint_weight: float = 1.0,
+               fde_weight: float = 0.5) -> torch.Tensor:
+    """`joint_weight` x the joint best mode per window plus each agent's best mode.
+    `n_windows`/`n_agents` are the normalisers (the global batch's counts under DDP; this
+    batch's by default). The defaults are the committed runs' loss."""
+    err = sample_error(pred_k, truth, fde_weight)  # (K, B, A)
     m = mask[None].float()
     per_window = mask.sum(-1).clamp_min(1)[None]
     win = (err * m).sum(-1) / per_window  # (K, B)
@@ -76,7 +78,7 @@ def modes_loss(pred_k, truth, mask, relax: float, n_windows=None, n_agents=None)
     n_agents = mask.sum() if n_agents is None else n_agents
     joint = (_wta_weights(win, relax) * win).sum() / n_windows
     per_agent = ((_wta_weights(err, relax) * err).sum(0) * mask).sum() / n_agents
-    return joint + per_agent
+    return joint_weight * joint + per_agent
 
 
 def cvae_loss(pred, mu, logvar, truth, mask, n_windows=None) -> torch.Tensor:
@@ -271,7 +273,8 @@ def run_fit(args) -> None:
                 o = o + torch.randn_like(o) * (args.obs_noise_m / 1000.0) * m[:, :, None, None]
             n_windows, n_agents = len(global_idx), mask[global_idx].sum()
             if cfg.latent == "modes":
-                loss = modes_loss(train_model(o, w, m), p, m, args.wta_relax, n_windows, n_agents)
+                loss = modes_loss(train_model(o, w, m), p, m, args.wta_relax, n_windows, n_agents,
+                                  args.joint_weight, args.fde_weight)
             else:
                 recon, mu, logvar = train_model(o, w, m, p)
                 loss = cvae_loss(recon, mu, logvar, p, m, n_windows)
