@@ -1,25 +1,38 @@
 #!/usr/bin/env bash
-# Issue 17's long training, second configuration ("edge-r"): the `edge` model on all four
-# train parts at stride 1, regularised (AdamW weight decay 0.02, 15 m of Gaussian noise on
-# the observed positions) and annealed over 5 epochs instead of 16, because the first run
-# (checkpoints/edge-s0, plain Adam, 16 epochs) was best at epoch 2 and overfit after it.
-# One thread under nice, resumable across sessions. Start (or resume) it at the beginning of
-# every session:
-#     nohup bash train/run_edge.sh SEED >> train/checkpoints/edge-r-sSEED/progress.out 2>&1 &
+# Issue 17's long training runs: the `edge` model (m4 with a 256-wide decoder) on all four
+# train parts at stride 1, one thread under nice, resumable across sessions. Start (or
+# resume) the current one at the beginning of every session:
+#     nohup bash train/run_edge.sh RUN SEED >> train/checkpoints/RUN-sSEED/progress.out 2>&1 &
+# RUN (the runs so far, each with what it showed):
+#   edge    16 epochs, Adam, the m4 loss. Best at epoch 2 (val ASCENT 0.4166/0.7497), then
+#           overfit; stopped at epoch 7. checkpoints/edge-s0.
+#   edge-r  5 epochs, AdamW 0.02 and 15 m of noise on the observed track. Worse than `edge`
+#           at every epoch (0.4585/0.8298 after epoch 1 against 0.4362/0.7896); stopped in
+#           epoch 2. checkpoints/edge-r-s0.
+#   edge-a  3 epochs (annealed by the epoch `edge` peaked at), AdamW 0.01, the loss moved
+#           toward ASCENT's reading: each agent's own best mode weighs 1, the window-joint
+#           best 0.5, and a sample's error is ADE + 1.0 FDE (the FDE gap is the larger).
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
-# The run lives in train/checkpoints/ (tracked: a session's checkout starts from what was
+# The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
 # committed, so the checkpoint, its log and the progress lines are committed as they are
 # reached; the checkpoint is written by tmp + rename, so a commit never catches half of
 # one). The validation split is fixed (--val-seed 0) so seeds and runs are compared on the
-# same scenes.
+# same scenes; the best epoch is chosen on it in ASCENT's reading.
 set -euo pipefail
 cd "$(dirname "$0")"
 D=${TRAJAIR_DATA:-../../shared/data/trajair}
-seed=${1:-0}
-mkdir -p "checkpoints/edge-r-s$seed"
+run=${1:?usage: run_edge.sh RUN SEED}
+seed=${2:-0}
+case "$run" in
+edge) flags=(--epochs 16) ;;
+edge-r) flags=(--epochs 5 --weight-decay 0.02 --obs-noise-m 15) ;;
+edge-a) flags=(--epochs 3 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0) ;;
+*) echo "unknown run $run" >&2; exit 2 ;;
+esac
+out="checkpoints/$run-s$seed"
+mkdir -p "$out"
 export PYTHONPATH=.
 exec nice -n 15 .venv/bin/python -m trajair_train fit --config edge --threads 1 --seed "$seed" --val-seed 0 \
-    --train "$D"/7days{1,2,3,4}/train --out "checkpoints/edge-r-s$seed" --stride 1 --epochs 5 --batch 64 \
-    --weight-decay 0.02 --obs-noise-m 15 \
+    --train "$D"/7days{1,2,3,4}/train --out "$out" --stride 1 --batch 64 "${flags[@]}" \
     --val-stride 4 --select ascent --checkpoint-minutes 10 --resume
