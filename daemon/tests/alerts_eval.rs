@@ -208,3 +208,16 @@ fn calibration_per_level_fits_gates_and_reads_back() {
     std::fs::remove_file(&path).unwrap();
     assert!(back["levels"].as_array().unwrap().iter().all(|l| l["brier_calibrated"].is_null()));
 }
+
+/// --min-speed-mps: the fixtures' aircraft fly at 50 m/s, so a floor of 10 m/s leaves the
+/// figures as they are and one of 60 m/s leaves out every tick and the loss.
+#[test]
+fn slow_pairs_are_left_out_above_the_speed_floor() {
+    let d = fixtures();
+    let run = |floor: &str| json(&["--model", "default", "--data", d.to_str().unwrap(), "--min-speed-mps", floor]);
+    let (all, ten, sixty) = (json(&["--model", "default", "--data", d.to_str().unwrap()]), run("10"), run("60"));
+    assert_eq!((all["events"].as_u64(), all["pair_ticks"].as_u64(), all["slow_pair_ticks"].as_u64()), (Some(1), Some(300), Some(0)));
+    assert_eq!(ten["levels"], all["levels"], "nothing is slower than 10 m/s");
+    assert_eq!((sixty["events"].as_u64(), sixty["pair_ticks"].as_u64(), sixty["slow_pair_ticks"].as_u64()), (Some(0), Some(0), Some(300)));
+    assert_eq!(sixty["levels"]["warning"]["model"]["alerts"], 0);
+}

@@ -71,6 +71,11 @@ pub struct Args {
     /// method's warning time or lateness, per level.
     #[arg(long)]
     pub list_events: bool,
+    /// Leave out the seconds at which both aircraft of a pair move slower than this
+    /// (horizontal, m/s, from their 1 s positions): no tick is assessed and no loss counted
+    /// then. TrajAir keeps some pairs near the runway at walking pace; 0 keeps everything.
+    #[arg(long, default_value_t = 0.0)]
+    pub min_speed_mps: f64,
     /// Alert levels and hysteresis as JSON (`{"levels": [{"name", "min_probability",
     /// "max_time_to_loss_s", "volume": {"horizontal_m", "vertical_m"}}], "hysteresis":
     /// {"hold_s", "margin", "forget_after_s"}}`); default advisory / caution / warning.
@@ -171,9 +176,44 @@ fn assess_window(model: &Model<'_>, scratch: &mut Scratch<MAX_AGENTS>, job: &Job
     Ok(out)
 }
 
+/// Per aircraft of one scene, the seconds at which it moved slower than `--min-speed-mps`.
+#[derive(Default)]
+struct SlowSeconds(BTreeMap<u32, std::collections::BTreeSet<i64>>);
+
+impl SlowSeconds {
+    fn new(tracks: &SceneTracks, min_speed_mps: f64) -> Self {
+        if min_speed_mps <= 0.0 {
+            return SlowSeconds::default();
+        }
+        let slow = |track: &[(i64, [f64; 3])]| {
+            // speed over the step into each point (the first: out of it), km per s -> m/s
+            (0..track.len())
+                .filter(|&i| {
+                    let (p, q) = if i == 0 { (track.first(), track.get(1)) } else { (track.get(i - 1), track.get(i)) };
+                    match (p, q) {
+                        (Some(p), Some(q)) if q.0 > p.0 => {
+                            let (h, _) = separation(p.1, q.1);
+                            h / ((q.0 - p.0) as f64) < min_speed_mps
+                        }
+                        _ => false,
+                    }
+                })
+                .map(|i| track[i].0)
+                .collect()
+        };
+        SlowSeconds(tracks.iter().map(|(id, t)| (*id, slow(t))).collect())
+    }
+
+    /// Both aircraft of `ids` slow at `second`.
+    fn both(&self, ids: (u32, u32), second: i64) -> bool {
+        let is_slow = |id| self.0.get(&id).is_some_and(|s| s.contains(&second));
+        is_slow(ids.0) && is_slow(ids.1)
+    }
+}
+
 /// The seconds at which a pair's true separation is inside `volume`: the frames in which
-/// both appear.
-fn true_inside(a: &[(i64, [f64; 3])], b: &[(i64, [f64; 3])], volume: &Volume) -> Vec<i64> {
+/// both appear, but those at which both are slow (`slow`).
+fn true_inside(a: &[(i64, [f64; 3])], b: &[(i64, [f64; 3])], volume: &Volume, slow: &SlowSeconds, ids: (u32, u32)) -> Vec<i64> {
     let mut out = Vec::new();
     let (mut i, mut j) = (0, 0);
     while i < a.len() && j < b.len() {
@@ -182,7 +222,7 @@ fn true_inside(a: &[(i64, [f64; 3])], b: &[(i64, [f64; 3])], volume: &Volume) ->
             std::cmp::Ordering::Greater => j += 1,
             std::cmp::Ordering::Equal => {
                 let (h, v) = separation(a[i].1, b[j].1);
-                if volume.contains(h, v) {
+                if volume.contains(h, v) && !slow.both(ids, a[i].0) {
                     out.push(a[i].0);
                 }
                 i += 1;
@@ -257,7 +297,13 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
     })?;
     let mut by_pair: PairTicks = BTreeMap::new();
     let mut pair_ticks = 0usize;
+    let slow: Vec<SlowSeconds> = tracks.iter().map(|t| SlowSeconds::new(t, args.min_speed_mps)).collect();
+    let mut slow_ticks = 0usize;
     for t in results.into_iter().flatten() {
+        if slow[t.scene].both((t.a, t.b), t.t_s) {
+            slow_ticks += 1;
+            continue;
+        }
         pair_ticks += 1;
         by_pair.entry((t.scene, t.a, t.b)).or_default().push(t);
     }
@@ -268,6 +314,7 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
     let common = json!({
         "files": files, "windows": windows, "pair_ticks": pair_ticks, "pairs": by_pair.len(),
         "skipped_windows": skipped, "bad_lines": bad_lines, "stride": args.stride, "samples": samples, "seed": args.seed,
+        "min_speed_mps": args.min_speed_mps, "slow_pair_ticks": slow_ticks,
     });
     if args.calibrate {
         let model_id = if args.model == std::path::Path::new(crate::predict::model::DEFAULT_MODEL_ARG) && !args.model.exists() {
@@ -275,7 +322,7 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
         } else {
             args.model.display().to_string()
         };
-        return calibration(&by_pair, &tracks, common, &levels, samples, &model_id, args.min_losses);
+        return calibration(&by_pair, &tracks, &slow, common, &levels, samples, &model_id, args.min_losses);
     }
 
     // per pair: truth per volume, then each level x method along the ticks
@@ -289,7 +336,7 @@ pub fn evaluate(args: &Args) -> anyhow::Result<Value> {
     let mut wc_episodes = 0usize;
     for ((scene, a, b), ticks) in &by_pair {
         let (ta, tb) = (&tracks[*scene][a], &tracks[*scene][b]);
-        let truths: Vec<Truth> = volumes.iter().map(|v| Truth::new(true_inside(ta, tb, v))).collect();
+        let truths: Vec<Truth> = volumes.iter().map(|v| Truth::new(true_inside(ta, tb, v, &slow[*scene], (*a, *b)))).collect();
         let of = |v: &Volume| volumes.iter().position(|x| x == v).unwrap_or(0);
         let quiet: Vec<Tick> = ticks.iter().map(|t| Tick { t_s: t.t_s, active: false, raised: false }).collect();
         let wc = &truths[of(&Volume::WELL_CLEAR)];
@@ -395,14 +442,15 @@ fn figures(s: &Score, flight_hours: f64) -> Value {
 /// and per level (`levels`) the one of its condition over the ticks not inside its volume
 /// now, by share of futures k / `samples`, with the isotonic fit and the level's own
 /// calibration (if it has one for `model_id`) beside the observed frequencies.
-fn calibration(by_pair: &PairTicks, tracks: &[SceneTracks], common: Value, levels: &LevelSet, samples: usize, model_id: &str, min_losses: usize) -> anyhow::Result<Value> {
+#[allow(clippy::too_many_arguments)]
+fn calibration(by_pair: &PairTicks, tracks: &[SceneTracks], slow: &[SlowSeconds], common: Value, levels: &LevelSet, samples: usize, model_id: &str, min_losses: usize) -> anyhow::Result<Value> {
     const BINS: usize = 10;
     let horizon = HORIZON_S as i64;
     // [bin] -> (ticks, sum of predicted, losses); cv: [said no, said yes]
     let mut bins = [(0usize, 0f64, 0usize); BINS];
     let mut cv = [(0usize, 0usize); 2];
     for ((scene, a, b), ticks) in by_pair {
-        let truth = Truth::new(true_inside(&tracks[*scene][a], &tracks[*scene][b], &Volume::WELL_CLEAR));
+        let truth = Truth::new(true_inside(&tracks[*scene][a], &tracks[*scene][b], &Volume::WELL_CLEAR, &slow[*scene], (*a, *b)));
         for t in ticks.iter().filter(|t| !t.inside_now) {
             let lost = truth.loss_between(t.t_s + 1, t.t_s + horizon) as usize;
             let bin = ((t.model_p120 * BINS as f64).floor() as usize).min(BINS - 1);
@@ -435,7 +483,7 @@ fn calibration(by_pair: &PairTicks, tracks: &[SceneTracks], common: Value, level
     for (l, level) in levels.levels.iter().enumerate() {
         let mut bins: Vec<Bin> = (0..=samples).map(|k| Bin { share: k as f64 / samples as f64, ..Bin::default() }).collect();
         for ((scene, a, b), ticks) in by_pair {
-            let truth = Truth::new(true_inside(&tracks[*scene][a], &tracks[*scene][b], &level.volume));
+            let truth = Truth::new(true_inside(&tracks[*scene][a], &tracks[*scene][b], &level.volume, &slow[*scene], (*a, *b)));
             for t in ticks.iter().filter(|t| t.level_p[l][2] < 1.0) {
                 let k = ((t.level_p[l][0] * samples as f64).round() as usize).min(samples);
                 bins[k].ticks += 1;
