@@ -59,11 +59,15 @@ pub fn columns(table: QueryTable) -> &'static [&'static str] {
     }
 }
 
+/// The ids of the row tier's frames in a range: from the `rx_time` index alone.
+const FRAME_IDS_SQL: &str = "SELECT min(id), max(id) FROM raw_frames WHERE rx_time >= ?1 AND rx_time < ?2";
 /// The frames of the row tier in a range (the id and kind code first, for the merge with
-/// the chunks and the address match).
-const FRAMES_SQL: &str = "SELECT raw_frames.id, kind, rx_time, f.name, k.name, device_ticks, signal, rssi, rs_errors, bytes FROM raw_frames \
-     JOIN input_formats f ON f.code = format JOIN frame_kinds k ON k.code = kind \
-     WHERE rx_time >= ?1 AND rx_time < ?2 ORDER BY raw_frames.id";
+/// the chunks and the address match; the format code last). Read by rowid between the
+/// range's first and last ids, so they come in id order without a sort: through the
+/// `rx_time` index and sorted, a full-rate hour took 2.1 s, this way about half that.
+/// The format and kind names are looked up in Rust, not joined per row.
+const FRAMES_SQL: &str = "SELECT id, kind, rx_time, device_ticks, signal, rssi, rs_errors, bytes, format FROM raw_frames \
+     WHERE id >= ?3 AND id <= ?4 AND rx_time >= ?1 AND rx_time < ?2 ORDER BY id";
 
 const METAR_SQL: &str = "SELECT fetch_time, station, raw, parse_ok, parse_error, obs_time, wind_dir_deg, wind_speed_kt, wind_gust_kt, wind_variable \
      FROM metar WHERE fetch_time >= ?1 AND fetch_time < ?2 ORDER BY id";
@@ -245,15 +249,24 @@ impl Reader {
     /// Frames of both tiers, merged by id (see the module documentation).
     fn query_frames(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
         let mut metas = self.chunk_metas(q)?.into_iter().peekable();
+        let (formats, kinds) = (self.code_names("input_formats")?, self.code_names("frame_kinds")?);
+        // (A code the tables lack cannot be stored, they are foreign keys; shown as the code.)
+        let name = |map: &std::collections::HashMap<i64, String>, code: i64| map.get(&code).map_or_else(|| Value::from(code), |n| Value::from(n.as_str()));
+        let (first, last): (Option<i64>, Option<i64>) = self
+            .prepare(FRAME_IDS_SQL)?
+            .query_row(rusqlite::params![q.from, q.to], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(|e| self.query_error(e))?;
         let mut st = self.prepare(FRAMES_SQL)?;
-        let mut rows = st.query(rusqlite::params![q.from, q.to]).map_err(|e| self.query_error(e))?;
+        // No row in the range: an empty id range (1 > 0) selects nothing.
+        let (first, last) = (first.unwrap_or(1), last.unwrap_or(0));
+        let mut rows = st.query(rusqlite::params![q.from, q.to, first, last]).map_err(|e| self.query_error(e))?;
         // The next selected row of raw_frames: (id, record).
         let mut next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
             while let Some(row) = rows.next().map_err(|e| self.query_error(e))? {
                 let id: i64 = row.get(0).map_err(|e| self.query_error(e))?;
                 let kind: i64 = row.get(1).map_err(|e| self.query_error(e))?;
                 if let Some(want) = q.address {
-                    let bytes = match row.get_ref(9).map_err(|e| self.query_error(e))? {
+                    let bytes = match row.get_ref(7).map_err(|e| self.query_error(e))? {
                         ValueRef::Blob(b) => b,
                         _ => &[],
                     };
@@ -261,7 +274,14 @@ impl Reader {
                         continue;
                     }
                 }
-                let record = (2..10).map(|i| row.get_ref(i).map(plain)).collect::<rusqlite::Result<Vec<_>>>().map_err(|e| self.query_error(e))?;
+                let format: i64 = row.get(8).map_err(|e| self.query_error(e))?;
+                let mut record = Vec::with_capacity(8);
+                record.push(plain(row.get_ref(2).map_err(|e| self.query_error(e))?));
+                record.push(name(&formats, format));
+                record.push(name(&kinds, kind));
+                for i in 3..8 {
+                    record.push(plain(row.get_ref(i).map_err(|e| self.query_error(e))?));
+                }
                 return Ok(Some((id, record)));
             }
             Ok(None)
@@ -445,9 +465,9 @@ fn merge_by_id<R, M>(
 }
 
 impl Reader {
-    /// Frame kind names by code (for compacted fixes' `source_kind`).
-    fn kind_names(&self) -> Result<std::collections::HashMap<i64, String>, QueryError> {
-        let mut st = self.prepare("SELECT code, name FROM frame_kinds")?;
+    /// Names by code of a code table (`frame_kinds`, `input_formats`).
+    fn code_names(&self, table: &str) -> Result<std::collections::HashMap<i64, String>, QueryError> {
+        let mut st = self.prepare(&format!("SELECT code, name FROM {table}"))?;
         let rows = st.query_map([], |r| Ok((r.get(0)?, r.get(1)?))).map_err(|e| self.query_error(e))?;
         Ok(rows.collect::<rusqlite::Result<_>>().map_err(|e| self.query_error(e))?)
     }
@@ -486,7 +506,7 @@ impl Reader {
             .map_err(|e| self.query_error(e))?;
             rows.collect::<rusqlite::Result<_>>().map_err(|e| self.query_error(e))?
         };
-        let kinds = if metas.is_empty() { Default::default() } else { self.kind_names()? };
+        let kinds = if metas.is_empty() { Default::default() } else { self.code_names("frame_kinds")? };
         let sql = match q.address {
             Some(_) => "SELECT id, time, address | (address_type << 24), lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, \
                  (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 AND (address | (address_type << 24)) = ?3 ORDER BY id",
