@@ -997,7 +997,13 @@ async fn browser_draws_an_alerted_pair_with_its_level_probability_and_time_to_lo
     let dom = load_page(format!("http://{}/", server.addr), png.clone()).await;
     assert_eq!(dom_count(&dom, "data-alerts-drawn"), 1, "{dom}");
     assert_eq!(dom_attr(&dom, "data-alert-levels"), alert.alert.level);
-    let want = format!("{} {}%, loss in {} s", alert.alert.level, (alert.alert.probability * 100.0).round(), alert.alert.time_to_loss_s.unwrap());
+    // The calibrated probability when the level has one for the model, else the share of
+    // futures, marked as such.
+    let chance = match alert.alert.calibrated_probability {
+        Some(c) => format!("{}%", (c * 100.0).round()),
+        None => format!("{}% of futures", (alert.alert.probability * 100.0).round()),
+    };
+    let want = format!("{} {chance}, loss in {} s", alert.alert.level, alert.alert.time_to_loss_s.unwrap());
     let labels = map_labels(&dom);
     assert!(labels.iter().any(|l| l.text == want), "label {want:?} in {labels:?}");
     assert_eq!(dom_count(&dom, "data-label-overlaps"), 0);
