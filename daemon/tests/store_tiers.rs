@@ -413,9 +413,30 @@ fn export(db: &Path, out: &Path, from: f64, to: f64) -> String {
 /// The compacted tables the budget never evicts, with their indexes.
 const OTHER_COMPACTED: [&str; 5] = ["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first", "prediction_chunks", "prediction_chunks_t_first"];
 
-/// Bytes of the pages of these tables and indexes (SQLite's dbstat).
+/// Bytes of the pages of these tables and indexes (SQLite's dbstat). A tier in period
+/// tables (`store::periods`: `raw_frames` is a view) counts its tables: `raw_frames` stands
+/// for `raw_frames_p<seq>`, `raw_frames_rx_time` for its indexes `raw_frames_rx_time_p<seq>`,
+/// each table's pages times the share of its rows the view still shows (those compacted
+/// wait for their table to be dropped; they are not "the rows as first stored").
 fn pages(conn: &Connection, names: &[&str]) -> u64 {
-    names.iter().map(|n| conn.query_row("SELECT coalesce(sum(pgsize), 0) FROM dbstat WHERE name = ?1", [n], |r| r.get::<_, i64>(0)).unwrap() as u64).sum()
+    let mut total = 0.0;
+    for n in names {
+        let mut st = conn.prepare("SELECT d.name, m.tbl_name, sum(d.pgsize) FROM dbstat d JOIN sqlite_master m ON m.name = d.name WHERE d.name = ?1 OR d.name GLOB ?1 || '_p[0-9]*' GROUP BY d.name").unwrap();
+        let parts: Vec<(String, String, i64)> = st.query_map([n], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?))).unwrap().map(|r| r.unwrap()).collect();
+        for (_, table, bytes) in parts {
+            let share = match store::periods::TIERS.iter().find(|t| table.strip_prefix(t.name).is_some_and(|rest| rest.starts_with("_p"))) {
+                Some(tier) => {
+                    let (live, all): (i64, i64) = conn
+                        .query_row(&format!("SELECT count(*) FILTER (WHERE id > (SELECT compacted_up_to FROM tier_marks WHERE tier = '{}')), count(*) FROM {table}", tier.name), [], |r| Ok((r.get(0)?, r.get(1)?)))
+                        .unwrap();
+                    if all == 0 { 1.0 } else { live as f64 / all as f64 }
+                }
+                None => 1.0,
+            };
+            total += bytes as f64 * share;
+        }
+    }
+    total as u64
 }
 
 #[test]
@@ -827,6 +848,12 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     let fix_rows = pages(&conn, &["fixes", "fixes_time"]) as f64;
     let prediction_rows = pages(&conn, &["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]) as f64;
     let all_rows = pages(&conn, &["raw_frames", "raw_frames_rx_time"]) as f64 + fix_rows + prediction_rows;
+    // As the live writer would by now: a newer period, so the compacted one is dropped
+    // whole (store::periods) rather than left as the newest.
+    for tier in store::periods::TIERS {
+        let (next, _) = store::periods::next_id(&conn, tier).unwrap();
+        store::periods::start_period(&conn, tier, next, T0 + seconds as f64).unwrap();
+    }
     let compaction_io_start = io_written("self");
     while chunks::compact_step(&mut conn, f64::INFINITY).unwrap().is_some() {}
     while store::fix_chunks::compact_step(&mut conn, f64::INFINITY).unwrap().is_some() {}

@@ -18,7 +18,9 @@
 //! The writer compacts in bounded steps in its idle time ([`compact_step`]) and evicts the
 //! oldest chunks when the database passes its budget ([`evict_oldest`]); each step is one
 //! transaction, so a crash at any point leaves every frame exactly once, as a row or in a
-//! chunk.
+//! chunk. A step no longer deletes the rows it packed: it moves the tier's mark, and the
+//! rows' period table is dropped whole once compacted ([`super::periods`]: the deletes were
+//! most of the card wear compaction caused).
 use rusqlite::{params, Connection};
 
 use trajair_core::framing::FrameKind;
@@ -396,39 +398,56 @@ pub fn slice_start(t: f64) -> f64 {
     (t / SLICE_S).floor() * SLICE_S
 }
 
-/// One bounded step: takes the oldest rows by id (at most [`MAX_STEP_ROWS`], up to the
-/// first whose slice ends after `cutoff`), packs them into a chunk per (format, kind,
-/// slice), and in the same transaction inserts the chunks and deletes that run of ids.
-/// Reading in id order needs no sort and the delete is one id range, so a step costs its
-/// rows and nothing more. `Ok(None)`: nothing is old enough.
+/// One bounded step: takes the oldest rows by id above the tier's mark (at most
+/// [`MAX_STEP_ROWS`], from the oldest period tables that have any, up to the first whose
+/// slice ends after `cutoff`), packs them into a chunk per (format, kind, slice), and in the
+/// same transaction inserts the chunks and moves the mark past that run of ids
+/// ([`periods`](super::periods): the rows are not deleted, their period table is dropped
+/// whole once the mark has passed its last row, when the writer starts the next period).
+/// Reading in id order needs no sort, so a step costs its rows and nothing more.
+/// `Ok(None)`: nothing is old enough.
 pub fn compact_step(conn: &mut Connection, cutoff: f64) -> Result<Option<Compacted>, CompactError> {
+    use super::periods::{self, FRAMES};
     let tx = conn.transaction()?;
+    let mark = periods::compacted_up_to(&tx, &FRAMES)?;
     // (format, kind, slice index) -> its frames in id order.
     let mut groups: std::collections::BTreeMap<(i64, i64, i64), Vec<StoredFrame>> = Default::default();
     let mut run: Option<(i64, i64)> = None;
-    {
-        let mut st = tx.prepare_cached(
-            "SELECT id, rx_time, format, kind, device_ticks, signal, rssi, rs_errors, bytes FROM raw_frames ORDER BY id LIMIT ?1",
-        )?;
-        let mut rows = st.query([MAX_STEP_ROWS as i64])?;
+    // The run goes on from one period table into the next (ids rise from table to table),
+    // so a step takes as many rows as before periods.
+    let mut taken = 0usize;
+    for period in periods::periods(&tx, &FRAMES)? {
+        let room = MAX_STEP_ROWS - taken;
+        let mut st = tx.prepare_cached(&format!(
+            "SELECT id, rx_time, format, kind, device_ticks, signal, rssi, rs_errors, bytes FROM {} WHERE id > ?1 ORDER BY id LIMIT ?2",
+            periods::table(&FRAMES, period.seq)
+        ))?;
+        let mut rows = st.query(params![mark, room as i64])?;
+        let (mut read, mut stopped) = (0usize, false);
         while let Some(r) = rows.next()? {
+            read += 1;
             let frame = StoredFrame { id: r.get(0)?, rx_time: r.get(1)?, device_ticks: r.get(4)?, signal: r.get(5)?, rssi: r.get(6)?, rs_errors: r.get(7)?, bytes: r.get(8)? };
             // The live writer's ids follow time: the first row still recent ends the run
             // (an older row behind it waits for a later step).
             let start = slice_start(frame.rx_time);
             if start + SLICE_S > cutoff || cutoff.is_nan() || !start.is_finite() {
+                stopped = true;
                 break;
             }
             run = Some((run.map_or(frame.id, |r| r.0), frame.id));
             let slice = (start / SLICE_S) as i64;
             groups.entry((r.get(2)?, r.get(3)?, slice)).or_default().push(frame);
+            taken += 1;
+        }
+        if stopped || read == room {
+            break;
         }
     }
-    let Some((first_id, last_id)) = run else { return Ok(None) };
+    let Some((_, last_id)) = run else { return Ok(None) };
     let mut done = Compacted::default();
     for ((format, kind, _), frames) in &groups {
         let chunk = encode(*format, *kind, frames).map_err(CompactError::Compress)?;
-        // Deleting rows is only safe once their chunk is known to give them back, bit for bit.
+        // Hiding rows is only safe once their chunk is known to give them back, bit for bit.
         match decode(0, *kind, ENCODING_V1, chunk.raw_bytes as i64, &chunk.data) {
             Ok(back) if back == *frames && back.iter().zip(frames).all(|(a, b)| a.rx_time.to_bits() == b.rx_time.to_bits()) => {}
             Ok(_) => return Err(CompactError::RoundTrip { count: frames.len(), t_start: chunk.t_start, detail: "values differ".into() }),
@@ -455,11 +474,9 @@ pub fn compact_step(conn: &mut Connection, cutoff: f64) -> Result<Option<Compact
         done.chunks += 1;
         done.stored_bytes += chunk.data.len() + chunk.addresses.len();
     }
-    // The run is every row from the smallest id on, so the id range holds exactly them.
-    let deleted = tx.prepare_cached("DELETE FROM raw_frames WHERE id >= ?1 AND id <= ?2")?.execute([first_id, last_id])?;
-    if deleted != done.frames {
-        return Err(CompactError::RoundTrip { count: done.frames, t_start: 0.0, detail: format!("{deleted} rows in the id range") });
-    }
+    // The run is every row above the mark up to last_id (ids rise from table to table), so
+    // moving the mark hides exactly them.
+    periods::set_compacted_up_to(&tx, &FRAMES, last_id)?;
     tx.commit()?;
     Ok(Some(done))
 }

@@ -20,7 +20,9 @@
 //!
 //! Compaction ([`compact_step`]) takes the oldest fixes by id, at most [`MAX_STEP_ROWS`],
 //! cut at a minute's boundary, and in one transaction inserts their chunks, checks each
-//! decodes to its rows, and deletes that id range: a crash leaves every fix exactly once.
+//! decodes to its rows, and moves the tier's mark past that id range (the rows are hidden,
+//! not deleted: their period table is dropped whole once compacted, `store::periods`, since
+//! the deletes were most of compaction's card wear): a crash leaves every fix exactly once.
 use rusqlite::{params, Connection};
 
 use super::chunks::{put_deltas, put_presence, put_varint, spread, unzigzag, zigzag, ChunkError, CompactError, Cursor};
@@ -303,18 +305,29 @@ pub const FIX_COLUMNS: &str = "id, time, lat, lon, alt_baro_ft, alt_geom_ft, gs_
 /// start), packed per aircraft and minute; inserts, checks and deletes in one transaction.
 /// `Ok(None)`: nothing is old enough.
 pub fn compact_step(conn: &mut Connection, cutoff: f64) -> Result<Option<Compacted>, CompactError> {
+    use super::periods::{self, FIXES};
     let tx = conn.transaction()?;
+    let mark = periods::compacted_up_to(&tx, &FIXES)?;
     let mut run: Vec<(i64, i64, StoredFix)> = Vec::new();
-    {
-        let mut st = tx.prepare_cached(&format!("SELECT address, address_type, {FIX_COLUMNS} FROM fixes ORDER BY id LIMIT ?1"))?;
-        let mut rows = st.query([MAX_STEP_ROWS as i64])?;
+    // The run goes on from one period table into the next (ids rise from table to table),
+    // so a step takes as many rows as before periods.
+    for period in periods::periods(&tx, &FIXES)? {
+        let room = MAX_STEP_ROWS - run.len();
+        let mut st = tx.prepare_cached(&format!("SELECT address, address_type, {FIX_COLUMNS} FROM {} WHERE id > ?1 ORDER BY id LIMIT ?2", periods::table(&FIXES, period.seq)))?;
+        let mut rows = st.query(params![mark, room as i64])?;
+        let (mut read, mut stopped) = (0usize, false);
         while let Some(r) = rows.next()? {
+            read += 1;
             let fix = fix_from_row(r, 2)?;
             let start = slice_of(fix.time);
             if cutoff.is_nan() || !start.is_finite() || start + SLICE_S > cutoff {
+                stopped = true;
                 break;
             }
             run.push((r.get(0)?, r.get(1)?, fix));
+        }
+        if stopped || read == room {
+            break;
         }
     }
     // The limit cut the run inside a minute: leave that minute for the next step (so a
@@ -325,7 +338,7 @@ pub fn compact_step(conn: &mut Connection, cutoff: f64) -> Result<Option<Compact
             run.truncate(keep);
         }
     }
-    let (Some(first), Some(last)) = (run.first().map(|r| r.2.id), run.last().map(|r| r.2.id)) else { return Ok(None) };
+    let Some(last) = run.last().map(|r| r.2.id) else { return Ok(None) };
     let mut groups: std::collections::BTreeMap<(i64, i64, i64), Vec<StoredFix>> = Default::default();
     for (address, address_type, fix) in run {
         groups.entry((address, address_type, (slice_of(fix.time) / SLICE_S) as i64)).or_default().push(fix);
@@ -361,10 +374,9 @@ pub fn compact_step(conn: &mut Connection, cutoff: f64) -> Result<Option<Compact
         done.chunks += 1;
         done.stored_bytes += data.len();
     }
-    let deleted = tx.prepare_cached("DELETE FROM fixes WHERE id >= ?1 AND id <= ?2")?.execute([first, last])?;
-    if deleted != done.fixes {
-        return Err(CompactError::RoundTrip { count: done.fixes, t_start: 0.0, detail: format!("{deleted} fix rows in the id range") });
-    }
+    // Every row above the mark up to `last` is in the run (ids rise from table to table):
+    // moving the mark hides exactly them; the table goes whole once all of it is compacted.
+    periods::set_compacted_up_to(&tx, &FIXES, last)?;
     tx.commit()?;
     Ok(Some(done))
 }

@@ -29,6 +29,7 @@
 pub mod alerts;
 pub mod chunks;
 pub mod fix_chunks;
+pub mod periods;
 pub mod prediction_chunks;
 pub mod predictions;
 pub mod query;
@@ -253,10 +254,11 @@ impl StoreHandle {
 pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters) -> Result<StoreHandle, StoreError> {
     let conn = open(&settings)?;
     // Data time, not the wall clock: the tiers follow the frames (replays, injected clocks).
-    let newest_frame: f64 = conn
-        .query_row("SELECT max(t) FROM (SELECT max(rx_time) AS t FROM raw_frames UNION ALL SELECT max(t_end) FROM frame_chunks)", [], |r| r.get::<_, Option<f64>>(0))
-        .map_err(|source| StoreError::Configure { path: settings.path.clone(), source })?
-        .unwrap_or(f64::NEG_INFINITY);
+    // (Each period table's max through its index: the view would be scanned whole.)
+    let configure = |source| StoreError::Configure { path: settings.path.clone(), source };
+    let newest_row = periods::max_time(&conn, &periods::FRAMES).map_err(configure)?;
+    let newest_chunk: Option<f64> = conn.query_row("SELECT max(t_end) FROM frame_chunks", [], |r| r.get(0)).map_err(configure)?;
+    let newest_frame = newest_row.into_iter().chain(newest_chunk).fold(f64::NEG_INFINITY, f64::max);
     stats.budget_bytes.set_u64(settings.budget_bytes);
     let (sender, receiver) = mpsc::channel(queue);
     let writer = Writer {
@@ -434,7 +436,7 @@ impl Writer {
         }
         let batch = std::mem::take(&mut self.pending);
         let started = Instant::now();
-        match write_batch(&mut self.conn, &batch) {
+        match write_batch(&mut self.conn, &batch, periods::period_s(self.settings.recent_s)) {
             Ok(()) => {
                 let newest = batch.frames.iter().map(|f| f.rx_time).fold(f64::NEG_INFINITY, f64::max);
                 self.newest_frame = self.newest_frame.max(newest);
@@ -665,9 +667,13 @@ impl Writer {
         self.last_retention = Some(Instant::now());
         let cutoff = now_unix() - f64::from(days) * 86_400.0;
         let mut deleted = 0u64;
+        for tier in periods::TIERS {
+            match periods::delete_older(&self.conn, tier, cutoff) {
+                Ok(n) => deleted += n as u64,
+                Err(error) => tracing::warn!(%error, table = tier.name, "retention delete failed"),
+            }
+        }
         for (table, column) in [
-            ("raw_frames", "rx_time"),
-            ("fixes", "time"),
             ("identities", "time"),
             ("metar", "fetch_time"),
             ("events", "time"),
@@ -701,15 +707,23 @@ fn is_full(error: &rusqlite::Error) -> bool {
     error.sqlite_error_code() == Some(ErrorCode::DiskFull)
 }
 
-fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
+/// Writes one batch in one transaction. Frames go to the newest period table of
+/// `raw_frames` ([`periods`]), with ids the writer gives them; when the batch's newest frame
+/// is `period_s` past that period's start (and the tier has room), a new period starts in
+/// this transaction first.
+fn write_batch(conn: &mut Connection, batch: &Pending, period_s: Option<f64>) -> rusqlite::Result<()> {
     let tx = conn.transaction()?;
-    {
-        let mut insert = tx.prepare_cached(
-            "INSERT INTO raw_frames (rx_time, format, kind, device_ticks, signal, rssi, \
-             rs_errors, bytes) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
-        )?;
+    if !batch.frames.is_empty() {
+        let (oldest, newest) = batch.frames.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), f| (a.min(f.rx_time), b.max(f.rx_time)));
+        let (mut next_id, seq) = periods::for_batch(&tx, &periods::FRAMES, period_s, oldest, newest)?;
+        let mut insert = tx.prepare_cached(&format!(
+            "INSERT INTO {} (id, rx_time, format, kind, device_ticks, signal, rssi, \
+             rs_errors, bytes) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+            periods::table(&periods::FRAMES, seq)
+        ))?;
         for f in &batch.frames {
             insert.execute(params![
+                next_id,
                 f.rx_time,
                 f.format as i64,
                 f.kind.index() as i64,
@@ -720,16 +734,21 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
                 f.rs_errors,
                 f.bytes
             ])?;
+            next_id += 1;
         }
     }
-    {
-        let mut insert = tx.prepare_cached(
-            "INSERT INTO fixes (time, address, address_type, lat, lon, alt_baro_ft, \
+    if !batch.fixes.is_empty() {
+        let (oldest, newest) = batch.fixes.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), f| (a.min(f.time), b.max(f.time)));
+        let (mut next_id, seq) = periods::for_batch(&tx, &periods::FIXES, period_s, oldest, newest)?;
+        let mut insert = tx.prepare_cached(&format!(
+            "INSERT INTO {} (id, time, address, address_type, lat, lon, alt_baro_ft, \
              alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, source_kind) \
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
-        )?;
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)",
+            periods::table(&periods::FIXES, seq)
+        ))?;
         for f in &batch.fixes {
             insert.execute(params![
+                next_id,
                 f.time,
                 f.address,
                 f.non_icao as i64,
@@ -743,6 +762,7 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
                 f.on_ground as i64,
                 f.source_kind.map(|k| k.index() as i64)
             ])?;
+            next_id += 1;
         }
     }
     {
@@ -788,7 +808,13 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
             insert.execute(params![since, description])?;
         }
     }
-    predictions::insert(&tx, &batch.predictions, &batch.scores)?;
+    if batch.predictions.is_empty() {
+        predictions::insert(&tx, &[], &batch.scores)?;
+    } else {
+        let (oldest, newest) = batch.predictions.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.t0), b.max(p.t0)));
+        let (next_id, seq) = periods::for_batch(&tx, &periods::PREDICTIONS, period_s, oldest, newest)?;
+        predictions::insert_into(&tx, &periods::table(&periods::PREDICTIONS, seq), Some(next_id), &batch.predictions, &batch.scores)?;
+    }
     alerts::upsert(&tx, &batch.alerts)?;
     alerts::insert_acas(&tx, &batch.acas)?;
     tx.commit()

@@ -18,7 +18,10 @@
 //! Compaction ([`compact_step`]) takes the oldest predictions by id (at most
 //! [`MAX_STEP_ROWS`], cut at a minute's boundary), the score rows of the same model and
 //! minutes, and in one transaction inserts the chunks, checks each decodes to what it
-//! should, and deletes the rows: a crash leaves every prediction and score exactly once.
+//! should, deletes the score rows and moves the predictions' mark past the run (the
+//! prediction rows are hidden, not deleted: their period table is dropped whole once
+//! compacted, `store::periods`, since deleting them was most of compaction's card wear):
+//! a crash leaves every prediction and score exactly once.
 use rusqlite::{params, Connection};
 
 use super::chunks::{put_deltas, put_presence, put_varint, spread, unzigzag, zigzag, ChunkError, CompactError, Cursor};
@@ -326,17 +329,26 @@ fn same_score(a: &CompactScore, b: &CompactScore) -> bool {
 /// One bounded step (see the module documentation); `every_s` is
 /// `store.prediction_samples_every_s`. `Ok(None)`: nothing is old enough.
 pub fn compact_step(conn: &mut Connection, cutoff: f64, every_s: u32) -> Result<Option<Compacted>, CompactError> {
+    use super::periods::{self, PREDICTIONS};
     let tx = conn.transaction()?;
+    let mark = periods::compacted_up_to(&tx, &PREDICTIONS)?;
     let mut run: Vec<(String, CompactPrediction)> = Vec::new();
-    {
-        let mut st = tx.prepare_cached(
-            "SELECT id, t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points FROM predictions ORDER BY id LIMIT ?1",
-        )?;
-        let mut rows = st.query([MAX_STEP_ROWS as i64])?;
+    // The run goes on from one period table into the next (ids rise from table to table),
+    // so a step takes as many rows as before periods.
+    for period in periods::periods(&tx, &PREDICTIONS)? {
+        let room = MAX_STEP_ROWS - run.len();
+        let mut st = tx.prepare_cached(&format!(
+            "SELECT id, t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points FROM {} WHERE id > ?1 ORDER BY id LIMIT ?2",
+            periods::table(&PREDICTIONS, period.seq)
+        ))?;
+        let mut rows = st.query(params![mark, room as i64])?;
+        let (mut read, mut stopped) = (0usize, false);
         while let Some(r) = rows.next()? {
+            read += 1;
             let t0: f64 = r.get(1)?;
             let start = slice_of(t0);
             if cutoff.is_nan() || !start.is_finite() || start + SLICE_S > cutoff {
+                stopped = true;
                 break;
             }
             let blob: Vec<u8> = r.get(11)?;
@@ -360,6 +372,9 @@ pub fn compact_step(conn: &mut Connection, cutoff: f64, every_s: u32) -> Result<
             };
             run.push((r.get(4)?, p));
         }
+        if stopped || read == room {
+            break;
+        }
     }
     if run.len() == MAX_STEP_ROWS {
         if let Some(last) = run.last().map(|r| slice_of(r.1.t0)) {
@@ -367,7 +382,7 @@ pub fn compact_step(conn: &mut Connection, cutoff: f64, every_s: u32) -> Result<
             run.truncate(keep);
         }
     }
-    let (Some(first), Some(last)) = (run.first().map(|r| r.1.id), run.last().map(|r| r.1.id)) else { return Ok(None) };
+    let Some(last) = run.last().map(|r| r.1.id) else { return Ok(None) };
     let mut groups: std::collections::BTreeMap<(String, i64), Vec<CompactPrediction>> = Default::default();
     for (model, p) in run {
         if !STATUSES.contains(&p.wind_status.as_str()) {
@@ -425,10 +440,10 @@ pub fn compact_step(conn: &mut Connection, cutoff: f64, every_s: u32) -> Result<
         done.chunks += 1;
         done.stored_bytes += data.len() + set.len();
     }
-    let deleted = tx.prepare_cached("DELETE FROM predictions WHERE id >= ?1 AND id <= ?2")?.execute([first, last])?;
-    if deleted != done.predictions {
-        return Err(CompactError::RoundTrip { count: done.predictions, t_start: 0.0, detail: format!("{deleted} prediction rows in the id range") });
-    }
+    // Every row above the mark up to `last` is in the run (ids rise from table to table):
+    // moving the mark hides exactly them; the table goes whole once all of it is compacted
+    // (`store::periods`). The scores were deleted above (a small row a second).
+    periods::set_compacted_up_to(&tx, &PREDICTIONS, last)?;
     tx.commit()?;
     Ok(Some(done))
 }

@@ -71,11 +71,17 @@ pub fn decode_points(blob: &[u8]) -> Option<Vec<Track12>> {
 
 /// Inserts rows inside the caller's transaction (the writer batches them with the rest).
 pub fn insert(conn: &Connection, predictions: &[PredictionRow], scores: &[ScoreRow]) -> rusqlite::Result<()> {
-    let mut p = conn.prepare_cached(
-        "INSERT INTO predictions (t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points)
-         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)",
-    )?;
-    for r in predictions {
+    insert_into(conn, "predictions", None, predictions, scores)
+}
+
+/// [`insert`] with the predictions going to `table` (the store writer's period table,
+/// `store::periods`) with ids from `first_id` on (`None`: SQLite's).
+pub fn insert_into(conn: &Connection, table: &str, first_id: Option<i64>, predictions: &[PredictionRow], scores: &[ScoreRow]) -> rusqlite::Result<()> {
+    let mut p = conn.prepare_cached(&format!(
+        "INSERT INTO {table} (id, t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points)
+         VALUES (?12, ?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)"
+    ))?;
+    for (k, r) in predictions.iter().enumerate() {
         p.execute(params![
             r.t0,
             r.address,
@@ -87,7 +93,8 @@ pub fn insert(conn: &Connection, predictions: &[PredictionRow], scores: &[ScoreR
             r.wind[1],
             r.wind_status.name(),
             r.wind_age_s,
-            encode_points(&r.points)
+            encode_points(&r.points),
+            first_id.map(|id| id + k as i64)
         ])?;
     }
     let mut s = conn.prepare_cached(

@@ -16,6 +16,9 @@ use rusqlite::Connection;
 pub struct Migration {
     pub description: &'static str,
     pub sql: &'static str,
+    /// Run after `sql` in the same transaction, for what SQL text alone cannot say (the
+    /// generated view of `store::periods`).
+    pub after: Option<fn(&rusqlite::Connection) -> rusqlite::Result<()>>,
 }
 
 /// All migrations, in order. `MIGRATIONS.len()` is the schema version this build writes.
@@ -107,11 +110,13 @@ CREATE TABLE events (
 );
 CREATE INDEX events_time ON events (time);
 "#,
+    after: None,
 },
 Migration {
     // Issue 7's tables live with their writer code in `store::predictions`.
     description: super::predictions::MIGRATION_DESCRIPTION,
     sql: super::predictions::MIGRATION_SQL,
+    after: None,
 },
 Migration {
     description: "sites: where the daemon ran (the validated [site], as JSON), from when",
@@ -122,16 +127,19 @@ CREATE TABLE sites (
     description TEXT NOT NULL       -- site::SiteDescription as JSON: airport, elevation, receiver, runways
 );
 "#,
+    after: None,
 },
 Migration {
     // Issue 13's compacted tier lives with its code in `store::chunks`.
     description: super::chunks::MIGRATION_DESCRIPTION,
     sql: super::chunks::MIGRATION_SQL,
+    after: None,
 },
 Migration {
     // Issue 15's live alerts and ACAS RAs live with their writer code in `store::alerts`.
     description: super::alerts::MIGRATION_DESCRIPTION,
     sql: super::alerts::MIGRATION_SQL,
+    after: None,
 },
 Migration {
     // Issue 13's compacted fixes and predictions (`store::fix_chunks`, `store::prediction_chunks`).
@@ -179,6 +187,13 @@ CREATE TABLE prediction_chunks (
 );
 CREATE INDEX prediction_chunks_t_first ON prediction_chunks (t_first);
 "#,
+    after: None,
+},
+Migration {
+    // Issue 13's card wear: the recent tier's frames in period tables (`store::periods`).
+    description: super::periods::MIGRATION_DESCRIPTION,
+    sql: super::periods::MIGRATION_SQL,
+    after: Some(super::periods::migrate),
 }];
 
 /// Schema version this build writes.
@@ -218,6 +233,9 @@ pub fn migrate(conn: &mut Connection) -> Result<u32, MigrationError> {
         };
         let tx = conn.transaction().map_err(failed)?;
         tx.execute_batch(migration.sql).map_err(failed)?;
+        if let Some(after) = migration.after {
+            after(&tx).map_err(failed)?;
+        }
         tx.pragma_update(None, "user_version", index as u32 + 1)
             .map_err(failed)?;
         tx.commit().map_err(failed)?;
