@@ -691,10 +691,13 @@ fn accelerated_soak_30_days_within_the_budget() {
         written_day / rows_day, written_day / compact_day
     );
     eprintln!("soak: largest WAL seen {max_wal} bytes; {checkpoints} idle checkpoints, {checkpoints_busy} kept busy (last writer)");
-    // Issue 13 aims at 3x; this run measures about 4.8x (README, "Card wear"): the bound
-    // here catches a regression (such as the random index writes that made it 9.3x), it
-    // does not claim the aim.
-    assert!(written_day <= 6.0 * rows_day, "the writer wrote {:.2}x a day's rows", written_day / rows_day);
+    // Issue 13 aims at 3x. With compaction deleting rows this measured 4.8x; with the
+    // recent tier in period tables dropped whole (store::periods) 3.6-3.7x (README, "Card
+    // wear"; the rest is writing the rows, 2.9x at this commit size, and the period
+    // changes' schema pages, a period every 8 s of data here against an hour live). The
+    // bound catches a regression (deleting rows again is 4.8x, the random index writes
+    // were 9.3x); it does not claim the aim.
+    assert!(written_day <= 4.25 * rows_day, "the writer wrote {:.2}x a day's rows", written_day / rows_day);
     assert!(max_wal <= 2 * store::JOURNAL_SIZE_LIMIT as u64, "the WAL reached {max_wal} bytes");
     eprintln!("soak: query of one compacted hour ({n} frames): {:.1} ms", latency.as_secs_f64() * 1e3);
 }
@@ -860,6 +863,10 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     while prediction_chunks::compact_step(&mut conn, f64::INFINITY, 10).unwrap().is_some() {}
     conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |_| Ok(())).unwrap();
     let compaction_written = io_written("self").0 - compaction_io_start.0;
+    // Compacting by moving a mark and dropping whole tables (store::periods): 0.17-0.19x
+    // measured; deleting the rows cost 1.76x. (0 when the kernel counts no write_bytes,
+    // as in some containers: then the bound says nothing.)
+    assert!(compaction_written as f64 <= 0.5 * all_rows, "{name}: compaction wrote {:.2}x the rows", compaction_written as f64 / all_rows);
     println!(
         "load {name}: wear: the writer wrote {:.2}x the rows it stored ({rows_written} bytes for {all_rows:.0}, a commit a second, continuous); compacting them all wrote {:.2}x more",
         rows_written as f64 / all_rows,

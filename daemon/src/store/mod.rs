@@ -22,6 +22,11 @@
 //! All of it runs in the writer's idle time, one bounded transaction per step, only while no
 //! command is waiting, so a live commit waits at most one step.
 //!
+//! Card wear (issue 13, [`periods`]): the recent `raw_frames`, `fixes` and `predictions`
+//! are written to one table per period, and compaction moves a mark instead of deleting the
+//! rows; a period's table is dropped whole once compacted (the deletes were most of what
+//! compaction wrote to the card). The names readers use are views over the period tables.
+//!
 //! The WAL is bounded: `journal_size_limit` truncates it after a checkpoint that resets it,
 //! and when maintenance has nothing left to do the writer runs `wal_checkpoint(TRUNCATE)`
 //! at most every [`CHECKPOINT_EVERY`] (it fails harmlessly while a reader holds the WAL;

@@ -23,8 +23,9 @@
 //!   transaction, so the view is rebuilt once a period (each rebuild rewrites a few
 //!   schema pages; the accelerated soak, a period every 8 s of data, measured it);
 //! - readers keep reading `raw_frames` (`fixes`, `predictions`): each is now a VIEW, `UNION ALL` of the period tables
-//!   keeping only ids above the mark, recreated with the period list (INSTEAD OF triggers
-//!   let tools and tests insert or delete through it as before).
+//!   keeping only ids above the mark, recreated with the period list (an INSTEAD OF
+//!   trigger lets tools and tests insert through it as before; deleting goes to the period
+//!   tables, as retention does with [`delete_older`]).
 //!
 //! The period is `recent_s / 8`, between 60 s and an hour: with the default day of recent
 //! rows that is an hour, about 25 tables in the view, and at most a period's rows (1/24 of
@@ -281,13 +282,16 @@ pub fn delete_older(conn: &Connection, tier: &Tier, cutoff: f64) -> rusqlite::Re
     Ok(deleted)
 }
 
-/// (Re)creates the view over the tier's period tables and its INSTEAD OF triggers.
+/// (Re)creates the view over the tier's period tables and its INSTEAD OF INSERT trigger
+/// (into the newest period, ids continuing; deletes go to the tables, [`delete_older`]).
 pub fn rebuild_view(conn: &Connection, tier: &Tier) -> rusqlite::Result<()> {
     let list = periods(conn, tier)?;
     let newest = list.last().ok_or(rusqlite::Error::QueryReturnedNoRows)?;
     let name = tier.name;
     let mark = format!("(SELECT compacted_up_to FROM tier_marks WHERE tier = '{name}')");
-    let arms: Vec<String> = list.iter().map(|p| format!("SELECT {} FROM {} WHERE id > {mark}", tier.columns, table(tier, p.seq))).collect();
+    // `*`: every period table has the tier's columns in the same order. The view's text
+    // is kept short since each rebuild rewrites its schema row.
+    let arms: Vec<String> = list.iter().map(|p| format!("SELECT * FROM {} WHERE id > {mark}", table(tier, p.seq))).collect();
     let current = table(tier, newest.seq);
     let new_values: Vec<String> = tier
         .columns
@@ -299,14 +303,12 @@ pub fn rebuild_view(conn: &Connection, tier: &Tier) -> rusqlite::Result<()> {
             None => format!("NEW.{c}"),
         })
         .collect();
-    let deletes: String = list.iter().map(|p| format!("DELETE FROM {} WHERE id = OLD.id; ", table(tier, p.seq))).collect();
     let sql = format!(
         "DROP VIEW IF EXISTS {name};
          CREATE VIEW {name} AS {};
          CREATE TRIGGER {name}_insert INSTEAD OF INSERT ON {name} BEGIN
              INSERT INTO {current} ({}) VALUES (coalesce(NEW.id, max(coalesce((SELECT max(id) FROM {current}), 0), {}) + 1), {});
-         END;
-         CREATE TRIGGER {name}_delete INSTEAD OF DELETE ON {name} BEGIN {deletes} END;",
+         END;",
         arms.join(" UNION ALL "),
         tier.columns,
         newest.first_id - 1,
@@ -359,7 +361,7 @@ mod tests {
         assert_eq!(next_id(&conn, &FRAMES).unwrap().0, 8);
         insert(&conn, 102.0);
         assert_eq!(ids(&conn), vec![8]);
-        conn.execute("DELETE FROM raw_frames WHERE id = 8", []).unwrap();
+        assert_eq!(delete_older(&conn, &FRAMES, 103.0).unwrap(), 1, "only the row the view shows");
         assert!(ids(&conn).is_empty());
         assert_eq!(max_time(&conn, &FRAMES).unwrap(), Some(101.0));
     }

@@ -11,7 +11,10 @@
 //! `frame_chunks` (`store::chunks`), merged by frame id, so the records and their order are
 //! the same before and after compaction (the stored order, which is the order received).
 //! Chunks are decoded one at a time as the merge reaches them; with `--hex`, a chunk whose
-//! address set lacks the aircraft is skipped without reading its data.
+//! address set lacks the aircraft is skipped without reading its data. (`raw_frames`,
+//! `fixes` and `predictions` are views over the recent tier's period tables, showing only
+//! the rows not yet compacted, `store::periods`; a read transaction sees the chunks and
+//! that mark of one commit.)
 //!
 //! Fixes and predictions likewise (`store::fix_chunks`, `store::prediction_chunks`): the
 //! rows and the chunks merged by id, a chunk decoded when the merge reaches its first id.
