@@ -477,6 +477,7 @@ pub fn compact_step(conn: &mut Connection, cutoff: f64) -> Result<Option<Compact
     // The run is every row above the mark up to last_id (ids rise from table to table), so
     // moving the mark hides exactly them.
     periods::set_compacted_up_to(&tx, &FRAMES, last_id)?;
+    periods::drop_waiting(&tx, &FRAMES)?;
     tx.commit()?;
     Ok(Some(done))
 }

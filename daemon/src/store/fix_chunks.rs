@@ -377,6 +377,7 @@ pub fn compact_step(conn: &mut Connection, cutoff: f64) -> Result<Option<Compact
     // Every row above the mark up to `last` is in the run (ids rise from table to table):
     // moving the mark hides exactly them; the table goes whole once all of it is compacted.
     periods::set_compacted_up_to(&tx, &FIXES, last)?;
+    periods::drop_waiting(&tx, &FIXES)?;
     tx.commit()?;
     Ok(Some(done))
 }

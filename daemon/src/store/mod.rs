@@ -621,6 +621,24 @@ impl Writer {
             self.budget_log.no_chunks_warned = false;
             return false;
         }
+        // Compacted rows still in their period tables go before any chunk does.
+        let mut dropped = 0;
+        for tier in periods::TIERS {
+            let tx = match self.conn.unchecked_transaction() {
+                Ok(tx) => tx,
+                Err(error) => {
+                    tracing::warn!(%error, "cannot drop the compacted period tables");
+                    break;
+                }
+            };
+            match periods::drop_compacted(&tx, tier).and_then(|n| tx.commit().map(|()| n)) {
+                Ok(n) => dropped += n,
+                Err(error) => tracing::warn!(%error, tier = tier.name, "dropping compacted period tables failed"),
+            }
+        }
+        if dropped > 0 {
+            return true;
+        }
         match chunks::evict_oldest(&self.conn, used - budget) {
             Ok(Some(e)) => {
                 self.stats.chunks_evicted.fetch_add(e.chunks, Ordering::Relaxed);
@@ -1068,6 +1086,13 @@ mod tests {
         let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
         assert_eq!(count("SELECT count(*) FROM raw_frames") as u64, frames.len() as u64 - compacted);
         assert_eq!(count("SELECT sum(count) FROM frame_chunks") as u64, compacted);
+        // Periods of 450 s (recent_s / 8): the compacted ones were dropped whole as the
+        // writer started new ones; the last hour's (and one compacted since) are left.
+        let periods = count("SELECT count(*) FROM tier_periods WHERE tier = 'raw_frames'");
+        assert!((8..=11).contains(&periods), "{periods} periods");
+        assert_eq!(count("SELECT count(*) FROM sqlite_master WHERE name = 'raw_frames_p0'"), 0, "period 0 was dropped");
+        let physical: i64 = periods::periods(&conn, &periods::FRAMES).unwrap().iter().map(|p| count(&format!("SELECT count(*) FROM {}", periods::table(&periods::FRAMES, p.seq)))).sum();
+        assert!((physical as u64) < frames.len() as u64 / 2, "the compacted rows went with their tables");
         // A chunk is one kind of one slice: at most the 20 Mode S frames a second of 60 s.
         assert!(count("SELECT max(count) FROM frame_chunks") <= 60 * 20);
         assert_eq!(count("SELECT count(*) FROM frame_chunks WHERE CAST(t_start / 60 AS INT) != CAST(t_end / 60 AS INT)"), 0);
@@ -1109,6 +1134,13 @@ mod tests {
         // budget halfway between the recent rows' size and that.
         let s = StoreSettings { recent_s: 1800.0, ..StoreSettings::plain(path.clone()) };
         write_and_settle(s.clone(), &frames);
+        // (Without the compacted rows still waiting for their table's drop: the writer
+        // drops those before it evicts, store::periods.)
+        let conn = Connection::open(&path).unwrap();
+        for tier in periods::TIERS {
+            periods::drop_compacted(&conn, tier).unwrap();
+        }
+        drop(conn);
         let conn = open_read_only(&path).unwrap();
         let full = chunks::used_bytes(&conn).unwrap();
         let chunk_bytes: i64 = conn.query_row("SELECT sum(length(data) + length(addresses)) FROM frame_chunks", [], |r| r.get(0)).unwrap();

@@ -8,9 +8,10 @@
 //! 1 KiB pages, 300 rows/s: 0.024x against 1.99x for the deletes).
 //!
 //! So a tier's rows (`raw_frames`, `fixes`, `predictions`; not `prediction_scores`, a
-//! small row a second that a chunk takes by time, not by an id range) live in period tables `raw_frames_p<seq>`, each
-//! with its own indexes (`raw_frames_rx_time_p<seq>`; period 0, the table older databases
-//! had, keeps `raw_frames_rx_time`), listed in `tier_periods`:
+//! small row a second that a chunk takes by time, not by an id range) live in period
+//! tables `raw_frames_p<seq>`, each with its own indexes (`raw_frames_rx_time_p<seq>`;
+//! period 0, the table older databases had, keeps `raw_frames_rx_time`), listed in
+//! `tier_periods`:
 //! - the writer inserts into the newest period only, with ids it assigns itself: globally
 //!   unique and increasing (`first_id` of a period is above every id before it), since
 //!   compaction and the readers' merge of both tiers work in id order;
@@ -21,14 +22,18 @@
 //!   row is exactly once in either tier at every commit; the period tables the mark has
 //!   passed (not the newest) are dropped when the next period starts, in that batch's
 //!   transaction, so the view is rebuilt once a period (each rebuild rewrites a few
-//!   schema pages; the accelerated soak, a period every 8 s of data, measured it);
-//! - readers keep reading `raw_frames` (`fixes`, `predictions`): each is now a VIEW, `UNION ALL` of the period tables
-//!   keeping only ids above the mark, recreated with the period list (an INSTEAD OF
-//!   trigger lets tools and tests insert through it as before; deleting goes to the period
-//!   tables, as retention does with [`delete_older`]).
+//!   schema pages; the accelerated soak, a period every 8 s of data, measured it); when two
+//!   or more wait (a backlog compacted, or no new period coming), the compaction step
+//!   drops them, and the budget's eviction drops any waiting before it deletes a chunk, so
+//!   compacted rows never cost chunks;
+//! - readers keep reading `raw_frames` (`fixes`, `predictions`): each is now a VIEW,
+//!   `UNION ALL` of the period tables keeping only ids above the mark (SQLite merges the
+//!   arms in id order: a query streams as before), recreated with the period list (an
+//!   INSTEAD OF trigger lets tools and tests insert through it as before; deleting goes to
+//!   the period tables, as retention does with [`delete_older`]).
 //!
 //! The period is `recent_s / 8`, between 60 s and an hour: with the default day of recent
-//! rows that is an hour, about 25 tables in the view, and at most a period's rows (1/24 of
+//! rows that is an hour, about 25 tables in the view, and about a period's rows (1/24 of
 //! the tier) kept after compaction until their table goes. Without compaction
 //! (`recent_s` infinite) there is one period forever. At most [`MAX_PERIODS`] live tables
 //! (SQLite's compound SELECT allows 500 arms, and each table is a few schema rows every
@@ -235,11 +240,14 @@ pub fn for_batch(conn: &Connection, tier: &Tier, period_s: Option<f64>, oldest: 
     if let (Some(period_s), Some(start)) = (period_s, start_of(conn, tier, &period)?) {
         if newest >= start + period_s {
             // The periods compacted meanwhile go now, so the view is rebuilt once a period.
-            drop_tables(conn, tier)?;
+            let dropped = drop_tables(conn, tier)?;
             if periods(conn, tier)?.len() < MAX_PERIODS {
                 return Ok((next, start_period(conn, tier, next, oldest)?));
             }
-            rebuild_view(conn, tier)?;
+            // Full (a backlog): the newest period grows; no schema change unless one went.
+            if dropped > 0 {
+                rebuild_view(conn, tier)?;
+            }
         }
     }
     Ok((next, period.seq))
@@ -255,20 +263,42 @@ pub fn drop_compacted(conn: &Connection, tier: &Tier) -> rusqlite::Result<usize>
     Ok(dropped)
 }
 
-/// [`drop_compacted`] without the view's rebuild (the caller does it).
-fn drop_tables(conn: &Connection, tier: &Tier) -> rusqlite::Result<usize> {
+/// The period tables [`drop_compacted`] would drop, oldest first.
+pub fn droppable(conn: &Connection, tier: &Tier) -> rusqlite::Result<Vec<i64>> {
     let list = periods(conn, tier)?;
     let mark = compacted_up_to(conn, tier)?;
-    let mut dropped = 0;
+    let mut out = Vec::new();
     for p in list.iter().take(list.len().saturating_sub(1)) {
         if max_id(conn, tier, p.seq)?.is_some_and(|m| m > mark) {
             break;
         }
-        conn.execute_batch(&format!("DROP TABLE {}", table(tier, p.seq)))?;
-        conn.execute("DELETE FROM tier_periods WHERE tier = ?1 AND seq = ?2", params![tier.name, p.seq])?;
-        dropped += 1;
+        out.push(p.seq);
     }
-    Ok(dropped)
+    Ok(out)
+}
+
+/// Compaction's share of the dropping: when at least [`DROP_IN_STEP`] tables wait (a
+/// backlog being compacted, or the writer stopped), they go in the step's transaction
+/// rather than at the next period's start. Returns how many went.
+pub fn drop_waiting(conn: &Connection, tier: &Tier) -> rusqlite::Result<usize> {
+    if droppable(conn, tier)?.len() >= DROP_IN_STEP {
+        drop_compacted(conn, tier)
+    } else {
+        Ok(0)
+    }
+}
+
+/// Compacted period tables that may wait for the next period's start (see [`drop_waiting`]).
+pub const DROP_IN_STEP: usize = 2;
+
+/// [`drop_compacted`] without the view's rebuild (the caller does it).
+fn drop_tables(conn: &Connection, tier: &Tier) -> rusqlite::Result<usize> {
+    let seqs = droppable(conn, tier)?;
+    for seq in &seqs {
+        conn.execute_batch(&format!("DROP TABLE {}", table(tier, *seq)))?;
+        conn.execute("DELETE FROM tier_periods WHERE tier = ?1 AND seq = ?2", params![tier.name, seq])?;
+    }
+    Ok(seqs.len())
 }
 
 /// Deletes the rows of every period with the time column below `cutoff` (retention).

@@ -444,6 +444,7 @@ pub fn compact_step(conn: &mut Connection, cutoff: f64, every_s: u32) -> Result<
     // moving the mark hides exactly them; the table goes whole once all of it is compacted
     // (`store::periods`). The scores were deleted above (a small row a second).
     periods::set_compacted_up_to(&tx, &PREDICTIONS, last)?;
+    periods::drop_waiting(&tx, &PREDICTIONS)?;
     tx.commit()?;
     Ok(Some(done))
 }
