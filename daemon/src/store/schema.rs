@@ -9,7 +9,10 @@
 //! - every time is UTC Unix seconds as REAL (`*_time`), never local time;
 //! - ICAO / UAT addresses are INTEGER (24 bits), hex only for display;
 //! - frame kinds are the small integers of table `frame_kinds` (names match
-//!   `trajair_core::framing::FrameKind`), input formats those of `input_formats`.
+//!   `trajair_core::framing::FrameKind`), input formats those of `input_formats`;
+//! - since migration 7, `raw_frames`, `fixes` and `predictions` are views over the recent
+//!   tier's period tables (`store::periods`, issue 13's card wear): read them as before;
+//!   insert through them (a trigger) or into the newest period table; delete in the tables.
 use rusqlite::Connection;
 
 /// One migration: the SQL run to go from `user_version = index` to `index + 1`.
