@@ -406,9 +406,30 @@ fn export(db: &Path, out: &Path, from: f64, to: f64) -> String {
 /// The compacted tables the budget never evicts, with their indexes.
 const OTHER_COMPACTED: [&str; 5] = ["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first", "prediction_chunks", "prediction_chunks_t_first"];
 
-/// Bytes of the pages of these tables and indexes (SQLite's dbstat).
+/// Bytes of the pages of these tables and indexes (SQLite's dbstat). A tier in period
+/// tables (`store::periods`: `raw_frames` is a view) counts its tables: `raw_frames` stands
+/// for `raw_frames_p<seq>`, `raw_frames_rx_time` for its indexes `raw_frames_rx_time_p<seq>`,
+/// each table's pages times the share of its rows the view still shows (those compacted
+/// wait for their table to be dropped; they are not "the rows as first stored").
 fn pages(conn: &Connection, names: &[&str]) -> u64 {
-    names.iter().map(|n| conn.query_row("SELECT coalesce(sum(pgsize), 0) FROM dbstat WHERE name = ?1", [n], |r| r.get::<_, i64>(0)).unwrap() as u64).sum()
+    let mut total = 0.0;
+    for n in names {
+        let mut st = conn.prepare("SELECT d.name, m.tbl_name, sum(d.pgsize) FROM dbstat d JOIN sqlite_master m ON m.name = d.name WHERE d.name = ?1 OR d.name GLOB ?1 || '_p[0-9]*' GROUP BY d.name").unwrap();
+        let parts: Vec<(String, String, i64)> = st.query_map([n], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?))).unwrap().map(|r| r.unwrap()).collect();
+        for (_, table, bytes) in parts {
+            let share = match store::periods::TIERS.iter().find(|t| table.strip_prefix(t.name).is_some_and(|rest| rest.starts_with("_p"))) {
+                Some(tier) => {
+                    let (live, all): (i64, i64) = conn
+                        .query_row(&format!("SELECT count(*) FILTER (WHERE id > (SELECT compacted_up_to FROM tier_marks WHERE tier = '{}')), count(*) FROM {table}", tier.name), [], |r| Ok((r.get(0)?, r.get(1)?)))
+                        .unwrap();
+                    if all == 0 { 1.0 } else { live as f64 / all as f64 }
+                }
+                None => 1.0,
+            };
+            total += bytes as f64 * share;
+        }
+    }
+    total as u64
 }
 
 #[test]
@@ -663,10 +684,13 @@ fn accelerated_soak_30_days_within_the_budget() {
         written_day / rows_day, written_day / compact_day
     );
     eprintln!("soak: largest WAL seen {max_wal} bytes; {checkpoints} idle checkpoints, {checkpoints_busy} kept busy (last writer)");
-    // Issue 13 aims at 3x; this run measures about 4.8x (README, "Card wear"): the bound
-    // here catches a regression (such as the random index writes that made it 9.3x), it
-    // does not claim the aim.
-    assert!(written_day <= 6.0 * rows_day, "the writer wrote {:.2}x a day's rows", written_day / rows_day);
+    // Issue 13 aims at 3x. With compaction deleting rows this measured 4.8x; with the
+    // recent tier in period tables dropped whole (store::periods) 3.6-3.7x (README, "Card
+    // wear"; the rest is writing the rows, 2.9x at this commit size, and the period
+    // changes' schema pages, a period every 8 s of data here against an hour live). The
+    // bound catches a regression (deleting rows again is 4.8x, the random index writes
+    // were 9.3x); it does not claim the aim.
+    assert!(written_day <= 4.25 * rows_day, "the writer wrote {:.2}x a day's rows", written_day / rows_day);
     assert!(max_wal <= 2 * store::JOURNAL_SIZE_LIMIT as u64, "the WAL reached {max_wal} bytes");
     eprintln!("soak: query of one compacted hour ({n} frames): {:.1} ms", latency.as_secs_f64() * 1e3);
 }
@@ -820,12 +844,22 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     let fix_rows = pages(&conn, &["fixes", "fixes_time"]) as f64;
     let prediction_rows = pages(&conn, &["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]) as f64;
     let all_rows = pages(&conn, &["raw_frames", "raw_frames_rx_time"]) as f64 + fix_rows + prediction_rows;
+    // As the live writer would by now: a newer period, so the compacted one is dropped
+    // whole (store::periods) rather than left as the newest.
+    for tier in store::periods::TIERS {
+        let (next, _) = store::periods::next_id(&conn, tier).unwrap();
+        store::periods::start_period(&conn, tier, next, T0 + seconds as f64).unwrap();
+    }
     let compaction_io_start = io_written("self");
     while chunks::compact_step(&mut conn, f64::INFINITY).unwrap().is_some() {}
     while store::fix_chunks::compact_step(&mut conn, f64::INFINITY).unwrap().is_some() {}
     while prediction_chunks::compact_step(&mut conn, f64::INFINITY, 10).unwrap().is_some() {}
     conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |_| Ok(())).unwrap();
     let compaction_written = io_written("self").0 - compaction_io_start.0;
+    // Compacting by moving a mark and dropping whole tables (store::periods): 0.17-0.19x
+    // measured; deleting the rows cost 1.76x. (0 when the kernel counts no write_bytes,
+    // as in some containers: then the bound says nothing.)
+    assert!(compaction_written as f64 <= 0.5 * all_rows, "{name}: compaction wrote {:.2}x the rows", compaction_written as f64 / all_rows);
     println!(
         "load {name}: wear: the writer wrote {:.2}x the rows it stored ({rows_written} bytes for {all_rows:.0}, a commit a second, continuous); compacting them all wrote {:.2}x more",
         rows_written as f64 / all_rows,

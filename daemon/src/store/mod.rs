@@ -22,6 +22,11 @@
 //! All of it runs in the writer's idle time, one bounded transaction per step, only while no
 //! command is waiting, so a live commit waits at most one step.
 //!
+//! Card wear (issue 13, [`periods`]): the recent `raw_frames`, `fixes` and `predictions`
+//! are written to one table per period, and compaction moves a mark instead of deleting the
+//! rows; a period's table is dropped whole once compacted (the deletes were most of what
+//! compaction wrote to the card). The names readers use are views over the period tables.
+//!
 //! The WAL is bounded: `journal_size_limit` truncates it after a checkpoint that resets it,
 //! and when maintenance has nothing left to do the writer runs `wal_checkpoint(TRUNCATE)`
 //! at most every [`CHECKPOINT_EVERY`] (it fails harmlessly while a reader holds the WAL;
@@ -29,6 +34,7 @@
 pub mod alerts;
 pub mod chunks;
 pub mod fix_chunks;
+pub mod periods;
 pub mod prediction_chunks;
 pub mod predictions;
 pub mod query;
@@ -259,10 +265,11 @@ impl StoreHandle {
 pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters) -> Result<StoreHandle, StoreError> {
     let conn = open(&settings)?;
     // Data time, not the wall clock: the tiers follow the frames (replays, injected clocks).
-    let newest_frame: f64 = conn
-        .query_row("SELECT max(t) FROM (SELECT max(rx_time) AS t FROM raw_frames UNION ALL SELECT max(t_end) FROM frame_chunks)", [], |r| r.get::<_, Option<f64>>(0))
-        .map_err(|source| StoreError::Configure { path: settings.path.clone(), source })?
-        .unwrap_or(f64::NEG_INFINITY);
+    // (Each period table's max through its index: the view would be scanned whole.)
+    let configure = |source| StoreError::Configure { path: settings.path.clone(), source };
+    let newest_row = periods::max_time(&conn, &periods::FRAMES).map_err(configure)?;
+    let newest_chunk: Option<f64> = conn.query_row("SELECT max(t_end) FROM frame_chunks", [], |r| r.get(0)).map_err(configure)?;
+    let newest_frame = newest_row.into_iter().chain(newest_chunk).fold(f64::NEG_INFINITY, f64::max);
     stats.budget_bytes.set_u64(settings.budget_bytes);
     let (sender, receiver) = mpsc::channel(queue);
     let writer = Writer {
@@ -441,7 +448,7 @@ impl Writer {
         }
         let batch = std::mem::take(&mut self.pending);
         let started = Instant::now();
-        match write_batch(&mut self.conn, &batch) {
+        match write_batch(&mut self.conn, &batch, periods::period_s(self.settings.recent_s)) {
             Ok(()) => {
                 let newest = batch.frames.iter().map(|f| f.rx_time).fold(f64::NEG_INFINITY, f64::max);
                 self.newest_frame = self.newest_frame.max(newest);
@@ -621,6 +628,24 @@ impl Writer {
             self.budget_log.no_chunks_warned = false;
             return false;
         }
+        // Compacted rows still in their period tables go before any chunk does.
+        let mut dropped = 0;
+        for tier in periods::TIERS {
+            let tx = match self.conn.unchecked_transaction() {
+                Ok(tx) => tx,
+                Err(error) => {
+                    tracing::warn!(%error, "cannot drop the compacted period tables");
+                    break;
+                }
+            };
+            match periods::drop_compacted(&tx, tier).and_then(|n| tx.commit().map(|()| n)) {
+                Ok(n) => dropped += n,
+                Err(error) => tracing::warn!(%error, tier = tier.name, "dropping compacted period tables failed"),
+            }
+        }
+        if dropped > 0 {
+            return true;
+        }
         match chunks::evict_oldest(&self.conn, used - budget) {
             Ok(Some(e)) => {
                 self.stats.chunks_evicted.fetch_add(e.chunks, Ordering::Relaxed);
@@ -672,9 +697,13 @@ impl Writer {
         self.last_retention = Some(Instant::now());
         let cutoff = now_unix() - f64::from(days) * 86_400.0;
         let mut deleted = 0u64;
+        for tier in periods::TIERS {
+            match periods::delete_older(&self.conn, tier, cutoff) {
+                Ok(n) => deleted += n as u64,
+                Err(error) => tracing::warn!(%error, table = tier.name, "retention delete failed"),
+            }
+        }
         for (table, column) in [
-            ("raw_frames", "rx_time"),
-            ("fixes", "time"),
             ("identities", "time"),
             ("metar", "fetch_time"),
             ("events", "time"),
@@ -708,15 +737,23 @@ fn is_full(error: &rusqlite::Error) -> bool {
     error.sqlite_error_code() == Some(ErrorCode::DiskFull)
 }
 
-fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
+/// Writes one batch in one transaction. Frames go to the newest period table of
+/// `raw_frames` ([`periods`]), with ids the writer gives them; when the batch's newest frame
+/// is `period_s` past that period's start (and the tier has room), a new period starts in
+/// this transaction first.
+fn write_batch(conn: &mut Connection, batch: &Pending, period_s: Option<f64>) -> rusqlite::Result<()> {
     let tx = conn.transaction()?;
-    {
-        let mut insert = tx.prepare_cached(
-            "INSERT INTO raw_frames (rx_time, format, kind, device_ticks, signal, rssi, \
-             rs_errors, bytes) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
-        )?;
+    if !batch.frames.is_empty() {
+        let (oldest, newest) = batch.frames.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), f| (a.min(f.rx_time), b.max(f.rx_time)));
+        let (mut next_id, seq) = periods::for_batch(&tx, &periods::FRAMES, period_s, oldest, newest)?;
+        let mut insert = tx.prepare_cached(&format!(
+            "INSERT INTO {} (id, rx_time, format, kind, device_ticks, signal, rssi, \
+             rs_errors, bytes) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+            periods::table(&periods::FRAMES, seq)
+        ))?;
         for f in &batch.frames {
             insert.execute(params![
+                next_id,
                 f.rx_time,
                 f.format as i64,
                 f.kind.index() as i64,
@@ -727,16 +764,21 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
                 f.rs_errors,
                 f.bytes
             ])?;
+            next_id += 1;
         }
     }
-    {
-        let mut insert = tx.prepare_cached(
-            "INSERT INTO fixes (time, address, address_type, lat, lon, alt_baro_ft, \
+    if !batch.fixes.is_empty() {
+        let (oldest, newest) = batch.fixes.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), f| (a.min(f.time), b.max(f.time)));
+        let (mut next_id, seq) = periods::for_batch(&tx, &periods::FIXES, period_s, oldest, newest)?;
+        let mut insert = tx.prepare_cached(&format!(
+            "INSERT INTO {} (id, time, address, address_type, lat, lon, alt_baro_ft, \
              alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, source_kind) \
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
-        )?;
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)",
+            periods::table(&periods::FIXES, seq)
+        ))?;
         for f in &batch.fixes {
             insert.execute(params![
+                next_id,
                 f.time,
                 f.address,
                 f.non_icao as i64,
@@ -750,6 +792,7 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
                 f.on_ground as i64,
                 f.source_kind.map(|k| k.index() as i64)
             ])?;
+            next_id += 1;
         }
     }
     {
@@ -795,7 +838,13 @@ fn write_batch(conn: &mut Connection, batch: &Pending) -> rusqlite::Result<()> {
             insert.execute(params![since, description])?;
         }
     }
-    predictions::insert(&tx, &batch.predictions, &batch.scores)?;
+    if batch.predictions.is_empty() {
+        predictions::insert(&tx, &[], &batch.scores)?;
+    } else {
+        let (oldest, newest) = batch.predictions.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.t0), b.max(p.t0)));
+        let (next_id, seq) = periods::for_batch(&tx, &periods::PREDICTIONS, period_s, oldest, newest)?;
+        predictions::insert_into(&tx, &periods::table(&periods::PREDICTIONS, seq), Some(next_id), &batch.predictions, &batch.scores)?;
+    }
     alerts::upsert(&tx, &batch.alerts)?;
     alerts::insert_acas(&tx, &batch.acas)?;
     tx.commit()
@@ -1039,6 +1088,13 @@ mod tests {
         let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
         assert_eq!(count("SELECT count(*) FROM raw_frames") as u64, frames.len() as u64 - compacted);
         assert_eq!(count("SELECT sum(count) FROM frame_chunks") as u64, compacted);
+        // Periods of 450 s (recent_s / 8): the compacted ones were dropped whole as the
+        // writer started new ones; the last hour's (and one compacted since) are left.
+        let periods = count("SELECT count(*) FROM tier_periods WHERE tier = 'raw_frames'");
+        assert!((8..=11).contains(&periods), "{periods} periods");
+        assert_eq!(count("SELECT count(*) FROM sqlite_master WHERE name = 'raw_frames_p0'"), 0, "period 0 was dropped");
+        let physical: i64 = periods::periods(&conn, &periods::FRAMES).unwrap().iter().map(|p| count(&format!("SELECT count(*) FROM {}", periods::table(&periods::FRAMES, p.seq)))).sum();
+        assert!((physical as u64) < frames.len() as u64 / 2, "the compacted rows went with their tables");
         // A chunk is one kind of one slice: at most the 20 Mode S frames a second of 60 s.
         assert!(count("SELECT max(count) FROM frame_chunks") <= 60 * 20);
         assert_eq!(count("SELECT count(*) FROM frame_chunks WHERE CAST(t_start / 60 AS INT) != CAST(t_end / 60 AS INT)"), 0);
@@ -1080,6 +1136,13 @@ mod tests {
         // budget halfway between the recent rows' size and that.
         let s = StoreSettings { recent_s: 1800.0, ..StoreSettings::plain(path.clone()) };
         write_and_settle(s.clone(), &frames);
+        // (Without the compacted rows still waiting for their table's drop: the writer
+        // drops those before it evicts, store::periods.)
+        let conn = Connection::open(&path).unwrap();
+        for tier in periods::TIERS {
+            periods::drop_compacted(&conn, tier).unwrap();
+        }
+        drop(conn);
         let conn = open_read_only(&path).unwrap();
         let full = chunks::used_bytes(&conn).unwrap();
         let chunk_bytes: i64 = conn.query_row("SELECT sum(length(data) + length(addresses)) FROM frame_chunks", [], |r| r.get(0)).unwrap();

@@ -11,7 +11,10 @@
 //! `frame_chunks` (`store::chunks`), merged by frame id, so the records and their order are
 //! the same before and after compaction (the stored order, which is the order received).
 //! Chunks are decoded one at a time as the merge reaches them; with `--hex`, a chunk whose
-//! address set lacks the aircraft is skipped without reading its data.
+//! address set lacks the aircraft is skipped without reading its data. (`raw_frames`,
+//! `fixes` and `predictions` are views over the recent tier's period tables, showing only
+//! the rows not yet compacted, `store::periods`; a read transaction sees the chunks and
+//! that mark of one commit.)
 //!
 //! Fixes and predictions likewise (`store::fix_chunks`, `store::prediction_chunks`): the
 //! rows and the chunks merged by id, a chunk decoded when the merge reaches its first id.
@@ -59,13 +62,12 @@ pub fn columns(table: QueryTable) -> &'static [&'static str] {
     }
 }
 
-/// The ids of the row tier's frames in a range: from the `rx_time` index alone.
-const FRAME_IDS_SQL: &str = "SELECT min(id), max(id) FROM raw_frames WHERE rx_time >= ?1 AND rx_time < ?2";
 /// The frames of the row tier in a range (the id and kind code first, for the merge with
 /// the chunks and the address match; the format code last). Read by rowid between the
-/// range's first and last ids, so they come in id order without a sort: through the
-/// `rx_time` index and sorted, a full-rate hour took 2.1 s, this way about half that.
-/// The format and kind names are looked up in Rust, not joined per row.
+/// range's first and last ids ([`Reader::id_range`]), so they come in id order without a
+/// sort (through the `rx_time` index and sorted, a full-rate hour of one table took 2.1 s)
+/// and without reading the other periods' rows. The format and kind names are looked up
+/// in Rust, not joined per row.
 const FRAMES_SQL: &str = "SELECT id, kind, rx_time, device_ticks, signal, rssi, rs_errors, bytes, format FROM raw_frames \
      WHERE id >= ?3 AND id <= ?4 AND rx_time >= ?1 AND rx_time < ?2 ORDER BY id";
 
@@ -252,13 +254,8 @@ impl Reader {
         let (formats, kinds) = (self.code_names("input_formats")?, self.code_names("frame_kinds")?);
         // (A code the tables lack cannot be stored, they are foreign keys; shown as the code.)
         let name = |map: &std::collections::HashMap<i64, String>, code: i64| map.get(&code).map_or_else(|| Value::from(code), |n| Value::from(n.as_str()));
-        let (first, last): (Option<i64>, Option<i64>) = self
-            .prepare(FRAME_IDS_SQL)?
-            .query_row(rusqlite::params![q.from, q.to], |r| Ok((r.get(0)?, r.get(1)?)))
-            .map_err(|e| self.query_error(e))?;
+        let (first, last) = self.id_range(("raw_frames", "rx_time"), q)?;
         let mut st = self.prepare(FRAMES_SQL)?;
-        // No row in the range: an empty id range (1 > 0) selects nothing.
-        let (first, last) = (first.unwrap_or(1), last.unwrap_or(0));
         let mut rows = st.query(rusqlite::params![q.from, q.to, first, last]).map_err(|e| self.query_error(e))?;
         // The next selected row of raw_frames: (id, record).
         let mut next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
@@ -326,6 +323,25 @@ impl Reader {
 
     /// The rows of a prepared statement over the query's range (`?1`, `?2`) and, with an
     /// address, `?3`.
+    /// The first and last id of a row table's rows in the query's range, from its time
+    /// index alone; (1, 0), an empty id range, when there are none. The recent tier's
+    /// tables are views over period tables (`store::periods`) read in id order: bounding
+    /// the ids keeps a query of an hour from reading every period's rows.
+    fn id_range(&self, (table, time): (&str, &str), q: &Query) -> Result<(i64, i64), QueryError> {
+        let (first, last): (Option<i64>, Option<i64>) = self
+            .prepare(&format!("SELECT min(id), max(id) FROM {table} WHERE {time} >= ?1 AND {time} < ?2"))?
+            .query_row(rusqlite::params![q.from, q.to], |r| Ok((r.get(0)?, r.get(1)?)))
+            .map_err(|e| self.query_error(e))?;
+        Ok((first.unwrap_or(1), last.unwrap_or(0)))
+    }
+
+    /// `range_rows` for SQL that also takes the id range (`?4`, `?5`) and the address as
+    /// `?3` (NULL without one: the SQL without an address says `?3 IS NULL`, so the
+    /// parameters are numbered alike).
+    fn range_rows_by_id<'s>(&self, st: &'s mut rusqlite::Statement<'_>, q: &Query, address: Option<u32>, (first, last): (i64, i64)) -> Result<rusqlite::Rows<'s>, QueryError> {
+        Ok(st.query(rusqlite::params![q.from, q.to, address, first, last]).map_err(|e| self.query_error(e))?)
+    }
+
     fn range_rows<'s>(&self, st: &'s mut rusqlite::Statement<'_>, q: &Query, address: Option<u32>) -> Result<rusqlite::Rows<'s>, QueryError> {
         Ok(match address {
             Some(a) => st.query(rusqlite::params![q.from, q.to, a]),
@@ -509,12 +525,12 @@ impl Reader {
         let kinds = if metas.is_empty() { Default::default() } else { self.code_names("frame_kinds")? };
         let sql = match q.address {
             Some(_) => "SELECT id, time, address | (address_type << 24), lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, \
-                 (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 AND (address | (address_type << 24)) = ?3 ORDER BY id",
+                 (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 AND (address | (address_type << 24)) = ?3 AND id >= ?4 AND id <= ?5 ORDER BY id",
             None => "SELECT id, time, address | (address_type << 24), lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, \
-                 (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 ORDER BY id",
+                 (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 AND ?3 IS NULL AND id >= ?4 AND id <= ?5 ORDER BY id",
         };
         let mut st = self.prepare(sql)?;
-        let mut rows = self.range_rows(&mut st, q, q.address)?;
+        let mut rows = self.range_rows_by_id(&mut st, q, q.address, self.id_range(("fixes", "time"), q)?)?;
         let next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
             match rows.next().map_err(|e| self.query_error(e))? {
                 Some(row) => Ok(Some(self.record_of(row, 11)?)),
@@ -577,12 +593,12 @@ impl Reader {
         };
         let sql = match q.address {
             Some(_) => "SELECT id, t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points, 1 \
-                 FROM predictions WHERE t0 >= ?1 AND t0 < ?2 AND address = ?3 ORDER BY id",
+                 FROM predictions WHERE t0 >= ?1 AND t0 < ?2 AND address = ?3 AND id >= ?4 AND id <= ?5 ORDER BY id",
             None => "SELECT id, t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points, 1 \
-                 FROM predictions WHERE t0 >= ?1 AND t0 < ?2 ORDER BY id",
+                 FROM predictions WHERE t0 >= ?1 AND t0 < ?2 AND ?3 IS NULL AND id >= ?4 AND id <= ?5 ORDER BY id",
         };
         let mut st = self.prepare(sql)?;
-        let mut rows = self.range_rows(&mut st, q, q.address)?;
+        let mut rows = self.range_rows_by_id(&mut st, q, q.address, self.id_range(("predictions", "t0"), q)?)?;
         let next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
             match rows.next().map_err(|e| self.query_error(e))? {
                 Some(row) => {

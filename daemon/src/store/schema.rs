@@ -9,13 +9,19 @@
 //! - every time is UTC Unix seconds as REAL (`*_time`), never local time;
 //! - ICAO / UAT addresses are INTEGER (24 bits), hex only for display;
 //! - frame kinds are the small integers of table `frame_kinds` (names match
-//!   `trajair_core::framing::FrameKind`), input formats those of `input_formats`.
+//!   `trajair_core::framing::FrameKind`), input formats those of `input_formats`;
+//! - since migration 7, `raw_frames`, `fixes` and `predictions` are views over the recent
+//!   tier's period tables (`store::periods`, issue 13's card wear): read them as before;
+//!   insert through them (a trigger) or into the newest period table; delete in the tables.
 use rusqlite::Connection;
 
 /// One migration: the SQL run to go from `user_version = index` to `index + 1`.
 pub struct Migration {
     pub description: &'static str,
     pub sql: &'static str,
+    /// Run after `sql` in the same transaction, for what SQL text alone cannot say (the
+    /// generated view of `store::periods`).
+    pub after: Option<fn(&rusqlite::Connection) -> rusqlite::Result<()>>,
 }
 
 /// All migrations, in order. `MIGRATIONS.len()` is the schema version this build writes.
@@ -107,11 +113,13 @@ CREATE TABLE events (
 );
 CREATE INDEX events_time ON events (time);
 "#,
+    after: None,
 },
 Migration {
     // Issue 7's tables live with their writer code in `store::predictions`.
     description: super::predictions::MIGRATION_DESCRIPTION,
     sql: super::predictions::MIGRATION_SQL,
+    after: None,
 },
 Migration {
     description: "sites: where the daemon ran (the validated [site], as JSON), from when",
@@ -122,16 +130,19 @@ CREATE TABLE sites (
     description TEXT NOT NULL       -- site::SiteDescription as JSON: airport, elevation, receiver, runways
 );
 "#,
+    after: None,
 },
 Migration {
     // Issue 13's compacted tier lives with its code in `store::chunks`.
     description: super::chunks::MIGRATION_DESCRIPTION,
     sql: super::chunks::MIGRATION_SQL,
+    after: None,
 },
 Migration {
     // Issue 15's live alerts and ACAS RAs live with their writer code in `store::alerts`.
     description: super::alerts::MIGRATION_DESCRIPTION,
     sql: super::alerts::MIGRATION_SQL,
+    after: None,
 },
 Migration {
     // Issue 13's compacted fixes and predictions (`store::fix_chunks`, `store::prediction_chunks`).
@@ -179,11 +190,19 @@ CREATE TABLE prediction_chunks (
 );
 CREATE INDEX prediction_chunks_t_first ON prediction_chunks (t_first);
 "#,
+    after: None,
+},
+Migration {
+    // Issue 13's card wear: the recent tier's frames in period tables (`store::periods`).
+    description: super::periods::MIGRATION_DESCRIPTION,
+    sql: super::periods::MIGRATION_SQL,
+    after: Some(super::periods::migrate),
 },
 Migration {
     // Issue 15's calibrated alert probability (`store::alerts`).
     description: super::alerts::CALIBRATED_DESCRIPTION,
     sql: super::alerts::CALIBRATED_SQL,
+    after: None,
 }];
 
 /// Schema version this build writes.
@@ -223,6 +242,9 @@ pub fn migrate(conn: &mut Connection) -> Result<u32, MigrationError> {
         };
         let tx = conn.transaction().map_err(failed)?;
         tx.execute_batch(migration.sql).map_err(failed)?;
+        if let Some(after) = migration.after {
+            after(&tx).map_err(failed)?;
+        }
         tx.pragma_update(None, "user_version", index as u32 + 1)
             .map_err(failed)?;
         tx.commit().map_err(failed)?;
