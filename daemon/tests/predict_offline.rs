@@ -236,7 +236,15 @@ fn beast_capture_live_predictions_and_scores_equal_eval_offline() {
     let blob: Vec<u8> = conn.query_row("SELECT points FROM predictions WHERE id = 7", [], |r| r.get(0)).unwrap();
     let mut changed = blob.clone();
     changed[100] ^= 1;
-    conn.execute("UPDATE predictions SET points = ?1 WHERE id = 7", [changed]).unwrap();
+    // `predictions` is a view over the recent tier's period tables (store::periods): the
+    // row is changed in the period table that holds it.
+    let tier = &trajaird::store::periods::PREDICTIONS;
+    let updated: usize = trajaird::store::periods::periods(&conn, tier)
+        .unwrap()
+        .iter()
+        .map(|p| conn.execute(&format!("UPDATE {} SET points = ?1 WHERE id = 7", trajaird::store::periods::table(tier, p.seq)), [&changed]).unwrap())
+        .sum();
+    assert_eq!(updated, 1);
     conn.execute("UPDATE prediction_scores SET ade_km = ade_km + 1e-12 WHERE id = 3", []).unwrap();
     drop(conn);
     let live = eval_db(&tampered)["live"].clone();
