@@ -215,8 +215,10 @@ impl Reader {
         self.q(rows.collect())
     }
 
-    /// The predictions `model_id` stored, in both tiers, in the order stored.
-    pub fn predictions(&self, model_id: &str) -> Result<Vec<StoredPrediction>, ReadError> {
+    /// The predictions `model_id` stored, in both tiers, in the order stored, and its live
+    /// scores, (t0, seed) -> (ADE, FDE), in both tiers: one snapshot, and the prediction
+    /// chunks (which hold both) decoded once.
+    pub fn predictions_and_scores(&self, model_id: &str) -> Result<(Vec<StoredPrediction>, StoredScores), ReadError> {
         let _snapshot = self.snapshot()?;
         let mut st = self.q(self.conn.prepare("SELECT id, t0, address, seed, samples, wind_x, wind_y, points FROM predictions WHERE model_id = ?1 ORDER BY id"))?;
         let rows = self.q(st.query_map([model_id], |r| {
@@ -233,7 +235,10 @@ impl Reader {
             ))
         }))?;
         let mut all: Vec<(i64, StoredPrediction)> = self.q(rows.collect())?;
-        let (compacted, _) = self.compacted_predictions(model_id)?;
+        let mut st = self.q(self.conn.prepare("SELECT t0, seed, ade_km, fde_km FROM prediction_scores WHERE model_id = ?1"))?;
+        let rows = self.q(st.query_map([model_id], |r| Ok(((r.get::<_, f64>(0)? as i64, r.get::<_, i64>(1)? as u64), (r.get(2)?, r.get(3)?)))))?;
+        let mut scores: StoredScores = self.q(rows.collect())?;
+        let (compacted, compacted_scores) = self.compacted_predictions(model_id)?;
         all.extend(compacted.into_iter().map(|p| {
             (
                 p.id,
@@ -248,18 +253,8 @@ impl Reader {
             )
         }));
         all.sort_by_key(|p| p.0);
-        Ok(all.into_iter().map(|p| p.1).collect())
-    }
-
-    /// The live scores `model_id` stored, in both tiers: (t0, seed) -> (ADE, FDE).
-    pub fn scores(&self, model_id: &str) -> Result<StoredScores, ReadError> {
-        let _snapshot = self.snapshot()?;
-        let mut st = self.q(self.conn.prepare("SELECT t0, seed, ade_km, fde_km FROM prediction_scores WHERE model_id = ?1"))?;
-        let rows = self.q(st.query_map([model_id], |r| Ok(((r.get::<_, f64>(0)? as i64, r.get::<_, i64>(1)? as u64), (r.get(2)?, r.get(3)?)))))?;
-        let mut scores: StoredScores = self.q(rows.collect())?;
-        let (_, compacted) = self.compacted_predictions(model_id)?;
-        scores.extend(compacted.into_iter().map(|s| ((s.t0 as i64, s.seed as u64), (s.ade_km, s.fde_km))));
-        Ok(scores)
+        scores.extend(compacted_scores.into_iter().map(|s| ((s.t0 as i64, s.seed as u64), (s.ade_km, s.fde_km))));
+        Ok((all.into_iter().map(|p| p.1).collect(), scores))
     }
 
     /// Every compacted prediction and score of `model_id` (none before schema version 6).

@@ -374,11 +374,11 @@ pub fn evaluate(model: &Model<'_>, model_id: Option<&str>, db: &Path) -> anyhow:
     };
     let model_id = model_id.as_str();
     let fixes = reader.fixes()?;
-    let (scenes, prediction_rows) = scenes_of(reader.predictions(model_id)?);
+    let (stored, live_scores) = reader.predictions_and_scores(model_id)?;
+    let (scenes, prediction_rows) = scenes_of(stored);
     if scenes.is_empty() {
         bail!("{}: no predictions by model {model_id:?} (see `SELECT DISTINCT model_id FROM predictions`)", db.display());
     }
-    let live_scores = reader.scores(model_id)?;
     let sites: Vec<(f64, Site)> = reader
         .sites()?
         .into_iter()
