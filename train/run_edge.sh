@@ -12,6 +12,9 @@
 #   edge-a  3 epochs (annealed by the epoch `edge` peaked at), AdamW 0.01, the loss moved
 #           toward ASCENT's reading: each agent's own best mode weighs 1, the window-joint
 #           best 0.5, and a sample's error is ADE + 1.0 FDE (the FDE gap is the larger).
+#   edge-h  edge-a plus half of the training windows turned half a turn about the runway
+#           midpoint (--rotate-p 0.5: runway 26 traffic becomes runway 08 traffic, left
+#           traffic both ways), against the overfitting `edge` showed: twice the scenes.
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -28,6 +31,7 @@ case "$run" in
 edge) flags=(--epochs 16) ;;
 edge-r) flags=(--epochs 5 --weight-decay 0.02 --obs-noise-m 15) ;;
 edge-a) flags=(--epochs 3 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0) ;;
+edge-h) flags=(--epochs 3 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac
 out="checkpoints/$run-s$seed"

@@ -24,6 +24,11 @@ const FLOAT_MAX_KM: f64 = 0.5;
 // code over +-6 km) and quantises z: measured 0.131 / 1.155 km for paper-7days1.
 const PAPER_MEAN_KM: f64 = 0.2;
 const PAPER_MAX_KM: f64 = 1.5;
+// The `edge` configuration (m4 with a 256-wide decoder, the default `edge-a`): the wider
+// decoder sums more int8 products per output, measured 0.090 / 0.597 km for edge-a; its
+// ADE over the test splits is within 1.6 % of float (README, issue 17).
+const EDGE_MEAN_KM: f64 = 0.12;
+const EDGE_MAX_KM: f64 = 0.8;
 const SIM_MAX_KM: f64 = 1e-6;
 
 fn golden_files() -> Vec<PathBuf> {
@@ -148,8 +153,14 @@ fn check_golden(path: &Path, kernels: trajair_core::kernels::gemm::Path, s: &mut
         vs_sim.max,
         vs_float.n
     );
-    let paper = path.file_name().is_some_and(|n| n.to_string_lossy().starts_with("paper"));
-    let (mean_bound, max_bound) = if paper { (PAPER_MEAN_KM, PAPER_MAX_KM) } else { (FLOAT_MEAN_KM, FLOAT_MAX_KM) };
+    let name = path.file_name().unwrap().to_string_lossy();
+    let (mean_bound, max_bound) = if name.starts_with("paper") {
+        (PAPER_MEAN_KM, PAPER_MAX_KM)
+    } else if name.starts_with("edge") {
+        (EDGE_MEAN_KM, EDGE_MAX_KM)
+    } else {
+        (FLOAT_MEAN_KM, FLOAT_MAX_KM)
+    };
     assert!(vs_float.mean() <= mean_bound && vs_float.max <= max_bound, "{kernels:?} {}", path.display());
     if vs_sim.n > 0 {
         assert!(vs_sim.max <= SIM_MAX_KM, "{kernels:?} {}", path.display());

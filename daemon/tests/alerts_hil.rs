@@ -196,7 +196,7 @@ fn near_miss_hil(dir: &Path, nm: &NearMiss) {
     let served = first_served.expect("an alert was served on /api/alerts during the replay");
     eprintln!("first served alert: {served}");
     eprintln!("pairs alerted: {pairs_seen:?}");
-    assert_eq!(served["model_id"], "models/m4-all.tjq8");
+    assert_eq!(served["model_id"], trajaird::predict::model::DEFAULT_MODEL_ID);
     for key in ["level", "probability", "time_to_loss_s", "closest_horizontal_m", "opened_time", "highest_level"] {
         assert!(!served[key].is_null(), "{key} in {served}");
     }
@@ -271,7 +271,7 @@ fn near_miss_hil(dir: &Path, nm: &NearMiss) {
     eprintln!("other pairs: {} alert(s), {} scored, all not lost", others.len(), others.iter().filter(|r| r.scored).count());
     let first = near.first().expect("the converging pair's alert is stored");
     let StoredAlert { opened, closed, ref highest, max_probability: max_p, scored, lost, loss_time, seen_s: seen, ref model, .. } = *first;
-    assert_eq!(model.as_str(), "models/m4-all.tjq8");
+    assert_eq!(model.as_str(), trajaird::predict::model::DEFAULT_MODEL_ID);
     assert!(scored && lost == Some(true), "scored as lost: {first:?}");
     let loss_time = loss_time.unwrap();
     assert!(opened < loss_time, "opened at {opened}, loss at {loss_time}");

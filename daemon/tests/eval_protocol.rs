@@ -169,7 +169,7 @@ fn model_default_is_the_compiled_in_model() {
     let data = dir.join("data");
     std::fs::create_dir_all(&data).unwrap();
     write_scene(&data);
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/m4-all.tjq8");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(trajaird::predict::model::DEFAULT_MODEL_ID);
     let by_file = eval(&shipped, &data, &[]);
     let by_name = eval(Path::new("default"), &data, &[]);
     assert_eq!(by_file["windows"], 20);

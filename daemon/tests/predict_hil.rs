@@ -120,7 +120,7 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
                 predicted.insert(p["hex"].as_str().unwrap().to_string());
                 assert_eq!(p["samples"].as_array().unwrap().len(), 5);
                 assert_eq!(p["wind"]["status"], "missing", "no METAR configured");
-                assert_eq!(p["model_id"], "models/m4-all.tjq8");
+                assert_eq!(p["model_id"], trajaird::predict::model::DEFAULT_MODEL_ID);
             }
             if predicted.len() == 3 && replay_thread.is_finished() {
                 break;
@@ -208,7 +208,7 @@ fn replayed_kbtp_capture_is_predicted_and_served() {
     assert!(status.success(), "{status:?}");
     let conn = rusqlite::Connection::open(dir.join("trajaird.sqlite")).unwrap();
     let (rows, aircraft): (i64, i64) = conn
-        .query_row("SELECT count(*), count(DISTINCT address) FROM predictions WHERE model_id = 'models/m4-all.tjq8' AND wind_status = 'missing' AND samples = 5", [], |r| Ok((r.get(0)?, r.get(1)?)))
+        .query_row("SELECT count(*), count(DISTINCT address) FROM predictions WHERE model_id = ?1 AND wind_status = 'missing' AND samples = 5", [trajaird::predict::model::DEFAULT_MODEL_ID], |r| Ok((r.get(0)?, r.get(1)?)))
         .unwrap();
     assert_eq!(aircraft, 3);
     assert!(rows > 100, "{rows} prediction rows");

@@ -61,13 +61,13 @@ fn check_config_loads_the_model_and_takes_an_empty_status_file() {
     let (ok, out, err) = run(&["run", "--device", "/dev/ttyUSB0", "--status-file", "", "--check-config"]);
     assert!(ok, "{err}");
     assert!(out.contains("file: None"), "--status-file \"\" means none: {out}");
-    assert!(out.contains("model: models/m4-all.tjq8 (5 samples per prediction)"), "{out}");
+    assert!(out.contains(&format!("model: {} (5 samples per prediction)", trajaird::predict::model::DEFAULT_MODEL_ID)), "{out}");
 }
 
 #[test]
 fn eval_refuses_a_zero_stride() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
-    let model = root.join("models/m4-all.tjq8").display().to_string();
+    let model = root.join(trajaird::predict::model::DEFAULT_MODEL_ID).display().to_string();
     let data = root.join("tests/captures").display().to_string();
     let (ok, _, err) = run(&["eval", "--model", &model, "--data", &data, "--stride", "0"]);
     assert!(!ok);

@@ -1,6 +1,7 @@
-"""The scene files m4-all (the default model) held out for validation: `fit`'s split of
-7days1-4 train at m4-all's settings (stride 4, --val-fraction 0.15, seed 0; its log says
-60,253 train and 2,086 validation windows, which this reproduces). Printed relative to the
+"""The scene files the default model held out for validation: `fit`'s split of 7days1-4
+train (--val-fraction 0.15, validation seed 0) is by whole scene files, so m4-all (stride 4;
+its log says 60,253 train and 2,086 validation windows, which this reproduces) and edge-a
+(stride 1, `--val-seed 0`: 240,399 train windows) held out the same 76 files. Printed relative to the
 TrajAir data directory, one per line, alternately marked `fit` and `check`: the alert
 calibration is fitted on the first half and checked on the second (README, "Calibration").
 

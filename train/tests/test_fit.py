@@ -33,9 +33,10 @@ def weights(path):
     return torch.load(path, map_location="cpu", weights_only=False)["model_state_dict"]
 
 
-# The regularised run's flags (train/run_edge.sh): the observation noise is a random draw
-# per step, the one part of a step that must be re-drawn the same after a resume.
-REGULARISED = ("--weight-decay", "0.02", "--obs-noise-m", "15")
+# The regularised run's flags (train/run_edge.sh): the observation noise and the half-turn
+# choice are random draws per step, the parts of a step that must be re-drawn the same after
+# a resume.
+REGULARISED = ("--weight-decay", "0.02", "--obs-noise-m", "15", "--rotate-p", "0.5")
 
 
 def test_stopped_and_resumed_equals_straight_through(tmp_path):
@@ -114,3 +115,26 @@ def test_modes_loss_weights_the_joint_and_final_terms():
     assert float(base - per_agent_only) > 0
     # a heavier FDE term raises the loss of the same futures
     assert float(modes_loss(pred, truth, mask, 0.05, fde_weight=1.0)) > float(base)
+
+
+def test_half_turn_maps_runway_ends_onto_each_other_and_twice_is_the_identity():
+    from trajair_train.fit import RUNWAY_MID_X_KM, rotate_half_turn
+    torch.manual_seed(0)
+    o, p, w = torch.randn(3, 2, 11, 3), torch.randn(3, 2, 12, 3), torch.randn(3, 2, 11, 2)
+    m = torch.tensor([[1, 1], [1, 0], [1, 1]], dtype=torch.bool)
+    o[0, 0, 0] = torch.tensor([0.0, 0.0, 0.3])  # the 08 threshold
+    flip = torch.tensor([True, True, False])
+    o2, p2, w2 = rotate_half_turn(o, p, w, m, flip)
+    # the 08 threshold goes to the 26 threshold (1.4595, 0), altitude kept
+    assert torch.allclose(o2[0, 0, 0], torch.tensor([2 * RUNWAY_MID_X_KM, 0.0, 0.3]))
+    assert abs(2 * RUNWAY_MID_X_KM - 1.4595) < 1e-12
+    assert torch.allclose(p2[0, 1, :, 1], -p[0, 1, :, 1]) and torch.equal(p2[0, 1, :, 2], p[0, 1, :, 2])
+    assert torch.equal(w2[1, 0], -w[1, 0])
+    # a padded agent and an unflipped window are untouched
+    assert torch.equal(o2[1, 1], o[1, 1]) and torch.equal(w2[1, 1], w[1, 1])
+    assert torch.equal(o2[2], o[2]) and torch.equal(p2[2], p[2]) and torch.equal(w2[2], w[2])
+    # distances between agents (what the pattern is made of) are kept
+    d = lambda t: (t[0, 0] - t[0, 1]).norm(dim=-1)  # noqa: E731
+    assert torch.allclose(d(o2), d(o))
+    o3, p3, w3 = rotate_half_turn(o2, p2, w2, m, flip)
+    assert torch.allclose(o3, o, atol=1e-6) and torch.allclose(p3, p, atol=1e-6) and torch.equal(w3, w)

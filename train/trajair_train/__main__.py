@@ -23,6 +23,8 @@ def main(argv=None) -> int:
     fit.add_argument("--weight-decay", type=float, default=0.0, help="decoupled (AdamW) weight decay")
     fit.add_argument("--obs-noise-m", type=float, default=0.0,
                      help="std of Gaussian noise added to the observed positions in training, metres")
+    fit.add_argument("--rotate-p", type=float, default=0.0,
+                     help="share of training windows turned half a turn about the runway midpoint (positions and wind)")
     fit.add_argument("--joint-weight", type=float, default=1.0,
                      help="modes loss: weight of the window-joint best mode (each agent's own best mode weighs 1)")
     fit.add_argument("--fde-weight", type=float, default=0.5, help="modes loss: a sample's error is ADE + this x FDE")

@@ -51,6 +51,27 @@ def padded_tensors(windows, max_agents: int):
     return as_t(obs), as_t(pred), as_t(wind), torch.from_numpy(mask)
 
 
+# KBTP's runway frame (docs/reference trajairnet.md 2.4): x along the runway from the 08
+# threshold (0, 0) to the 26 threshold (1.4595, 0) km. Turning a scene half a turn about the
+# runway's midpoint maps runway 26 traffic onto runway 08 traffic and keeps its handedness
+# (KBTP flies left traffic both ways), so it is another plausible scene: the augmentation
+# of `--rotate-p`.
+RUNWAY_MID_X_KM = 1.4595 / 2
+
+
+def rotate_half_turn(o, p, w, m, flip):
+    """Windows `flip` (bool, per window) turned half a turn about the runway midpoint:
+    positions (x, y) -> (2 * mid - x, -y), z kept; the wind (an air-mass velocity in the
+    same frame) -> (-wx, -wy). Padded agents (mask 0) are left as they are."""
+    sel = (flip[:, None] & (m > 0))[:, :, None, None]
+    def turn(xyz):
+        t = xyz.clone()
+        t[..., 0] = 2 * RUNWAY_MID_X_KM - xyz[..., 0]
+        t[..., 1] = -xyz[..., 1]
+        return torch.where(sel, t, xyz)
+    return turn(o), turn(p), torch.where(sel, -w, w)
+
+
 def sample_error(pred_k: torch.Tensor, truth: torch.Tensor, fde_weight: float = 0.5) -> torch.Tensor:
     """(K, B, A, 12, 3) vs (B, A, 12, 3) -> ADE + fde_weight FDE per (K, B, A)."""
     dist_ = torch.sqrt(((pred_k - truth[None]) ** 2).sum(-1) + 1e-9)
@@ -271,6 +292,9 @@ def run_fit(args) -> None:
                 # Receiver-like jitter on the observed track only (the futures stay the
                 # truth): drawn after the step's seed, so a resumed run draws the same.
                 o = o + torch.randn_like(o) * (args.obs_noise_m / 1000.0) * m[:, :, None, None]
+            if args.rotate_p:
+                # drawn after the step's seed too (and after the noise), so a resume draws the same
+                o, p, w = rotate_half_turn(o, p, w, m, torch.rand(len(idx)) < args.rotate_p)
             n_windows, n_agents = len(global_idx), mask[global_idx].sum()
             if cfg.latent == "modes":
                 loss = modes_loss(train_model(o, w, m), p, m, args.wta_relax, n_windows, n_agents,

@@ -602,13 +602,13 @@ pub fn metric(port: u16, name: &str) -> f64 {
         .sum()
 }
 
-/// `trajaird eval --model models/m4-all.tjq8 --db DB`: the offline recomputation of what the
+/// `trajaird eval --model <the compiled-in model's file> --db DB`: the offline recomputation of what the
 /// live loop stored, as JSON.
 pub fn eval_db(db: &Path) -> serde_json::Value {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let out = Command::new(BIN)
         .args(["eval", "--model"])
-        .arg(root.join("models/m4-all.tjq8"))
+        .arg(root.join(trajaird::predict::model::DEFAULT_MODEL_ID))
         .arg("--db")
         .arg(db)
         .output()
