@@ -2,10 +2,11 @@
 # Measures `trajaird run` with 5-6 live aircraft: 7days1 test scene 24, frames 27240-27345
 # (../shared/data/trajair), synthesised to Beast, replayed at real time through two ptys.
 # Prints frame-to-served latency (/metrics histogram), CPU and peak RSS (/proc).
-# Usage (after `cargo build --release`): python3 daemon/tests/predict_bench.py
+# Usage (after `cargo build --release`): python3 daemon/tests/predict_bench.py (the binary in
+# $CARGO_TARGET_DIR/release, else target/release)
 import os, pty, tty, threading, subprocess, time, urllib.request, sys, tempfile
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
-BIN = os.path.join(ROOT, "target", "release", "trajaird")
+BIN = os.path.join(os.environ.get("CARGO_TARGET_DIR") or os.path.join(ROOT, "target"), "release", "trajaird")
 WORK = tempfile.mkdtemp(prefix="trajaird-bench-")
 os.chdir(WORK)
 scene = os.path.join(ROOT, "..", "shared", "data", "trajair", "7days1", "test", "24.txt")
