@@ -408,8 +408,8 @@ const OTHER_COMPACTED: [&str; 5] = ["fix_chunks", "fix_chunks_t_first", "fix_chu
 
 /// Bytes of the pages of these tables and indexes (SQLite's dbstat). A tier in period
 /// tables (`store::periods`: `raw_frames` is a view) counts its tables: `raw_frames` stands
-/// for `raw_frames_p<seq>`, `raw_frames_rx_time` for its indexes `raw_frames_rx_time_p<seq>`,
-/// each table's pages times the share of its rows the view still shows (those compacted
+/// for `raw_frames_p<seq>` (an index name for its copies `<name>_p<seq>`, in databases
+/// before schema 9), each table's pages times the share of its rows the view still shows (those compacted
 /// wait for their table to be dropped; they are not "the rows as first stored").
 fn pages(conn: &Connection, names: &[&str]) -> u64 {
     let mut total = 0.0;
@@ -651,11 +651,11 @@ fn accelerated_soak_30_days_within_the_budget() {
     eprintln!("soak: chunk payload {:.2} bytes a frame ({in_chunks} frames in chunks)", frames_in_chunks_bytes as f64 / in_chunks.max(1) as f64);
     // Each table over the days of data it holds (fixes: all 30; chunks: those kept).
     for (names, span_sql) in [
-        (&["raw_frames", "raw_frames_rx_time"][..], "SELECT max(rx_time) - min(rx_time) FROM raw_frames"),
+        (&["raw_frames", "tier_spans"][..], "SELECT max(rx_time) - min(rx_time) FROM raw_frames"),
         (&["frame_chunks", "frame_chunks_t_start"][..], "SELECT max(t_end) - min(t_start) FROM frame_chunks"),
-        (&["fixes", "fixes_time"][..], "SELECT max(time) - min(time) FROM fixes"),
+        (&["fixes"][..], "SELECT max(time) - min(time) FROM fixes"),
         (&["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first"][..], "SELECT max(t_last) - min(t_first) FROM fix_chunks"),
-        (&["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"][..], "SELECT max(t0) - min(t0) FROM predictions"),
+        (&["predictions", "prediction_scores", "prediction_scores_t0"][..], "SELECT max(t0) - min(t0) FROM predictions"),
         (&["prediction_chunks", "prediction_chunks_t_first"][..], "SELECT max(t_last) - min(t_first) FROM prediction_chunks"),
     ] {
         let bytes = pages(&conn, names);
@@ -663,7 +663,7 @@ fn accelerated_soak_30_days_within_the_budget() {
         eprintln!("soak: {:<14} {bytes:>10} bytes over {days:5.2} days of data = {:>9.0} bytes a day", names[0], bytes as f64 / days.max(1.0 / 24.0));
     }
     let fixes: i64 = conn.query_row("SELECT count(*) FROM fixes", [], |r| r.get(0)).unwrap();
-    eprintln!("soak: a fix row takes {:.1} bytes (fixes + its time index, dbstat pages)", pages(&conn, &["fixes", "fixes_time"]) as f64 / fixes as f64);
+    eprintln!("soak: a fix row takes {:.1} bytes (fixes, dbstat pages)", pages(&conn, &["fixes"]) as f64 / fixes as f64);
     let fixes_in_chunks: i64 = conn.query_row("SELECT coalesce(sum(count), 0) FROM fix_chunks", [], |r| r.get(0)).unwrap();
     eprintln!(
         "soak: {fixes_in_chunks} fixes in chunks at {:.1} bytes a fix (16 s of each aircraft's minute: see the design-load test for full minutes); {predictions_compacted} predictions compacted, {with_samples} with samples",
@@ -676,7 +676,7 @@ fn accelerated_soak_30_days_within_the_budget() {
     let days = f64::from(soak.days);
     let written_day = io_total.0 as f64 / days;
     let wchar_day = io_total.1 as f64 / days;
-    let rows_day = pages(&conn, &["raw_frames", "raw_frames_rx_time", "fixes", "fixes_time", "predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]) as f64 * 4.0;
+    let rows_day = pages(&conn, &["raw_frames", "fixes", "predictions", "prediction_scores", "prediction_scores_t0", "tier_spans"]) as f64 * 4.0;
     let compact_day = pages(&conn, &["frame_chunks", "frame_chunks_t_start"]) as f64 / (conn.query_row("SELECT max(t_end) - min(t_start) FROM frame_chunks", [], |r| r.get::<_, f64>(0)).unwrap() / 86_400.0)
         + pages(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first", "prediction_chunks", "prediction_chunks_t_first"]) as f64 / (days - 0.25);
     eprintln!(
@@ -722,9 +722,9 @@ fn measure_bytes_per_frame_rows_and_chunks() {
     let bytes_of = |conn: &Connection, names: &[&str]| -> i64 {
         names.iter().map(|n| conn.query_row("SELECT coalesce(sum(pgsize), 0) FROM dbstat WHERE name = ?1", [n], |r| r.get::<_, i64>(0)).unwrap()).sum()
     };
-    let row_bytes = bytes_of(&conn, &["raw_frames", "raw_frames_rx_time"]);
-    let fix_row_bytes = bytes_of(&conn, &["fixes", "fixes_time"]);
-    let prediction_row_bytes = bytes_of(&conn, &["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]);
+    let row_bytes = bytes_of(&conn, &["raw_frames", "tier_spans"]);
+    let fix_row_bytes = bytes_of(&conn, &["fixes"]);
+    let prediction_row_bytes = bytes_of(&conn, &["predictions", "prediction_scores", "prediction_scores_t0"]);
     let fixes: i64 = conn.query_row("SELECT count(*) FROM fixes", [], |r| r.get(0)).unwrap();
     let predictions: i64 = conn.query_row("SELECT count(*) FROM predictions", [], |r| r.get(0)).unwrap();
     let fixes_before = query_table(&db, QueryTable::Fixes, 0.0, 1e12).0;
@@ -841,9 +841,10 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     let one_predicted = query_hex(&db, QueryTable::Predictions, 0xa00001, from, to);
     let mut conn = store::open(&StoreSettings::plain(db.clone())).unwrap();
     conn.execute_batch("VACUUM").unwrap();
-    let fix_rows = pages(&conn, &["fixes", "fixes_time"]) as f64;
-    let prediction_rows = pages(&conn, &["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]) as f64;
-    let all_rows = pages(&conn, &["raw_frames", "raw_frames_rx_time"]) as f64 + fix_rows + prediction_rows;
+    let fix_rows = pages(&conn, &["fixes"]) as f64;
+    let prediction_rows = pages(&conn, &["predictions", "prediction_scores", "prediction_scores_t0"]) as f64;
+    // The spans (store::periods: the time ranges, all tiers') with the frames.
+    let all_rows = pages(&conn, &["raw_frames", "tier_spans"]) as f64 + fix_rows + prediction_rows;
     // As the live writer would by now: a newer period, so the compacted one is dropped
     // whole (store::periods) rather than left as the newest.
     for tier in store::periods::TIERS {

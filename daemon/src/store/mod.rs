@@ -28,9 +28,13 @@
 //! compaction wrote to the card). The names readers use are views over the period tables.
 //!
 //! The WAL is bounded: `journal_size_limit` truncates it after a checkpoint that resets it,
-//! and when maintenance has nothing left to do the writer runs `wal_checkpoint(TRUNCATE)`
-//! at most every [`CHECKPOINT_EVERY`] (it fails harmlessly while a reader holds the WAL;
-//! SQLite's own passive checkpoint every 1,000 pages goes on meanwhile).
+//! SQLite's own passive checkpoint runs every [`WAL_AUTOCHECKPOINT_PAGES`], and when
+//! maintenance has nothing left to do the writer runs `wal_checkpoint(TRUNCATE)` once
+//! [`CHECKPOINT_EVERY`] or [`CHECKPOINT_EVERY_COMMITS`] batch commits have passed since the
+//! last (it fails harmlessly while a reader holds the WAL). Not more often: a checkpoint
+//! writes every page the commits since the last one touched, and the partly filled last
+//! pages of each b-tree again each time, in the kernel's 4 KiB pages (a checkpoint every
+//! 30 s cost 0.08x the rows in device writes, README "Card wear").
 pub mod alerts;
 pub mod chunks;
 pub mod fix_chunks;
@@ -43,8 +47,12 @@ pub mod schema;
 
 /// How long commits must succeed after the last `SQLITE_FULL` before the store is back.
 pub const FULL_RECOVERY: Duration = Duration::from_secs(60);
-/// The idle-time WAL checkpoint runs at most this often.
-pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(30);
+/// The idle-time WAL checkpoint runs once this much time or [`CHECKPOINT_EVERY_COMMITS`]
+/// batch commits have passed since the last (live, a commit a second: the same; in a replay
+/// or an accelerated test, the commits, so they checkpoint as the live writer does).
+pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(300);
+/// See [`CHECKPOINT_EVERY`].
+pub const CHECKPOINT_EVERY_COMMITS: u64 = 300;
 /// Page size of a new database (SQLite's default is 4,096; see [`open`]).
 pub const PAGE_SIZE: i64 = 1024;
 /// WAL pages between SQLite's own passive checkpoints: 4 MiB of 1 KiB pages.
@@ -265,7 +273,7 @@ impl StoreHandle {
 pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters) -> Result<StoreHandle, StoreError> {
     let conn = open(&settings)?;
     // Data time, not the wall clock: the tiers follow the frames (replays, injected clocks).
-    // (Each period table's max through its index: the view would be scanned whole.)
+    // (The rows' newest from their spans, store::periods: the view would be scanned whole.)
     let configure = |source| StoreError::Configure { path: settings.path.clone(), source };
     let newest_row = periods::max_time(&conn, &periods::FRAMES).map_err(configure)?;
     let newest_chunk: Option<f64> = conn.query_row("SELECT max(t_end) FROM frame_chunks", [], |r| r.get(0)).map_err(configure)?;
@@ -277,6 +285,7 @@ pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters)
         maintenance_idle: false,
         compaction_paused_until: [None; 3],
         last_checkpoint: None,
+        commits_since_checkpoint: 0,
         compaction_turn: 0,
         budget_log: BudgetLog::default(),
         evict_first: false,
@@ -349,8 +358,9 @@ struct Writer {
     /// After a failed compaction step of frames, fixes or predictions, that compaction
     /// waits until then (rows stay rows).
     compaction_paused_until: [Option<Instant>; 3],
-    /// The last idle-time WAL checkpoint.
+    /// The last idle-time WAL checkpoint, and the batch commits since.
     last_checkpoint: Option<Instant>,
+    commits_since_checkpoint: u64,
     /// Which compaction (frames, fixes, predictions) [`Writer::compaction_step`] tries first.
     compaction_turn: usize,
     budget_log: BudgetLog,
@@ -453,6 +463,7 @@ impl Writer {
                 let newest = batch.frames.iter().map(|f| f.rx_time).fold(f64::NEG_INFINITY, f64::max);
                 self.newest_frame = self.newest_frame.max(newest);
                 self.maintenance_idle = false;
+                self.commits_since_checkpoint += 1;
                 let micros = started.elapsed().as_micros() as u64;
                 let s = &self.stats;
                 s.frames_committed
@@ -595,13 +606,16 @@ impl Writer {
         false
     }
 
-    /// When maintenance has run dry: `wal_checkpoint(TRUNCATE)`, at most every
-    /// [`CHECKPOINT_EVERY`], so the WAL the steps grew goes back to zero bytes.
+    /// When maintenance has run dry: `wal_checkpoint(TRUNCATE)`, once [`CHECKPOINT_EVERY`]
+    /// or [`CHECKPOINT_EVERY_COMMITS`] commits have passed, so the WAL the commits and steps
+    /// grew goes back to zero bytes.
     fn idle_checkpoint(&mut self) {
-        if self.last_checkpoint.is_some_and(|t| t.elapsed() < CHECKPOINT_EVERY) {
+        let recent = self.last_checkpoint.is_some_and(|t| t.elapsed() < CHECKPOINT_EVERY);
+        if recent && self.commits_since_checkpoint < CHECKPOINT_EVERY_COMMITS {
             return;
         }
         self.last_checkpoint = Some(Instant::now());
+        self.commits_since_checkpoint = 0;
         // (busy, log frames, checkpointed frames); busy = 1 when a reader kept it from finishing.
         match self.conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |r| r.get::<_, i64>(0)) {
             Ok(0) => {
@@ -766,6 +780,7 @@ fn write_batch(conn: &mut Connection, batch: &Pending, period_s: Option<f64>) ->
             ])?;
             next_id += 1;
         }
+        periods::add_span(&tx, &periods::FRAMES, (next_id - batch.frames.len() as i64, next_id - 1), (oldest, newest))?;
     }
     if !batch.fixes.is_empty() {
         let (oldest, newest) = batch.fixes.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), f| (a.min(f.time), b.max(f.time)));
@@ -794,6 +809,7 @@ fn write_batch(conn: &mut Connection, batch: &Pending, period_s: Option<f64>) ->
             ])?;
             next_id += 1;
         }
+        periods::add_span(&tx, &periods::FIXES, (next_id - batch.fixes.len() as i64, next_id - 1), (oldest, newest))?;
     }
     {
         let mut insert = tx.prepare_cached(
@@ -844,6 +860,7 @@ fn write_batch(conn: &mut Connection, batch: &Pending, period_s: Option<f64>) ->
         let (oldest, newest) = batch.predictions.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.t0), b.max(p.t0)));
         let (next_id, seq) = periods::for_batch(&tx, &periods::PREDICTIONS, period_s, oldest, newest)?;
         predictions::insert_into(&tx, &periods::table(&periods::PREDICTIONS, seq), Some(next_id), &batch.predictions, &batch.scores)?;
+        periods::add_span(&tx, &periods::PREDICTIONS, (next_id, next_id + batch.predictions.len() as i64 - 1), (oldest, newest))?;
     }
     alerts::upsert(&tx, &batch.alerts)?;
     alerts::insert_acas(&tx, &batch.acas)?;

@@ -9,8 +9,7 @@
 //!
 //! So a tier's rows (`raw_frames`, `fixes`, `predictions`; not `prediction_scores`, a
 //! small row a second that a chunk takes by time, not by an id range) live in period
-//! tables `raw_frames_p<seq>`, each with its own indexes (`raw_frames_rx_time_p<seq>`;
-//! period 0, the table older databases had, keeps `raw_frames_rx_time`), listed in
+//! tables `raw_frames_p<seq>` (period 0 is the table older databases had), listed in
 //! `tier_periods`:
 //! - the writer inserts into the newest period only, with ids it assigns itself: globally
 //!   unique and increasing (`first_id` of a period is above every id before it), since
@@ -32,6 +31,16 @@
 //!   INSTEAD OF trigger lets tools and tests insert through it as before; deleting goes to
 //!   the period tables, as retention does with [`delete_older`]).
 //!
+//! Time ranges (migration 9): a period table has no index on its time column. A per-row
+//! index was a b-tree every row went into and every commit rewrote the last leaf of (three
+//! of them a commit), about 0.33x the rows in device writes. Instead `tier_spans` holds a
+//! row per tier and batch: its first and last id and its smallest and largest time. A
+//! query of `[from, to)` takes the smallest `first_id` and largest `last_id` of the spans
+//! that overlap it ([`id_range`]) and reads the table by rowid between them, filtering by
+//! time: exactly the rows an index would give, since every row is in a span. Spans go with
+//! their period's table, and with retention's deletes once all their rows are older.
+//! Inserts through the view add a span a row.
+//!
 //! The period is `recent_s / 8`, between 60 s and an hour: with the default day of recent
 //! rows that is an hour, about 25 tables in the view, and about a period's rows (1/24 of
 //! the tier) kept after compaction until their table goes. Without compaction
@@ -44,12 +53,15 @@ use rusqlite::{params, Connection};
 pub struct Tier {
     /// The name readers use (the view), and the prefix of its period tables.
     pub name: &'static str,
+    /// Its key in `tier_spans`.
+    pub code: i64,
     /// Column definitions of a period table.
     pub columns_sql: &'static str,
     /// Its columns, `id` first, as the view lists them.
     pub columns: &'static str,
-    /// Indexes of a period table: (name stem, e.g. `raw_frames_rx_time`, columns).
-    pub indexes: &'static [(&'static str, &'static str)],
+    /// The per-row time index period tables had before migration 9, which drops it: (name
+    /// stem, e.g. `raw_frames_rx_time`, see [`index`]; columns).
+    pub old_indexes: &'static [(&'static str, &'static str)],
     /// The time column periods are measured on.
     pub time_column: &'static str,
     /// Column defaults the view's INSERT trigger applies to a NULL (`NEW.c` is NULL when an
@@ -60,10 +72,11 @@ pub struct Tier {
 /// The raw frames (migration 7).
 pub const FRAMES: Tier = Tier {
     name: "raw_frames",
+    code: 0,
     columns_sql: "id INTEGER PRIMARY KEY, rx_time REAL NOT NULL, format INTEGER NOT NULL REFERENCES input_formats(code), \
                   kind INTEGER NOT NULL REFERENCES frame_kinds(code), device_ticks INTEGER, signal INTEGER, rssi REAL, rs_errors INTEGER, bytes BLOB NOT NULL",
     columns: "id, rx_time, format, kind, device_ticks, signal, rssi, rs_errors, bytes",
-    indexes: &[("raw_frames_rx_time", "rx_time")],
+    old_indexes: &[("raw_frames_rx_time", "rx_time")],
     time_column: "rx_time",
     defaults: &[],
 };
@@ -71,11 +84,12 @@ pub const FRAMES: Tier = Tier {
 /// The fixes (migration 7; their (address, time) index went in migration 6).
 pub const FIXES: Tier = Tier {
     name: "fixes",
+    code: 1,
     columns_sql: "id INTEGER PRIMARY KEY, time REAL NOT NULL, address INTEGER NOT NULL, address_type INTEGER NOT NULL DEFAULT 0, \
                   lat REAL NOT NULL, lon REAL NOT NULL, alt_baro_ft INTEGER, alt_geom_ft INTEGER, gs_kt REAL, track_deg REAL, \
                   vert_rate_fpm INTEGER, on_ground INTEGER NOT NULL DEFAULT 0, source_kind INTEGER REFERENCES frame_kinds(code)",
     columns: "id, time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, source_kind",
-    indexes: &[("fixes_time", "time")],
+    old_indexes: &[("fixes_time", "time")],
     time_column: "time",
     defaults: &[("address_type", "0"), ("on_ground", "0")],
 };
@@ -84,11 +98,12 @@ pub const FIXES: Tier = Tier {
 /// small row a second, and a chunk takes them by time, not by an id range.
 pub const PREDICTIONS: Tier = Tier {
     name: "predictions",
+    code: 2,
     columns_sql: "id INTEGER PRIMARY KEY, t0 REAL NOT NULL, address INTEGER NOT NULL, scene_agents INTEGER NOT NULL, model_id TEXT NOT NULL, \
                   seed INTEGER NOT NULL, samples INTEGER NOT NULL, wind_x REAL NOT NULL, wind_y REAL NOT NULL, \
                   wind_status TEXT NOT NULL CHECK (wind_status IN ('fresh', 'stale', 'missing')), wind_age_s REAL, points BLOB NOT NULL",
     columns: "id, t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points",
-    indexes: &[("predictions_t0", "t0")],
+    old_indexes: &[("predictions_t0", "t0")],
     time_column: "t0",
     defaults: &[],
 };
@@ -186,18 +201,69 @@ pub fn max_id(conn: &Connection, tier: &Tier, seq: i64) -> rusqlite::Result<Opti
     conn.prepare_cached(&format!("SELECT max(id) FROM {}", table(tier, seq)))?.query_row([], |r| r.get(0))
 }
 
-/// The largest value of the time column over every period table (compacted rows included;
-/// each table's index answers it).
+/// The largest value of the time column over the period tables' rows, from the spans
+/// (compacted rows included until retention passes them; the writer takes the newest
+/// compacted time from the chunks).
 pub fn max_time(conn: &Connection, tier: &Tier) -> rusqlite::Result<Option<f64>> {
-    let mut out: Option<f64> = None;
-    for p in periods(conn, tier)? {
-        let t: Option<f64> = conn.query_row(&format!("SELECT max({}) FROM {}", tier.time_column, table(tier, p.seq)), [], |r| r.get(0))?;
-        out = match (out, t) {
-            (Some(a), Some(b)) => Some(a.max(b)),
-            (a, b) => a.or(b),
-        };
+    conn.prepare_cached("SELECT max(t_max) FROM tier_spans WHERE tier = ?1")?.query_row([tier.code], |r| r.get(0))
+}
+
+/// Migration 9 (after its SQL): the spans of every period table's rows, a span per 1,024
+/// ids; each table's start time kept (`t_start`, read before its index goes); the old time
+/// indexes dropped; the views' triggers made again (they now add spans).
+pub fn migrate_spans(conn: &Connection) -> rusqlite::Result<()> {
+    for tier in TIERS {
+        for p in periods(conn, tier)? {
+            let (name, time) = (table(tier, p.seq), tier.time_column);
+            conn.execute(
+                &format!("INSERT INTO tier_spans (tier, first_id, last_id, t_min, t_max) SELECT ?1, min(id), max(id), min({time}), max({time}) FROM {name} GROUP BY id >> 10 ORDER BY 2"),
+                [tier.code],
+            )?;
+            if p.t_start.is_none() {
+                conn.execute(&format!("UPDATE tier_periods SET t_start = (SELECT min({time}) FROM {name}) WHERE tier = ?1 AND seq = ?2"), params![tier.name, p.seq])?;
+            }
+            for (stem, _) in tier.old_indexes {
+                conn.execute_batch(&format!("DROP INDEX IF EXISTS {}", index(stem, p.seq)))?;
+            }
+        }
+        rebuild_view(conn, tier)?;
     }
-    Ok(out)
+    Ok(())
+}
+
+/// The SQL of migration 9 (then [`migrate_spans`]).
+pub const SPANS_DESCRIPTION: &str = "tier_spans: the recent tier's time ranges a row per batch, instead of a per-row time index (issue 13, card wear)";
+pub const SPANS_SQL: &str = r#"
+-- The rows of tier `tier` (store::periods::Tier::code: 0 raw_frames, 1 fixes, 2
+-- predictions) with ids first_id..=last_id have times in [t_min, t_max]: a row per batch.
+CREATE TABLE tier_spans (
+    tier INTEGER NOT NULL,
+    first_id INTEGER NOT NULL,
+    last_id INTEGER NOT NULL,
+    t_min REAL NOT NULL,
+    t_max REAL NOT NULL
+);
+"#;
+
+/// The first schema version with `tier_spans` (and no per-row time index).
+pub const SPANS_VERSION: u32 = 9;
+
+/// Records that the tier's rows `first_id..=last_id` have times in `[t_min, t_max]` (in the
+/// caller's transaction, the batch's).
+pub fn add_span(conn: &Connection, tier: &Tier, (first_id, last_id): (i64, i64), (t_min, t_max): (f64, f64)) -> rusqlite::Result<()> {
+    conn.prepare_cached("INSERT INTO tier_spans (tier, first_id, last_id, t_min, t_max) VALUES (?1, ?2, ?3, ?4, ?5)")?.execute(params![tier.code, first_id, last_id, t_min, t_max])?;
+    Ok(())
+}
+
+/// [`id_range`]'s SQL: `?1` the tier's code, `?2..?3` the time range.
+pub const ID_RANGE_SQL: &str = "SELECT min(first_id), max(last_id) FROM tier_spans WHERE tier = ?1 AND t_max >= ?2 AND t_min < ?3";
+
+/// The smallest and largest id a row of the tier with a time in `[from, to)` can have, from
+/// the spans; `None` when no span overlaps the range. (Rows between them are read by rowid
+/// and filtered by time.)
+pub fn id_range(conn: &Connection, tier: &Tier, from: f64, to: f64) -> rusqlite::Result<Option<(i64, i64)>> {
+    let (first, last): (Option<i64>, Option<i64>) = conn.prepare_cached(ID_RANGE_SQL)?.query_row(params![tier.code, from, to], |r| Ok((r.get(0)?, r.get(1)?)))?;
+    Ok(first.zip(last))
 }
 
 /// The id the next row gets in the newest period, and that period's seq.
@@ -209,23 +275,25 @@ pub fn next_id(conn: &Connection, tier: &Tier) -> rusqlite::Result<(i64, Period)
     Ok((max.max(newest.first_id - 1) + 1, newest))
 }
 
-/// The data time the period started: its `t_start`, or its first row's.
+/// The data time the period started: its `t_start`, or its first row's (from the spans,
+/// then kept as its `t_start`, in the caller's transaction).
 pub fn start_of(conn: &Connection, tier: &Tier, p: &Period) -> rusqlite::Result<Option<f64>> {
     if p.t_start.is_some() {
         return Ok(p.t_start);
     }
-    conn.prepare_cached(&format!("SELECT min({}) FROM {}", tier.time_column, table(tier, p.seq)))?.query_row([], |r| r.get(0))
+    let first: Option<f64> = conn.prepare_cached("SELECT min(t_min) FROM tier_spans WHERE tier = ?1 AND first_id >= ?2")?.query_row(params![tier.code, p.first_id], |r| r.get(0))?;
+    if let Some(t) = first {
+        conn.execute("UPDATE tier_periods SET t_start = ?3 WHERE tier = ?1 AND seq = ?2", params![tier.name, p.seq, t])?;
+    }
+    Ok(first)
 }
 
-/// Starts a new period (its table, indexes, list entry and the view), in the caller's
-/// transaction; its rows get ids from `first_id` on. Returns its seq.
+/// Starts a new period (its table, list entry and the view), in the caller's transaction;
+/// its rows get ids from `first_id` on. Returns its seq.
 pub fn start_period(conn: &Connection, tier: &Tier, first_id: i64, t_start: f64) -> rusqlite::Result<i64> {
     let seq: i64 = conn.query_row("SELECT coalesce(max(seq), -1) + 1 FROM tier_periods WHERE tier = ?1", [tier.name], |r| r.get(0))?;
     let name = table(tier, seq);
     conn.execute_batch(&format!("CREATE TABLE {name} ({})", tier.columns_sql))?;
-    for (stem, columns) in tier.indexes {
-        conn.execute_batch(&format!("CREATE INDEX {} ON {name} ({columns})", index(stem, seq)))?;
-    }
     conn.execute("INSERT INTO tier_periods (tier, seq, first_id, t_start) VALUES (?1, ?2, ?3, ?4)", params![tier.name, seq, first_id, t_start])?;
     rebuild_view(conn, tier)?;
     Ok(seq)
@@ -291,31 +359,54 @@ pub fn drop_waiting(conn: &Connection, tier: &Tier) -> rusqlite::Result<usize> {
 /// Compacted period tables that may wait for the next period's start (see [`drop_waiting`]).
 pub const DROP_IN_STEP: usize = 2;
 
-/// [`drop_compacted`] without the view's rebuild (the caller does it).
+/// [`drop_compacted`] without the view's rebuild (the caller does it); the dropped
+/// tables' spans go too.
 fn drop_tables(conn: &Connection, tier: &Tier) -> rusqlite::Result<usize> {
     let seqs = droppable(conn, tier)?;
     for seq in &seqs {
         conn.execute_batch(&format!("DROP TABLE {}", table(tier, *seq)))?;
         conn.execute("DELETE FROM tier_periods WHERE tier = ?1 AND seq = ?2", params![tier.name, seq])?;
     }
+    if !seqs.is_empty() {
+        // Every id below the oldest period left was in a dropped table.
+        conn.execute(
+            "DELETE FROM tier_spans WHERE tier = ?1 AND first_id < (SELECT min(first_id) FROM tier_periods WHERE tier = ?2)",
+            params![tier.code, tier.name],
+        )?;
+    }
     Ok(seqs.len())
 }
 
-/// Deletes the rows of every period with the time column below `cutoff` (retention).
+/// Deletes the rows of every period with the time column below `cutoff` (retention),
+/// reading only the ids the spans before `cutoff` cover.
 pub fn delete_older(conn: &Connection, tier: &Tier, cutoff: f64) -> rusqlite::Result<usize> {
     let mark = compacted_up_to(conn, tier)?;
+    let Some((_, last)) = id_range(conn, tier, f64::NEG_INFINITY, cutoff)? else { return Ok(0) };
     let mut deleted = 0;
     for p in periods(conn, tier)? {
         // Only the rows the view shows count (the compacted ones go with their table).
-        deleted += conn.execute(&format!("DELETE FROM {} WHERE {} < ?1 AND id > ?2", table(tier, p.seq), tier.time_column), params![cutoff, mark])?;
+        deleted += conn.execute(&format!("DELETE FROM {} WHERE id > ?2 AND id <= ?3 AND {} < ?1", table(tier, p.seq), tier.time_column), params![cutoff, mark, last])?;
     }
+    // The spans whose every row went (or was compacted).
+    conn.execute("DELETE FROM tier_spans WHERE tier = ?1 AND t_max < ?2", params![tier.code, cutoff])?;
     Ok(deleted)
 }
 
 /// (Re)creates the view over the tier's period tables and its INSTEAD OF INSERT trigger
-/// (into the newest period, ids continuing; deletes go to the tables, [`delete_older`]).
+/// (into the newest period, ids continuing, a span a row once `tier_spans` exists; deletes
+/// go to the tables, [`delete_older`]).
 pub fn rebuild_view(conn: &Connection, tier: &Tier) -> rusqlite::Result<()> {
     let list = periods(conn, tier)?;
+    let spans: bool = conn.query_row("SELECT count(*) > 0 FROM sqlite_master WHERE type = 'table' AND name = 'tier_spans'", [], |r| r.get(0))?;
+    let span = if spans {
+        format!(
+            "INSERT INTO tier_spans (tier, first_id, last_id, t_min, t_max) VALUES ({}, last_insert_rowid(), last_insert_rowid(), NEW.{t}, NEW.{t});",
+            tier.code,
+            t = tier.time_column
+        )
+    } else {
+        String::new()
+    };
     let newest = list.last().ok_or(rusqlite::Error::QueryReturnedNoRows)?;
     let name = tier.name;
     let mark = format!("(SELECT compacted_up_to FROM tier_marks WHERE tier = '{name}')");
@@ -338,6 +429,7 @@ pub fn rebuild_view(conn: &Connection, tier: &Tier) -> rusqlite::Result<()> {
          CREATE VIEW {name} AS {};
          CREATE TRIGGER {name}_insert INSTEAD OF INSERT ON {name} BEGIN
              INSERT INTO {current} ({}) VALUES (coalesce(NEW.id, max(coalesce((SELECT max(id) FROM {current}), 0), {}) + 1), {});
+             {span}
          END;",
         arms.join(" UNION ALL "),
         tier.columns,
@@ -391,9 +483,12 @@ mod tests {
         assert_eq!(next_id(&conn, &FRAMES).unwrap().0, 8);
         insert(&conn, 102.0);
         assert_eq!(ids(&conn), vec![8]);
+        assert_eq!(max_time(&conn, &FRAMES).unwrap(), Some(102.0));
         assert_eq!(delete_older(&conn, &FRAMES, 103.0).unwrap(), 1, "only the row the view shows");
         assert!(ids(&conn).is_empty());
-        assert_eq!(max_time(&conn, &FRAMES).unwrap(), Some(101.0));
+        // Every span was older than the cutoff: they went too (the compacted rows' times are
+        // the chunks').
+        assert_eq!(max_time(&conn, &FRAMES).unwrap(), None);
     }
 
     #[test]
@@ -417,7 +512,55 @@ mod tests {
         crate::store::schema::migrate(&mut conn).unwrap();
         assert_eq!(ids(&conn), vec![1, 2]);
         assert_eq!(next_id(&conn, &FRAMES).unwrap().0, 41);
-        let index: i64 = conn.query_row("SELECT count(*) FROM sqlite_master WHERE name = 'raw_frames_rx_time' AND tbl_name = 'raw_frames_p0'", [], |r| r.get(0)).unwrap();
-        assert_eq!(index, 1);
+        // Migration 9: the time index replaced by spans that cover the rows, and period 0's
+        // start kept from them.
+        let index: i64 = conn.query_row("SELECT count(*) FROM sqlite_master WHERE name = 'raw_frames_rx_time'", [], |r| r.get(0)).unwrap();
+        assert_eq!(index, 0);
+        assert_eq!(id_range(&conn, &FRAMES, 0.0, 10.0).unwrap(), Some((1, 2)));
+        assert_eq!(id_range(&conn, &FRAMES, 1.5, 10.0).unwrap(), Some((1, 2)), "a span per 1,024 ids: both rows' bounds");
+        assert_eq!(id_range(&conn, &FRAMES, 2.5, 10.0).unwrap(), None);
+        assert_eq!(periods(&conn, &FRAMES).unwrap()[0].t_start, Some(1.0));
+        assert_eq!(max_time(&conn, &FRAMES).unwrap(), Some(2.0));
+        // The trigger adds a span for a row inserted through the view.
+        insert(&conn, 7.0);
+        assert_eq!(id_range(&conn, &FRAMES, 5.0, 10.0).unwrap(), Some((41, 41)));
+    }
+
+    #[test]
+    fn spans_bound_every_row_in_range_and_go_with_their_period() {
+        let conn = db();
+        // Batches of 10 rows a second, times out of order within a batch.
+        let mut id = 1;
+        for batch in 0..20 {
+            let t0 = 100.0 + f64::from(batch);
+            let times: Vec<f64> = (0..10).map(|k| t0 + f64::from((k * 7) % 10) / 10.0).collect();
+            for &t in &times {
+                conn.execute("INSERT INTO raw_frames_p0 (id, rx_time, format, kind, bytes) VALUES (?1, ?2, 0, 0, x'00')", params![id, t]).unwrap();
+                id += 1;
+            }
+            add_span(&conn, &FRAMES, (id - 10, id - 1), (t0, t0 + 0.9)).unwrap();
+        }
+        // For every range, the ids the spans give hold every row in it.
+        for (from, to) in [(100.0, 101.0), (104.35, 107.05), (119.9, 200.0), (0.0, 1e12), (99.0, 100.0)] {
+            let want: Vec<i64> = conn.prepare("SELECT id FROM raw_frames_p0 WHERE rx_time >= ?1 AND rx_time < ?2 ORDER BY id").unwrap().query_map([from, to], |r| r.get(0)).unwrap().map(|r| r.unwrap()).collect();
+            match id_range(&conn, &FRAMES, from, to).unwrap() {
+                Some((first, last)) => {
+                    assert!(!want.is_empty() && first <= want[0] && *want.last().unwrap() <= last, "{from}..{to}: {first}..{last} misses rows");
+                    assert!(last - first < want.len() as i64 + 20, "{from}..{to}: at most a batch more at each end");
+                }
+                None => assert!(want.is_empty(), "{from}..{to}: no span, yet rows"),
+            }
+        }
+        assert_eq!(max_time(&conn, &FRAMES).unwrap(), Some(119.9));
+        // Retention reads the spans' ids only and deletes by time.
+        assert_eq!(delete_older(&conn, &FRAMES, 102.5).unwrap(), 25);
+        // A new period; once the old one is compacted and dropped, its spans go with it.
+        let seq = start_period(&conn, &FRAMES, 201, 300.0).unwrap();
+        insert(&conn, 300.0);
+        set_compacted_up_to(&conn, &FRAMES, 200).unwrap();
+        assert_eq!(drop_compacted(&conn, &FRAMES).unwrap(), 1);
+        let spans: Vec<(i64, i64)> = conn.prepare("SELECT first_id, last_id FROM tier_spans WHERE tier = 0").unwrap().query_map([], |r| Ok((r.get(0)?, r.get(1)?))).unwrap().map(|r| r.unwrap()).collect();
+        assert_eq!(spans, vec![(201, 201)]);
+        assert_eq!(periods(&conn, &FRAMES).unwrap()[0].seq, seq);
     }
 }

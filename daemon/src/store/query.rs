@@ -64,9 +64,9 @@ pub fn columns(table: QueryTable) -> &'static [&'static str] {
 
 /// The frames of the row tier in a range (the id and kind code first, for the merge with
 /// the chunks and the address match; the format code last). Read by rowid between the
-/// range's first and last ids ([`Reader::id_range`]), so they come in id order without a
-/// sort (through the `rx_time` index and sorted, a full-rate hour of one table took 2.1 s)
-/// and without reading the other periods' rows. The format and kind names are looked up
+/// range's first and last ids ([`Reader::id_range`], from the spans), so they come in id
+/// order without a sort (through an `rx_time` index and sorted, a full-rate hour of one
+/// table took 2.1 s) and without reading the other periods' rows. The format and kind names are looked up
 /// in Rust, not joined per row.
 const FRAMES_SQL: &str = "SELECT id, kind, rx_time, device_ticks, signal, rssi, rs_errors, bytes, format FROM raw_frames \
      WHERE id >= ?3 AND id <= ?4 AND rx_time >= ?1 AND rx_time < ?2 ORDER BY id";
@@ -254,7 +254,7 @@ impl Reader {
         let (formats, kinds) = (self.code_names("input_formats")?, self.code_names("frame_kinds")?);
         // (A code the tables lack cannot be stored, they are foreign keys; shown as the code.)
         let name = |map: &std::collections::HashMap<i64, String>, code: i64| map.get(&code).map_or_else(|| Value::from(code), |n| Value::from(n.as_str()));
-        let (first, last) = self.id_range(("raw_frames", "rx_time"), q)?;
+        let (first, last) = self.id_range_of(&super::periods::FRAMES, q)?;
         let mut st = self.prepare(FRAMES_SQL)?;
         let mut rows = st.query(rusqlite::params![q.from, q.to, first, last]).map_err(|e| self.query_error(e))?;
         // The next selected row of raw_frames: (id, record).
@@ -321,18 +321,9 @@ impl Reader {
         Ok(n)
     }
 
-    /// The rows of a prepared statement over the query's range (`?1`, `?2`) and, with an
-    /// address, `?3`.
-    /// The first and last id of a row table's rows in the query's range, from its time
-    /// index alone; (1, 0), an empty id range, when there are none. The recent tier's
-    /// tables are views over period tables (`store::periods`) read in id order: bounding
-    /// the ids keeps a query of an hour from reading every period's rows.
-    fn id_range(&self, (table, time): (&str, &str), q: &Query) -> Result<(i64, i64), QueryError> {
-        let (first, last): (Option<i64>, Option<i64>) = self
-            .prepare(&format!("SELECT min(id), max(id) FROM {table} WHERE {time} >= ?1 AND {time} < ?2"))?
-            .query_row(rusqlite::params![q.from, q.to], |r| Ok((r.get(0)?, r.get(1)?)))
-            .map_err(|e| self.query_error(e))?;
-        Ok((first.unwrap_or(1), last.unwrap_or(0)))
+    /// The first and last id of a row tier's rows in the query's range ([`Reader::id_range`]).
+    fn id_range_of(&self, tier: &super::periods::Tier, q: &Query) -> Result<(i64, i64), QueryError> {
+        Ok(self.id_range(tier, q.from, q.to)?)
     }
 
     /// `range_rows` for SQL that also takes the id range (`?4`, `?5`) and the address as
@@ -342,6 +333,8 @@ impl Reader {
         Ok(st.query(rusqlite::params![q.from, q.to, address, first, last]).map_err(|e| self.query_error(e))?)
     }
 
+    /// The rows of a prepared statement over the query's range (`?1`, `?2`) and, with an
+    /// address, `?3`.
     fn range_rows<'s>(&self, st: &'s mut rusqlite::Statement<'_>, q: &Query, address: Option<u32>) -> Result<rusqlite::Rows<'s>, QueryError> {
         Ok(match address {
             Some(a) => st.query(rusqlite::params![q.from, q.to, a]),
@@ -530,7 +523,7 @@ impl Reader {
                  (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 AND ?3 IS NULL AND id >= ?4 AND id <= ?5 ORDER BY id",
         };
         let mut st = self.prepare(sql)?;
-        let mut rows = self.range_rows_by_id(&mut st, q, q.address, self.id_range(("fixes", "time"), q)?)?;
+        let mut rows = self.range_rows_by_id(&mut st, q, q.address, self.id_range_of(&super::periods::FIXES, q)?)?;
         let next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
             match rows.next().map_err(|e| self.query_error(e))? {
                 Some(row) => Ok(Some(self.record_of(row, 11)?)),
@@ -598,7 +591,7 @@ impl Reader {
                  FROM predictions WHERE t0 >= ?1 AND t0 < ?2 AND ?3 IS NULL AND id >= ?4 AND id <= ?5 ORDER BY id",
         };
         let mut st = self.prepare(sql)?;
-        let mut rows = self.range_rows_by_id(&mut st, q, q.address, self.id_range(("predictions", "t0"), q)?)?;
+        let mut rows = self.range_rows_by_id(&mut st, q, q.address, self.id_range_of(&super::periods::PREDICTIONS, q)?)?;
         let next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
             match rows.next().map_err(|e| self.query_error(e))? {
                 Some(row) => {

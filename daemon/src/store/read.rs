@@ -91,6 +91,21 @@ impl Reader {
         self.q(self.conn.unchecked_transaction())
     }
 
+    /// The first and last id of the tier's rows that may have a time in `[from, to)`; (1, 0),
+    /// an empty id range, when there are none. From the spans (`store::periods`) since
+    /// schema 9, before it from the table's time index. The recent tier's tables are views
+    /// over period tables read in id order: bounding the ids keeps a query of an hour from
+    /// reading every period's rows.
+    pub(super) fn id_range(&self, tier: &super::periods::Tier, from: f64, to: f64) -> Result<(i64, i64), ReadError> {
+        let (first, last): (Option<i64>, Option<i64>) = if self.version()? >= super::periods::SPANS_VERSION {
+            self.q(self.conn.prepare_cached(super::periods::ID_RANGE_SQL).and_then(|mut st| st.query_row(rusqlite::params![tier.code, from, to], |r| Ok((r.get(0)?, r.get(1)?)))))?
+        } else {
+            let sql = format!("SELECT min(id), max(id) FROM {} WHERE {t} >= ?1 AND {t} < ?2", tier.name, t = tier.time_column);
+            self.q(self.conn.prepare(&sql).and_then(|mut st| st.query_row(rusqlite::params![from, to], |r| Ok((r.get(0)?, r.get(1)?)))))?
+        };
+        Ok((first.unwrap_or(1), last.unwrap_or(0)))
+    }
+
     pub(super) fn query_error(&self, source: rusqlite::Error) -> ReadError {
         ReadError::Query { path: self.path.clone(), source }
     }
@@ -179,9 +194,10 @@ impl Reader {
     /// The fixes of `[from, to)` in both tiers, in time order (then stored order).
     pub fn fixes_between(&self, from: f64, to: f64) -> Result<Vec<FixRow>, ReadError> {
         let _snapshot = self.snapshot()?;
+        let (first, last) = self.id_range(&super::periods::FIXES, from, to)?;
         let mut all = self.fixes_where(
-            "SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, id FROM fixes WHERE time >= ?1 AND time < ?2 ORDER BY time, id",
-            [from, to],
+            "SELECT time, address, address_type, lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, id FROM fixes WHERE id >= ?3 AND id <= ?4 AND time >= ?1 AND time < ?2 ORDER BY time, id",
+            rusqlite::params![from, to, first, last],
         )?;
         all.extend(self.compacted_fixes(from, to)?);
         all.sort_by(|a, b| a.1.time.total_cmp(&b.1.time).then(a.0.cmp(&b.0)));

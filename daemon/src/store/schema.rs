@@ -12,7 +12,9 @@
 //!   `trajair_core::framing::FrameKind`), input formats those of `input_formats`;
 //! - since migration 7, `raw_frames`, `fixes` and `predictions` are views over the recent
 //!   tier's period tables (`store::periods`, issue 13's card wear): read them as before;
-//!   insert through them (a trigger) or into the newest period table; delete in the tables.
+//!   insert through them (a trigger) or into the newest period table; delete in the tables;
+//!   since migration 9 their time ranges are in `tier_spans`, not in indexes (a row written
+//!   into a period table without a span is invisible to time-range reads).
 use rusqlite::Connection;
 
 /// One migration: the SQL run to go from `user_version = index` to `index + 1`.
@@ -203,6 +205,12 @@ Migration {
     description: super::alerts::CALIBRATED_DESCRIPTION,
     sql: super::alerts::CALIBRATED_SQL,
     after: None,
+},
+Migration {
+    // Issue 13's card wear: time ranges a batch instead of per-row time indexes (`store::periods`).
+    description: super::periods::SPANS_DESCRIPTION,
+    sql: super::periods::SPANS_SQL,
+    after: Some(super::periods::migrate_spans),
 }];
 
 /// Schema version this build writes.
