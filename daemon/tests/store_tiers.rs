@@ -434,7 +434,11 @@ fn pages(conn: &Connection, names: &[&str]) -> u64 {
 
 #[test]
 fn accelerated_soak_30_days_within_the_budget() {
-    let soak = if std::env::var("TRAJAIRD_SOAK_FULL").is_ok() { Soak { days: 30, burst_s: 3600 } } else { Soak { days: 30, burst_s: 8 } };
+    // TRAJAIRD_SOAK_BURST_S: another length of each hour's burst (a measurement: with 60 s
+    // or more a compaction slice holds a full minute, as live, and the periods start less
+    // often per commit, README "Card wear").
+    let burst_s = std::env::var("TRAJAIRD_SOAK_BURST_S").ok().and_then(|v| v.parse::<u32>().ok()).filter(|&b| (8..=3600).contains(&b)).unwrap_or(8);
+    let soak = if std::env::var("TRAJAIRD_SOAK_FULL").is_ok() { Soak { days: 30, burst_s: 3600 } } else { Soak { days: 30, burst_s } };
     let rate = 300u64;
     let dir = scratch("soak");
     let db = dir.join("t.sqlite");
@@ -685,12 +689,13 @@ fn accelerated_soak_30_days_within_the_budget() {
     );
     eprintln!("soak: largest WAL seen {max_wal} bytes; {checkpoints} idle checkpoints, {checkpoints_busy} kept busy (last writer)");
     // Issue 13 aims at 3x. With compaction deleting rows this measured 4.8x; with the
-    // recent tier in period tables dropped whole (store::periods) 3.6-3.7x (README, "Card
-    // wear"; the rest is writing the rows, 2.9x at this commit size, and the period
-    // changes' schema pages, a period every 8 s of data here against an hour live). The
-    // bound catches a regression (deleting rows again is 4.8x, the random index writes
-    // were 9.3x); it does not claim the aim.
-    assert!(written_day <= 4.25 * rows_day, "the writer wrote {:.2}x a day's rows", written_day / rows_day);
+    // recent tier in period tables dropped whole (store::periods) 3.6-3.7x; with spans
+    // instead of time indexes and the checkpoint every 300 commits 3.3-3.4x (README, "Card
+    // wear"; writing the rows is 2.5x at this commit size, design_load; the rest is the
+    // acceleration: a compaction slice of 8 s of data instead of 60, a period every 8
+    // commits against 3,600 live). The bound catches a regression (the time indexes back
+    // are 3.6x, deleting rows 4.8x); the 3x is asserted at continuous load (design_load).
+    assert!(written_day <= 3.6 * rows_day, "the writer wrote {:.2}x a day's rows", written_day / rows_day);
     assert!(max_wal <= 2 * store::JOURNAL_SIZE_LIMIT as u64, "the WAL reached {max_wal} bytes");
     eprintln!("soak: query of one compacted hour ({n} frames): {:.1} ms", latency.as_secs_f64() * 1e3);
 }
@@ -810,7 +815,14 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     let (handle, writer_tid) = spawn_watched(StoreSettings::plain(db.clone()));
     let aircraft = (fixes_per_s / 2).max(1) as u32;
     let (mut fixes, mut frames) = (0u64, 0u64);
+    let stats = handle.stats.clone();
     for s in 0..seconds {
+        // As live, the writer is idle between batches (its idle-time checkpoint every 300
+        // commits then runs as it would; sent at once, the batches would leave it no idle
+        // moment and the figure would depend on the machine's speed).
+        while stats.commits.load(Ordering::Relaxed) < s {
+            std::thread::sleep(Duration::from_micros(200));
+        }
         let t = T0 + s as f64;
         let batch: Vec<RawFrameRow> = (0..frames_per_s).map(|k| RawFrameRow { rx_time: t + k as f64 / frames_per_s as f64, ..frame(frames + k, frames_per_s) }).collect();
         frames += frames_per_s;
@@ -825,11 +837,11 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
         handle.sender.blocking_send(StoreCommand::Predictions(p, vec![score])).unwrap();
         handle.sender.blocking_send(StoreCommand::Tick).unwrap();
     }
-    let stats = handle.stats.clone();
     while stats.commits.load(Ordering::Relaxed) < seconds {
         std::thread::sleep(Duration::from_millis(5));
     }
     let rows_written = io_written(&writer_tid).0;
+    let checkpoints = stats.checkpoints.load(Ordering::Relaxed);
     handle.shutdown();
     let fixes_before = query_table(&db, QueryTable::Fixes, 0.0, 1e12).0;
     let predictions_before = query_table(&db, QueryTable::Predictions, 0.0, 1e12).0;
@@ -861,11 +873,19 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     // measured; deleting the rows cost 1.76x. (0 when the kernel counts no write_bytes,
     // as in some containers: then the bound says nothing.)
     assert!(compaction_written as f64 <= 0.5 * all_rows, "{name}: compaction wrote {:.2}x the rows", compaction_written as f64 / all_rows);
+    let total = (rows_written + compaction_written) as f64 / all_rows;
     println!(
-        "load {name}: wear: the writer wrote {:.2}x the rows it stored ({rows_written} bytes for {all_rows:.0}, a commit a second, continuous); compacting them all wrote {:.2}x more",
+        "load {name}: wear: the writer wrote {:.2}x the rows it stored ({rows_written} bytes for {all_rows:.0}, a commit a second, continuous, {checkpoints} idle checkpoints); compacting them all wrote {:.2}x more: {total:.2}x in all",
         rows_written as f64 / all_rows,
         compaction_written as f64 / all_rows
     );
+    // Issue 13: at most 3x the stored size at the design load (2.70x measured: 2.51x the
+    // rows, 0.19x compaction; before the spans and the 300-commit checkpoint 3.06x, 3.2x
+    // with the live writer's checkpoint every 30 s). Smaller commits weigh the partly filled
+    // pages more (ulss7's load: 3.37x; 4.03x before). (No bound when the kernel counts no
+    // write_bytes, as in some containers: then the figures are 0.)
+    let bound = if frames_per_s >= 300 { 3.0 } else { 3.6 };
+    assert!(total <= bound, "{name}: rows and compaction wrote {total:.2}x the rows (at most {bound}x)");
     conn.execute_batch("VACUUM").unwrap();
     let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
     assert_eq!(count("SELECT count(*) FROM fixes") + count("SELECT count(*) FROM predictions") + count("SELECT count(*) FROM prediction_scores"), 0);
