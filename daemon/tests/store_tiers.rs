@@ -434,11 +434,7 @@ fn pages(conn: &Connection, names: &[&str]) -> u64 {
 
 #[test]
 fn accelerated_soak_30_days_within_the_budget() {
-    // TRAJAIRD_SOAK_BURST_S: another length of each hour's burst (a measurement: with 60 s
-    // or more a compaction slice holds a full minute, as live, and the periods start less
-    // often per commit, README "Card wear").
-    let burst_s = std::env::var("TRAJAIRD_SOAK_BURST_S").ok().and_then(|v| v.parse::<u32>().ok()).filter(|&b| (8..=3600).contains(&b)).unwrap_or(8);
-    let soak = if std::env::var("TRAJAIRD_SOAK_FULL").is_ok() { Soak { days: 30, burst_s: 3600 } } else { Soak { days: 30, burst_s } };
+    let soak = if std::env::var("TRAJAIRD_SOAK_FULL").is_ok() { Soak { days: 30, burst_s: 3600 } } else { Soak { days: 30, burst_s: 8 } };
     let rate = 300u64;
     let dir = scratch("soak");
     let db = dir.join("t.sqlite");
@@ -571,6 +567,21 @@ fn accelerated_soak_30_days_within_the_budget() {
     max_size = max_size.max(used);
     let ok: String = conn.query_row("PRAGMA integrity_check", [], |r| r.get(0)).unwrap();
     assert_eq!(ok, "ok");
+    // Card wear: what the writer threads wrote per simulated day (the checkpoints included:
+    // the writer runs them), read before each one stopped,
+    // against a day of data as first stored (the recent tier's rows: 6 h here, so x4) and
+    // as finally stored (every table over the days it holds).
+    let days = f64::from(soak.days);
+    let written_day = io_total.0 as f64 / days;
+    let wchar_day = io_total.1 as f64 / days;
+    let rows_day = pages(&conn, &["raw_frames", "fixes", "predictions", "prediction_scores", "prediction_scores_t0", "tier_spans"]) as f64 * 4.0;
+    let compact_day = pages(&conn, &["frame_chunks", "frame_chunks_t_start"]) as f64 / (conn.query_row("SELECT max(t_end) - min(t_start) FROM frame_chunks", [], |r| r.get::<_, f64>(0)).unwrap() / 86_400.0)
+        + pages(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first", "prediction_chunks", "prediction_chunks_t_first"]) as f64 / (days - 0.25);
+    eprintln!(
+        "soak: written {written_day:.0} bytes a simulated day (write_bytes; {wchar_day:.0} by write calls) = {:.2}x a day as rows ({rows_day:.0}), {:.2}x a day compacted ({compact_day:.0})",
+        written_day / rows_day, written_day / compact_day
+    );
+    eprintln!("soak: largest WAL seen {max_wal} bytes; {checkpoints} idle checkpoints, {checkpoints_busy} kept busy (last writer)");
     // Within the budget at the end; at most one day's bursts over it on the way (eviction
     // follows compaction, which follows the recent tier).
     assert!(used <= budget, "{used} > budget {budget}");
@@ -673,21 +684,6 @@ fn accelerated_soak_30_days_within_the_budget() {
         "soak: {fixes_in_chunks} fixes in chunks at {:.1} bytes a fix (16 s of each aircraft's minute: see the design-load test for full minutes); {predictions_compacted} predictions compacted, {with_samples} with samples",
         pages(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first"]) as f64 / fixes_in_chunks.max(1) as f64
     );
-    // Card wear: what the writer threads wrote per simulated day (the checkpoints included:
-    // the writer runs them), read before each one stopped,
-    // against a day of data as first stored (the recent tier's rows: 6 h here, so x4) and
-    // as finally stored (every table over the days it holds).
-    let days = f64::from(soak.days);
-    let written_day = io_total.0 as f64 / days;
-    let wchar_day = io_total.1 as f64 / days;
-    let rows_day = pages(&conn, &["raw_frames", "fixes", "predictions", "prediction_scores", "prediction_scores_t0", "tier_spans"]) as f64 * 4.0;
-    let compact_day = pages(&conn, &["frame_chunks", "frame_chunks_t_start"]) as f64 / (conn.query_row("SELECT max(t_end) - min(t_start) FROM frame_chunks", [], |r| r.get::<_, f64>(0)).unwrap() / 86_400.0)
-        + pages(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first", "prediction_chunks", "prediction_chunks_t_first"]) as f64 / (days - 0.25);
-    eprintln!(
-        "soak: written {written_day:.0} bytes a simulated day (write_bytes; {wchar_day:.0} by write calls) = {:.2}x a day as rows ({rows_day:.0}), {:.2}x a day compacted ({compact_day:.0})",
-        written_day / rows_day, written_day / compact_day
-    );
-    eprintln!("soak: largest WAL seen {max_wal} bytes; {checkpoints} idle checkpoints, {checkpoints_busy} kept busy (last writer)");
     // Issue 13 aims at 3x. With compaction deleting rows this measured 4.8x; with the
     // recent tier in period tables dropped whole (store::periods) 3.6-3.7x; with spans
     // instead of time indexes and the checkpoint every 300 commits 3.3-3.4x (README, "Card

@@ -64,7 +64,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut sorted: Vec<usize> = (0..names.len()).collect();
     sorted.sort_by_key(|&i| names[i]);
     let keys: Vec<String> = names.iter().map(|n| serde_json::to_string(n).expect("a column name is a plain string")).collect();
-    let result = reader.query(&Query { table: args.what, from, to, address }, |record| match format {
+    let query = Query { table: args.what, from, to, address };
+    let result = if args.what == QueryTable::Frames && format == OutputFormat::Jsonl {
+        // The frames' lines from borrowed cells (a full-rate hour is a million of them): the
+        // same bytes as the values' below, without building them.
+        reader.query_frame_cells(&query, |cells| {
+            out.write_all(b"{")?;
+            for (k, &i) in sorted.iter().enumerate() {
+                if k > 0 {
+                    out.write_all(b",")?;
+                }
+                out.write_all(keys[i].as_bytes())?;
+                out.write_all(b":")?;
+                cells[i].write_json(&mut out)?;
+            }
+            out.write_all(b"}\n")
+        })
+    } else {
+        reader.query(&query, |record| match format {
         OutputFormat::Jsonl => {
             out.write_all(b"{")?;
             for (k, &i) in sorted.iter().enumerate() {
@@ -81,7 +98,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let line: Vec<String> = record.iter().map(csv_field).collect();
             writeln!(out, "{}", line.join(","))
         }
-    });
+        })
+    };
     let rows = match result {
         Ok(n) => n,
         // A reader that closed its end (`| head`) is a normal end, not an error.

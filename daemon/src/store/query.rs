@@ -62,14 +62,18 @@ pub fn columns(table: QueryTable) -> &'static [&'static str] {
     }
 }
 
-/// The frames of the row tier in a range (the id and kind code first, for the merge with
-/// the chunks and the address match; the format code last). Read by rowid between the
-/// range's first and last ids ([`Reader::id_range`], from the spans), so they come in id
-/// order without a sort (through an `rx_time` index and sorted, a full-rate hour of one
-/// table took 2.1 s) and without reading the other periods' rows. The format and kind names are looked up
-/// in Rust, not joined per row.
-const FRAMES_SQL: &str = "SELECT id, kind, rx_time, device_ticks, signal, rssi, rs_errors, bytes, format FROM raw_frames \
-     WHERE id >= ?3 AND id <= ?4 AND rx_time >= ?1 AND rx_time < ?2 ORDER BY id";
+/// The frames of one table of the row tier in a range (the id and kind code first, for the
+/// merge with the chunks and the address match; the format code last). Read by rowid
+/// between the range's first and last ids ([`Reader::id_range`], from the spans), so they
+/// come in id order without a sort (through an `rx_time` index and sorted, a full-rate hour
+/// took 2.1 s). Since schema 7 each period table is read in turn, not the `raw_frames` view:
+/// its `UNION ALL` merged the periods' rows in a tree of co-routines that copied each row
+/// at every level, and the ids of a period are all below the next one's (`store::periods`),
+/// so the tables in order are the view's order. The format and kind names are looked up in
+/// Rust, not joined per row.
+fn frames_sql(table: &str) -> String {
+    format!("SELECT id, kind, rx_time, device_ticks, signal, rssi, rs_errors, bytes, format FROM {table} WHERE id >= ?3 AND id <= ?4 AND rx_time >= ?1 AND rx_time < ?2 ORDER BY id")
+}
 
 const METAR_SQL: &str = "SELECT fetch_time, station, raw, parse_ok, parse_error, obs_time, wind_dir_deg, wind_speed_kt, wind_gust_kt, wind_variable \
      FROM metar WHERE fetch_time >= ?1 AND fetch_time < ?2 ORDER BY id";
@@ -164,17 +168,94 @@ struct ChunkMeta {
     raw_bytes: i64,
 }
 
-fn frame_record(format: &str, kind: &str, f: &StoredFrame) -> Vec<Value> {
-    let int = |v: Option<i64>| v.map_or(Value::Null, Value::from);
-    vec![
-        plain(ValueRef::Real(f.rx_time)),
-        Value::from(format),
-        Value::from(kind),
-        int(f.device_ticks),
-        int(f.signal),
-        f.rssi.map_or(Value::Null, |r| plain(ValueRef::Real(r))),
-        int(f.rs_errors),
-        plain(ValueRef::Blob(&f.bytes)),
+/// One column of a frame record as the query reads it, borrowed from the row or the decoded
+/// chunk: [`Reader::query_frame_cells`] gives these, so a writer can format a busy hour's
+/// million frames without building JSON values. [`Cell::to_value`] is the value
+/// [`Reader::query`] gives, and [`Cell::write_json`] writes exactly its JSON.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Cell<'a> {
+    Null,
+    Int(i64),
+    Real(f64),
+    /// Text as stored (shown as UTF-8, invalid bytes replaced).
+    Text(&'a [u8]),
+    /// Bytes, shown as lowercase hex.
+    Blob(&'a [u8]),
+    /// A format or kind name.
+    Name(&'a str),
+}
+
+impl<'a> Cell<'a> {
+    fn of(v: ValueRef<'a>) -> Self {
+        match v {
+            ValueRef::Null => Cell::Null,
+            ValueRef::Integer(i) => Cell::Int(i),
+            ValueRef::Real(f) => Cell::Real(f),
+            ValueRef::Text(t) => Cell::Text(t),
+            ValueRef::Blob(b) => Cell::Blob(b),
+        }
+    }
+
+    fn opt_int(v: Option<i64>) -> Self {
+        v.map_or(Cell::Null, Cell::Int)
+    }
+
+    /// The record's JSON value (a non-finite real is null).
+    pub fn to_value(&self) -> Value {
+        match *self {
+            Cell::Null => Value::Null,
+            Cell::Int(i) => Value::from(i),
+            Cell::Real(f) => plain(ValueRef::Real(f)),
+            Cell::Text(t) => plain(ValueRef::Text(t)),
+            Cell::Blob(b) => plain(ValueRef::Blob(b)),
+            Cell::Name(n) => Value::from(n),
+        }
+    }
+
+    /// Writes `serde_json::to_writer(out, &self.to_value())`'s bytes, without the value.
+    pub fn write_json(&self, out: &mut impl std::io::Write) -> std::io::Result<()> {
+        match *self {
+            Cell::Null => out.write_all(b"null"),
+            // serde_json writes an f64 as its Value::Number does (ryu; null when not finite).
+            Cell::Int(i) => serde_json::to_writer(out, &i).map_err(std::io::Error::from),
+            Cell::Real(f) => serde_json::to_writer(out, &f).map_err(std::io::Error::from),
+            Cell::Text(t) => serde_json::to_writer(out, &*String::from_utf8_lossy(t)).map_err(std::io::Error::from),
+            Cell::Name(n) => serde_json::to_writer(out, n).map_err(std::io::Error::from),
+            Cell::Blob(b) => {
+                // Hex needs no escaping: the quoted digits are the string's JSON.
+                let mut buf = [0u8; 258];
+                out.write_all(b"\"")?;
+                for part in b.chunks(128) {
+                    let n = hex_into(part, &mut buf);
+                    out.write_all(&buf[..n])?;
+                }
+                out.write_all(b"\"")
+            }
+        }
+    }
+}
+
+/// Writes `bytes` (at most 129) as lowercase hex into `out`; returns the length.
+fn hex_into(bytes: &[u8], out: &mut [u8]) -> usize {
+    const DIGITS: &[u8; 16] = b"0123456789abcdef";
+    for (k, &b) in bytes.iter().enumerate() {
+        out[2 * k] = DIGITS[usize::from(b >> 4)];
+        out[2 * k + 1] = DIGITS[usize::from(b & 15)];
+    }
+    2 * bytes.len()
+}
+
+/// A chunk's frame as the record's cells.
+fn frame_cells<'a>(format: &'a str, kind: &'a str, f: &'a StoredFrame) -> [Cell<'a>; 8] {
+    [
+        Cell::Real(f.rx_time),
+        Cell::Name(format),
+        Cell::Name(kind),
+        Cell::opt_int(f.device_ticks),
+        Cell::opt_int(f.signal),
+        f.rssi.map_or(Cell::Null, Cell::Real),
+        Cell::opt_int(f.rs_errors),
+        Cell::Blob(&f.bytes),
     ]
 }
 
@@ -184,7 +265,15 @@ impl Reader {
         // Both tiers in one snapshot (see `Reader::snapshot`).
         let _snapshot = self.snapshot()?;
         match q.table {
-            QueryTable::Frames => self.query_frames(q, sink),
+            QueryTable::Frames => {
+                let mut sink = sink;
+                let mut record: Vec<Value> = Vec::with_capacity(8);
+                self.frames_merged(q, |cells| {
+                    record.clear();
+                    record.extend(cells.iter().map(Cell::to_value));
+                    sink(&record)
+                })
+            }
             QueryTable::Fixes => self.query_fixes(q, sink),
             QueryTable::Predictions => self.query_predictions(q, sink),
             QueryTable::Metar => self.query_plain(q, METAR_SQL, None, sink),
@@ -248,52 +337,52 @@ impl Reader {
         Ok(Some(OpenChunk { format, kind, frames, at: 0 }))
     }
 
+    /// The frames query's records as cells ([`Cell`]), in the order [`Reader::query`] gives
+    /// them, in one snapshot: what `trajaird query` formats as JSON lines.
+    pub fn query_frame_cells(&self, q: &Query, sink: impl FnMut(&[Cell<'_>; 8]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+        let _snapshot = self.snapshot()?;
+        self.frames_merged(q, sink)
+    }
+
     /// Frames of both tiers, merged by id (see the module documentation).
-    fn query_frames(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+    fn frames_merged(&self, q: &Query, mut sink: impl FnMut(&[Cell<'_>; 8]) -> std::io::Result<()>) -> Result<u64, QueryError> {
         let mut metas = self.chunk_metas(q)?.into_iter().peekable();
         let (formats, kinds) = (self.code_names("input_formats")?, self.code_names("frame_kinds")?);
-        // (A code the tables lack cannot be stored, they are foreign keys; shown as the code.)
-        let name = |map: &std::collections::HashMap<i64, String>, code: i64| map.get(&code).map_or_else(|| Value::from(code), |n| Value::from(n.as_str()));
-        let (first, last) = self.id_range_of(&super::periods::FRAMES, q)?;
-        let mut st = self.prepare(FRAMES_SQL)?;
-        let mut rows = st.query(rusqlite::params![q.from, q.to, first, last]).map_err(|e| self.query_error(e))?;
-        // The next selected row of raw_frames: (id, record).
-        let mut next_row = || -> Result<Option<(i64, Vec<Value>)>, QueryError> {
-            while let Some(row) = rows.next().map_err(|e| self.query_error(e))? {
-                let id: i64 = row.get(0).map_err(|e| self.query_error(e))?;
-                let kind: i64 = row.get(1).map_err(|e| self.query_error(e))?;
-                if let Some(want) = q.address {
-                    let bytes = match row.get_ref(7).map_err(|e| self.query_error(e))? {
-                        ValueRef::Blob(b) => b,
-                        _ => &[],
-                    };
-                    if chunks::frame_address(kind, bytes) != Some(want & 0xff_ffff) {
-                        continue;
-                    }
-                }
-                let format: i64 = row.get(8).map_err(|e| self.query_error(e))?;
-                let mut record = Vec::with_capacity(8);
-                record.push(plain(row.get_ref(2).map_err(|e| self.query_error(e))?));
-                record.push(name(&formats, format));
-                record.push(name(&kinds, kind));
-                for i in 3..8 {
-                    record.push(plain(row.get_ref(i).map_err(|e| self.query_error(e))?));
-                }
-                return Ok(Some((id, record)));
-            }
-            Ok(None)
+        // Names by code in a table (the codes are small; a hash a row and column showed in
+        // the profile). (A code the tables lack cannot be stored, they are foreign keys;
+        // shown as the code.)
+        let by_code = |map: &std::collections::HashMap<i64, String>| -> Vec<Option<String>> {
+            let len = map.keys().copied().filter(|&c| (0..1024).contains(&c)).max().map_or(0, |m| m as usize + 1);
+            (0..len).map(|c| map.get(&(c as i64)).cloned()).collect()
         };
-        let mut row = next_row()?;
+        let (format_list, kind_list) = (by_code(&formats), by_code(&kinds));
+        fn name<'a>(list: &'a [Option<String>], map: &'a std::collections::HashMap<i64, String>, code: i64) -> Cell<'a> {
+            let found = match usize::try_from(code).ok().filter(|&c| c < list.len()) {
+                Some(c) => list[c].as_deref(),
+                None => map.get(&code).map(String::as_str),
+            };
+            found.map_or(Cell::Int(code), Cell::Name)
+        }
+        let (first, last) = self.id_range_of(&super::periods::FRAMES, q)?;
+        use rusqlite::fallible_streaming_iterator::FallibleStreamingIterator;
+        // The tables to read in turn, each with the ids of its rows the view shows.
+        let mut statements = Vec::new();
+        for (table, lo, hi) in self.frame_tables(first, last)? {
+            statements.push((self.prepare(&frames_sql(&table))?, lo, hi));
+        }
+        let mut tables = statements.iter_mut();
+        let mut rows: Option<rusqlite::Rows<'_>> = None;
+        let mut row = self.next_frame_row(&mut rows, &mut tables, q)?;
         let mut open: Vec<OpenChunk> = Vec::new();
         let mut n = 0;
         loop {
-            let smallest_at_hand = |open: &[OpenChunk], row: &Option<(i64, Vec<Value>)>| {
+            let smallest_at_hand = |open: &[OpenChunk], row: Option<i64>| {
                 let chunk_head = open.iter().filter_map(OpenChunk::head).min().unwrap_or(i64::MAX);
-                chunk_head.min(row.as_ref().map_or(i64::MAX, |r| r.0))
+                chunk_head.min(row.unwrap_or(i64::MAX))
             };
             // Open every chunk that may hold a frame before the smallest id at hand (a chunk
             // holds no id below its id_first).
-            while metas.peek().is_some_and(|m| m.id_first <= smallest_at_hand(&open, &row)) {
+            while metas.peek().is_some_and(|m| m.id_first <= smallest_at_hand(&open, row)) {
                 let meta = metas.next().expect("peeked");
                 if let Some(chunk) = self.open_chunk(meta, q)? {
                     open.push(chunk);
@@ -302,23 +391,75 @@ impl Reader {
             }
             open.retain(|c| c.head().is_some());
             let smallest_chunk = open.iter().enumerate().filter_map(|(i, c)| c.head().map(|id| (id, i))).min();
-            let record = match (smallest_chunk, &row) {
+            match (smallest_chunk, row) {
                 (None, None) => break,
-                (Some((id, i)), r) if r.as_ref().is_none_or(|r| id < r.0) => {
+                (Some((id, i)), r) if r.is_none_or(|r| id < r) => {
                     let c = &mut open[i];
                     c.at += 1;
-                    frame_record(&c.format, &c.kind, &c.frames[c.at - 1])
+                    sink(&frame_cells(&c.format, &c.kind, &c.frames[c.at - 1])).map_err(QueryError::Output)?;
                 }
                 _ => {
-                    let (_, record) = row.take().expect("a row is smaller");
-                    row = next_row()?;
-                    record
+                    let current = rows.as_ref().and_then(|r| r.get()).ok_or_else(|| self.query_error(rusqlite::Error::QueryReturnedNoRows))?;
+                    let cell = |i: usize| current.get_ref(i).map(Cell::of).map_err(|e| self.query_error(e));
+                    let (format, kind): (i64, i64) = (current.get(8).map_err(|e| self.query_error(e))?, current.get(1).map_err(|e| self.query_error(e))?);
+                    let record = [cell(2)?, name(&format_list, &formats, format), name(&kind_list, &kinds, kind), cell(3)?, cell(4)?, cell(5)?, cell(6)?, cell(7)?];
+                    sink(&record).map_err(QueryError::Output)?;
+                    row = self.next_frame_row(&mut rows, &mut tables, q)?;
                 }
-            };
-            sink(&record).map_err(QueryError::Output)?;
+            }
             n += 1;
         }
         Ok(n)
+    }
+
+    /// The row tier's frame tables that may hold ids `first..=last`, in id order, each with
+    /// the ids to read of it: the period tables (only the ids above the compaction mark,
+    /// which the view hides), or `raw_frames` itself before schema 7.
+    fn frame_tables(&self, first: i64, last: i64) -> Result<Vec<(String, i64, i64)>, QueryError> {
+        use super::periods::FRAMES;
+        if self.version()? < 7 {
+            return Ok(vec![(FRAMES.name.to_string(), first, last)]);
+        }
+        let mark: i64 = self.prepare("SELECT compacted_up_to FROM tier_marks WHERE tier = ?1")?.query_row([FRAMES.name], |r| r.get(0)).map_err(|e| self.query_error(e))?;
+        let mut st = self.prepare("SELECT seq, first_id FROM tier_periods WHERE tier = ?1 ORDER BY seq")?;
+        let list: Vec<(i64, i64)> = st.query_map([FRAMES.name], |r| Ok((r.get(0)?, r.get(1)?))).and_then(|rows| rows.collect()).map_err(|e| self.query_error(e))?;
+        let mut out = Vec::new();
+        for (k, &(seq, first_id)) in list.iter().enumerate() {
+            // A period's ids run from its first_id to below the next one's.
+            let below_next = list.get(k + 1).map_or(i64::MAX, |next| next.1 - 1);
+            let (lo, hi) = (first.max(first_id).max(mark.saturating_add(1)), last.min(below_next));
+            if lo <= hi {
+                out.push((super::periods::table(&FRAMES, seq), lo, hi));
+            }
+        }
+        Ok(out)
+    }
+
+    /// The next frame row the query selects, from the current table's rows or the next
+    /// table's (`tables`, from [`Reader::frame_tables`]); its id. The row stays in `rows`.
+    fn next_frame_row<'s, 'c>(&self, rows: &mut Option<rusqlite::Rows<'s>>, tables: &mut std::slice::IterMut<'s, (rusqlite::Statement<'c>, i64, i64)>, q: &Query) -> Result<Option<i64>, QueryError> {
+        loop {
+            if let Some(current) = rows.as_mut() {
+                while let Some(row) = current.next().map_err(|e| self.query_error(e))? {
+                    let id: i64 = row.get(0).map_err(|e| self.query_error(e))?;
+                    if let Some(want) = q.address {
+                        let kind: i64 = row.get(1).map_err(|e| self.query_error(e))?;
+                        let bytes = match row.get_ref(7).map_err(|e| self.query_error(e))? {
+                            ValueRef::Blob(b) => b,
+                            _ => &[],
+                        };
+                        if chunks::frame_address(kind, bytes) != Some(want & 0xff_ffff) {
+                            continue;
+                        }
+                    }
+                    return Ok(Some(id));
+                }
+            }
+            match tables.next() {
+                Some((st, lo, hi)) => *rows = Some(st.query(rusqlite::params![q.from, q.to, *lo, *hi]).map_err(|e| self.query_error(e))?),
+                None => return Ok(None),
+            }
+        }
     }
 
     /// The first and last id of a row tier's rows in the query's range ([`Reader::id_range`]).
@@ -641,3 +782,41 @@ impl Reader {
     }
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cell_writes_the_json_of_its_value() {
+        let long: Vec<u8> = (0..=255).collect();
+        let cells = [
+            Cell::Null,
+            Cell::Int(0),
+            Cell::Int(i64::MIN),
+            Cell::Int(i64::MAX),
+            Cell::Real(1_797_003_600.0),
+            Cell::Real(1_797_003_600.123_456_7),
+            Cell::Real(-0.0),
+            Cell::Real(1e-300),
+            Cell::Real(-42.5),
+            Cell::Real(f64::NAN),
+            Cell::Real(f64::INFINITY),
+            Cell::Text(b"plain"),
+            Cell::Text(b"quote \" backslash \\ newline \n tab \t \x01"),
+            Cell::Text(b"bad \xff utf-8 \xc3"),
+            Cell::Blob(b""),
+            Cell::Blob(b"\x8d\xa0\x00\x07\xff"),
+            Cell::Blob(&long),
+            Cell::Name("mode_s_long"),
+        ];
+        for cell in cells {
+            let mut out = Vec::new();
+            cell.write_json(&mut out).unwrap();
+            assert_eq!(String::from_utf8(out).unwrap(), serde_json::to_string(&cell.to_value()).unwrap(), "{cell:?}");
+        }
+        // And the values are those of the row path's `plain`.
+        assert_eq!(Cell::Blob(b"\x01\xab").to_value(), Value::from("01ab"));
+        assert_eq!(Cell::Real(f64::NAN).to_value(), Value::Null);
+    }
+}
