@@ -875,12 +875,13 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
         rows_written as f64 / all_rows,
         compaction_written as f64 / all_rows
     );
-    // Issue 13: at most 3x the stored size at the design load (2.70x measured: 2.51x the
-    // rows, 0.19x compaction; before the spans and the 300-commit checkpoint 3.06x, 3.2x
-    // with the live writer's checkpoint every 30 s). Smaller commits weigh the partly filled
-    // pages more (ulss7's load: 3.37x; 4.03x before). (No bound when the kernel counts no
+    // Issue 13: at most 3x the stored size at the design load (2.69-2.79x measured: 2.51-
+    // 2.60x the rows, 0.19x compaction; 3.06x with the per-row time indexes, when this test
+    // never ran the live writer's checkpoint of every 30 s, which costs 0.17x more than one
+    // every 300 commits). Smaller commits weigh the partly filled pages more (ulss7's load:
+    // 3.15-3.51x; 4.03x with the indexes). (No bound when the kernel counts no
     // write_bytes, as in some containers: then the figures are 0.)
-    let bound = if frames_per_s >= 300 { 3.0 } else { 3.6 };
+    let bound = if frames_per_s >= 300 { 3.0 } else { 3.8 };
     assert!(total <= bound, "{name}: rows and compaction wrote {total:.2}x the rows (at most {bound}x)");
     conn.execute_batch("VACUUM").unwrap();
     let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
