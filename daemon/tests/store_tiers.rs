@@ -720,9 +720,8 @@ fn measure_bytes_per_frame_rows_and_chunks() {
     assert!(frames > 0);
     // Open through the store (migrates to the chunk schema), then compact every slice.
     let mut conn = store::open(&StoreSettings::plain(db.clone())).unwrap();
-    let bytes_of = |conn: &Connection, names: &[&str]| -> i64 {
-        names.iter().map(|n| conn.query_row("SELECT coalesce(sum(pgsize), 0) FROM dbstat WHERE name = ?1", [n], |r| r.get::<_, i64>(0)).unwrap()).sum()
-    };
+    // (Through `pages`: the recent tier's names are views over period tables.)
+    let bytes_of = |conn: &Connection, names: &[&str]| -> i64 { pages(conn, names) as i64 };
     let row_bytes = bytes_of(&conn, &["raw_frames", "tier_spans"]);
     let fix_row_bytes = bytes_of(&conn, &["fixes"]);
     let prediction_row_bytes = bytes_of(&conn, &["predictions", "prediction_scores", "prediction_scores_t0"]);
@@ -761,7 +760,7 @@ fn measure_bytes_per_frame_rows_and_chunks() {
     assert!(before_text == after_text, "query output changed by compaction");
     let f = frames as f64;
     println!("measure: {frames} frames ({:.1} payload bytes a frame)", payload as f64 / f);
-    println!("measure: rows     {row_bytes} bytes = {:.1} bytes a frame (raw_frames + its rx_time index, dbstat pages)", row_bytes as f64 / f);
+    println!("measure: rows     {row_bytes} bytes = {:.1} bytes a frame (raw_frames + tier_spans, dbstat pages)", row_bytes as f64 / f);
     println!("measure: chunks   {chunk_bytes} bytes = {:.1} bytes a frame (frame_chunks + index, pages); payload {:.2} a frame", chunk_bytes as f64 / f, chunk_payload as f64 / f);
     println!("measure: {steps} chunks in {:.0} ms, longest step {:.1} ms", took.as_secs_f64() * 1e3, longest.as_secs_f64() * 1e3);
     assert!(fixes_before == query_table(&db, QueryTable::Fixes, 0.0, 1e12).0, "the fixes' query output changed with compaction");
