@@ -408,8 +408,8 @@ const OTHER_COMPACTED: [&str; 5] = ["fix_chunks", "fix_chunks_t_first", "fix_chu
 
 /// Bytes of the pages of these tables and indexes (SQLite's dbstat). A tier in period
 /// tables (`store::periods`: `raw_frames` is a view) counts its tables: `raw_frames` stands
-/// for `raw_frames_p<seq>`, `raw_frames_rx_time` for its indexes `raw_frames_rx_time_p<seq>`,
-/// each table's pages times the share of its rows the view still shows (those compacted
+/// for `raw_frames_p<seq>` (an index name for its copies `<name>_p<seq>`, in databases
+/// before schema 9), each table's pages times the share of its rows the view still shows (those compacted
 /// wait for their table to be dropped; they are not "the rows as first stored").
 fn pages(conn: &Connection, names: &[&str]) -> u64 {
     let mut total = 0.0;
@@ -567,6 +567,21 @@ fn accelerated_soak_30_days_within_the_budget() {
     max_size = max_size.max(used);
     let ok: String = conn.query_row("PRAGMA integrity_check", [], |r| r.get(0)).unwrap();
     assert_eq!(ok, "ok");
+    // Card wear: what the writer threads wrote per simulated day (the checkpoints included:
+    // the writer runs them), read before each one stopped,
+    // against a day of data as first stored (the recent tier's rows: 6 h here, so x4) and
+    // as finally stored (every table over the days it holds).
+    let days = f64::from(soak.days);
+    let written_day = io_total.0 as f64 / days;
+    let wchar_day = io_total.1 as f64 / days;
+    let rows_day = pages(&conn, &["raw_frames", "fixes", "predictions", "prediction_scores", "prediction_scores_t0", "tier_spans"]) as f64 * 4.0;
+    let compact_day = pages(&conn, &["frame_chunks", "frame_chunks_t_start"]) as f64 / (conn.query_row("SELECT max(t_end) - min(t_start) FROM frame_chunks", [], |r| r.get::<_, f64>(0)).unwrap() / 86_400.0)
+        + pages(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first", "prediction_chunks", "prediction_chunks_t_first"]) as f64 / (days - 0.25);
+    eprintln!(
+        "soak: written {written_day:.0} bytes a simulated day (write_bytes; {wchar_day:.0} by write calls) = {:.2}x a day as rows ({rows_day:.0}), {:.2}x a day compacted ({compact_day:.0})",
+        written_day / rows_day, written_day / compact_day
+    );
+    eprintln!("soak: largest WAL seen {max_wal} bytes; {checkpoints} idle checkpoints, {checkpoints_busy} kept busy (last writer)");
     // Within the budget at the end; at most one day's bursts over it on the way (eviction
     // follows compaction, which follows the recent tier).
     assert!(used <= budget, "{used} > budget {budget}");
@@ -651,11 +666,11 @@ fn accelerated_soak_30_days_within_the_budget() {
     eprintln!("soak: chunk payload {:.2} bytes a frame ({in_chunks} frames in chunks)", frames_in_chunks_bytes as f64 / in_chunks.max(1) as f64);
     // Each table over the days of data it holds (fixes: all 30; chunks: those kept).
     for (names, span_sql) in [
-        (&["raw_frames", "raw_frames_rx_time"][..], "SELECT max(rx_time) - min(rx_time) FROM raw_frames"),
+        (&["raw_frames", "tier_spans"][..], "SELECT max(rx_time) - min(rx_time) FROM raw_frames"),
         (&["frame_chunks", "frame_chunks_t_start"][..], "SELECT max(t_end) - min(t_start) FROM frame_chunks"),
-        (&["fixes", "fixes_time"][..], "SELECT max(time) - min(time) FROM fixes"),
+        (&["fixes"][..], "SELECT max(time) - min(time) FROM fixes"),
         (&["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first"][..], "SELECT max(t_last) - min(t_first) FROM fix_chunks"),
-        (&["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"][..], "SELECT max(t0) - min(t0) FROM predictions"),
+        (&["predictions", "prediction_scores", "prediction_scores_t0"][..], "SELECT max(t0) - min(t0) FROM predictions"),
         (&["prediction_chunks", "prediction_chunks_t_first"][..], "SELECT max(t_last) - min(t_first) FROM prediction_chunks"),
     ] {
         let bytes = pages(&conn, names);
@@ -663,34 +678,20 @@ fn accelerated_soak_30_days_within_the_budget() {
         eprintln!("soak: {:<14} {bytes:>10} bytes over {days:5.2} days of data = {:>9.0} bytes a day", names[0], bytes as f64 / days.max(1.0 / 24.0));
     }
     let fixes: i64 = conn.query_row("SELECT count(*) FROM fixes", [], |r| r.get(0)).unwrap();
-    eprintln!("soak: a fix row takes {:.1} bytes (fixes + its time index, dbstat pages)", pages(&conn, &["fixes", "fixes_time"]) as f64 / fixes as f64);
+    eprintln!("soak: a fix row takes {:.1} bytes (fixes, dbstat pages)", pages(&conn, &["fixes"]) as f64 / fixes as f64);
     let fixes_in_chunks: i64 = conn.query_row("SELECT coalesce(sum(count), 0) FROM fix_chunks", [], |r| r.get(0)).unwrap();
     eprintln!(
         "soak: {fixes_in_chunks} fixes in chunks at {:.1} bytes a fix (16 s of each aircraft's minute: see the design-load test for full minutes); {predictions_compacted} predictions compacted, {with_samples} with samples",
         pages(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first"]) as f64 / fixes_in_chunks.max(1) as f64
     );
-    // Card wear: what the writer threads wrote per simulated day (the checkpoints included:
-    // the writer runs them), read before each one stopped,
-    // against a day of data as first stored (the recent tier's rows: 6 h here, so x4) and
-    // as finally stored (every table over the days it holds).
-    let days = f64::from(soak.days);
-    let written_day = io_total.0 as f64 / days;
-    let wchar_day = io_total.1 as f64 / days;
-    let rows_day = pages(&conn, &["raw_frames", "raw_frames_rx_time", "fixes", "fixes_time", "predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]) as f64 * 4.0;
-    let compact_day = pages(&conn, &["frame_chunks", "frame_chunks_t_start"]) as f64 / (conn.query_row("SELECT max(t_end) - min(t_start) FROM frame_chunks", [], |r| r.get::<_, f64>(0)).unwrap() / 86_400.0)
-        + pages(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first", "prediction_chunks", "prediction_chunks_t_first"]) as f64 / (days - 0.25);
-    eprintln!(
-        "soak: written {written_day:.0} bytes a simulated day (write_bytes; {wchar_day:.0} by write calls) = {:.2}x a day as rows ({rows_day:.0}), {:.2}x a day compacted ({compact_day:.0})",
-        written_day / rows_day, written_day / compact_day
-    );
-    eprintln!("soak: largest WAL seen {max_wal} bytes; {checkpoints} idle checkpoints, {checkpoints_busy} kept busy (last writer)");
     // Issue 13 aims at 3x. With compaction deleting rows this measured 4.8x; with the
-    // recent tier in period tables dropped whole (store::periods) 3.6-3.7x (README, "Card
-    // wear"; the rest is writing the rows, 2.9x at this commit size, and the period
-    // changes' schema pages, a period every 8 s of data here against an hour live). The
-    // bound catches a regression (deleting rows again is 4.8x, the random index writes
-    // were 9.3x); it does not claim the aim.
-    assert!(written_day <= 4.25 * rows_day, "the writer wrote {:.2}x a day's rows", written_day / rows_day);
+    // recent tier in period tables dropped whole (store::periods) 3.6-3.7x; with spans
+    // instead of time indexes and the checkpoint every 300 commits 3.3-3.4x (README, "Card
+    // wear"; writing the rows is 2.5x at this commit size, design_load; the rest is the
+    // acceleration: a compaction slice of 8 s of data instead of 60, a period every 8
+    // commits against 3,600 live). The bound catches a regression (the time indexes back
+    // are 3.6x, deleting rows 4.8x); the 3x is asserted at continuous load (design_load).
+    assert!(written_day <= 3.6 * rows_day, "the writer wrote {:.2}x a day's rows", written_day / rows_day);
     assert!(max_wal <= 2 * store::JOURNAL_SIZE_LIMIT as u64, "the WAL reached {max_wal} bytes");
     eprintln!("soak: query of one compacted hour ({n} frames): {:.1} ms", latency.as_secs_f64() * 1e3);
 }
@@ -719,12 +720,11 @@ fn measure_bytes_per_frame_rows_and_chunks() {
     assert!(frames > 0);
     // Open through the store (migrates to the chunk schema), then compact every slice.
     let mut conn = store::open(&StoreSettings::plain(db.clone())).unwrap();
-    let bytes_of = |conn: &Connection, names: &[&str]| -> i64 {
-        names.iter().map(|n| conn.query_row("SELECT coalesce(sum(pgsize), 0) FROM dbstat WHERE name = ?1", [n], |r| r.get::<_, i64>(0)).unwrap()).sum()
-    };
-    let row_bytes = bytes_of(&conn, &["raw_frames", "raw_frames_rx_time"]);
-    let fix_row_bytes = bytes_of(&conn, &["fixes", "fixes_time"]);
-    let prediction_row_bytes = bytes_of(&conn, &["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]);
+    // (Through `pages`: the recent tier's names are views over period tables.)
+    let bytes_of = |conn: &Connection, names: &[&str]| -> i64 { pages(conn, names) as i64 };
+    let row_bytes = bytes_of(&conn, &["raw_frames", "tier_spans"]);
+    let fix_row_bytes = bytes_of(&conn, &["fixes"]);
+    let prediction_row_bytes = bytes_of(&conn, &["predictions", "prediction_scores", "prediction_scores_t0"]);
     let fixes: i64 = conn.query_row("SELECT count(*) FROM fixes", [], |r| r.get(0)).unwrap();
     let predictions: i64 = conn.query_row("SELECT count(*) FROM predictions", [], |r| r.get(0)).unwrap();
     let fixes_before = query_table(&db, QueryTable::Fixes, 0.0, 1e12).0;
@@ -760,7 +760,7 @@ fn measure_bytes_per_frame_rows_and_chunks() {
     assert!(before_text == after_text, "query output changed by compaction");
     let f = frames as f64;
     println!("measure: {frames} frames ({:.1} payload bytes a frame)", payload as f64 / f);
-    println!("measure: rows     {row_bytes} bytes = {:.1} bytes a frame (raw_frames + its rx_time index, dbstat pages)", row_bytes as f64 / f);
+    println!("measure: rows     {row_bytes} bytes = {:.1} bytes a frame (raw_frames + tier_spans, dbstat pages)", row_bytes as f64 / f);
     println!("measure: chunks   {chunk_bytes} bytes = {:.1} bytes a frame (frame_chunks + index, pages); payload {:.2} a frame", chunk_bytes as f64 / f, chunk_payload as f64 / f);
     println!("measure: {steps} chunks in {:.0} ms, longest step {:.1} ms", took.as_secs_f64() * 1e3, longest.as_secs_f64() * 1e3);
     assert!(fixes_before == query_table(&db, QueryTable::Fixes, 0.0, 1e12).0, "the fixes' query output changed with compaction");
@@ -810,7 +810,14 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     let (handle, writer_tid) = spawn_watched(StoreSettings::plain(db.clone()));
     let aircraft = (fixes_per_s / 2).max(1) as u32;
     let (mut fixes, mut frames) = (0u64, 0u64);
+    let stats = handle.stats.clone();
     for s in 0..seconds {
+        // As live, the writer is idle between batches (its idle-time checkpoint every 300
+        // commits then runs as it would; sent at once, the batches would leave it no idle
+        // moment and the figure would depend on the machine's speed).
+        while stats.commits.load(Ordering::Relaxed) < s {
+            std::thread::sleep(Duration::from_micros(200));
+        }
         let t = T0 + s as f64;
         let batch: Vec<RawFrameRow> = (0..frames_per_s).map(|k| RawFrameRow { rx_time: t + k as f64 / frames_per_s as f64, ..frame(frames + k, frames_per_s) }).collect();
         frames += frames_per_s;
@@ -825,11 +832,11 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
         handle.sender.blocking_send(StoreCommand::Predictions(p, vec![score])).unwrap();
         handle.sender.blocking_send(StoreCommand::Tick).unwrap();
     }
-    let stats = handle.stats.clone();
     while stats.commits.load(Ordering::Relaxed) < seconds {
         std::thread::sleep(Duration::from_millis(5));
     }
     let rows_written = io_written(&writer_tid).0;
+    let checkpoints = stats.checkpoints.load(Ordering::Relaxed);
     handle.shutdown();
     let fixes_before = query_table(&db, QueryTable::Fixes, 0.0, 1e12).0;
     let predictions_before = query_table(&db, QueryTable::Predictions, 0.0, 1e12).0;
@@ -841,9 +848,10 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     let one_predicted = query_hex(&db, QueryTable::Predictions, 0xa00001, from, to);
     let mut conn = store::open(&StoreSettings::plain(db.clone())).unwrap();
     conn.execute_batch("VACUUM").unwrap();
-    let fix_rows = pages(&conn, &["fixes", "fixes_time"]) as f64;
-    let prediction_rows = pages(&conn, &["predictions", "predictions_t0", "prediction_scores", "prediction_scores_t0"]) as f64;
-    let all_rows = pages(&conn, &["raw_frames", "raw_frames_rx_time"]) as f64 + fix_rows + prediction_rows;
+    let fix_rows = pages(&conn, &["fixes"]) as f64;
+    let prediction_rows = pages(&conn, &["predictions", "prediction_scores", "prediction_scores_t0"]) as f64;
+    // The spans (store::periods: the time ranges, all tiers') with the frames.
+    let all_rows = pages(&conn, &["raw_frames", "tier_spans"]) as f64 + fix_rows + prediction_rows;
     // As the live writer would by now: a newer period, so the compacted one is dropped
     // whole (store::periods) rather than left as the newest.
     for tier in store::periods::TIERS {
@@ -860,11 +868,20 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     // measured; deleting the rows cost 1.76x. (0 when the kernel counts no write_bytes,
     // as in some containers: then the bound says nothing.)
     assert!(compaction_written as f64 <= 0.5 * all_rows, "{name}: compaction wrote {:.2}x the rows", compaction_written as f64 / all_rows);
+    let total = (rows_written + compaction_written) as f64 / all_rows;
     println!(
-        "load {name}: wear: the writer wrote {:.2}x the rows it stored ({rows_written} bytes for {all_rows:.0}, a commit a second, continuous); compacting them all wrote {:.2}x more",
+        "load {name}: wear: the writer wrote {:.2}x the rows it stored ({rows_written} bytes for {all_rows:.0}, a commit a second, continuous, {checkpoints} idle checkpoints); compacting them all wrote {:.2}x more: {total:.2}x in all",
         rows_written as f64 / all_rows,
         compaction_written as f64 / all_rows
     );
+    // Issue 13: at most 3x the stored size at the design load (2.69-2.79x measured: 2.51-
+    // 2.60x the rows, 0.19x compaction; 3.06x with the per-row time indexes, when this test
+    // never ran the live writer's checkpoint of every 30 s, which costs 0.17x more than one
+    // every 300 commits). Smaller commits weigh the partly filled pages more (ulss7's load:
+    // 3.15-3.51x; 4.03x with the indexes). (No bound when the kernel counts no
+    // write_bytes, as in some containers: then the figures are 0.)
+    let bound = if frames_per_s >= 300 { 3.0 } else { 3.8 };
+    assert!(total <= bound, "{name}: rows and compaction wrote {total:.2}x the rows (at most {bound}x)");
     conn.execute_batch("VACUUM").unwrap();
     let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();
     assert_eq!(count("SELECT count(*) FROM fixes") + count("SELECT count(*) FROM predictions") + count("SELECT count(*) FROM prediction_scores"), 0);
