@@ -68,32 +68,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let result = if args.what == QueryTable::Frames && format == OutputFormat::Jsonl {
         // The frames' lines from borrowed cells (a full-rate hour is a million of them): the
         // same bytes as the values' below, without building them.
-        reader.query_frame_cells(&query, |cells| {
-            out.write_all(b"{")?;
-            for (k, &i) in sorted.iter().enumerate() {
-                if k > 0 {
-                    out.write_all(b",")?;
-                }
-                out.write_all(keys[i].as_bytes())?;
-                out.write_all(b":")?;
-                cells[i].write_json(&mut out)?;
-            }
-            out.write_all(b"}\n")
-        })
+        reader.query_frame_cells(&query, |cells| write_object(&mut out, &sorted, &keys, |out, i| cells[i].write_json(out)))
     } else {
         reader.query(&query, |record| match format {
-        OutputFormat::Jsonl => {
-            out.write_all(b"{")?;
-            for (k, &i) in sorted.iter().enumerate() {
-                if k > 0 {
-                    out.write_all(b",")?;
-                }
-                out.write_all(keys[i].as_bytes())?;
-                out.write_all(b":")?;
-                serde_json::to_writer(&mut out, &record[i])?;
-            }
-            out.write_all(b"}\n")
-        }
+        OutputFormat::Jsonl => write_object(&mut out, &sorted, &keys, |out, i| Ok(serde_json::to_writer(out, &record[i])?)),
         OutputFormat::Csv => {
             let line: Vec<String> = record.iter().map(csv_field).collect();
             writeln!(out, "{}", line.join(","))
@@ -112,4 +90,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     tracing::info!(rows, "query done");
     Ok(())
+}
+
+/// One JSON line: the columns in `sorted` order under their quoted `keys`, each value
+/// written by `value(out, column)`.
+fn write_object<W: Write>(out: &mut W, sorted: &[usize], keys: &[String], mut value: impl FnMut(&mut W, usize) -> std::io::Result<()>) -> std::io::Result<()> {
+    out.write_all(b"{")?;
+    for (k, &i) in sorted.iter().enumerate() {
+        if k > 0 {
+            out.write_all(b",")?;
+        }
+        out.write_all(keys[i].as_bytes())?;
+        out.write_all(b":")?;
+        value(out, i)?;
+    }
+    out.write_all(b"}\n")
 }
