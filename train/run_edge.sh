@@ -15,6 +15,11 @@
 #   edge-h  edge-a plus half of the training windows turned half a turn about the runway
 #           midpoint (--rotate-p 0.5: runway 26 traffic becomes runway 08 traffic, left
 #           traffic both ways), against the overfitting `edge` showed: twice the scenes.
+#           Seed 0: validation 0.4667/0.8240, 0.4168/0.7375, 0.4029/0.7080 after epochs 0-2,
+#           against edge-a seed 0's 0.4689/0.8312, 0.4114/0.7253, 0.4061/0.7126: 0.7 % better
+#           in ADE + FDE, inside edge-a's seed spread (1.1072-1.1187).
+#   edge-h5 edge-h annealed over 5 epochs instead of 3: with the augmentation against
+#           overfitting, does a longer schedule pay?
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -32,6 +37,7 @@ edge) flags=(--epochs 16) ;;
 edge-r) flags=(--epochs 5 --weight-decay 0.02 --obs-noise-m 15) ;;
 edge-a) flags=(--epochs 3 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0) ;;
 edge-h) flags=(--epochs 3 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
+edge-h5) flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac
 out="checkpoints/$run-s$seed"
