@@ -311,7 +311,12 @@ fn near_miss_hil(dir: &Path, nm: &NearMiss) {
     // The comparison can fail: a copy with one alert's opening probability changed.
     let tampered = dir.join("tampered.sqlite");
     std::fs::copy(dir.join("trajaird.sqlite"), &tampered).unwrap();
-    rusqlite::Connection::open(&tampered).unwrap().execute("UPDATE alerts SET max_probability = max_probability + 1e-9 WHERE opened_time = ?1", [opened]).unwrap();
+    // By pair and opening: another pair's alert can open in the same second.
+    let changed = rusqlite::Connection::open(&tampered)
+        .unwrap()
+        .execute("UPDATE alerts SET max_probability = max_probability + 1e-9 WHERE opened_time = ?1 AND address_a = ?2 AND address_b = ?3", rusqlite::params![opened, nm.pair.0, nm.pair.1])
+        .unwrap();
+    assert_eq!(changed, 1);
     assert_eq!(eval_db(&tampered)["alerts"]["differ"], 1, "a tampered row is caught");
     // A sanity check against the scene (the exact check of the score is `eval --db` above,
     // from the stored fixes): within 5 s, as a replay stalled by load shifts the stamps.
