@@ -19,7 +19,8 @@
 #           against edge-a seed 0's 0.4689/0.8312, 0.4114/0.7253, 0.4061/0.7126: 0.7 % better
 #           in ADE + FDE, inside edge-a's seed spread (1.1072-1.1187).
 #   edge-h5 edge-h annealed over 5 epochs instead of 3: with the augmentation against
-#           overfitting, does a longer schedule pay?
+#           overfitting, does a longer schedule pay? Seed 0: yes, validation 0.3926/0.6971
+#           (ADE + FDE 1.0897 against edge-a seed 2's 1.1072). Seeds 1 and 2 next.
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
