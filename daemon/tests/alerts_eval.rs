@@ -111,7 +111,7 @@ fn coarser_stride_keeps_the_event_and_bad_arguments_are_refused() {
         assert!(!err.contains("panicked"), "{err}");
     }
     // levels from a file: a bad one is refused by name
-    let tmp = std::env::temp_dir().join(format!("alerts-levels-{}.json", std::process::id()));
+    let tmp = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("alerts-levels.json");
     std::fs::write(&tmp, r#"{"levels": [{"name": "x", "min_probability": 1.5, "max_time_to_loss_s": 60, "volume": {"horizontal_m": 100, "vertical_m": 30}}]}"#).unwrap();
     let out = alerts_eval(&["--model", "default", "--data", d, "--levels", tmp.to_str().unwrap()]);
     assert!(!out.status.success());
@@ -198,7 +198,7 @@ fn calibration_per_level_fits_gates_and_reads_back() {
     let gated = json(&[&["--model", "default", "--calibrate", "--min-losses", "121"][..], &by_file[..]].concat());
     assert!(gated["calibrated_levels"]["levels"].as_array().unwrap().iter().all(|l| l.get("calibration").is_none()), "{gated}");
     // Read back as --levels: each calibrated level's own calibration scores as its fit did.
-    let path = std::env::temp_dir().join(format!("trajaird-calibrated-levels-{}.json", std::process::id()));
+    let path = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajaird-calibrated-levels.json");
     std::fs::write(&path, fitted_levels.to_string()).unwrap();
     let back = json(&[&["--model", "default", "--calibrate", "--levels", path.to_str().unwrap()][..], &by_file[..]].concat());
     std::fs::remove_file(&path).unwrap();
@@ -218,7 +218,7 @@ fn calibration_per_level_fits_gates_and_reads_back() {
             c["model_id"] = "some/other.tjq8".into();
         }
     }
-    let path = std::env::temp_dir().join(format!("trajaird-other-levels-{}.json", std::process::id()));
+    let path = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajaird-other-levels.json");
     std::fs::write(&path, other.to_string()).unwrap();
     let back = json(&[&["--model", "default", "--calibrate", "--levels", path.to_str().unwrap()][..], &by_file[..]].concat());
     std::fs::remove_file(&path).unwrap();

@@ -43,7 +43,8 @@ fn published_broadcasts_in_json() {
 
 #[test]
 fn synthesised_advisory_in_json() {
-    let dir = std::env::temp_dir().join(format!("trajair-decode-acas-{}", std::process::id()));
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajair-decode-acas");
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     // Aircraft 7 at 1,000 ft and 9 above it at 1,500 ft, 0.3 km apart, for 30 s.
     let mut scene = String::new();

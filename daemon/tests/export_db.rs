@@ -67,7 +67,7 @@ fn build_db_shifted(path: &std::path::Path, shift: f64) -> usize {
 
 #[test]
 fn exported_scene_holds_every_original_row_with_the_metar_wind() {
-    let dir = std::env::temp_dir().join(format!("trajair-export-{}", std::process::id()));
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajair-export");
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let db = dir.join("rec.sqlite");
@@ -115,7 +115,7 @@ fn exported_scene_holds_every_original_row_with_the_metar_wind() {
 /// and data across midnight lands in two folders, each row under its own Date.
 #[test]
 fn raw_folders_are_the_days_of_the_data() {
-    let dir = std::env::temp_dir().join(format!("trajair-export-days-{}", std::process::id()));
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajair-export-days");
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let db = dir.join("rec.sqlite");
@@ -145,7 +145,8 @@ fn raw_folders_are_the_days_of_the_data() {
 
 #[test]
 fn bad_arguments_and_databases_are_clear_errors() {
-    let dir = std::env::temp_dir().join(format!("trajair-export-bad-{}", std::process::id()));
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajair-export-bad");
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let empty = dir.join("empty.sqlite");
     Connection::open(&empty).unwrap().execute_batch("CREATE TABLE x (a);").unwrap();

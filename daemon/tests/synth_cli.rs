@@ -8,7 +8,8 @@ fn run(args: &[&str]) -> (bool, String) {
 
 #[test]
 fn bad_inputs_fail_with_a_reason() {
-    let dir = std::env::temp_dir().join(format!("trajair-synth-cli-{}", std::process::id()));
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajair-synth-cli");
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("bad.txt");
     std::fs::write(&bad, "1 2 3 4 5 6 7\r\n1 x 3 4 5 6 7\r\n").unwrap();

@@ -17,7 +17,7 @@ use trajair_core::tracks::{AircraftTable, Fix, TrackerConfig};
 const SCENE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/trajair/7days1/test/40.txt");
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("trajair-synth-{}", std::process::id()));
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajair-synth");
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }
