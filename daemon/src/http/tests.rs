@@ -693,6 +693,15 @@ pub(crate) fn chromium_command(size: (u32, u32)) -> Option<std::process::Command
     Some(cmd)
 }
 
+/// Removes the profile directory a [`chromium_command`] gave its browser, once it has exited.
+pub(crate) fn remove_profile(cmd: &std::process::Command) {
+    for a in cmd.get_args() {
+        if let Some(dir) = a.to_str().and_then(|a| a.strip_prefix("--user-data-dir=")) {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
+}
+
 pub(crate) fn artifact_dir() -> std::path::PathBuf {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/ci-artifacts");
     std::fs::create_dir_all(&dir).unwrap();
@@ -708,9 +717,13 @@ pub(crate) const PHONE: (u32, u32) = (390, 844);
 /// screenshot to `png`.
 pub(crate) async fn load_page(url: String, png: std::path::PathBuf) -> String {
     tokio::task::spawn_blocking(move || {
-        let out = chromium_command(DESKTOP).expect("chromium").arg("--dump-dom").arg(&url).output().unwrap();
+        let mut dump = chromium_command(DESKTOP).expect("chromium");
+        let out = dump.arg("--dump-dom").arg(&url).output().unwrap();
+        remove_profile(&dump);
         assert!(out.status.success(), "chromium --dump-dom: {}", String::from_utf8_lossy(&out.stderr));
-        let shot = chromium_command(DESKTOP).expect("chromium").arg(format!("--screenshot={}", png.display())).arg(&url).output().unwrap();
+        let mut screenshot = chromium_command(DESKTOP).expect("chromium");
+        let shot = screenshot.arg(format!("--screenshot={}", png.display())).arg(&url).output().unwrap();
+        remove_profile(&screenshot);
         assert!(shot.status.success(), "chromium --screenshot: {}", String::from_utf8_lossy(&shot.stderr));
         String::from_utf8(out.stdout).unwrap()
     })
@@ -724,6 +737,8 @@ pub(crate) async fn load_page(url: String, png: std::path::PathBuf) -> String {
 /// whatever `--window-size` says, while an emulated viewport is exactly the phone's.
 struct DevTools {
     child: std::process::Child,
+    /// The browser's command, for its profile directory.
+    chromium: std::process::Command,
     requests: std::process::ChildStdin,
     answers: std::sync::mpsc::Receiver<Value>,
     next_id: u64,
@@ -766,7 +781,7 @@ impl DevTools {
                 }
             }
         });
-        DevTools { child, requests, answers, next_id: 0 }
+        DevTools { child, chromium, requests, answers, next_id: 0 }
     }
 
     /// One command (in `session`, or to the browser); its result.
@@ -804,6 +819,7 @@ impl Drop for DevTools {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+        remove_profile(&self.chromium);
     }
 }
 

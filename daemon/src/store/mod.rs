@@ -934,6 +934,8 @@ mod tests {
             .query_row("PRAGMA journal_mode", [], |r| r.get(0))
             .unwrap();
         assert_eq!(mode, "wal");
+        // Passed: nothing to look at (a failed test leaves its directory).
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
@@ -973,6 +975,8 @@ mod tests {
             .query_row("PRAGMA integrity_check", [], |r| r.get(0))
             .unwrap();
         assert_eq!(ok, "ok");
+        // Passed: nothing to look at (a failed test leaves its directory).
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
@@ -1013,6 +1017,8 @@ mod tests {
         assert_eq!(count("SELECT min(rx_time) >= strftime('%s','now') - 7 * 86400 FROM raw_frames"), 1);
         assert_eq!(count("SELECT count(*) FROM fixes"), 1);
         assert_eq!(count("SELECT address FROM fixes"), 2);
+        // Passed: nothing to look at (a failed test leaves its directory).
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// Frames of several kinds over `seconds` from `t0`, `per_second` a second; the ids the
@@ -1123,6 +1129,8 @@ mod tests {
         let one = query_all(&dir.join("tiers.sqlite"), Some(0x100003)).unwrap();
         assert_eq!(one, query_all(&dir.join("rows.sqlite"), Some(0x100003)).unwrap());
         assert_eq!(one.len(), frames.iter().enumerate().filter(|(i, _)| (*i as u32 % 40) % 4 < 2 && (*i as u32) % 5 == 3).count());
+        // Passed: nothing to look at (a failed test leaves its directory).
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
@@ -1142,6 +1150,8 @@ mod tests {
             Err(query::QueryError::Chunk(chunks::ChunkError::Zstd { .. })) => {}
             other => panic!("a corrupt chunk must be a clear error, got {:?}", other.map(|v| v.len())),
         }
+        // Passed: nothing to look at (a failed test leaves its directory).
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
@@ -1183,6 +1193,8 @@ mod tests {
         let recent_rows = frames.iter().filter(|f| chunks::slice_start(f.rx_time) + chunks::SLICE_S > frames.last().unwrap().rx_time - 1800.0).count();
         assert_eq!(count("SELECT count(*) FROM raw_frames") as usize, recent_rows, "the budget never touches the recent rows");
         assert_eq!(stats.compaction_errors.load(Ordering::Relaxed), 0);
+        // Passed: nothing to look at (a failed test leaves its directory).
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
 }
