@@ -14,7 +14,8 @@ from conftest import SAMPLE
 from trajair_train.data import load_windows
 from trajair_train.export import (
     FloatGraph, IntegerGraph, LoadedModel, ModelFileError, QuantizedModel, calibration_ranges,
-    int8_samples, quantize_multiplier, read_model_file, requant, write_model_file,
+    clip_saturating_ranges, int8_samples, quantize_multiplier, read_model_file, requant,
+    saturating_inputs, write_model_file,
 )
 from trajair_train.metrics import MetricAccumulator, pad_windows
 from trajair_train.model import CONFIGS, build
@@ -138,3 +139,33 @@ def test_committed_test_models_parse_and_match_their_golden_vectors(name):
             got = ig.predict(obs, wind, mask, zq)[0, 0]
             np.testing.assert_allclose(got, np.array(s["int8_pred"]), atol=1e-9)
             assert np.abs(got - np.array(s["float_pred"])).max() < 0.25
+
+
+def test_tanh_inputs_cut_to_the_range_where_tanh_is_not_flat(sample_windows):
+    """--tanh-range: only the tanh inputs' ranges are cut, the tables saturate at tanh(+-t),
+    and with outliers in the calibration (a range of +-30) the integer graph is nearer the
+    float graph cut than uncut."""
+    model = build(CONFIGS["tiny"], seed=3).double().eval()
+    w = sample_windows
+    ranges = calibration_ranges(model, w, 200, seed=0)
+    names = saturating_inputs(model.cfg)
+    assert set(names) <= set(ranges) and len(names) == len(model.cfg.tcn_channels) + len(model.cfg.decoder_hidden) + 2
+    wide = {k: ((-30.0, 30.0) if k in names else v) for k, v in ranges.items()}
+    cut = clip_saturating_ranges(wide, model.cfg, 3.5)
+    for k, v in cut.items():
+        if k in names:
+            assert v == (-3.5, 3.5)
+        else:
+            assert v is wide[k]
+    qm = QuantizedModel(model, cut)
+    s_out, zp_out = qm.sz("tcn_encoder_x.network.0.tanh_lut")
+    assert qm.t("tcn_encoder_x.network.0.tanh_lut")[127] == np.clip(np.round(np.tanh(3.5) / s_out) + zp_out, -128, 127)
+    obs, _, wind, mask = pad_windows(w, np.arange(0, len(w), 7), int(w.n_agents.max()))
+    z = model.modes.detach().numpy()[:3]
+    ref = FloatGraph(model).predict(obs, wind, mask, z)
+    errs = []
+    for r in (wide, cut):
+        loaded = LoadedModel(write_model_file(QuantizedModel(model, r), None))
+        q = IntegerGraph(loaded).predict(obs, wind, mask, loaded.t("latent.modes")[:3].astype(np.int64))
+        errs.append(np.sqrt(((q - ref) ** 2).sum(-1))[:, mask].mean())
+    assert errs[1] < 0.5 * errs[0], errs

@@ -60,6 +60,7 @@ def main(argv=None) -> int:
     ex.add_argument("--out", required=True, help="model file to write")
     ex.add_argument("--calib", nargs="+", required=True, help="train scenes for activation calibration")
     ex.add_argument("--calib-windows", type=int, default=2000)
+    ex.add_argument("--tanh-range", type=float, default=None, help="cut the calibrated range of each tanh's input to [-T, T] (export.clip_saturating_ranges)")
     ex.add_argument("--golden", help="golden vector file to write")
     ex.add_argument("--golden-windows", type=int, default=8)
     ex.add_argument("--seed", type=int, default=0)

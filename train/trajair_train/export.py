@@ -668,6 +668,29 @@ def calibration_ranges(model, windows, n_windows, seed, k=5):
     return fg.ranges
 
 
+def saturating_inputs(cfg) -> list:
+    """The activations only a tanh reads (its lookup table is their only consumer): the TCN
+    blocks' sums, the decoder layers' pre-activations and the output attention's."""
+    names = [f"tcn{i}.u" for i in range(len(cfg.tcn_channels))]
+    names += [f"dec{i}.pre" for i in range(len(cfg.decoder_hidden) + 1)]
+    return names + ["gatout.pre"]
+
+
+def clip_saturating_ranges(ranges: dict, cfg, t: float) -> dict:
+    """Calibrated ranges with those of `saturating_inputs` cut to [-t, t].
+
+    A tanh is flat past |x| = 3 (1 - tanh(3.5) = 0.0018, a quarter of the output's int8
+    step over [-1, 1]), so codes spent on |x| > t buy nothing, while min/max calibration
+    spreads the 256 codes over outliers (the TCN sums reach 22): the step near 0, where
+    tanh is steepest, is then 0.09 instead of 0.02. The integer graph clamps the sum to
+    int8 before the table (section 4.4), so a value past t reads tanh(+-t)."""
+    out = dict(ranges)
+    for name in saturating_inputs(cfg):
+        lo, hi = out[name]
+        out[name] = (max(float(lo), -t), min(float(hi), t))
+    return out
+
+
 def run_export(args) -> None:
     from .data import load_windows
     from .checkpoint import load_model
@@ -677,6 +700,8 @@ def run_export(args) -> None:
     model = load_model(args.model).double()
     windows = load_windows(args.calib, stride=10)
     ranges = calibration_ranges(model, windows, args.calib_windows, args.seed)
+    if args.tanh_range is not None:
+        ranges = clip_saturating_ranges(ranges, model.cfg, args.tanh_range)
     qm = QuantizedModel(model, ranges)
     blob = write_model_file(qm, args.out)
     read_model_file(blob)  # round trip
