@@ -103,16 +103,17 @@ impl Default for LevelSet {
 
 /// The predictor id of the compiled-in model (`predict::model::DEFAULT_MODEL_ID`, which a
 /// test keeps equal), for which the default levels carry their calibration.
-pub const DEFAULT_CALIBRATION_MODEL: &str = "models/edge-a.tjq8";
+pub const DEFAULT_CALIBRATION_MODEL: &str = "models/edge-a-q2.tjq8";
 
 /// The default levels' calibration for the compiled-in model: the isotonic fits measured by
-/// `alerts-eval --calibrate` on the 76 scene files edge-a (like m4-all before it) held out
-/// for validation (docs/alerts/validation-scenes.txt; README, "Calibration"). The warning
-/// level has none: 26 NMAC-loss ticks above share 0, under the 30 the command asks for.
+/// `alerts-eval --calibrate` for `edge-a-q2` on the 76 scene files edge-a (like m4-all
+/// before it) held out for validation (docs/alerts/validation-scenes.txt; README,
+/// "Calibration"). The warning level has none: 28 NMAC-loss ticks above share 0, under the
+/// 30 the command asks for.
 fn default_calibration(name: &str) -> Option<Calibration> {
     let points: &[[f64; 2]] = match name {
-        "advisory" => &[[0.0, 0.0117], [0.2, 0.0716], [0.4, 0.1308], [0.6, 0.2775], [0.8, 0.2775], [1.0, 0.6250]],
-        "caution" => &[[0.0, 0.0029], [0.2, 0.0316], [0.4, 0.1234], [0.6, 0.2182], [0.8, 0.4348], [1.0, 0.9844]],
+        "advisory" => &[[0.0, 0.0114], [0.2, 0.0741], [0.4, 0.1300], [0.6, 0.2549], [0.8, 0.2549], [1.0, 0.6179]],
+        "caution" => &[[0.0, 0.0029], [0.2, 0.0302], [0.4, 0.1180], [0.6, 0.1364], [0.8, 0.3500], [1.0, 0.9306]],
         _ => return None,
     };
     Some(Calibration { model_id: DEFAULT_CALIBRATION_MODEL.to_string(), points: points.to_vec() })
