@@ -1,5 +1,12 @@
-//! Int8 TrajAirNet: the model file read in place (`docs/model-format.md`, version 1) and
-//! the integer forward pass built from [`crate::kernels`].
+//! Int8 TrajAirNet: the model file read in place (`docs/model-format.md`, versions 1 and 2)
+//! and the integer forward pass built from [`crate::kernels`].
+//!
+//! The two versions differ only in the layout of the TCN's `conv1` / `conv2` weights
+//! (format section 9): v1 `[C_out, C_in, k]` runs the channel-major convolution (every tap,
+//! the causal padding as zeros), v2 `[C_out, k, C_in]` the tap-major one that skips the
+//! padding taps. The weights are borrowed from the file and the core has no heap, so a v1
+//! file cannot be re-laid out at load time (the paper model's TCN weights are 0.4 MB, more
+//! than any scratch here); it keeps its own kernel path, with bit-identical results.
 //!
 //! * [`Model::parse`] checks magic, version, header, CRC-32, every table entry, every
 //!   tensor's dtype / shape against the configuration and the compile-time capacities, and
@@ -62,7 +69,10 @@ const MAX_ROW: usize = if MAX_DENSE_IN > MAX_DECODER { MAX_DENSE_IN } else { MAX
 
 /// Format identification.
 pub const MAGIC: [u8; 8] = *b"TRJAIRQ8";
-pub const FORMAT_VERSION: u16 = 1;
+/// The version the exporter writes (tap-major TCN weights).
+pub const FORMAT_VERSION: u16 = 2;
+/// The oldest version still read (channel-major TCN weights).
+pub const MIN_FORMAT_VERSION: u16 = 1;
 const HEADER_SIZE: usize = 128;
 const ENTRY_SIZE: usize = 100;
 /// Position unit of the Verlet integration: 1 mm in km.
@@ -331,6 +341,8 @@ enum Residual<'a> {
 #[derive(Clone, Copy, Debug)]
 struct Block<'a> {
     conv: CausalConv,
+    /// `conv1` / `conv2` weights `[C_out, k, C_in]` (v2) rather than `[C_out, C_in, k]` (v1).
+    tap_major: bool,
     conv1: Dense<'a>,
     conv2: Dense<'a>,
     residual: Residual<'a>,
@@ -460,6 +472,7 @@ impl<const N: usize> Default for Scratch<N> {
 /// A parsed model, borrowing the file bytes.
 pub struct Model<'a> {
     config: Config,
+    version: u16,
     traj_q: [QParams; MAX_TRAJ_CHANNELS],
     traj_zp: [i32; MAX_TRAJ_CHANNELS],
     wind_q: [QParams; 2],
@@ -773,7 +786,7 @@ impl<'a> Model<'a> {
             return Err(ModelError::BadMagic);
         }
         let version = rd_u16(bytes, 8);
-        if version != FORMAT_VERSION {
+        if !(MIN_FORMAT_VERSION..=FORMAT_VERSION).contains(&version) {
             return Err(ModelError::UnsupportedVersion(version));
         }
         if rd_u16(bytes, 10) as usize != HEADER_SIZE {
@@ -806,10 +819,10 @@ impl<'a> Model<'a> {
         let config = parse_config(bytes)?;
         validate_table(bytes, count, payload, end)?;
         let table = Table { bytes, count };
-        Self::bind(config, &table)
+        Self::bind(config, version, &table)
     }
 
-    fn bind(c: Config, t: &Table<'a>) -> Result<Self, ModelError> {
+    fn bind(c: Config, version: u16, t: &Table<'a>) -> Result<Self, ModelError> {
         let n = |a: core::fmt::Arguments<'_>| name_of(a);
         // inputs
         let ts = t.get(&n(format_args!("input.traj.scale")), Dtype::F32, &[c.traj_channels])?;
@@ -838,13 +851,16 @@ impl<'a> Model<'a> {
         }
         // TCN
         let k = c.tcn_kernel;
+        let tap_major = version >= 2;
+        // [C_out, k, C_in] in v2, PyTorch's [C_out, C_in, k] in v1 (format 5 / 9)
+        let conv_shape = |c_out: usize, c_in: usize| if tap_major { [c_out, k, c_in] } else { [c_out, c_in, k] };
         let mut blocks = heapless::Vec::new();
         let mut c_in = c.traj_channels;
         for i in 0..c.tcn_blocks {
             let co = c.tcn_channels[i];
             let p = n(format_args!("tcn_encoder_x.network.{i}"));
-            let conv1 = t.dense(format_args!("{p}.conv1"), &[co, c_in, k])?;
-            let conv2 = t.dense(format_args!("{p}.conv2"), &[co, co, k])?;
+            let conv1 = t.dense(format_args!("{p}.conv1"), &conv_shape(co, c_in))?;
+            let conv2 = t.dense(format_args!("{p}.conv2"), &conv_shape(co, co))?;
             let residual = if c_in != co {
                 let d = t.dense(format_args!("{p}.downsample"), &[co, c_in, 1])?;
                 if d.out != conv2.out {
@@ -860,7 +876,7 @@ impl<'a> Model<'a> {
             };
             let (lut, out) = t.lut(&n(format_args!("{p}.tanh_lut")))?;
             let conv = CausalConv { c_in, c_out: co, kernel: k, dilation: 1 << i, t_len: c.obs_len };
-            blocks.push(Block { conv, conv1, conv2, residual, lut, out }).map_err(|_| ModelError::Shape)?;
+            blocks.push(Block { conv, tap_major, conv1, conv2, residual, lut, out }).map_err(|_| ModelError::Shape)?;
             c_in = co;
         }
         // wind
@@ -908,6 +924,7 @@ impl<'a> Model<'a> {
         let linear_decoder = t.dense(format_args!("linear_decoder"), &[c.pred_len, c.mlp])?;
         Ok(Model {
             config: c,
+            version,
             traj_q,
             traj_zp,
             wind_q,
@@ -928,6 +945,11 @@ impl<'a> Model<'a> {
     /// The header's configuration.
     pub fn config(&self) -> &Config {
         &self.config
+    }
+
+    /// The file's format version ([`MIN_FORMAT_VERSION`]..=[`FORMAT_VERSION`]).
+    pub fn format_version(&self) -> u16 {
+        self.version
     }
 
     /// Quantisation of z (`latent.z`).
@@ -1022,7 +1044,7 @@ impl<'a> Model<'a> {
             match &b.residual {
                 Residual::Downsample(d) => {
                     let one = CausalConv { kernel: 1, dilation: 1, ..conv };
-                    causal_conv(&one, d, &s.act_x, zp, &mut s.col, &mut s.resid)?;
+                    causal_conv(&one, false, d, &s.act_x, zp, &mut s.col, &mut s.resid)?;
                     mults.fill(co, |o| d.mult(o));
                     apply_rows(&mut s.resid[..n_out], &mults);
                 }
@@ -1038,13 +1060,13 @@ impl<'a> Model<'a> {
                 }
             }
             // conv1 + fused ReLU -> act_h
-            causal_conv(&conv, &b.conv1, &s.act_x, zp, &mut s.col, &mut s.acc)?;
+            causal_conv(&conv, b.tap_major, &b.conv1, &s.act_x, zp, &mut s.col, &mut s.acc)?;
             let z1 = b.conv1.out.zero_point;
             mults.fill(co, |o| b.conv1.mult(o));
             requant8_rows(&s.acc[..n_out], &mults, z1, true, &mut s.act_h[..n_out]);
             // conv2, ReLU on int32, + residual, tanh table -> act_x
             let conv2 = CausalConv { c_in: co, ..conv };
-            causal_conv(&conv2, &b.conv2, &s.act_h, ZeroPoints::Uniform(z1), &mut s.col, &mut s.acc)?;
+            causal_conv(&conv2, b.tap_major, &b.conv2, &s.act_h, ZeroPoints::Uniform(z1), &mut s.col, &mut s.acc)?;
             mults.fill(co, |o| b.conv2.mult(o));
             let out = &mut s.act_x[..n_out];
             relu_requant_add_rows(&s.acc[..n_out], &s.resid[..n_out], &mults, b.conv2.out.zero_point, out);
@@ -1201,16 +1223,26 @@ impl<'a> Model<'a> {
 
 /// `acc = bias + conv(x)` for a time-major input: through u8 columns and `vpdpbusd` /
 /// `sdot` when the matrix path has it ([`gemm::u8_path`]) and the zero point is uniform,
-/// else through int16 columns. Both
-/// are exact, so the choice does not change a bit.
-fn causal_conv(conv: &CausalConv, layer: &Dense<'_>, x: &[i8], zp: ZeroPoints<'_>, col: &mut [i16], acc: &mut [i32]) -> Result<(), ModelError> {
+/// else through int16 columns; `tap_major` weights (format v2) skip the causal padding taps,
+/// channel-major ones (v1) multiply them as zeros. All four are exact, so neither choice
+/// changes a bit.
+#[allow(clippy::too_many_arguments)]
+fn causal_conv(conv: &CausalConv, tap_major: bool, layer: &Dense<'_>, x: &[i8], zp: ZeroPoints<'_>, col: &mut [i16], acc: &mut [i32]) -> Result<(), ModelError> {
     if let (Some(_), ZeroPoints::Uniform(z)) = (gemm::u8_path(), zp) {
         // the int16 column buffer holds the u8 columns (half its bytes)
         // SAFETY: u8 has alignment 1 and every bit pattern is valid; same allocation, twice
         // the length in bytes, borrowed exclusively for this call.
         let col8 = unsafe { core::slice::from_raw_parts_mut(col.as_mut_ptr() as *mut u8, col.len() * 2) };
-        conv.im2col_time_major_u8(x, z, col8)?;
-        conv.accumulate_u8(layer.w, |o| layer.bias.get(o), col8, z, acc)?;
+        if tap_major {
+            conv.im2col_tap_major_u8(x, col8)?;
+            conv.accumulate_tap_major_u8(layer.w, |o| layer.bias.get(o), col8, z, acc)?;
+        } else {
+            conv.im2col_time_major_u8(x, z, col8)?;
+            conv.accumulate_u8(layer.w, |o| layer.bias.get(o), col8, z, acc)?;
+        }
+    } else if tap_major {
+        conv.im2col_tap_major(x, zp, col)?;
+        conv.accumulate_tap_major(layer.w, |o| layer.bias.get(o), col, acc)?;
     } else {
         conv.im2col_time_major(x, zp, col)?;
         conv.accumulate(layer.w, |o| layer.bias.get(o), col, acc)?;

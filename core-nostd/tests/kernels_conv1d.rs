@@ -2,10 +2,15 @@
 //! of real zeros + chomp). Tolerance: the int8 output is within 1 LSB of the float result
 //! requantised (weights and inputs are exactly representable, so the only error is the
 //! output rounding of R plus the multiplier's representation: TFLM's conv tolerance).
+//!
+//! The tap-major convolution of format v2 (padding taps skipped) against the channel-major
+//! one of v1 on every matrix path this build and CPU can run, int16 and u8 column forms:
+//! tolerance 0 (the skipped products are exact zeros of an integer sum).
 #![allow(clippy::needless_range_loop)]
 mod common;
 use common::Rng;
 use trajair_core::kernels::conv1d::{conv_valid, CausalConv, ZeroPoints};
+use trajair_core::kernels::gemm::{best_path, force_path, Path};
 use trajair_core::kernels::requant::{requant8, Multiplier};
 
 #[test]
@@ -134,4 +139,113 @@ fn u8_im2col_is_the_int16_one_offset() {
     let conv = CausalConv { c_in: 2, c_out: 1, kernel: 2, dilation: 1, t_len: 3 };
     assert!(conv.im2col_time_major_u8(&[0; 6], 128, &mut [0; 12]).is_err());
     assert!(conv.im2col_time_major_u8(&[0; 6], 0, &mut [0; 11]).is_err());
+}
+
+/// Format v2's tap-major convolution gives v1's channel-major accumulators exactly
+/// (tolerance 0) on every path, in both column forms (int16 with uniform or per-channel zero
+/// points; u8 codes with a uniform one), for random shapes: dilations up to 16 so that whole
+/// taps vanish (`(k-1-j)*d >= t_len`: that tap never reads a real input), widths up to 300
+/// (past the 256 of the v1 unfolding's stack padding row) and the paper's 256 -> 256, k 4,
+/// T 11 at d 1, 2, 4. Also checks that the tap-major product computes exactly the
+/// non-padding MACs.
+#[test]
+fn tap_major_equals_channel_major_on_every_path() {
+    let paths: Vec<Path> = common::paths_to_run("tap_major_equals_channel_major_on_every_path");
+    let mut rng = Rng::new(21);
+    let mut shapes: Vec<(usize, usize, usize, usize, usize)> = (0..300)
+        .map(|_| {
+            let c_in = if rng.below(10) == 0 { 250 + rng.below(50) } else { 1 + rng.below(40) };
+            let c_out = 1 + rng.below(40);
+            let kernel = 1 + rng.below(6);
+            let dilation = 1 << rng.below(5);
+            let t_len = 1 + rng.below(14);
+            (c_in, c_out, kernel, dilation, t_len)
+        })
+        .collect();
+    for d in [1, 2, 4] {
+        shapes.push((256, 256, 4, d, 11));
+    }
+    shapes.push((3, 256, 4, 1, 11));
+    shapes.push((256, 12, 4, 4, 11));
+    let mut vanished = 0;
+    let mut seen_paths = vec![];
+    for (c_in, c_out, kernel, dilation, t_len) in shapes {
+        let conv = CausalConv { c_in, c_out, kernel, dilation, t_len };
+        let x: Vec<i8> = (0..t_len * c_in).map(|_| (rng.below(256) as i32 - 128) as i8).collect();
+        let w: Vec<i8> = (0..c_out * c_in * kernel).map(|_| (rng.below(255) as i32 - 127) as i8).collect();
+        let w2 = common::to_tap_major(&w, c_out, c_in, kernel);
+        let bias: Vec<i32> = (0..c_out).map(|_| rng.below(40000) as i32 - 20000).collect();
+        let per: Vec<i32> = (0..c_in).map(|_| rng.below(256) as i32 - 128).collect();
+        let uz = per[0];
+        // the MACs the tap-major product runs: exactly the taps with t - (k-1-j)*d >= 0
+        let mut valid = 0;
+        for t in 0..t_len {
+            for j in 0..kernel {
+                if (kernel - 1 - j) * dilation <= t {
+                    valid += c_in * c_out;
+                }
+            }
+        }
+        assert_eq!(conv.tap_major_macs(), valid, "c_in {c_in} c_out {c_out} k {kernel} d {dilation} t {t_len}");
+        if (kernel - 1) * dilation >= t_len && kernel > 1 {
+            vanished += 1;
+        }
+        let groups: Vec<_> = conv.tap_groups().collect();
+        assert!(groups.len() <= kernel && groups.first().map(|g| g.0) == Some(0) && groups.last().map(|g| g.1) == Some(t_len));
+        let mut col1 = vec![0i16; t_len * c_in * kernel];
+        let mut col2 = vec![0i16; conv.tap_major_col_len()];
+        let mut u1 = vec![0u8; t_len * c_in * kernel];
+        let mut u2 = vec![0u8; conv.tap_major_col_len()];
+        for &p in &paths {
+            force_path(Some(p)).unwrap();
+            assert_eq!(best_path(), p);
+            if !seen_paths.contains(&p) {
+                seen_paths.push(p);
+            }
+            for zp in [ZeroPoints::Uniform(uz), ZeroPoints::PerChannel(&per)] {
+                let mut want = vec![0i32; t_len * c_out];
+                let mut got = vec![1i32; t_len * c_out];
+                conv.im2col_time_major(&x, zp, &mut col1).unwrap();
+                conv.accumulate(&w, |o| bias[o], &col1, &mut want).unwrap();
+                conv.im2col_tap_major(&x, zp, &mut col2).unwrap();
+                conv.accumulate_tap_major(&w2, |o| bias[o], &col2, &mut got).unwrap();
+                assert_eq!(got, want, "{p:?} int16 {zp:?}: c_in {c_in} c_out {c_out} k {kernel} d {dilation} t {t_len}");
+            }
+            let mut want = vec![0i32; t_len * c_out];
+            let mut got = vec![-1i32; t_len * c_out];
+            conv.im2col_time_major_u8(&x, uz, &mut u1).unwrap();
+            conv.accumulate_u8(&w, |o| bias[o], &u1, uz, &mut want).unwrap();
+            conv.im2col_tap_major_u8(&x, &mut u2).unwrap();
+            conv.accumulate_tap_major_u8(&w2, |o| bias[o], &u2, uz, &mut got).unwrap();
+            assert_eq!(got, want, "{p:?} u8: c_in {c_in} c_out {c_out} k {kernel} d {dilation} t {t_len}");
+        }
+    }
+    force_path(None).unwrap();
+    assert!(vanished >= 20, "only {vanished} shapes where a whole tap vanishes");
+    eprintln!("tap-major vs channel-major, tolerance 0, bit for bit on paths {seen_paths:?} ({vanished} shapes with vanished taps)");
+}
+
+/// The tap-major pieces by hand: k = 3, d = 2, T = 5. t = 0, 1 see tap 2 only, t = 2, 3 taps
+/// 1 and 2, t = 4 all three; the columns hold no padding; short buffers are refused.
+#[test]
+fn tap_major_groups_and_columns() {
+    let conv = CausalConv { c_in: 1, c_out: 1, kernel: 3, dilation: 2, t_len: 5 };
+    assert_eq!(conv.tap_groups().collect::<Vec<_>>(), vec![(0, 2, 2), (2, 4, 1), (4, 5, 0)]);
+    assert_eq!(conv.tap_major_col_len(), 1 + 1 + 2 + 2 + 3);
+    let x = [10i8, 20, 30, 40, 50];
+    let mut col = [0i16; 9];
+    conv.im2col_tap_major(&x, ZeroPoints::Uniform(1), &mut col).unwrap();
+    // t0: x0; t1: x1; t2: x0 x2; t3: x1 x3; t4: x0 x2 x4 (minus zp 1)
+    assert_eq!(col, [9, 19, 9, 29, 19, 39, 9, 29, 49]);
+    let mut acc = [0i32; 5];
+    // w2[j] = tap j: 100 * x[t-4] + 10 * x[t-2] + x[t]
+    conv.accumulate_tap_major(&[100, 10, 1], |_| 7, &col, &mut acc).unwrap();
+    assert_eq!(acc, [7 + 9, 7 + 19, 7 + 90 + 29, 7 + 190 + 39, 7 + 900 + 290 + 49]);
+    assert!(conv.im2col_tap_major(&x, ZeroPoints::Uniform(0), &mut col[..8]).is_err());
+    assert!(conv.im2col_tap_major(&x[..4], ZeroPoints::Uniform(0), &mut col).is_err());
+    assert!(conv.accumulate_tap_major(&[1, 1], |_| 0, &col, &mut acc).is_err());
+    assert!(conv.accumulate_tap_major(&[100, 10, 1], |_| 0, &col[..8], &mut acc).is_err());
+    let mut u = [0u8; 9];
+    conv.im2col_tap_major_u8(&x, &mut u).unwrap();
+    assert_eq!(u[8], 50 + 128);
 }

@@ -3,13 +3,27 @@
 //!
 //! `acc[o, t] = bias[o] + Σ_c Σ_{j<k} w[o, c, j] * (x[c, t - (k-1-j)*d] - zp[c])`
 //!
-//! where a tap with a negative time index contributes 0. Weights are PyTorch's
-//! `[C_out, C_in, k]`; activations are channel-major `x[c * t_len + t]`. The input is first
-//! unfolded ("im2col") into int16 columns `col[t][c*k + j]` with the zero point removed, so
-//! each output is one row of the weight matrix times one column ([`super::gemm`], on its
-//! paths). The unfoldings are plain Rust on every path: the time-major interleaves are
-//! vectorised by the compiler (`st2`/`st3`/`st4` on AArch64), and unfolding costs about
-//! 1/`c_out` of the product it feeds, so they have no hand-written SIMD variants.
+//! where a tap with a negative time index contributes 0. Two weight layouts:
+//!
+//! * **channel-major** (format v1, PyTorch's `[C_out, C_in, k]`): the input is first
+//!   unfolded ("im2col") into int16 columns `col[t][c*k + j]` with the zero point removed
+//!   and the causal padding as explicit zeros, so each output is one row of the weight
+//!   matrix times one column ([`super::gemm`], on its paths);
+//! * **tap-major** (format v2, `[C_out, k, C_in]`, `w2[o, j, c] = w[o, c, j]`;
+//!   `docs/model-format.md` 4.3): for output t the taps `j < first(t) = max(0, k-1-t/d)`
+//!   read padding, and they are a prefix of every weight row, so the valid taps
+//!   `first(t)..k` are the contiguous row suffix `w2[o, first*C_in..]`. The outputs are
+//!   grouped by `first(t)` (at most `k` groups of consecutive t) and each group is one GEMM
+//!   over only its valid taps, with columns `col[(j - first)*C_in + c]`: the padding's
+//!   products are never computed. They are exactly 0 in the integer sum (the zero point is
+//!   removed before the product), so both layouts give bit-identical accumulators on every
+//!   path; `tests/kernels_conv1d.rs` checks that with tolerance 0.
+//!
+//! Activations are channel-major `x[c * t_len + t]` or time-major `x[t * c_in + c]` (the
+//! TCN's layout between layers). The unfoldings are plain Rust on every path: the
+//! time-major interleaves are vectorised by the compiler (`st2`/`st3`/`st4` on AArch64), the
+//! tap-major ones are whole-row copies, and unfolding costs about 1/`c_out` of the product
+//! it feeds, so they have no hand-written SIMD variants.
 use super::gemm::{self, ShapeError};
 
 /// Input channels up to which the time-major unfoldings use a stack row of zero-point codes
@@ -208,6 +222,137 @@ impl CausalConv {
         let kl = self.col_len();
         gemm::gemm_acc(w, kl, self.c_out, kl, col, self.t_len, &mut acc[..n])
     }
+
+    /// Taps of output `t` that read before t = 0 (the causal padding): `j < first_tap(t)`.
+    #[inline]
+    pub const fn first_tap(&self, t: usize) -> usize {
+        let d = if self.dilation == 0 { 1 } else { self.dilation };
+        (self.kernel.saturating_sub(1)).saturating_sub(t / d)
+    }
+
+    /// The tap-major groups: `(t0, t1, first)` for the maximal runs `t0..t1` of outputs
+    /// sharing [`Self::first_tap`] (`first` non-increasing in t, so at most `kernel` runs),
+    /// in time order.
+    pub fn tap_groups(&self) -> TapGroups {
+        TapGroups { conv: *self, t: 0 }
+    }
+
+    /// Length of the tap-major columns of all outputs (only the valid taps):
+    /// `Σ_t (kernel - first_tap(t)) * c_in`.
+    pub fn tap_major_col_len(&self) -> usize {
+        self.tap_groups().map(|(t0, t1, first)| (t1 - t0) * (self.kernel - first) * self.c_in).sum()
+    }
+
+    /// Multiply-accumulates of the tap-major product (the valid taps only), bias excluded.
+    pub fn tap_major_macs(&self) -> usize {
+        self.tap_major_col_len() * self.c_out
+    }
+
+    /// Unfolds a time-major input (`x[t * c_in + c]`) into tap-major int16 columns for
+    /// [`Self::accumulate_tap_major`]: group by group ([`Self::tap_groups`]), output t's
+    /// column is `col[(j - first) * c_in + c] = x[t - (k-1-j)*d][c] - zp[c]` for the valid
+    /// taps `first..k` only, packed one after the other (length
+    /// [`Self::tap_major_col_len`]).
+    pub fn im2col_tap_major(&self, x: &[i8], zp: ZeroPoints<'_>, col: &mut [i16]) -> Result<(), ShapeError> {
+        let (k, d, c_in) = (self.kernel, self.dilation.max(1), self.c_in);
+        if x.len() < c_in * self.t_len || col.len() < self.tap_major_col_len() {
+            return Err(ShapeError);
+        }
+        let mut off = 0;
+        for (t0, t1, first) in self.tap_groups() {
+            for t in t0..t1 {
+                for j in first..k {
+                    let src = &x[(t - (k - 1 - j) * d) * c_in..][..c_in];
+                    let dst = &mut col[off..off + c_in];
+                    match zp {
+                        ZeroPoints::Uniform(z) => {
+                            for (v, q) in dst.iter_mut().zip(src) {
+                                *v = (*q as i32 - z) as i16;
+                            }
+                        }
+                        ZeroPoints::PerChannel(_) => {
+                            for (c, (v, q)) in dst.iter_mut().zip(src).enumerate() {
+                                *v = (*q as i32 - zp.get(c)) as i16;
+                            }
+                        }
+                    }
+                    off += c_in;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// [`Self::im2col_tap_major`] as u8 codes `q + 128` (the zero point is taken off by
+    /// [`Self::accumulate_tap_major_u8`] through the row's weight sum, of the valid taps
+    /// only), for [`super::gemm::gemm_acc_u8`]: plain row copies with the sign bit flipped.
+    pub fn im2col_tap_major_u8(&self, x: &[i8], col: &mut [u8]) -> Result<(), ShapeError> {
+        let (k, d, c_in) = (self.kernel, self.dilation.max(1), self.c_in);
+        if x.len() < c_in * self.t_len || col.len() < self.tap_major_col_len() {
+            return Err(ShapeError);
+        }
+        let mut off = 0;
+        for (t0, t1, first) in self.tap_groups() {
+            for t in t0..t1 {
+                for j in first..k {
+                    let src = &x[(t - (k - 1 - j) * d) * c_in..][..c_in];
+                    for (v, q) in col[off..off + c_in].iter_mut().zip(src) {
+                        *v = (*q as u8) ^ 0x80;
+                    }
+                    off += c_in;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The int32 accumulators `acc[t * c_out + o]` (bias included) from tap-major weights
+    /// `w2[o * k * c_in + j * c_in + c]` and the columns of [`Self::im2col_tap_major`]: one
+    /// GEMM per tap group over the row suffixes `w2[o, first * c_in..]` (row stride
+    /// `k * c_in`).
+    pub fn accumulate_tap_major(&self, w: &[i8], bias: impl Fn(usize) -> i32, col: &[i16], acc: &mut [i32]) -> Result<(), ShapeError> {
+        self.tap_major_gemm(w, bias, acc, |wg, stride, len, off, cols, out| {
+            let x = col.get(off..off + cols * len).ok_or(ShapeError)?;
+            gemm::gemm_acc(wg, stride, self.c_out, len, x, cols, out)
+        })
+    }
+
+    /// [`Self::accumulate_tap_major`] from the u8 columns of [`Self::im2col_tap_major_u8`]
+    /// (`zp` the input's uniform zero point).
+    pub fn accumulate_tap_major_u8(&self, w: &[i8], bias: impl Fn(usize) -> i32, col: &[u8], zp: i32, acc: &mut [i32]) -> Result<(), ShapeError> {
+        self.tap_major_gemm(w, bias, acc, |wg, stride, len, off, cols, out| {
+            let u = col.get(off..off + cols * len).ok_or(ShapeError)?;
+            gemm::gemm_acc_u8(wg, stride, self.c_out, len, u, zp + 128, cols, out)
+        })
+    }
+
+    /// Bias rows, then `product(w_suffix, w_stride, k_len, col_offset, cols, acc_rows)` once
+    /// per tap group.
+    fn tap_major_gemm(
+        &self,
+        w: &[i8],
+        bias: impl Fn(usize) -> i32,
+        acc: &mut [i32],
+        mut product: impl FnMut(&[i8], usize, usize, usize, usize, &mut [i32]) -> Result<(), ShapeError>,
+    ) -> Result<(), ShapeError> {
+        let n = self.c_out * self.t_len;
+        let kl = self.col_len();
+        if acc.len() < n || w.len() < self.c_out * kl {
+            return Err(ShapeError);
+        }
+        bias_rows(self.c_out, bias, &mut acc[..n]);
+        if kl == 0 || self.c_out == 0 {
+            return Ok(());
+        }
+        let mut off = 0;
+        for (t0, t1, first) in self.tap_groups() {
+            let len = (self.kernel - first) * self.c_in;
+            let cols = t1 - t0;
+            product(&w[first * self.c_in..self.c_out * kl], kl, len, off, cols, &mut acc[t0 * self.c_out..t1 * self.c_out])?;
+            off += cols * len;
+        }
+        Ok(())
+    }
 }
 
 /// Every row of `c_out` accumulators set to the bias (the first row computed, then copied).
@@ -221,6 +366,31 @@ fn bias_rows(c_out: usize, bias: impl Fn(usize) -> i32, acc: &mut [i32]) {
     }
     for row in rest.chunks_mut(c_out) {
         row.copy_from_slice(&first[..row.len()]);
+    }
+}
+
+/// Iterator of [`CausalConv::tap_groups`].
+#[derive(Clone, Debug)]
+pub struct TapGroups {
+    conv: CausalConv,
+    t: usize,
+}
+
+impl Iterator for TapGroups {
+    type Item = (usize, usize, usize);
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let c = &self.conv;
+        if self.t >= c.t_len || c.kernel == 0 {
+            return None;
+        }
+        let (t0, first) = (self.t, c.first_tap(self.t));
+        let mut t1 = t0 + 1;
+        while t1 < c.t_len && c.first_tap(t1) == first {
+            t1 += 1;
+        }
+        self.t = t1;
+        Some((t0, t1, first))
     }
 }
 

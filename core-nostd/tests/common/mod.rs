@@ -390,11 +390,14 @@ pub fn qparams(lo: f64, hi: f64) -> (f32, i32) {
 
 pub struct Writer {
     entries: Vec<(String, u8, Vec<usize>, Vec<u8>, f32, i32)>,
+    /// Format version written to the header (1 or 2; the caller lays the TCN weights out
+    /// accordingly).
+    pub version: u16,
 }
 
 impl Writer {
     pub fn new() -> Self {
-        Writer { entries: vec![] }
+        Writer { entries: vec![], version: 2 }
     }
     pub fn add(&mut self, name: &str, dtype: u8, shape: &[usize], data: Vec<u8>, scale: f32, zp: i32) {
         self.entries.push((name.to_string(), dtype, shape.to_vec(), data, scale, zp));
@@ -408,6 +411,14 @@ impl Writer {
     pub fn f32(&mut self, name: &str, shape: &[usize], v: &[f32]) {
         self.add(name, 3, shape, v.iter().flat_map(|x| x.to_le_bytes()).collect(), 0.0, 0);
     }
+    /// Re-lays an i8 `[C_out, C_in, k]` entry out as `[C_out, k, C_in]` (format v2).
+    pub fn relayout_tap_major(&mut self, name: &str) {
+        let e = self.entries.iter_mut().find(|e| e.0 == name).expect("entry written");
+        let (co, ci, k) = (e.2[0], e.2[1], e.2[2]);
+        let w: Vec<i8> = e.3.iter().map(|b| *b as i8).collect();
+        e.3 = to_tap_major(&w, co, ci, k).iter().map(|v| *v as u8).collect();
+        e.2 = vec![co, k, ci];
+    }
     pub fn finish(&self, fam: &Family) -> Vec<u8> {
         let n = self.entries.len();
         let payload = 128 + 100 * n;
@@ -415,7 +426,7 @@ impl Writer {
         out[..8].copy_from_slice(b"TRJAIRQ8");
         let put16 = |o: &mut Vec<u8>, off: usize, v: usize| o[off..off + 2].copy_from_slice(&(v as u16).to_le_bytes());
         let put32 = |o: &mut Vec<u8>, off: usize, v: u32| o[off..off + 4].copy_from_slice(&v.to_le_bytes());
-        put16(&mut out, 8, 1);
+        put16(&mut out, 8, self.version as usize);
         put16(&mut out, 10, 128);
         put32(&mut out, 16, n as u32);
         put32(&mut out, 20, 128);
@@ -476,6 +487,75 @@ impl Writer {
 pub fn mult_pair(real: f64) -> [i32; 2] {
     let m = Multiplier::from_real(real).expect("representable multiplier");
     [m.mantissa(), m.shift()]
+}
+
+/// `w2[o][j][c] = w[o][c][j]`: PyTorch's conv weights (format v1) in the tap-major layout of
+/// format v2.
+pub fn to_tap_major(w: &[i8], c_out: usize, c_in: usize, k: usize) -> Vec<i8> {
+    let mut out = vec![0i8; c_out * c_in * k];
+    for o in 0..c_out {
+        for c in 0..c_in {
+            for j in 0..k {
+                out[(o * k + j) * c_in + c] = w[(o * c_in + c) * k + j];
+            }
+        }
+    }
+    out
+}
+
+/// The inverse of [`to_tap_major`].
+pub fn from_tap_major(w: &[i8], c_out: usize, c_in: usize, k: usize) -> Vec<i8> {
+    let mut out = vec![0i8; c_out * c_in * k];
+    for o in 0..c_out {
+        for c in 0..c_in {
+            for j in 0..k {
+                out[(o * c_in + c) * k + j] = w[(o * k + j) * c_in + c];
+            }
+        }
+    }
+    out
+}
+
+/// A model file re-written in the other format version (1 <-> 2): the TCN's `conv1` /
+/// `conv2` weights permuted in place, their table shapes, the version field and the CRC
+/// rewritten; every other byte kept. Walks the table as `docs/model-format.md` section 3
+/// lays it out.
+pub fn convert_version(bytes: &[u8]) -> Vec<u8> {
+    let mut out = bytes.to_vec();
+    let rd16 = |b: &[u8], o: usize| u16::from_le_bytes([b[o], b[o + 1]]) as usize;
+    let rd32 = |b: &[u8], o: usize| u32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]) as usize;
+    let version = rd16(bytes, 8);
+    assert!(version == 1 || version == 2, "version {version}");
+    let n = rd32(bytes, 16);
+    let mut converted = 0;
+    for i in 0..n {
+        let base = 128 + 100 * i;
+        let name_end = bytes[base..base + 64].iter().position(|&c| c == 0).unwrap_or(64);
+        let name = std::str::from_utf8(&bytes[base..base + name_end]).unwrap();
+        let is_conv = name.starts_with("tcn_encoder_x.network.") && (name.ends_with(".conv1.weight") || name.ends_with(".conv2.weight"));
+        if !is_conv {
+            continue;
+        }
+        let (s0, s1, s2) = (rd32(bytes, base + 68), rd32(bytes, base + 72), rd32(bytes, base + 76));
+        let (off, len) = (rd32(bytes, base + 84), rd32(bytes, base + 88));
+        let w: Vec<i8> = bytes[off..off + len].iter().map(|b| *b as i8).collect();
+        // v1 shape (C_out, C_in, k), v2 (C_out, k, C_in)
+        let (new, shape) = if version == 1 { (to_tap_major(&w, s0, s1, s2), [s0, s2, s1]) } else { (from_tap_major(&w, s0, s2, s1), [s0, s2, s1]) };
+        for (d, v) in shape.iter().enumerate() {
+            out[base + 68 + 4 * d..base + 72 + 4 * d].copy_from_slice(&(*v as u32).to_le_bytes());
+        }
+        for (dst, v) in out[off..off + len].iter_mut().zip(&new) {
+            *dst = *v as u8;
+        }
+        converted += 1;
+    }
+    assert!(converted >= 2, "no TCN conv weights found");
+    let new_version = if version == 1 { 2u16 } else { 1 };
+    out[8..10].copy_from_slice(&new_version.to_le_bytes());
+    let end = out.len() - 4;
+    let crc = crc32(&out[..end]);
+    out[end..].copy_from_slice(&crc.to_le_bytes());
+    out
 }
 
 /// Quantises a folded weight matrix per row; returns (codes, per-row scale).
@@ -545,9 +625,17 @@ impl<'m> Exporter<'m> {
         out
     }
 
-    /// Writes the whole file. `calib` scenes must have been run through the float model
-    /// (encode + decode) first so the ranges are known.
+    /// Writes the whole file in the current format (v2: tap-major TCN weights). `calib`
+    /// scenes must have been run through the float model (encode + decode) first so the
+    /// ranges are known.
     pub fn export(m: &'m FloatModel, calib: &[Vec<AgentInput>]) -> Vec<u8> {
+        Self::export_version(m, calib, 2)
+    }
+
+    /// [`Self::export`] in format `version` 1 (PyTorch's `[C_out, C_in, k]` TCN weights) or
+    /// 2 (`[C_out, k, C_in]`); everything else is the same bytes.
+    pub fn export_version(m: &'m FloatModel, calib: &[Vec<AgentInput>], version: u16) -> Vec<u8> {
+        assert!(version == 1 || version == 2);
         let fam = &m.fam;
         let t_len = fam.obs;
         // input ranges per channel
@@ -573,6 +661,7 @@ impl<'m> Exporter<'m> {
         let tq: Vec<(f32, i32)> = tr.iter().map(|r| qparams(r.0, r.1)).collect();
         let wq: Vec<(f32, i32)> = wr.iter().map(|r| qparams(r.0, r.1)).collect();
         let mut e = Exporter { m, w: Writer::new() };
+        e.w.version = version;
         e.w.f32("input.traj.scale", &[fam.c0()], &tq.iter().map(|q| q.0).collect::<Vec<_>>());
         e.w.i32("input.traj.zero_point", &[fam.c0()], &tq.iter().map(|q| q.1).collect::<Vec<_>>(), (0.0, 0));
         e.w.f32("input.wind.scale", &[2], &wq.iter().map(|q| q.0).collect::<Vec<_>>());
@@ -587,6 +676,10 @@ impl<'m> Exporter<'m> {
             e.dense(&format!("{p}.conv1"), &b.conv1, &[b.c_out, b.c_in, k], &|col| isc[col / k], h1, None);
             let u = e.range(&format!("b{i}.u"));
             e.dense(&format!("{p}.conv2"), &b.conv2, &[b.c_out, b.c_out, k], &|_| h1.0 as f64, u, None);
+            if version == 2 {
+                e.w.relayout_tap_major(&format!("{p}.conv1.weight"));
+                e.w.relayout_tap_major(&format!("{p}.conv2.weight"));
+            }
             match &b.down {
                 Some(d) => {
                     e.dense(&format!("{p}.downsample"), d, &[b.c_out, b.c_in, 1], &|col| isc[col], u, None);
