@@ -14,7 +14,7 @@ from conftest import SAMPLE
 from trajair_train.data import load_windows
 from trajair_train.export import (
     FloatGraph, IntegerGraph, LoadedModel, ModelFileError, QuantizedModel, calibration_ranges,
-    int8_samples, quantize_multiplier, read_model_file, requant, write_model_file,
+    int8_samples, is_tcn_conv_weight, quantize_multiplier, read_model_file, requant, write_model_file,
 )
 from trajair_train.metrics import MetricAccumulator, pad_windows
 from trajair_train.model import CONFIGS, build
@@ -50,15 +50,19 @@ def test_round_trip(name, sample_windows):
     assert len(blob) % 4 == 0
     assert blob[:8] == b"TRJAIRQ8"
     version, hsize, fsize, n = struct.unpack("<HHII", blob[8:20])
-    assert (version, hsize, fsize, n) == (1, 128, len(blob), len(qm.tensors))
+    assert (version, hsize, fsize, n) == (2, 128, len(blob), len(qm.tensors))
     assert struct.unpack("<I", blob[-4:])[0] == zlib.crc32(blob[:-4]) & 0xFFFFFFFF
     header, tensors = read_model_file(blob)
     cfg = model.cfg
     assert header["channels"][: len(cfg.tcn_channels)] == cfg.tcn_channels
     assert header["mid"][5] == cfg.gat_in == cfg.tcn_channels[-1] * 11 + cfg.wind_out
     assert set(tensors) == set(qm.tensors)
+    assert header["version"] == 2
     for key, (arr, scale, zp) in qm.tensors.items():
         got, gscale, gzp = tensors[key]
+        if is_tcn_conv_weight(key):  # v2: [C_out, k, C_in] in the file
+            assert got.shape == (arr.shape[0], arr.shape[2], arr.shape[1])
+            got = got.transpose(0, 2, 1)
         np.testing.assert_array_equal(got, arr)
         assert got.dtype == arr.dtype and gzp == zp and gscale == pytest.approx(scale, rel=1e-6)
     w = tensors["tcn_encoder_x.network.0.conv1.weight"][0]
@@ -67,6 +71,57 @@ def test_round_trip(name, sample_windows):
     loaded = LoadedModel(blob)
     for field in ("tcn_channels", "gat_heads", "gat_hidden", "softmax", "latent", "frame", "z_dim", "mlp_p"):
         assert getattr(loaded.cfg, field) == getattr(cfg, field)
+
+
+@pytest.mark.parametrize("name", ["tiny", "tiny_cvae"])
+def test_v1_and_v2_files_hold_the_same_model(name, sample_windows):
+    """Format v2 differs from v1 only in the TCN conv weights' layout (docs/model-format.md
+    section 9): the same bytes elsewhere, those tensors transposed, and the integer
+    simulation of either file (or of the model in memory) gives the same predictions exactly."""
+    model, qm, v2 = _export(name, sample_windows)
+    v1 = write_model_file(qm, None, version=1)
+    assert len(v1) == len(v2) and struct.unpack("<H", v1[8:10])[0] == 1 and struct.unpack("<H", v2[8:10])[0] == 2
+    h1, t1 = read_model_file(v1)
+    h2, t2 = read_model_file(v2)
+    assert (h1.pop("version"), h2.pop("version")) == (1, 2) and h1 == h2
+    moved = [k for k in t1 if is_tcn_conv_weight(k)]
+    assert len(moved) == 2 * len(model.cfg.tcn_channels)
+    for key in t1:
+        a, b = t1[key][0], t2[key][0]
+        if key in moved:
+            assert b.shape == (a.shape[0], a.shape[2], a.shape[1])
+            np.testing.assert_array_equal(b, a.transpose(0, 2, 1))
+            assert not np.array_equal(b.ravel(), a.ravel())  # really re-laid out
+        else:
+            np.testing.assert_array_equal(a, b)
+    # everything outside those tensors' data, the version field and the CRC is identical
+    diff = np.flatnonzero(np.frombuffer(v1, np.uint8) != np.frombuffer(v2, np.uint8))
+    spans = [(8, 10), (len(v1) - 4, len(v1))]
+    for i in range(len(t1)):
+        e = struct.unpack("<64sBBH4IIIfi", v1[128 + 100 * i : 228 + 100 * i])
+        if is_tcn_conv_weight(e[0].rstrip(b"\0").decode()):
+            spans += [(128 + 100 * i + 68, 128 + 100 * i + 84), (e[8], e[8] + e[9])]
+    assert all(any(lo <= d < hi for lo, hi in spans) for d in diff)
+    w = sample_windows
+    obs, _, wind, mask = pad_windows(w, np.arange(0, len(w), 11), int(w.n_agents.max()))
+    l1, l2 = LoadedModel(v1), LoadedModel(v2)
+    assert (l1.version, l2.version) == (1, 2)
+    zq = IntegerGraph(qm).z_codes(np.random.default_rng(4).standard_normal((3, model.cfg.z_dim)))
+    if model.cfg.latent == "modes":
+        zq = qm.t("latent.modes")[:3].astype(np.int64)
+    want = IntegerGraph(qm).predict(obs, wind, mask, zq)
+    np.testing.assert_array_equal(IntegerGraph(l1).predict(obs, wind, mask, zq), want)
+    np.testing.assert_array_equal(IntegerGraph(l2).predict(obs, wind, mask, zq), want)
+    # a v2 file labelled v1 (its weights in the other layout) is refused, not misread
+    bad = bytearray(v2)
+    bad[8:10] = struct.pack("<H", 1)
+    bad[-4:] = struct.pack("<I", zlib.crc32(bytes(bad[:-4])) & 0xFFFFFFFF)
+    with pytest.raises(ModelFileError, match="shape"):
+        LoadedModel(bytes(bad))
+    bad[8:10] = struct.pack("<H", 3)
+    bad[-4:] = struct.pack("<I", zlib.crc32(bytes(bad[:-4])) & 0xFFFFFFFF)
+    with pytest.raises(ModelFileError, match="version"):
+        read_model_file(bytes(bad))
 
 
 def test_corruption_is_rejected(sample_windows):

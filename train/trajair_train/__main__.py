@@ -63,6 +63,8 @@ def main(argv=None) -> int:
     ex.add_argument("--golden", help="golden vector file to write")
     ex.add_argument("--golden-windows", type=int, default=8)
     ex.add_argument("--seed", type=int, default=0)
+    ex.add_argument("--format-version", type=int, default=2, choices=(1, 2),
+                    help="model file format (docs/model-format.md; 1: TCN conv weights in PyTorch's layout)")
 
     args = parser.parse_args(argv)
     if args.command == "fit":

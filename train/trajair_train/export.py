@@ -1,4 +1,5 @@
-"""Post-training int8 quantisation and the `.tjq8` model file of docs/model-format.md (v1).
+"""Post-training int8 quantisation and the `.tjq8` model file of docs/model-format.md (v2;
+v1 is still written by `write_model_file(..., version=1)` and read).
 
 TFLite-style scheme as that document fixes it: per-output-channel symmetric int8 weights with
 the input scales folded in (section 4.1), int32 biases, per-tensor asymmetric activations
@@ -26,7 +27,8 @@ import torch
 from .model import OBS_LEN, N_PRED, TrajAirNet
 
 MAGIC = b"TRJAIRQ8"
-VERSION = 1
+VERSION = 2  # written by default: the TCN conv weights tap-major (format section 9)
+VERSIONS = (1, 2)  # read
 HEADER_FMT = "<8sHHIIIII6H8H10H8H2Hf24x"
 ENTRY_FMT = "<64sBBH4IIIfi"
 DTYPES = {np.dtype(np.int8): 1, np.dtype(np.int32): 2, np.dtype(np.float32): 3, np.dtype(np.uint8): 4}
@@ -565,13 +567,41 @@ def header_fields(cfg) -> dict:
     )
 
 
-def write_model_file(qm: QuantizedModel, path: str) -> bytes:
+def is_tcn_conv_weight(name: str) -> bool:
+    """The tensors whose layout differs between format v1 and v2 (section 9): the TCN's
+    `conv1` / `conv2` weights (`downsample` has k = 1, no padding taps, and keeps v1's)."""
+    return name.startswith("tcn_encoder_x.network.") and name.endswith((".conv1.weight", ".conv2.weight"))
+
+
+def to_file_layout(name: str, arr: np.ndarray, version: int) -> np.ndarray:
+    """A tensor in PyTorch's layout (as `QuantizedModel` and `IntegerGraph` hold it) in the
+    file layout of `version`: v2 stores the TCN conv weights `[C_out, k, C_in]`."""
+    if version == 2 and is_tcn_conv_weight(name):
+        return np.ascontiguousarray(arr.transpose(0, 2, 1))
+    return arr
+
+
+def from_file_layout(name: str, arr: np.ndarray, version: int) -> np.ndarray:
+    """The inverse of `to_file_layout` (the file's v2 `[C_out, k, C_in]` back to `[C_out, C_in, k]`)."""
+    if version == 2 and is_tcn_conv_weight(name):
+        if arr.ndim != 3:
+            raise ModelFileError(f"tensor {name}: rank {arr.ndim}, a conv weight has 3")
+        return np.ascontiguousarray(arr.transpose(0, 2, 1))
+    return arr
+
+
+def write_model_file(qm: QuantizedModel, path: str, version: int = VERSION) -> bytes:
+    """The `.tjq8` bytes of `qm` in format `version` (2, or 1 for tests and old readers:
+    the same tensors, the TCN conv weights in PyTorch's layout), written to `path` if given."""
+    if version not in VERSIONS:
+        raise ValueError(f"format version {version} not in {VERSIONS}")
     names = list(qm.tensors)
     n = len(names)
     payload_offset = 128 + 100 * n
     entries, chunks, offset = [], [], payload_offset
     for name in names:
         arr, scale, zp = qm.tensors[name]
+        arr = to_file_layout(name, arr, version)
         dt = DTYPES[arr.dtype]
         if len(name.encode()) > 63 or not 1 <= arr.ndim <= 4:
             raise ValueError(f"tensor {name}: name too long or bad rank")
@@ -584,7 +614,7 @@ def write_model_file(qm: QuantizedModel, path: str) -> bytes:
     file_size = offset + 4
     h = header_fields(qm.cfg)
     header = struct.pack(
-        HEADER_FMT, MAGIC, VERSION, 128, file_size, n, 128, payload_offset, h["flags"],
+        HEADER_FMT, MAGIC, version, 128, file_size, n, 128, payload_offset, h["flags"],
         *h["dims"], *h["channels"], *h["mid"], *h["dec"], *h["tail"], h["slope"],
     )
     body = header + b"".join(entries) + b"".join(chunks)
@@ -597,14 +627,15 @@ def write_model_file(qm: QuantizedModel, path: str) -> bytes:
 
 
 def read_model_file(blob: bytes):
-    """Parse and validate a `.tjq8` file -> (header dict, {name: (array, scale, zp)})."""
+    """Parse and validate a `.tjq8` file -> (header dict, {name: (array, scale, zp)}), the
+    arrays in the file's layout (header["version"] says which; `LoadedModel` converts)."""
     if len(blob) < 132:
         raise ModelFileError("too short")
     fields = struct.unpack(HEADER_FMT, blob[:128])
     magic, version, hsize, fsize, n, toff, poff, flags = fields[:8]
     if magic != MAGIC:
         raise ModelFileError("bad magic")
-    if version != VERSION:
+    if version not in VERSIONS:
         raise ModelFileError(f"unsupported version {version}")
     if hsize != 128 or toff != 128 or poff != 128 + 100 * n:
         raise ModelFileError("bad header")
@@ -616,7 +647,7 @@ def read_model_file(blob: bytes):
         raise ModelFileError(f"bad checksum: stored {stored:#x}, computed {computed:#x}")
     rest = fields[8:]
     header = dict(
-        flags=flags, dims=list(rest[0:6]), channels=list(rest[6:14]), mid=list(rest[14:24]),
+        version=version, flags=flags, dims=list(rest[0:6]), channels=list(rest[6:14]), mid=list(rest[14:24]),
         dec=list(rest[24:32]), tail=list(rest[32:34]), slope=rest[34],
     )
     tensors = {}
@@ -678,7 +709,7 @@ def run_export(args) -> None:
     windows = load_windows(args.calib, stride=10)
     ranges = calibration_ranges(model, windows, args.calib_windows, args.seed)
     qm = QuantizedModel(model, ranges)
-    blob = write_model_file(qm, args.out)
+    blob = write_model_file(qm, args.out, getattr(args, "format_version", VERSION))
     read_model_file(blob)  # round trip
     n_weights = sum(t[0].size for name, t in qm.tensors.items() if name.endswith(".weight"))
     print(f"wrote {args.out}: {len(blob)} bytes, {len(qm.tensors)} tensors, {n_weights} int8 weights")
@@ -735,7 +766,9 @@ def write_golden(path, model_name, scenes):
 
 class LoadedModel:
     """A `.tjq8` file read back, with the configuration rebuilt from its header, so that
-    `IntegerGraph` runs exactly what was written."""
+    `IntegerGraph` runs exactly what was written. The tensors are held in PyTorch's layout
+    whatever the file's version (v2's tap-major TCN weights transposed back), so one
+    simulation serves both: the skipped padding taps are exact zeros of its sums too."""
 
     def __init__(self, blob: bytes) -> None:
         from .model import ModelConfig
@@ -758,7 +791,12 @@ class LoadedModel:
         )
         if self.cfg.input_channels != c0 or self.cfg.gat_in != g or dec[-1] != 3 * mlp_p:
             raise ModelFileError("inconsistent config")
-        self.tensors = tensors
+        self.version = header["version"]
+        self.tensors = {name: (from_file_layout(name, arr, self.version), s, zp) for name, (arr, s, zp) in tensors.items()}
+        k = self.cfg.tcn_kernel
+        for name, (arr, _, _) in self.tensors.items():
+            if is_tcn_conv_weight(name) and (arr.ndim != 3 or arr.shape[2] != k):
+                raise ModelFileError(f"tensor {name}: shape {arr.shape} is not [C_out, C_in, {k}] in version {self.version}")
 
     def t(self, name):
         return self.tensors[name][0]
