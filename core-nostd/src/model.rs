@@ -5,7 +5,7 @@
 //! (format section 9): v1 `[C_out, C_in, k]` runs the channel-major convolution (every tap,
 //! the causal padding as zeros), v2 `[C_out, k, C_in]` the tap-major one that skips the
 //! padding taps. The weights are borrowed from the file and the core has no heap, so a v1
-//! file cannot be re-laid out at load time (the paper model's TCN weights are 0.4 MB, more
+//! file cannot be re-laid out at load time (the paper model's TCN weights are 0.8 MB, more
 //! than any scratch here); it keeps its own kernel path, with bit-identical results.
 //!
 //! * [`Model::parse`] checks magic, version, header, CRC-32, every table entry, every
