@@ -228,8 +228,9 @@ fn malformed_files_are_typed_errors() {
     b[0] = b'X';
     assert_eq!(Model::parse(&b).err(), Some(ModelError::BadMagic));
     let mut b = good.clone();
-    b[8] = 2;
-    assert_eq!(Model::parse(&b).err(), Some(ModelError::UnsupportedVersion(2)));
+    // versions 1 and 2 are read (tests/model_versions.rs), 3 is not
+    b[8] = 3;
+    assert_eq!(Model::parse(&b).err(), Some(ModelError::UnsupportedVersion(3)));
     let mut b = good.clone();
     let last = b.len() - 10;
     b[last] ^= 1;
