@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # arm64, the build a field's Raspberry Pi runs, under qemu-user (.ci/install.d/30-arm64.sh):
-# 1. trajair-core's kernel and model tests for aarch64, once on qemu's `max` CPU (has
+# 1. trajair-core's kernel and model tests (model format v1 and v2 included) for aarch64, once on qemu's `max` CPU (has
 #    dotprod: paths Portable, Neon, NeonDot) and once on `cortex-a72` (a Raspberry Pi 4, no
 #    dotprod: Portable, Neon); the paths each run reports are checked, so NEON cannot
 #    silently fall back; then the inference bench once in criterion's test mode;
@@ -30,13 +30,13 @@ trap cleanup EXIT
 SECONDS=0
 
 echo "== arm64: kernel and model tests under qemu-aarch64"
-kernel_tests=(--test kernels_gemm --test kernels_requant --test kernels_conv1d --test model_paths --test model_golden)
+kernel_tests=(--test kernels_gemm --test kernels_requant --test kernels_conv1d --test model_paths --test model_golden --test model_versions)
 check_paths() { # log, expected "paths run" list, cpu
     local n
     n=$(grep -cF "paths run: $2" "$1" || true)
-    # every test that compares paths says what it ran (7 of them)
-    if [ "$n" -lt 7 ]; then
-        echo "arm64 ($3): expected 7 tests to run paths $2, found $n:" >&2
+    # every test that compares paths says what it ran (9 of them)
+    if [ "$n" -lt 9 ]; then
+        echo "arm64 ($3): expected 9 tests to run paths $2, found $n:" >&2
         grep -F "paths run" "$1" >&2 || true
         exit 1
     fi
