@@ -20,7 +20,7 @@ fn sigterm_mid_stream_keeps_every_frame_read_and_every_prediction_made() {
     let cable = Cable::new(&dir);
     let clock = format!("{}@5", jiff::Timestamp::now());
     // The default batch period: a second of frames is pending in the writer at any time.
-    let daemon = Daemon::start(&dir, &cable.dongle, &["--format", "beast", "--debug-clock", &clock, "--http", ANY_PORT, "--beast-out", "", "--batch-ms", "1000"]);
+    let daemon = Daemon::start(&dir, &cable.dongle, &["--format", "beast", "--no-window", "--debug-clock", &clock, "--http", ANY_PORT, "--beast-out", "", "--batch-ms", "1000"]);
     daemon.wait_for("the input to connect", LONG, |s| s["input"]["connected"] == true);
     let mut replay = Command::new(BIN)
         .args(["replay", "--capture"])
