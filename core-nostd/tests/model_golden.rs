@@ -24,9 +24,10 @@ const FLOAT_MAX_KM: f64 = 0.5;
 // code over +-6 km) and quantises z: measured 0.131 / 1.155 km for paper-7days1.
 const PAPER_MEAN_KM: f64 = 0.2;
 const PAPER_MAX_KM: f64 = 1.5;
-// The `edge` configuration (m4 with a 256-wide decoder, the default `edge-a`): the wider
-// decoder sums more int8 products per output, measured 0.090 / 0.597 km for edge-a; its
-// ADE over the test splits is within 1.6 % of float (README, issue 17).
+// The `edge` configuration (m4 with a 256-wide decoder): the wider decoder sums more int8
+// products per output, measured 0.090 / 0.597 km for edge-a (min/max calibration; its ADE
+// over the test splits within 1.8 % of float) and 0.030 / 0.236 km for the default
+// edge-a-q2 (the same weights, `export --tanh-range 3.5`; within 0.4 %; README, issue 17).
 const EDGE_MEAN_KM: f64 = 0.12;
 const EDGE_MAX_KM: f64 = 0.8;
 const SIM_MAX_KM: f64 = 1e-6;
