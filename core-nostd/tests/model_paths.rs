@@ -10,28 +10,7 @@
 //! One test in this binary: it switches the process-wide path with `force_path`.
 mod common;
 use trajair_core::kernels::gemm::{best_path, force_path, Path};
-use trajair_core::model::{AgentPrediction, Latent, LatentKind, Model, Scratch, ZGenerator};
-
-fn predict(model: &Model<'_>, scene: &[trajair_core::model::AgentInput], s: &mut Scratch<8>) -> Vec<AgentPrediction> {
-    model.encode(scene, s).unwrap();
-    let c = model.config();
-    let mut gen = ZGenerator::new(5);
-    let mut z = [0i8; 256];
-    let mut all = vec![];
-    for k in 0..5 {
-        let latent = match c.latent {
-            LatentKind::Modes => Latent::Mode(k % c.modes),
-            LatentKind::Cvae => {
-                gen.fill(model, &mut z).unwrap();
-                Latent::Codes(&z[..c.latent_size])
-            }
-        };
-        let mut out = [AgentPrediction::default(); 8];
-        model.decode(latent, s, &mut out).unwrap();
-        all.extend_from_slice(&out[..scene.len()]);
-    }
-    all
-}
+use trajair_core::model::{AgentPrediction, Model, Scratch};
 
 #[test]
 fn every_path_predicts_the_same_bits() {
@@ -49,7 +28,7 @@ fn every_path_predicts_the_same_bits() {
             for &p in &paths {
                 force_path(Some(p)).unwrap();
                 assert_eq!(best_path(), p);
-                let got = predict(&model, &scene, &mut s);
+                let got = common::predict_samples(&model, &scene, &mut s, 5, 5);
                 assert!(got.iter().all(|a| a.points.iter().all(|q| q.iter().all(|v| v.is_finite()))));
                 match &first {
                     None => first = Some(got),

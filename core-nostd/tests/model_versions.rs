@@ -13,28 +13,7 @@
 mod common;
 use common::*;
 use trajair_core::kernels::gemm::{best_path, force_path, Path};
-use trajair_core::model::{AgentInput, AgentPrediction, Latent, LatentKind, Model, ModelError, Scratch, ZGenerator, FORMAT_VERSION, MIN_FORMAT_VERSION};
-
-fn predict(model: &Model<'_>, scene: &[AgentInput], s: &mut Scratch<8>) -> Vec<AgentPrediction> {
-    model.encode(scene, s).unwrap();
-    let c = model.config();
-    let mut gen = ZGenerator::new(11);
-    let mut z = [0i8; 256];
-    let mut all = vec![];
-    for k in 0..3 {
-        let latent = match c.latent {
-            LatentKind::Modes => Latent::Mode(k % c.modes),
-            LatentKind::Cvae => {
-                gen.fill(model, &mut z).unwrap();
-                Latent::Codes(&z[..c.latent_size])
-            }
-        };
-        let mut out = [AgentPrediction::default(); 8];
-        model.decode(latent, s, &mut out).unwrap();
-        all.extend_from_slice(&out[..scene.len()]);
-    }
-    all
-}
+use trajair_core::model::{AgentPrediction, Model, ModelError, Scratch, FORMAT_VERSION, MIN_FORMAT_VERSION};
 
 fn shipped() -> Vec<(String, Vec<u8>)> {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../models");
@@ -108,8 +87,8 @@ fn v1_and_v2_predict_the_same_bits_on_every_path() {
             for &p in &paths {
                 force_path(Some(p)).unwrap();
                 assert_eq!(best_path(), p);
-                let a = predict(&m1, &scene, &mut s);
-                let b = predict(&m2, &scene, &mut s);
+                let a = common::predict_samples(&m1, &scene, &mut s, 11, 3);
+                let b = common::predict_samples(&m2, &scene, &mut s, 11, 3);
                 assert!(a == b, "{name}, {agents} agents, {p:?}: v2 differs from v1");
                 match &want {
                     None => want = Some(a),

@@ -254,28 +254,36 @@ impl CausalConv {
     /// taps `first..k` only, packed one after the other (length
     /// [`Self::tap_major_col_len`]).
     pub fn im2col_tap_major(&self, x: &[i8], zp: ZeroPoints<'_>, col: &mut [i16]) -> Result<(), ShapeError> {
+        self.for_each_tap_major_row(x, col.len(), |off, src| {
+            let dst = &mut col[off..off + src.len()];
+            match zp {
+                ZeroPoints::Uniform(z) => {
+                    for (v, q) in dst.iter_mut().zip(src) {
+                        *v = (*q as i32 - z) as i16;
+                    }
+                }
+                ZeroPoints::PerChannel(_) => {
+                    for (c, (v, q)) in dst.iter_mut().zip(src).enumerate() {
+                        *v = (*q as i32 - zp.get(c)) as i16;
+                    }
+                }
+            }
+        })
+    }
+
+    /// The walk both tap-major unfoldings share: for each output (group by group) and each
+    /// of its valid taps, the input row it reads and where its column piece starts. Checks
+    /// the input and a column buffer of `col_len` against the shape first.
+    fn for_each_tap_major_row(&self, x: &[i8], col_len: usize, mut piece: impl FnMut(usize, &[i8])) -> Result<(), ShapeError> {
         let (k, d, c_in) = (self.kernel, self.dilation.max(1), self.c_in);
-        if x.len() < c_in * self.t_len || col.len() < self.tap_major_col_len() {
+        if x.len() < c_in * self.t_len || col_len < self.tap_major_col_len() {
             return Err(ShapeError);
         }
         let mut off = 0;
         for (t0, t1, first) in self.tap_groups() {
             for t in t0..t1 {
                 for j in first..k {
-                    let src = &x[(t - (k - 1 - j) * d) * c_in..][..c_in];
-                    let dst = &mut col[off..off + c_in];
-                    match zp {
-                        ZeroPoints::Uniform(z) => {
-                            for (v, q) in dst.iter_mut().zip(src) {
-                                *v = (*q as i32 - z) as i16;
-                            }
-                        }
-                        ZeroPoints::PerChannel(_) => {
-                            for (c, (v, q)) in dst.iter_mut().zip(src).enumerate() {
-                                *v = (*q as i32 - zp.get(c)) as i16;
-                            }
-                        }
-                    }
+                    piece(off, &x[(t - (k - 1 - j) * d) * c_in..][..c_in]);
                     off += c_in;
                 }
             }
@@ -287,23 +295,11 @@ impl CausalConv {
     /// [`Self::accumulate_tap_major_u8`] through the row's weight sum, of the valid taps
     /// only), for [`super::gemm::gemm_acc_u8`]: plain row copies with the sign bit flipped.
     pub fn im2col_tap_major_u8(&self, x: &[i8], col: &mut [u8]) -> Result<(), ShapeError> {
-        let (k, d, c_in) = (self.kernel, self.dilation.max(1), self.c_in);
-        if x.len() < c_in * self.t_len || col.len() < self.tap_major_col_len() {
-            return Err(ShapeError);
-        }
-        let mut off = 0;
-        for (t0, t1, first) in self.tap_groups() {
-            for t in t0..t1 {
-                for j in first..k {
-                    let src = &x[(t - (k - 1 - j) * d) * c_in..][..c_in];
-                    for (v, q) in col[off..off + c_in].iter_mut().zip(src) {
-                        *v = (*q as u8) ^ 0x80;
-                    }
-                    off += c_in;
-                }
+        self.for_each_tap_major_row(x, col.len(), |off, src| {
+            for (v, q) in col[off..off + src.len()].iter_mut().zip(src) {
+                *v = (*q as u8) ^ 0x80;
             }
-        }
-        Ok(())
+        })
     }
 
     /// The int32 accumulators `acc[t * c_out + o]` (bias included) from tap-major weights

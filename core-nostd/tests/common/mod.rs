@@ -6,7 +6,7 @@
 
 use trajair_core::kernels::gemm::{unavailable_reason, Path};
 use trajair_core::kernels::requant::Multiplier;
-use trajair_core::model::{crc32, AgentInput, MAX_T};
+use trajair_core::model::{crc32, AgentInput, AgentPrediction, Latent, LatentKind, Model, Scratch, ZGenerator, MAX_T};
 
 pub mod rng;
 
@@ -482,6 +482,29 @@ impl Writer {
         out.extend_from_slice(&crc.to_le_bytes());
         out
     }
+}
+
+/// `samples` futures of a scene through the model (modes in turn, or CVAE codes drawn by
+/// the core's generator from `seed`), every agent's, in sample order.
+pub fn predict_samples(model: &Model<'_>, scene: &[AgentInput], s: &mut Scratch<8>, seed: u64, samples: usize) -> Vec<AgentPrediction> {
+    model.encode(scene, s).unwrap();
+    let c = model.config();
+    let mut gen = ZGenerator::new(seed);
+    let mut z = [0i8; 256];
+    let mut all = vec![];
+    for k in 0..samples {
+        let latent = match c.latent {
+            LatentKind::Modes => Latent::Mode(k % c.modes),
+            LatentKind::Cvae => {
+                gen.fill(model, &mut z).unwrap();
+                Latent::Codes(&z[..c.latent_size])
+            }
+        };
+        let mut out = [AgentPrediction::default(); 8];
+        model.decode(latent, s, &mut out).unwrap();
+        all.extend_from_slice(&out[..scene.len()]);
+    }
+    all
 }
 
 pub fn mult_pair(real: f64) -> [i32; 2] {
