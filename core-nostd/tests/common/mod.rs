@@ -515,24 +515,25 @@ pub fn mult_pair(real: f64) -> [i32; 2] {
 /// `w2[o][j][c] = w[o][c][j]`: PyTorch's conv weights (format v1) in the tap-major layout of
 /// format v2.
 pub fn to_tap_major(w: &[i8], c_out: usize, c_in: usize, k: usize) -> Vec<i8> {
-    let mut out = vec![0i8; c_out * c_in * k];
-    for o in 0..c_out {
-        for c in 0..c_in {
-            for j in 0..k {
-                out[(o * k + j) * c_in + c] = w[(o * c_in + c) * k + j];
-            }
-        }
-    }
-    out
+    permute_taps(w, c_out, c_in, k, true)
 }
 
 /// The inverse of [`to_tap_major`].
 pub fn from_tap_major(w: &[i8], c_out: usize, c_in: usize, k: usize) -> Vec<i8> {
+    permute_taps(w, c_out, c_in, k, false)
+}
+
+fn permute_taps(w: &[i8], c_out: usize, c_in: usize, k: usize, to_tap_major: bool) -> Vec<i8> {
     let mut out = vec![0i8; c_out * c_in * k];
     for o in 0..c_out {
         for c in 0..c_in {
             for j in 0..k {
-                out[(o * c_in + c) * k + j] = w[(o * k + j) * c_in + c];
+                let (channel_major, tap_major) = ((o * c_in + c) * k + j, (o * k + j) * c_in + c);
+                if to_tap_major {
+                    out[tap_major] = w[channel_major];
+                } else {
+                    out[channel_major] = w[tap_major];
+                }
             }
         }
     }
