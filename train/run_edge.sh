@@ -20,7 +20,8 @@
 #           in ADE + FDE, inside edge-a's seed spread (1.1072-1.1187).
 #   edge-h5 edge-h annealed over 5 epochs instead of 3: with the augmentation against
 #           overfitting, does a longer schedule pay? Seed 0: yes, validation 0.3926/0.6971
-#           (ADE + FDE 1.0897 against edge-a seed 2's 1.1072). Seeds 1 and 2 next.
+#           (ADE + FDE 1.0897 against edge-a seed 2's 1.1072). Seeds 1, 2: 1.0879, 1.0923.
+#   edge-h8 edge-h5 over 8 epochs: 3 -> 5 epochs gained 1.5 % on validation; does 8?
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -39,6 +40,7 @@ edge-r) flags=(--epochs 5 --weight-decay 0.02 --obs-noise-m 15) ;;
 edge-a) flags=(--epochs 3 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0) ;;
 edge-h) flags=(--epochs 3 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 edge-h5) flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
+edge-h8) flags=(--epochs 8 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac
 out="checkpoints/$run-s$seed"
