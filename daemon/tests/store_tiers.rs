@@ -588,7 +588,9 @@ fn accelerated_soak_30_days_within_the_budget() {
     assert!(chunks_evicted > 0, "30 days do not fit a 12-day budget");
     let rows: i64 = conn.query_row("SELECT count(*) FROM raw_frames", [], |r| r.get(0)).unwrap();
     let in_chunks: i64 = conn.query_row("SELECT coalesce(sum(count), 0) FROM frame_chunks", [], |r| r.get(0)).unwrap();
-    let (_, read, _) = query_text(&db, 0.0, 1e12);
+    // Counted as read, not collected: at the full rate (TRAJAIRD_SOAK_FULL) the frames kept
+    // are hundreds of millions, more text than memory.
+    let read = Reader::open(&db, 1, "frames").unwrap().query(&Query { table: QueryTable::Frames, from: 0.0, to: 1e12, address: None }, |_| Ok(())).unwrap();
     assert_eq!(read, (rows + in_chunks) as u64);
     assert_eq!(read + evicted, sent, "frames read + evicted = frames stored");
     assert!(compacted > sent / 2);
