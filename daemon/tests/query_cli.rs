@@ -138,3 +138,62 @@ fn bad_arguments_are_clear_errors() {
     let (ok, _, err) = query(&not_db, &["--from", "0", "--to", "5"]);
     assert!(!ok && !err.contains("panicked"), "{err}");
 }
+
+/// The frames' JSON lines come from two threads (one reads, one formats, in batches of
+/// 4,096): over several batches, with nulls, reals and blobs of every length, each line is
+/// the object of the record `Reader::query` gives, in the same order; and a reader that
+/// closes the pipe early ends the query cleanly.
+#[test]
+fn frames_lines_over_many_batches_equal_the_records() {
+    let dir = scratch("batches");
+    let db = dir.join("b.sqlite");
+    let mut conn = Connection::open(&db).unwrap();
+    trajaird::store::schema::migrate(&mut conn).unwrap();
+    let tx = conn.transaction().unwrap();
+    let n = 10_000u32;
+    for k in 0..n {
+        let bytes: Vec<u8> = (0..(k % 40)).map(|i| (i * 37 + k) as u8).collect();
+        let rssi = if k % 3 == 0 { None } else { Some(-f64::from(k % 50) * 0.37) };
+        let ticks = if k % 5 == 0 { None } else { Some(i64::from(k) * 1_000_003) };
+        tx.execute(
+            "INSERT INTO raw_frames (rx_time, format, kind, device_ticks, signal, rssi, bytes) VALUES (?1, 0, ?2, ?3, ?4, ?5, ?6)",
+            params![2000.0 + f64::from(k) * 0.013, i64::from(k % 3), ticks, i64::from(k % 256), rssi, bytes],
+        )
+        .unwrap();
+    }
+    tx.commit().unwrap();
+    drop(conn);
+    let (ok, out, err) = query(&db, &["--what", "frames", "--from", "0", "--to", "1e6"]);
+    assert!(ok, "{err}");
+    let reader = trajaird::store::read::Reader::open(&db, 1, "frames").unwrap();
+    let names = trajaird::store::query::columns(trajaird::store::query::QueryTable::Frames);
+    let mut want = String::new();
+    let q = trajaird::store::query::Query { table: trajaird::store::query::QueryTable::Frames, from: 0.0, to: 1e6, address: None };
+    let count = reader
+        .query(&q, |r| {
+            let object: serde_json::Map<String, serde_json::Value> = names.iter().map(|n| n.to_string()).zip(r.iter().cloned()).collect();
+            want.push_str(&serde_json::to_string(&object).unwrap());
+            want.push('\n');
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(count, u64::from(n));
+    assert_eq!(out.lines().count(), n as usize);
+    assert!(out == want, "the two-thread lines differ from the records");
+    // `| head -1`: the query stops at the closed pipe and still exits 0.
+    let mut child = Command::new(BIN)
+        .args(["query", "--db"])
+        .arg(&db)
+        .args(["--what", "frames", "--from", "0", "--to", "1e6"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = [0u8; 16];
+    std::io::Read::read_exact(child.stdout.as_mut().unwrap(), &mut first).unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -434,7 +434,10 @@ fn pages(conn: &Connection, names: &[&str]) -> u64 {
 
 #[test]
 fn accelerated_soak_30_days_within_the_budget() {
-    let soak = if std::env::var("TRAJAIRD_SOAK_FULL").is_ok() { Soak { days: 30, burst_s: 3600 } } else { Soak { days: 30, burst_s: 8 } };
+    // TRAJAIRD_SOAK_DAYS (at least 4) shortens a full-rate run, to measure its wear in less
+    // than the 30 days' hours.
+    let days = std::env::var("TRAJAIRD_SOAK_DAYS").ok().and_then(|d| d.parse::<u32>().ok()).filter(|&d| d >= 4).unwrap_or(30);
+    let soak = if std::env::var("TRAJAIRD_SOAK_FULL").is_ok() { Soak { days, burst_s: 3600 } } else { Soak { days, burst_s: 8 } };
     let rate = 300u64;
     let dir = scratch("soak");
     let db = dir.join("t.sqlite");
@@ -446,8 +449,9 @@ fn accelerated_soak_30_days_within_the_budget() {
         spawn_watched(s)
     };
     let (mut handle, mut writer_tid) = spawn(0);
-    // Bytes the writers before the current one wrote (write_bytes, wchar).
+    // Bytes the writers before the current one wrote (write_bytes, wchar), and by activity.
     let mut io_earlier = (0u64, 0u64);
+    let mut by_activity_earlier = [0u64; 5];
     let mut sent = 0u64;
     // Frames sent to the writers before the current one (its counters start at 0).
     let mut sent_to_earlier = 0u64;
@@ -514,6 +518,9 @@ fn accelerated_soak_30_days_within_the_budget() {
             compacted += stats.frames_compacted.load(Ordering::Relaxed);
             let io = io_written(&writer_tid);
             io_earlier = (io_earlier.0 + io.0, io_earlier.1 + io.1);
+            for (k, a) in store::wear::Activity::ALL.iter().enumerate() {
+                by_activity_earlier[k] += stats.device_writes.get(*a);
+            }
             handle.shutdown();
             // The budget: today's size, plus 27 more days of compacted fixes and predictions
             // (never evicted), plus 8 more days of frame chunks: so the last ~11 days of
@@ -524,7 +531,9 @@ fn accelerated_soak_30_days_within_the_budget() {
             // recent tier's rows are in `used` already and stay about that size.)
             let fix_day = pages(&conn, &OTHER_COMPACTED) * 4 / 11;
             let chunk_day = pages(&conn, &["frame_chunks", "frame_chunks_t_start"]) * 4 / 11;
-            budget = used + 27 * fix_day + 8 * chunk_day;
+            // (30 days: 27 and 8; a shorter run keeps the same share of its days.)
+            let more_days = u64::from(soak.days - 3);
+            budget = used + more_days * fix_day + more_days * 8 / 27 * chunk_day;
             eprintln!("after 3 days: {used} bytes, fixes {fix_day} a day, chunks {chunk_day} a day; budget {budget}");
             (handle, writer_tid) = spawn(budget);
             sent_to_earlier = sent;
@@ -558,6 +567,7 @@ fn accelerated_soak_30_days_within_the_budget() {
     let (checkpoints, checkpoints_busy) = (stats.checkpoints.load(Ordering::Relaxed), stats.checkpoints_busy.load(Ordering::Relaxed));
     let io_last = io_written(&writer_tid);
     let io_total = (io_earlier.0 + io_last.0, io_earlier.1 + io_last.1);
+    let by_activity: Vec<(&str, u64)> = store::wear::Activity::ALL.iter().enumerate().map(|(k, a)| (a.label(), by_activity_earlier[k] + stats.device_writes.get(*a))).collect();
     handle.shutdown();
     let write_time = started.elapsed();
     max_wal = max_wal.max(std::fs::metadata(&wal).map_or(0, |m| m.len()));
@@ -581,6 +591,16 @@ fn accelerated_soak_30_days_within_the_budget() {
         "soak: written {written_day:.0} bytes a simulated day (write_bytes; {wchar_day:.0} by write calls) = {:.2}x a day as rows ({rows_day:.0}), {:.2}x a day compacted ({compact_day:.0})",
         written_day / rows_day, written_day / compact_day
     );
+    let attributed: u64 = by_activity.iter().map(|(_, b)| b).sum();
+    eprintln!(
+        "soak: written a simulated day by activity (trajaird_store_device_write_bytes_total): {}; {:.0} % of the thread's write_bytes attributed",
+        by_activity.iter().map(|(a, b)| format!("{a} {:.0} = {:.2}x", *b as f64 / days, *b as f64 / days / rows_day)).collect::<Vec<_>>().join(", "),
+        attributed as f64 / io_total.0.max(1) as f64 * 100.0
+    );
+    // Every write of the writer thread happens inside one of the measured activities.
+    if io_total.0 > 0 {
+        assert!(attributed as f64 >= 0.95 * io_total.0 as f64, "only {attributed} of {} written bytes were attributed", io_total.0);
+    }
     eprintln!("soak: largest WAL seen {max_wal} bytes; {checkpoints} idle checkpoints, {checkpoints_busy} kept busy (last writer)");
     // Within the budget at the end; at most one day's bursts over it on the way (eviction
     // follows compaction, which follows the recent tier).

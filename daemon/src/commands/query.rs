@@ -8,7 +8,7 @@ use anyhow::Context;
 use serde_json::Value;
 
 use crate::commands::export::DbRange;
-use crate::store::query::{columns, parse_hex, Query, QueryError, QueryTable};
+use crate::store::query::{columns, parse_hex, Cell, CellBatch, Query, QueryError, QueryTable};
 use crate::store::read::Reader;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -66,9 +66,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let keys: Vec<String> = names.iter().map(|n| serde_json::to_string(n).expect("a column name is a plain string")).collect();
     let query = Query { table: args.what, from, to, address };
     let result = if args.what == QueryTable::Frames && format == OutputFormat::Jsonl {
-        // The frames' lines from borrowed cells (a full-rate hour is a million of them): the
-        // same bytes as the values' below, without building them.
-        reader.query_frame_cells(&query, |cells| write_object(&mut out, &sorted, &keys, |out, i| cells[i].write_json(out)))
+        // The frames' lines from cells (a full-rate hour is a million of them): the same bytes
+        // as the values' below, without building them, formatted on this thread while
+        // another reads the database.
+        frames_jsonl(reader, &query, |cells| write_object(&mut out, &sorted, &keys, |out, i| cells[i].write_json(out)))
     } else {
         reader.query(&query, |record| match format {
         OutputFormat::Jsonl => write_object(&mut out, &sorted, &keys, |out, i| Ok(serde_json::to_writer(out, &record[i])?)),
@@ -90,6 +91,54 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     tracing::info!(rows, "query done");
     Ok(())
+}
+
+/// Records a batch between the reading and the formatting thread: large enough that the
+/// hand-over is rare, small enough that the two overlap from the start.
+const BATCH_RECORDS: usize = 4096;
+
+/// The frames query in two threads: a scoped thread steps the database and copies the
+/// records into [`CellBatch`]es, this one hands each record to `line`. Batches go back for
+/// reuse, so memory stays at a few batches whatever the range. If `line` fails (a closed
+/// pipe), the reader stops at its next batch and `line`'s error is returned.
+fn frames_jsonl(reader: Reader, query: &Query, mut line: impl FnMut(&[Cell<'_>; 8]) -> std::io::Result<()>) -> Result<u64, QueryError> {
+    use std::sync::mpsc::sync_channel;
+    let (full_tx, full_rx) = sync_channel::<CellBatch>(2);
+    let (empty_tx, empty_rx) = sync_channel::<CellBatch>(4);
+    std::thread::scope(|scope| {
+        let producer = scope.spawn(move || {
+            let stopped = || std::io::Error::new(std::io::ErrorKind::BrokenPipe, "the formatting side stopped");
+            let mut batch = CellBatch::default();
+            let n = reader.query_frame_cells(query, |cells| {
+                batch.push(cells);
+                if batch.len() >= BATCH_RECORDS {
+                    let mut next = empty_rx.try_recv().unwrap_or_default();
+                    next.clear();
+                    full_tx.send(std::mem::replace(&mut batch, next)).map_err(|_| stopped())?;
+                }
+                Ok(())
+            })?;
+            if !batch.is_empty() {
+                full_tx.send(batch).map_err(|_| QueryError::Output(stopped()))?;
+            }
+            Ok(n)
+        });
+        let mut written = Ok(());
+        for batch in full_rx.iter() {
+            written = (0..batch.len()).try_for_each(|i| line(&batch.record(i)));
+            if written.is_err() {
+                break;
+            }
+            let _ = empty_tx.try_send(batch);
+        }
+        // Dropping the receiver ends a reader still sending.
+        drop(full_rx);
+        let read = producer.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        match written {
+            Err(e) => Err(QueryError::Output(e)),
+            Ok(()) => read,
+        }
+    })
 }
 
 /// One JSON line: the columns in `sorted` order under their quoted `keys`, each value

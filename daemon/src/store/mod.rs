@@ -44,6 +44,7 @@ pub mod predictions;
 pub mod query;
 pub mod read;
 pub mod schema;
+pub mod wear;
 
 /// How long commits must succeed after the last `SQLITE_FULL` before the store is back.
 pub const FULL_RECOVERY: Duration = Duration::from_secs(60);
@@ -71,6 +72,7 @@ use tokio::sync::mpsc;
 use crate::records::{FixRow, IdentityRow, MetarRow, PredictionRow, RawFrameRow, ScoreRow};
 use crate::stream::StoreCommand;
 use crate::telemetry::{Counter, Gauge, Histogram, Registry};
+use wear::Activity;
 
 /// Writer counters, registered in the daemon's registry.
 #[derive(Debug, Clone)]
@@ -122,6 +124,8 @@ pub struct StoreCounters {
     /// `wal_checkpoint(TRUNCATE)` runs in idle time, and those a reader kept from finishing.
     pub checkpoints: Counter,
     pub checkpoints_busy: Counter,
+    /// Device writes by what the writer was doing (`store::wear`).
+    pub device_writes: wear::DeviceWrites,
     /// `frames_committed` when maintenance last found nothing left to do (`u64::MAX`
     /// before that): once it equals the frames sent, everything committed has been
     /// compacted and evicted as far as it can be. Not a metric: what a test waits on to
@@ -165,6 +169,7 @@ impl StoreCounters {
             scores_compacted: r.counter("trajaird_store_scores_compacted_total", "Prediction score rows moved into the prediction chunks.", Some(("store", "scores_compacted"))),
             checkpoints: r.counter("trajaird_store_wal_checkpoints_total", "WAL checkpoints (TRUNCATE) the writer ran in idle time.", Some(("store", "checkpoints"))),
             checkpoints_busy: r.counter("trajaird_store_wal_checkpoints_busy_total", "Idle-time WAL checkpoints that a reader kept from finishing.", Some(("store", "checkpoints_busy"))),
+            device_writes: wear::DeviceWrites::register(r),
             settled_after_frames: Arc::new(std::sync::atomic::AtomicU64::new(u64::MAX)),
         }
     }
@@ -271,7 +276,7 @@ impl StoreHandle {
 
 /// Opens the database and starts the writer thread. `queue` bounds the commands in flight.
 pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters) -> Result<StoreHandle, StoreError> {
-    let conn = open(&settings)?;
+    let mut conn = open(&settings)?;
     // Data time, not the wall clock: the tiers follow the frames (replays, injected clocks).
     // (The rows' newest from their spans, store::periods: the view would be scanned whole.)
     let configure = |source| StoreError::Configure { path: settings.path.clone(), source };
@@ -279,6 +284,16 @@ pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters)
     let newest_chunk: Option<f64> = conn.query_row("SELECT max(t_end) FROM frame_chunks", [], |r| r.get(0)).map_err(configure)?;
     let newest_frame = newest_row.into_iter().chain(newest_chunk).fold(f64::NEG_INFINITY, f64::max);
     stats.budget_bytes.set_u64(settings.budget_bytes);
+    // The WAL hook replaces SQLite's auto-checkpoint (which is itself a WAL hook): it only
+    // notes the WAL's pages, and the writer checkpoints when they reach
+    // WAL_AUTOCHECKPOINT_PAGES, as SQLite would, measured apart from the commit (wear).
+    let wal_pages = Arc::new(std::sync::atomic::AtomicI64::new(0));
+    let hook_pages = wal_pages.clone();
+    conn.wal_hook(Some(move |_: &mut rusqlite::hooks::Wal, pages: std::ffi::c_int| {
+        hook_pages.store(i64::from(pages), Ordering::Relaxed);
+        Ok(())
+    }))
+    .map_err(configure)?;
     let (sender, receiver) = mpsc::channel(queue);
     let writer = Writer {
         newest_frame,
@@ -289,6 +304,7 @@ pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters)
         compaction_turn: 0,
         budget_log: BudgetLog::default(),
         evict_first: false,
+        wal_pages,
         conn,
         settings,
         stats: stats.clone(),
@@ -366,6 +382,9 @@ struct Writer {
     budget_log: BudgetLog,
     /// Whose turn it is in [`Writer::maintenance_step`].
     evict_first: bool,
+    /// Pages in the WAL after the last commit (SQLite's WAL hook sets it): the writer runs
+    /// SQLite's passive auto-checkpoint itself, so its writes count as checkpoint writes.
+    wal_pages: Arc<std::sync::atomic::AtomicI64>,
 }
 
 /// Eviction is logged at its first chunk and then at most once an hour, with totals.
@@ -429,14 +448,14 @@ impl Writer {
                 StoreCommand::Tick => {
                     self.stats.ticks.fetch_add(1, Ordering::Relaxed);
                     self.commit();
-                    self.retention();
+                    let wear = self.stats.device_writes.clone();
+                    wear.measure(Activity::Retention, || self.retention());
                 }
                 StoreCommand::Checkpoint => {
                     self.commit();
-                    if let Err(error) = self
-                        .conn
-                        .query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |_| Ok(()))
-                    {
+                    let wear = self.stats.device_writes.clone();
+                    let done = wear.measure(Activity::Checkpoint, || self.conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |_| Ok(())));
+                    if let Err(error) = done {
                         tracing::warn!(%error, "WAL checkpoint failed");
                     }
                 }
@@ -452,10 +471,32 @@ impl Writer {
         );
     }
 
+    /// Commits what is pending (its device writes counted as the commit's), then runs the
+    /// passive checkpoint if the WAL is due one.
     fn commit(&mut self) {
         if self.pending.rows() == 0 {
             return;
         }
+        let wear = self.stats.device_writes.clone();
+        wear.measure(Activity::Commit, || self.commit_pending());
+        self.checkpoint_if_due();
+    }
+
+    /// SQLite's auto-checkpoint, run by the writer: a passive checkpoint once the WAL holds
+    /// [`WAL_AUTOCHECKPOINT_PAGES`] (what `wal_autocheckpoint` does in its WAL hook, which
+    /// the writer's hook replaces, [`spawn_writer`]).
+    fn checkpoint_if_due(&mut self) {
+        if self.wal_pages.load(Ordering::Relaxed) < WAL_AUTOCHECKPOINT_PAGES {
+            return;
+        }
+        self.wal_pages.store(0, Ordering::Relaxed);
+        let wear = self.stats.device_writes.clone();
+        if let Err(error) = wear.measure(Activity::Checkpoint, || self.conn.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()))) {
+            tracing::warn!(%error, "passive WAL checkpoint failed");
+        }
+    }
+
+    fn commit_pending(&mut self) {
         let batch = std::mem::take(&mut self.pending);
         let started = Instant::now();
         match write_batch(&mut self.conn, &batch, periods::period_s(self.settings.recent_s)) {
@@ -540,6 +581,7 @@ impl Writer {
             (Writer::compaction_step, Writer::eviction_step)
         };
         let did = first(self) || second(self);
+        self.checkpoint_if_due();
         let secs = started.elapsed().as_secs_f64();
         if did {
             self.stats.step_latency.observe(secs);
@@ -553,6 +595,11 @@ impl Writer {
     /// One step of frame, fix or prediction compaction: the first with work, starting from
     /// the one after the last step's (so a backlog of one kind does not starve the others).
     fn compaction_step(&mut self) -> bool {
+        let wear = self.stats.device_writes.clone();
+        wear.measure(Activity::Compaction, || self.compact_once())
+    }
+
+    fn compact_once(&mut self) -> bool {
         if !self.settings.recent_s.is_finite() {
             return false;
         }
@@ -617,7 +664,8 @@ impl Writer {
         self.last_checkpoint = Some(Instant::now());
         self.commits_since_checkpoint = 0;
         // (busy, log frames, checkpointed frames); busy = 1 when a reader kept it from finishing.
-        match self.conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |r| r.get::<_, i64>(0)) {
+        let wear = self.stats.device_writes.clone();
+        match wear.measure(Activity::Checkpoint, || self.conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |r| r.get::<_, i64>(0))) {
             Ok(0) => {
                 self.stats.checkpoints.fetch_add(1, Ordering::Relaxed);
             }
@@ -629,6 +677,11 @@ impl Writer {
     }
 
     fn eviction_step(&mut self) -> bool {
+        let wear = self.stats.device_writes.clone();
+        wear.measure(Activity::Eviction, || self.evict_once())
+    }
+
+    fn evict_once(&mut self) -> bool {
         let used = match chunks::used_bytes(&self.conn) {
             Ok(used) => used,
             Err(error) => {

@@ -235,6 +235,82 @@ impl<'a> Cell<'a> {
     }
 }
 
+/// Frame records copied out of the reader's rows, a batch at a time, so one thread can step
+/// the database while another formats the records (`trajaird query`'s frames: a full-rate
+/// hour is a million of them, and each side is about half the work). A record read back
+/// with [`CellBatch::record`] writes the same JSON as the cells it was pushed from (a name
+/// is kept as its text, which [`Cell::write_json`] writes alike).
+#[derive(Default)]
+pub struct CellBatch {
+    cells: Vec<OwnedCell>,
+    arena: Vec<u8>,
+}
+
+#[derive(Clone, Copy)]
+enum OwnedCell {
+    Null,
+    Int(i64),
+    Real(f64),
+    /// Text or a name: `arena[start..end]`.
+    Text(u32, u32),
+    Blob(u32, u32),
+}
+
+impl CellBatch {
+    pub fn len(&self) -> usize {
+        self.cells.len() / 8
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+
+    pub fn clear(&mut self) {
+        self.cells.clear();
+        self.arena.clear();
+    }
+
+    pub fn push(&mut self, record: &[Cell<'_>; 8]) {
+        for cell in record {
+            let mut stash = |b: &[u8]| {
+                let start = self.arena.len() as u32;
+                self.arena.extend_from_slice(b);
+                (start, self.arena.len() as u32)
+            };
+            let owned = match *cell {
+                Cell::Null => OwnedCell::Null,
+                Cell::Int(i) => OwnedCell::Int(i),
+                Cell::Real(f) => OwnedCell::Real(f),
+                Cell::Text(t) => {
+                    let (a, b) = stash(t);
+                    OwnedCell::Text(a, b)
+                }
+                Cell::Name(n) => {
+                    let (a, b) = stash(n.as_bytes());
+                    OwnedCell::Text(a, b)
+                }
+                Cell::Blob(t) => {
+                    let (a, b) = stash(t);
+                    OwnedCell::Blob(a, b)
+                }
+            };
+            self.cells.push(owned);
+        }
+    }
+
+    /// Record `i`'s cells (`i < len()`).
+    pub fn record(&self, i: usize) -> [Cell<'_>; 8] {
+        let slice = |a: u32, b: u32| &self.arena[a as usize..b as usize];
+        std::array::from_fn(|k| match self.cells[8 * i + k] {
+            OwnedCell::Null => Cell::Null,
+            OwnedCell::Int(v) => Cell::Int(v),
+            OwnedCell::Real(v) => Cell::Real(v),
+            OwnedCell::Text(a, b) => Cell::Text(slice(a, b)),
+            OwnedCell::Blob(a, b) => Cell::Blob(slice(a, b)),
+        })
+    }
+}
+
 /// Writes `bytes` (at most 129) as lowercase hex into `out`; returns the length.
 fn hex_into(bytes: &[u8], out: &mut [u8]) -> usize {
     const DIGITS: &[u8; 16] = b"0123456789abcdef";
