@@ -21,7 +21,12 @@
 #   edge-h5 edge-h annealed over 5 epochs instead of 3: with the augmentation against
 #           overfitting, does a longer schedule pay? Seed 0: yes, validation 0.3926/0.6971
 #           (ADE + FDE 1.0897 against edge-a seed 2's 1.1072). Seeds 1, 2: 1.0879, 1.0923.
-#   edge-h8 edge-h5 over 8 epochs: 3 -> 5 epochs gained 1.5 % on validation; does 8?
+#   edge-h8 edge-h5 over 8 epochs: 3 -> 5 epochs gained 1.5 % on validation; does 8? No:
+#           seed 0's best, epoch 6, 0.4000/0.7116 (ADE + FDE 1.1116), against edge-h5 seed 0's
+#           1.0897 (epochs 0-7: 0.4789/0.8610, 0.4623/0.8176, 0.4218/0.7535, 0.4183/0.7345,
+#           0.4075/0.7190, 0.4037/0.7222, 0.4000/0.7116, 0.4005/0.7130).
+#   edge-w5 edge-h5's schedule and loss on the wider `edge-w` (1.7x the parameters, inside
+#           the STM32F405's flash): is the model the limit?
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -41,11 +46,12 @@ edge-a) flags=(--epochs 3 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.
 edge-h) flags=(--epochs 3 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 edge-h5) flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 edge-h8) flags=(--epochs 8 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
+edge-w5) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac
 out="checkpoints/$run-s$seed"
 mkdir -p "$out"
 export PYTHONPATH=.
-exec nice -n 15 .venv/bin/python -m trajair_train fit --config edge --threads 1 --seed "$seed" --val-seed 0 \
+exec nice -n 15 .venv/bin/python -m trajair_train fit --config "${config:-edge}" --threads 1 --seed "$seed" --val-seed 0 \
     --train "$D"/7days{1,2,3,4}/train --out "$out" --stride 1 --batch 64 "${flags[@]}" \
     --val-stride 4 --select ascent --checkpoint-minutes 10 --resume

@@ -108,6 +108,20 @@ CONFIGS = {
         mlp_p=32,
         frame="agent",
     ),
+    # edge, wider (issue 17): the STM32F405 budget left room (edge-a: 19 % of the
+    # instructions, 546 KB of the 1 MiB flash), so 1.7x the parameters (611,276).
+    "edge-w": ModelConfig(
+        tcn_channels=[128, 128, 16],
+        gat_heads=4,
+        gat_hidden=96,
+        softmax="row",
+        latent="modes",
+        z_dim=16,
+        n_modes=5,
+        decoder_hidden=[320, 320],
+        mlp_p=32,
+        frame="agent",
+    ),
     # Tiny configuration for tests, golden vectors and the CI smoke run.
     "tiny": ModelConfig(
         tcn_channels=[8, 8, 4],
