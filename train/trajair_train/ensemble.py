@@ -9,7 +9,9 @@ The reduction: per window, the M x K window-joint futures (every agent's 12 poin
 mode of one model) are clustered into K groups by k-means on the joint trajectory (squared
 distance over the window's real agents), started from farthest-point picks; each group's
 mean is one of the K futures. That keeps the futures window-joint, so both readings apply
-(metrics.py). The pooled M x K minimum is printed too: the bound no reduction can pass.
+(metrics.py). Also the farthest-point picks alone (k of the candidates themselves, spread
+out: diversity rather than averages), and the pooled M x K minimum: the bound no reduction
+can pass.
 """
 
 from __future__ import annotations
@@ -69,7 +71,7 @@ def main(argv=None) -> None:
     for m in models:
         m.eval()
     single = [MetricAccumulator() for _ in models]
-    reduced, pooled = MetricAccumulator(), MetricAccumulator()
+    reduced, picked, pooled = MetricAccumulator(), MetricAccumulator(), MetricAccumulator()
     gen = torch.Generator().manual_seed(0)
     for lo in range(0, len(windows), args.batch):
         index = np.arange(lo, min(lo + args.batch, len(windows)))
@@ -81,12 +83,14 @@ def main(argv=None) -> None:
         cands = np.concatenate(outs, 0)
         pooled.add_batch(cands, pred, mask)
         reduced.add_batch(kmeans_reduce(cands, mask, args.k), pred, mask)
+        picked.add_batch(kmeans_reduce(cands, mask, args.k, iters=0), pred, mask)
         print(f"\r{index[-1] + 1}/{len(windows)} windows", end="", flush=True)
     print()
     rows = {"windows": len(windows), "k": args.k}
     for p, acc in zip(args.model, single):
         rows[p] = acc.scores().as_dict()
     rows["ensemble_kmeans"] = reduced.scores().as_dict()
+    rows["ensemble_farthest_point"] = picked.scores().as_dict()
     rows[f"pooled_min_of_{len(models) * args.k}"] = pooled.scores().as_dict()
     text = json.dumps(rows, indent=2)
     print(text)
