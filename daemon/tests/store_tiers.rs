@@ -439,7 +439,7 @@ fn accelerated_soak_30_days_within_the_budget() {
     let days = std::env::var("TRAJAIRD_SOAK_DAYS").ok().and_then(|d| d.parse::<u32>().ok()).filter(|&d| d >= 4).unwrap_or(30);
     let soak = if std::env::var("TRAJAIRD_SOAK_FULL").is_ok() { Soak { days, burst_s: 3600 } } else { Soak { days, burst_s: 8 } };
     let rate = 300u64;
-    let dir = scratch("soak");
+    let dir = scratch(&format!("soak{}", std::env::var("TRAJAIRD_SOAK_TAG").unwrap_or_default()));
     let db = dir.join("t.sqlite");
     let per_hour = rate * u64::from(soak.burst_s);
     // Recent: 6 simulated hours as rows; the budget is set after day 3 to about 12 days.
@@ -457,10 +457,14 @@ fn accelerated_soak_30_days_within_the_budget() {
     let mut sent_to_earlier = 0u64;
     let mut evicted = 0u64;
     let mut compacted = 0u64;
+    // Fixes, predictions and predictions with samples the first writer compacted.
+    let mut earlier_compacted = [0u64; 3];
     let mut budget = 0u64;
     let mut max_size = 0u64;
     let mut max_step = 0.0f64;
-    let (check_day, check_hour) = (soak.days - 3, 12u32);
+    // Two days before the end: compacted by then (the recent tier is 6 h), and kept by the
+    // budget (about 11 of 30 days, or the last 2.75 of a shorter run).
+    let (check_day, check_hour) = (soak.days - 2, 12u32);
     let mut before: Option<(String, String)> = None;
     let mut fixes_before = String::new();
     let mut predictions_before = String::new();
@@ -516,6 +520,7 @@ fn accelerated_soak_30_days_within_the_budget() {
             // with it (as a reconfigured daemon would).
             let stats = handle.stats.clone();
             compacted += stats.frames_compacted.load(Ordering::Relaxed);
+            earlier_compacted = [stats.fixes_compacted.load(Ordering::Relaxed), stats.predictions_compacted.load(Ordering::Relaxed), stats.predictions_with_samples.load(Ordering::Relaxed)];
             let io = io_written(&writer_tid);
             io_earlier = (io_earlier.0 + io.0, io_earlier.1 + io.1);
             for (k, a) in store::wear::Activity::ALL.iter().enumerate() {
@@ -562,8 +567,12 @@ fn accelerated_soak_30_days_within_the_budget() {
     eprintln!("soak: rows older than 2 days left uncompacted: {rows_left_old}");
     let steps = stats.step_latency.read();
     let commits = stats.commit_latency.read();
-    let (fixes_compacted, predictions_compacted, with_samples) =
-        (stats.fixes_compacted.load(Ordering::Relaxed), stats.predictions_compacted.load(Ordering::Relaxed), stats.predictions_with_samples.load(Ordering::Relaxed));
+    // Both writers' (the first stopped after day 3).
+    let (fixes_compacted, predictions_compacted, with_samples) = (
+        earlier_compacted[0] + stats.fixes_compacted.load(Ordering::Relaxed),
+        earlier_compacted[1] + stats.predictions_compacted.load(Ordering::Relaxed),
+        earlier_compacted[2] + stats.predictions_with_samples.load(Ordering::Relaxed),
+    );
     let (checkpoints, checkpoints_busy) = (stats.checkpoints.load(Ordering::Relaxed), stats.checkpoints_busy.load(Ordering::Relaxed));
     let io_last = io_written(&writer_tid);
     let io_total = (io_earlier.0 + io_last.0, io_earlier.1 + io_last.1);
@@ -584,7 +593,11 @@ fn accelerated_soak_30_days_within_the_budget() {
     let days = f64::from(soak.days);
     let written_day = io_total.0 as f64 / days;
     let wchar_day = io_total.1 as f64 / days;
-    let rows_day = pages(&conn, &["raw_frames", "fixes", "predictions", "prediction_scores", "prediction_scores_t0", "tier_spans"]) as f64 * 4.0;
+    // The rows' bytes now scaled by the frames of a day over the frames they hold (the
+    // recent tier is 6 h, but how far compaction has got at the end varies with the
+    // machine's speed; fixes and predictions come at fixed rates per frame here).
+    let live_frames: i64 = conn.query_row("SELECT count(*) FROM raw_frames", [], |r| r.get(0)).unwrap();
+    let rows_day = pages(&conn, &["raw_frames", "fixes", "predictions", "prediction_scores", "prediction_scores_t0", "tier_spans"]) as f64 * (sent as f64 / days) / live_frames.max(1) as f64;
     let compact_day = pages(&conn, &["frame_chunks", "frame_chunks_t_start"]) as f64 / (conn.query_row("SELECT max(t_end) - min(t_start) FROM frame_chunks", [], |r| r.get::<_, f64>(0)).unwrap() / 86_400.0)
         + pages(&conn, &["fix_chunks", "fix_chunks_t_first", "fix_chunks_address_t_first", "prediction_chunks", "prediction_chunks_t_first"]) as f64 / (days - 0.25);
     eprintln!(
@@ -711,9 +724,11 @@ fn accelerated_soak_30_days_within_the_budget() {
     // instead of time indexes and the checkpoint every 300 commits 3.3-3.4x (README, "Card
     // wear"; writing the rows is 2.5x at this commit size, design_load; the rest is the
     // acceleration: a compaction slice of 8 s of data instead of 60, a period every 8
-    // commits against 3,600 live). The bound catches a regression (the time indexes back
-    // are 3.6x, deleting rows 4.8x); the 3x is asserted at continuous load (design_load).
-    assert!(written_day <= 3.6 * rows_day, "the writer wrote {:.2}x a day's rows", written_day / rows_day);
+    // commits against 3,600 live); with passive checkpoints every 16 MiB of WAL instead of
+    // 4, 2.77-2.88x (12.0-12.5 MB a simulated day against 17.9: the checkpoints' 8.9 MB became 2.9-3.4).
+    // The bound catches a regression (the 4 MiB checkpoints back, the time indexes, deleting
+    // rows: each was more).
+    assert!(written_day <= 3.3 * rows_day, "the writer wrote {:.2}x a day's rows", written_day / rows_day);
     assert!(max_wal <= 2 * store::JOURNAL_SIZE_LIMIT as u64, "the WAL reached {max_wal} bytes");
     eprintln!("soak: query of one compacted hour ({n} frames): {:.1} ms", latency.as_secs_f64() * 1e3);
 }
@@ -870,6 +885,8 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
     let one_predicted = query_hex(&db, QueryTable::Predictions, 0xa00001, from, to);
     let mut conn = store::open(&StoreSettings::plain(db.clone())).unwrap();
     conn.execute_batch("VACUUM").unwrap();
+    // The VACUUM's pages out of the WAL before compaction's writes are measured.
+    conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |_| Ok(())).unwrap();
     let fix_rows = pages(&conn, &["fixes"]) as f64;
     let prediction_rows = pages(&conn, &["predictions", "prediction_scores", "prediction_scores_t0"]) as f64;
     // The spans (store::periods: the time ranges, all tiers') with the frames.
@@ -896,13 +913,13 @@ fn measure_load(name: &'static str, frames_per_s: u64, fixes_per_s: u64, predict
         rows_written as f64 / all_rows,
         compaction_written as f64 / all_rows
     );
-    // Issue 13: at most 3x the stored size at the design load (2.69-2.79x measured: 2.51-
-    // 2.60x the rows, 0.19x compaction; 3.06x with the per-row time indexes, when this test
-    // never ran the live writer's checkpoint of every 30 s, which costs 0.17x more than one
-    // every 300 commits). Smaller commits weigh the partly filled pages more (ulss7's load:
-    // 3.15-3.51x; 4.03x with the indexes). (No bound when the kernel counts no
+    // Issue 13: at most 3x the stored size. Measured 2.25x at the design load (2.07x the
+    // rows, 0.19x compaction) and 2.95x at ulss7's, whose smaller commits weigh the partly
+    // filled pages more; with a passive checkpoint every 4 MiB of WAL instead of 16 (which
+    // leaves them to the idle one every 300 commits) 2.69-2.79x and 3.15-3.51x, with the
+    // per-row time indexes as well 3.06x and 4.03x. (No bound when the kernel counts no
     // write_bytes, as in some containers: then the figures are 0.)
-    let bound = if frames_per_s >= 300 { 3.0 } else { 3.8 };
+    let bound = if frames_per_s >= 300 { 3.0 } else { 3.3 };
     assert!(total <= bound, "{name}: rows and compaction wrote {total:.2}x the rows (at most {bound}x)");
     conn.execute_batch("VACUUM").unwrap();
     let count = |sql: &str| conn.query_row(sql, [], |r| r.get::<_, i64>(0)).unwrap();

@@ -28,13 +28,16 @@
 //! compaction wrote to the card). The names readers use are views over the period tables.
 //!
 //! The WAL is bounded: `journal_size_limit` truncates it after a checkpoint that resets it,
-//! SQLite's own passive checkpoint runs every [`WAL_AUTOCHECKPOINT_PAGES`], and when
+//! a passive checkpoint runs every [`WAL_AUTOCHECKPOINT_PAGES`] (SQLite's auto-checkpoint,
+//! run by the writer so that its device writes are counted apart, [`wear`]), and when
 //! maintenance has nothing left to do the writer runs `wal_checkpoint(TRUNCATE)` once
 //! [`CHECKPOINT_EVERY`] or [`CHECKPOINT_EVERY_COMMITS`] batch commits have passed since the
 //! last (it fails harmlessly while a reader holds the WAL). Not more often: a checkpoint
 //! writes every page the commits since the last one touched, and the partly filled last
 //! pages of each b-tree again each time, in the kernel's 4 KiB pages (a checkpoint every
-//! 30 s cost 0.08x the rows in device writes, README "Card wear").
+//! 30 s cost 0.08x the rows in device writes, README "Card wear"). The device writes of
+//! commits, compaction, eviction and checkpoints are counted apart ([`wear`]:
+//! `trajaird_store_device_write_bytes_total{activity}`).
 pub mod alerts;
 pub mod chunks;
 pub mod fix_chunks;
@@ -56,8 +59,14 @@ pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(300);
 pub const CHECKPOINT_EVERY_COMMITS: u64 = 300;
 /// Page size of a new database (SQLite's default is 4,096; see [`open`]).
 pub const PAGE_SIZE: i64 = 1024;
-/// WAL pages between SQLite's own passive checkpoints: 4 MiB of 1 KiB pages.
-pub const WAL_AUTOCHECKPOINT_PAGES: i64 = 4096;
+/// WAL pages between passive checkpoints: 16 MiB of 1 KiB pages. Each checkpoint writes the
+/// pages the commits since touched into the database file, where (once compaction and the
+/// budget have freed pages all over it) a 1 KiB page often shares its 4 KiB kernel page
+/// with pages of other tables, so the kernel writes four times the page; fewer, larger
+/// checkpoints fill more of each kernel page at once. At continuous full rate, 4 simulated
+/// days (README "Card wear"): 4,096 pages wrote 4.53 GB a day in checkpoints, 16,384 4.05,
+/// 65,536 3.73 (commits 3.19 GB in all three).
+pub const WAL_AUTOCHECKPOINT_PAGES: i64 = 16384;
 /// `PRAGMA journal_size_limit`: the WAL is truncated to this after a checkpoint resets it.
 pub const JOURNAL_SIZE_LIMIT: i64 = 16 << 20;
 
