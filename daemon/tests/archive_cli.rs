@@ -4,7 +4,8 @@
 //! PyPI, `tests/duckdb/.venv`, made by `.ci/install.d/25-duckdb.sh`) then reads both sites'
 //! Parquet files as they are, and what it reads must equal `trajaird query` on each
 //! database: every row of every table, the README's hourly query and a join of predictions
-//! with their scores. The same day with every frame still a row archives to the same
+//! with their scores; Apache Spark (PySpark from PyPI, `tests/spark/.venv`,
+//! `.ci/install.d/26-spark.sh`) reads what DuckDB reads. The same day with every frame still a row archives to the same
 //! bytes. A day without data gives zero-row files; bad arguments give clear errors and
 //! write nothing.
 mod test_frames;
@@ -62,6 +63,29 @@ fn duckdb(archive: &Path) -> Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/archive_duckdb.py");
     let o = Command::new(duckdb_python()).arg(script).arg(archive).output().unwrap();
     assert!(o.status.success(), "DuckDB: {}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// The Python with PySpark: `TRAJAIRD_SPARK_PYTHON`, else `tests/spark/.venv`. Missing (or
+/// no Java) is a failure with what to run.
+fn spark_python() -> PathBuf {
+    let python = std::env::var_os("TRAJAIRD_SPARK_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/spark/.venv/bin/python"));
+    let ok = Command::new(&python).args(["-c", "import pyspark"]).output().is_ok_and(|o| o.status.success());
+    let java = Command::new("java").arg("-version").output().is_ok_and(|o| o.status.success());
+    assert!(
+        ok && java,
+        "PySpark ({}) or Java is missing: run `bash .ci/install.d/26-spark.sh` (it makes tests/spark/.venv from PyPI and installs a JRE) or set TRAJAIRD_SPARK_PYTHON",
+        python.display()
+    );
+    python
+}
+
+fn spark(archive: &Path) -> Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/archive_spark.py");
+    let o = Command::new(spark_python()).arg(script).arg(archive).output().unwrap();
+    assert!(o.status.success(), "Spark: {}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
@@ -516,4 +540,35 @@ fn a_large_day_streams_in_row_groups_of_65536() {
     let db_bytes = std::fs::metadata(&db).unwrap().len();
     eprintln!("large day: {n} frames, database {db_bytes} bytes, archive peak RSS {} MiB, frames file {} bytes", max_rss_kib / 1024, frames["bytes"]);
     assert!(max_rss_kib < 100 * 1024, "peak RSS {max_rss_kib} KiB");
+}
+
+/// Spark (PySpark, local mode) reads the two sites' archive as it is, and reads what DuckDB
+/// reads (which the test above holds to `trajaird query`): the same columns in the same
+/// order (the partition's `site` where the files have it, `date` last), every row of every
+/// table in the same order with the same values (times in microseconds, blobs, float
+/// lists), and the README's hourly query written in Spark SQL gives the same rows.
+#[test]
+fn spark_reads_the_two_sites_archive_as_duckdb_does() {
+    let dir = scratch("spark");
+    let archive_dir = dir.join("archive");
+    for shape in [&KBTP, &KAGC] {
+        let db = build(&dir, shape, true);
+        assert_eq!(archive(&db, DAY, &archive_dir, &[]).len(), TABLES.len());
+    }
+    let duck = duckdb(&archive_dir);
+    let spark = spark(&archive_dir);
+    for table in TABLES {
+        let duck_names: Vec<&Value> = duck["schemas"][table].as_array().unwrap().iter().map(|c| &c[0]).collect();
+        let spark_names: Vec<&Value> = spark["schemas"][table].as_array().unwrap().iter().collect();
+        assert_eq!(spark_names, duck_names, "{table}: columns");
+        let (d, s) = (duck["tables"][table].as_array().unwrap(), spark["tables"][table].as_array().unwrap());
+        assert!(!d.is_empty(), "{table}: the test data has rows");
+        assert_eq!(s.len(), d.len(), "{table}: row count");
+        for (i, (a, b)) in s.iter().zip(d).enumerate() {
+            assert!(a == b, "{table} row {i}:\n spark  {a}\n duckdb {b}");
+        }
+    }
+    assert!(!duck["readme"].as_array().unwrap().is_empty());
+    assert_eq!(spark["readme"], duck["readme"], "the README's query");
+    let _ = std::fs::remove_dir_all(&dir);
 }
