@@ -5,14 +5,5 @@
 # this script's name when the environment is missing.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-venv=tests/duckdb/.venv
-req=tests/duckdb/requirements.txt
-stamp=$venv/.installed-requirements
-if [ -x "$venv/bin/python" ] && [ -f "$stamp" ] && cmp -s "$req" "$stamp"; then
-    echo "tests/duckdb/.venv is up to date"
-    exit 0
-fi
-python3 -m venv "$venv"
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$req"
-"$venv/bin/python" -c "import duckdb; print('duckdb', duckdb.__version__)"
-cp "$req" "$stamp"
+. .ci/venv.sh
+venv_from_requirements tests/duckdb/.venv tests/duckdb/requirements.txt "import duckdb; print('duckdb', duckdb.__version__)"

@@ -11,14 +11,5 @@ if ! command -v java >/dev/null 2>&1; then
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq openjdk-17-jre-headless >/dev/null
 fi
 java -version 2>&1 | head -1
-venv=tests/spark/.venv
-req=tests/spark/requirements.txt
-stamp=$venv/.installed-requirements
-if [ -x "$venv/bin/python" ] && [ -f "$stamp" ] && cmp -s "$req" "$stamp"; then
-    echo "tests/spark/.venv is up to date"
-    exit 0
-fi
-python3 -m venv "$venv"
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r "$req"
-"$venv/bin/python" -c "import pyspark; print('pyspark', pyspark.__version__)"
-cp "$req" "$stamp"
+. .ci/venv.sh
+venv_from_requirements tests/spark/.venv tests/spark/requirements.txt "import pyspark; print('pyspark', pyspark.__version__)"
