@@ -462,9 +462,10 @@ fn accelerated_soak_30_days_within_the_budget() {
     let mut budget = 0u64;
     let mut max_size = 0u64;
     let mut max_step = 0.0f64;
-    // Two days before the end: compacted by then (the recent tier is 6 h), and kept by the
-    // budget (about 11 of 30 days, or the last 2.75 of a shorter run).
-    let (check_day, check_hour) = (soak.days - 2, 12u32);
+    // The last day's noon: compacted by the end (the recent tier is 6 h), and the newest
+    // chunks, so the last the budget would evict (an older day can go in a short run, whose
+    // budget is tight).
+    let (check_day, check_hour) = (soak.days - 1, 12u32);
     let mut before: Option<(String, String)> = None;
     let mut fixes_before = String::new();
     let mut predictions_before = String::new();
