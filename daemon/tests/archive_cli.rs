@@ -44,49 +44,32 @@ fn scratch(tag: &str) -> PathBuf {
     d
 }
 
-/// The Python with DuckDB: `TRAJAIRD_DUCKDB_PYTHON`, else `tests/duckdb/.venv`. Missing is
-/// a failure with what to run, never a silent skip.
-fn duckdb_python() -> PathBuf {
-    let python = std::env::var_os("TRAJAIRD_DUCKDB_PYTHON")
+/// A Python that can import `module`: the one `var` names, else `tests/<venv>/.venv`.
+/// Missing (or, for Spark, no Java) is a failure with what to run, never a silent skip.
+fn test_python(var: &str, venv: &str, module: &str, install: &str, needs_java: bool) -> PathBuf {
+    let python = std::env::var_os(var)
         .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/duckdb/.venv/bin/python"));
-    let ok = Command::new(&python).args(["-c", "import duckdb"]).output().is_ok_and(|o| o.status.success());
-    assert!(
-        ok,
-        "DuckDB for Python is missing ({}): run `bash .ci/install.d/25-duckdb.sh` (it makes tests/duckdb/.venv from PyPI) or set TRAJAIRD_DUCKDB_PYTHON",
-        python.display()
-    );
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../tests/{venv}/.venv/bin/python")));
+    let ok = Command::new(&python).args(["-c", &format!("import {module}")]).output().is_ok_and(|o| o.status.success());
+    let java = !needs_java || Command::new("java").arg("-version").output().is_ok_and(|o| o.status.success());
+    assert!(ok && java, "{module} for Python ({}){} is missing: run `bash .ci/install.d/{install}` (it makes tests/{venv}/.venv from PyPI) or set {var}", python.display(), if needs_java { " or Java" } else { "" });
     python
+}
+
+/// What `script` (a reader of an archive folder, beside this file) prints, as JSON.
+fn read_archive(python: PathBuf, script: &str, archive: &Path) -> Value {
+    let o = Command::new(python).arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests").join(script)).arg(archive).output().unwrap();
+    assert!(o.status.success(), "{script}: {}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
 }
 
 fn duckdb(archive: &Path) -> Value {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/archive_duckdb.py");
-    let o = Command::new(duckdb_python()).arg(script).arg(archive).output().unwrap();
-    assert!(o.status.success(), "DuckDB: {}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).unwrap()
+    read_archive(test_python("TRAJAIRD_DUCKDB_PYTHON", "duckdb", "duckdb", "25-duckdb.sh", false), "archive_duckdb.py", archive)
 }
 
-/// The Python with PySpark: `TRAJAIRD_SPARK_PYTHON`, else `tests/spark/.venv`. Missing (or
-/// no Java) is a failure with what to run.
-fn spark_python() -> PathBuf {
-    let python = std::env::var_os("TRAJAIRD_SPARK_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/spark/.venv/bin/python"));
-    let ok = Command::new(&python).args(["-c", "import pyspark"]).output().is_ok_and(|o| o.status.success());
-    let java = Command::new("java").arg("-version").output().is_ok_and(|o| o.status.success());
-    assert!(
-        ok && java,
-        "PySpark ({}) or Java is missing: run `bash .ci/install.d/26-spark.sh` (it makes tests/spark/.venv from PyPI and installs a JRE) or set TRAJAIRD_SPARK_PYTHON",
-        python.display()
-    );
-    python
-}
-
+/// Spark (PySpark, local mode) needs Java too (`.ci/install.d/26-spark.sh` installs both).
 fn spark(archive: &Path) -> Value {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/archive_spark.py");
-    let o = Command::new(spark_python()).arg(script).arg(archive).output().unwrap();
-    assert!(o.status.success(), "Spark: {}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).unwrap()
+    read_archive(test_python("TRAJAIRD_SPARK_PYTHON", "spark", "pyspark", "26-spark.sh", true), "archive_spark.py", archive)
 }
 
 struct Shape {
