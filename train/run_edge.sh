@@ -26,7 +26,9 @@
 #           1.0897 (epochs 0-7: 0.4789/0.8610, 0.4623/0.8176, 0.4218/0.7535, 0.4183/0.7345,
 #           0.4075/0.7190, 0.4037/0.7222, 0.4000/0.7116, 0.4005/0.7130).
 #   edge-w5 edge-h5's schedule and loss on the wider `edge-w` (1.7x the parameters, inside
-#           the STM32F405's flash): is the model the limit?
+#           the STM32F405's flash): is the model the limit? A little: seed 0 validation
+#           0.3912/0.6906 (ADE + FDE 1.0818, edge-h5's best seed 1.0879); int8 on test better
+#           than edge-a-q2 on 11 of 12 figures (7days3's ASCENT FDE 0.720 against 0.718).
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
