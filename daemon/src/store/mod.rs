@@ -63,9 +63,10 @@ pub const PAGE_SIZE: i64 = 1024;
 /// pages the commits since touched into the database file, where (once compaction and the
 /// budget have freed pages all over it) a 1 KiB page often shares its 4 KiB kernel page
 /// with pages of other tables, so the kernel writes four times the page; fewer, larger
-/// checkpoints fill more of each kernel page at once. At continuous full rate, 4 simulated
-/// days (README "Card wear"): 4,096 pages wrote 4.53 GB a day in checkpoints, 16,384 4.05,
-/// 65,536 3.73 (commits 3.19 GB in all three).
+/// checkpoints fill more of each kernel page at once. Measured (README "Card wear"): design-
+/// load wear 2.69-2.79x -> 2.25x, ulss7's 3.15-3.51x -> 2.95x; at continuous full rate on
+/// an aged file the checkpoints' share moves with timing (3.9-4.9 GB a day with 16,384
+/// pages against 4.53 in one run with 4,096), so not the lever there.
 pub const WAL_AUTOCHECKPOINT_PAGES: i64 = 16384;
 /// `PRAGMA journal_size_limit`: the WAL is truncated to this after a checkpoint resets it.
 pub const JOURNAL_SIZE_LIMIT: i64 = 16 << 20;
