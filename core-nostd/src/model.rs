@@ -32,28 +32,29 @@ pub const MAX_T: usize = 12;
 /// Output points (paper 12).
 pub const MAX_Q: usize = 16;
 /// Whether the scratch is cut to the firmware's size (feature `mcu-capacity`): room for the
-/// `m4` configuration (TCN 96 channels, GAT width 139 and hidden 64, latent 16, decoder 192)
-/// and little more, not the paper's (which does not fit the M4's flash anyway): 8 agents in
-/// 52 KB, which with the receiver's tables and stack is what the 128 KB of SRAM allow.
+/// `edge-w` configuration of issue 17 (TCN 128 channels, GAT width 184 and hidden 96,
+/// latent 16, decoder 320) and little more, not the paper's (which does not fit the M4's
+/// flash anyway). With the TCN's and the GAT's buffers sharing storage ([`TCN_WORDS`]) that
+/// is 8 agents in about 46 KB, under the 52 KB the narrower `m4` capacities took before.
 /// Capacities change no arithmetic; a model beyond them is refused by [`Model::parse`].
 const MCU: bool = cfg!(feature = "mcu-capacity");
 /// TCN channels of any block.
-pub const MAX_TCN_CHANNELS: usize = if MCU { 96 } else { 256 };
+pub const MAX_TCN_CHANNELS: usize = if MCU { 128 } else { 256 };
 /// TCN blocks.
 pub const MAX_TCN_BLOCKS: usize = 8;
 /// `input channels * kernel` of any TCN convolution (paper 256 * 4).
-pub const MAX_COL: usize = if MCU { 384 } else { 1024 };
+pub const MAX_COL: usize = if MCU { 512 } else { 1024 };
 /// GAT heads.
 pub const MAX_HEADS: usize = 32;
-/// GAT hidden size per head.
-pub const MAX_GAT_HIDDEN: usize = if MCU { 144 } else { 512 };
-/// GAT width G (= TCN output * T + wind features; paper 139).
-pub const MAX_GAT_WIDTH: usize = if MCU { 144 } else { 256 };
+/// GAT hidden size per head (`edge-w` 96).
+pub const MAX_GAT_HIDDEN: usize = if MCU { 128 } else { 512 };
+/// GAT width G (= TCN output * T + wind features; paper 139, `edge-w` 184).
+pub const MAX_GAT_WIDTH: usize = if MCU { 184 } else { 256 };
 /// Latent size Z.
 pub const MAX_LATENT: usize = if MCU { 32 } else { 256 };
-/// Decoder layer width (256 under `mcu-capacity`: the edge model of issue 17; the row
-/// buffers are sized by the dense input, 320, so this costs no RAM).
-pub const MAX_DECODER: usize = if MCU { 256 } else { 512 };
+/// Decoder layer width (320 under `mcu-capacity`: `edge-w`; the row buffers are sized by
+/// the dense input, 32 + 2 x 184 = 400, so this costs no RAM).
+pub const MAX_DECODER: usize = if MCU { 320 } else { 512 };
 /// Decoder layers.
 pub const MAX_DECODER_LAYERS: usize = 8;
 /// linear_decoder input P.
@@ -402,22 +403,94 @@ struct AgentFrame {
     last_mm: [i32; 3],
 }
 
+/// `a` or `b`, whichever is larger (for the shared storage's sizes).
+const fn max_of(a: usize, b: usize) -> usize {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The TCN's buffers (`acc`, `resid` in words; `col` in halves; `act_x`, `act_h` in bytes)
+/// live only while one agent is encoded, and the GAT's and decoder's (`dacc`, `out_acc`;
+/// `wide2`; `hh`, `codes`) only after every agent is: so the two sets take the same storage
+/// in turn, one array per element type (safe slices, no reinterpretation). Every buffer is
+/// written before it is read within its phase, so what the other phase left there changes
+/// no result (`model_roundtrip`'s dirty-scratch test). The GAT's side is sized for
+/// [`MAX_AGENTS`] whatever `N` is (stable Rust cannot size an array by `max(N, ..)`); a
+/// smaller `N` costs host memory only. Under `mcu-capacity` this is what lets a wider model
+/// fit the receiver's 128 KiB of SRAM.
+const TCN_WORDS: usize = 2 * MAX_T * MAX_TCN_CHANNELS;
+const HEAD_WORDS: usize = MAX_AGENTS * (MAX_ROW + MAX_GAT_WIDTH);
+const SHARED_WORDS: usize = max_of(TCN_WORDS, HEAD_WORDS);
+const SHARED_HALVES: usize = max_of(MAX_T * MAX_COL, MAX_AGENTS * MAX_ROW);
+const TCN_BYTES: usize = 2 * MAX_T * MAX_TCN_CHANNELS;
+/// `hh` holds a head's features, then the output layer's (G wide).
+const HH_WIDTH: usize = max_of(MAX_GAT_HIDDEN, MAX_GAT_WIDTH);
+const HEAD_BYTES: usize = MAX_AGENTS * (HH_WIDTH + MAX_ROW);
+const SHARED_BYTES: usize = max_of(TCN_BYTES, HEAD_BYTES);
+
+/// The storage the TCN and the GAT/decoder take in turn (see [`TCN_WORDS`]).
+struct SharedStorage {
+    words: [i32; SHARED_WORDS],
+    halves: [i16; SHARED_HALVES],
+    bytes: [i8; SHARED_BYTES],
+}
+
+/// The TCN's view of [`SharedStorage`].
+struct TcnBuffers<'s> {
+    /// im2col columns (the u8 path uses them as bytes).
+    col: &'s mut [i16],
+    acc: &'s mut [i32],
+    resid: &'s mut [i32],
+    /// Block input and output codes, time-major `[t][channel]`.
+    act_x: &'s mut [i8],
+    act_h: &'s mut [i8],
+}
+
+/// The GAT's and decoder's view of [`SharedStorage`]: flat buffers of `[agent][width]` rows.
+struct HeadBuffers<'s> {
+    wide2: &'s mut [i16],
+    dacc: &'s mut [i32],
+    out_acc: &'s mut [i32],
+    hh: &'s mut [i8],
+    codes: &'s mut [i8],
+}
+
+impl SharedStorage {
+    const fn new() -> Self {
+        SharedStorage { words: [0; SHARED_WORDS], halves: [0; SHARED_HALVES], bytes: [0; SHARED_BYTES] }
+    }
+
+    fn tcn(&mut self) -> TcnBuffers<'_> {
+        let n = MAX_T * MAX_TCN_CHANNELS;
+        let (acc, rest) = self.words.split_at_mut(n);
+        let (act_x, rest_b) = self.bytes.split_at_mut(n);
+        TcnBuffers { col: &mut self.halves[..MAX_T * MAX_COL], acc, resid: &mut rest[..n], act_x, act_h: &mut rest_b[..n] }
+    }
+
+    fn heads(&mut self) -> HeadBuffers<'_> {
+        let (dacc, rest) = self.words.split_at_mut(MAX_AGENTS * MAX_ROW);
+        let (hh, rest_b) = self.bytes.split_at_mut(MAX_AGENTS * HH_WIDTH);
+        HeadBuffers {
+            wide2: &mut self.halves[..MAX_AGENTS * MAX_ROW],
+            dacc,
+            out_acc: &mut rest[..MAX_AGENTS * MAX_GAT_WIDTH],
+            hh,
+            codes: &mut rest_b[..MAX_AGENTS * MAX_ROW],
+        }
+    }
+}
+
 /// All scratch memory of a scene with up to `N` agents, sized at compile time.
 pub struct Scratch<const N: usize> {
     agents: usize,
-    col: [i16; MAX_T * MAX_COL],
-    acc: [i32; MAX_T * MAX_TCN_CHANNELS],
-    resid: [i32; MAX_T * MAX_TCN_CHANNELS],
-    act_x: [i8; MAX_T * MAX_TCN_CHANNELS],
-    act_h: [i8; MAX_T * MAX_TCN_CHANNELS],
+    shared: SharedStorage,
     gat_in: [[i8; MAX_GAT_WIDTH]; N],
     gat_out: [[i8; MAX_GAT_WIDTH]; N],
+    /// Dense inputs: the wind path's while encoding, then the GAT's and decoder's.
     wide: [[i16; MAX_ROW]; N],
-    wide2: [[i16; MAX_ROW]; N],
-    hh: [[i8; MAX_GAT_HIDDEN]; N],
-    dacc: [[i32; MAX_ROW]; N],
-    out_acc: [[i32; MAX_GAT_WIDTH]; N],
-    codes: [[i8; MAX_ROW]; N],
     logits: [i32; MAX_AGENTS * MAX_AGENTS],
     probs: [i32; MAX_AGENTS * MAX_AGENTS],
     frames: [AgentFrame; N],
@@ -428,19 +501,10 @@ impl<const N: usize> Scratch<N> {
     pub const fn new() -> Self {
         Scratch {
             agents: 0,
-            col: [0; MAX_T * MAX_COL],
-            acc: [0; MAX_T * MAX_TCN_CHANNELS],
-            resid: [0; MAX_T * MAX_TCN_CHANNELS],
-            act_x: [0; MAX_T * MAX_TCN_CHANNELS],
-            act_h: [0; MAX_T * MAX_TCN_CHANNELS],
+            shared: SharedStorage::new(),
             gat_in: [[0; MAX_GAT_WIDTH]; N],
             gat_out: [[0; MAX_GAT_WIDTH]; N],
             wide: [[0; MAX_ROW]; N],
-            wide2: [[0; MAX_ROW]; N],
-            hh: [[0; MAX_GAT_HIDDEN]; N],
-            dacc: [[0; MAX_ROW]; N],
-            out_acc: [[0; MAX_GAT_WIDTH]; N],
-            codes: [[0; MAX_ROW]; N],
             logits: [0; MAX_AGENTS * MAX_AGENTS],
             probs: [0; MAX_AGENTS * MAX_AGENTS],
             // all-zero so a `static` Scratch lives in .bss; `encode` sets every frame it uses
@@ -980,20 +1044,21 @@ impl<'a> Model<'a> {
         for (a, agent) in agents.iter().enumerate() {
             let frame = agent_frame(c, agent);
             s.frames[a] = frame;
+            let mut b = s.shared.tcn();
             // model inputs, channel-major [channel][t]
             for t in 0..t_len {
                 let p = agent.obs[t];
                 let (x, y, z) = to_frame(&frame, p);
                 let vals = [x, y, z, frame.origin[0], frame.origin[1], frame.origin[2]];
                 for (ch, (v, q)) in vals.iter().zip(&self.traj_q).take(c.traj_channels).enumerate() {
-                    s.act_x[t * c.traj_channels + ch] = quantize_input(*v, q.scale, q.zero_point);
+                    b.act_x[t * c.traj_channels + ch] = quantize_input(*v, q.scale, q.zero_point);
                 }
             }
-            self.tcn(s)?;
+            self.tcn(&mut b)?;
             // PyTorch flattens the TCN output [channel][t]; the TCN keeps [t][channel]
             let co = c.tcn_out();
             let flat = co * t_len;
-            for (t, row) in s.act_x[..flat].chunks_exact(co).enumerate() {
+            for (t, row) in b.act_x[..flat].chunks_exact(co).enumerate() {
                 for (o, v) in row.iter().enumerate() {
                     s.gat_in[a][o * t_len + t] = *v;
                 }
@@ -1007,15 +1072,15 @@ impl<'a> Model<'a> {
                 wind[t_len + t] = quantize_input(wy, self.wind_q[1].scale, self.wind_q[1].zero_point);
             }
             let cc = &self.context_conv;
-            let t_out = conv_valid(cc.w, |o| cc.bias.get(o), &wind, 2, 1, c.wind_kernel, t_len, ZeroPoints::PerChannel(&self.wind_zp), &mut s.acc)?;
+            let t_out = conv_valid(cc.w, |o| cc.bias.get(o), &wind, 2, 1, c.wind_kernel, t_len, ZeroPoints::PerChannel(&self.wind_zp), b.acc)?;
             let mut conv_codes = [0i8; MAX_T];
-            cc.requant_to(&s.acc[..t_out], t_out, false, &mut conv_codes)?;
+            cc.requant_to(&b.acc[..t_out], t_out, false, &mut conv_codes)?;
             for (i, v) in conv_codes[..t_out].iter().enumerate() {
                 s.wide.as_flattened_mut()[i] = (*v as i32 - cc.out.zero_point) as i16;
             }
             let cl = &self.context_linear;
-            cl.run(&s.wide.as_flattened()[..t_out], 1, &mut s.acc)?;
-            cl.requant_to(&s.acc, 1, true, &mut s.gat_in[a][flat..flat + c.wind_out])?;
+            cl.run(&s.wide.as_flattened()[..t_out], 1, b.acc)?;
+            cl.requant_to(b.acc, 1, true, &mut s.gat_in[a][flat..flat + c.wind_out])?;
         }
         s.agents = na;
         self.gat(s)
@@ -1025,7 +1090,7 @@ impl<'a> Model<'a> {
     /// output in `s.act_x`, time-major too: the GEMM's accumulators are `[t][channel]`, so
     /// every requantisation below runs along contiguous rows with the per-channel
     /// multipliers decoded once per layer.
-    fn tcn<const N: usize>(&self, s: &mut Scratch<N>) -> Result<(), ModelError> {
+    fn tcn(&self, s: &mut TcnBuffers<'_>) -> Result<(), ModelError> {
         let t_len = self.config.obs_len;
         let mut mults: ChannelMultipliers<MAX_TCN_CHANNELS> = ChannelMultipliers::new();
         let mut in_zp_uniform = None;
@@ -1044,7 +1109,7 @@ impl<'a> Model<'a> {
             match &b.residual {
                 Residual::Downsample(d) => {
                     let one = CausalConv { kernel: 1, dilation: 1, ..conv };
-                    causal_conv(&one, false, d, &s.act_x, zp, &mut s.col, &mut s.resid)?;
+                    causal_conv(&one, false, d, s.act_x, zp, s.col, s.resid)?;
                     mults.fill(co, |o| d.mult(o));
                     apply_rows(&mut s.resid[..n_out], &mults);
                 }
@@ -1060,13 +1125,13 @@ impl<'a> Model<'a> {
                 }
             }
             // conv1 + fused ReLU -> act_h
-            causal_conv(&conv, b.tap_major, &b.conv1, &s.act_x, zp, &mut s.col, &mut s.acc)?;
+            causal_conv(&conv, b.tap_major, &b.conv1, s.act_x, zp, s.col, s.acc)?;
             let z1 = b.conv1.out.zero_point;
             mults.fill(co, |o| b.conv1.mult(o));
             requant8_rows(&s.acc[..n_out], &mults, z1, true, &mut s.act_h[..n_out]);
             // conv2, ReLU on int32, + residual, tanh table -> act_x
             let conv2 = CausalConv { c_in: co, ..conv };
-            causal_conv(&conv2, b.tap_major, &b.conv2, &s.act_h, ZeroPoints::Uniform(z1), &mut s.col, &mut s.acc)?;
+            causal_conv(&conv2, b.tap_major, &b.conv2, s.act_h, ZeroPoints::Uniform(z1), s.col, s.acc)?;
             mults.fill(co, |o| b.conv2.mult(o));
             let out = &mut s.act_x[..n_out];
             relu_requant_add_rows(&s.acc[..n_out], &s.resid[..n_out], &mults, b.conv2.out.zero_point, out);
@@ -1086,6 +1151,7 @@ impl<'a> Model<'a> {
         let flat = c.tcn_out() * c.obs_len;
         let z_tcn = self.blocks.last().map(|b| b.out.zero_point).unwrap_or(0);
         let z_ctx = self.context_linear.out.zero_point;
+        let mut hb = s.shared.heads();
         for a in 0..na {
             for i in 0..g {
                 let z = if i < flat { z_tcn } else { z_ctx };
@@ -1094,52 +1160,52 @@ impl<'a> Model<'a> {
         }
         // out_att accumulators start at its bias; heads are streamed into them
         let ow = &self.out_att.w;
-        ow.init_acc(na, s.out_acc.as_flattened_mut())?;
+        ow.init_acc(na, hb.out_acc)?;
         for (h, head) in self.heads.iter().enumerate() {
             // head features
-            head.w.run(&s.wide.as_flattened()[..na * g], na, s.dacc.as_flattened_mut())?;
-            head.w.requant_to(s.dacc.as_flattened(), na, false, s.hh.as_flattened_mut())?;
-            self.attend(head, na, f, s)?;
+            head.w.run(&s.wide.as_flattened()[..na * g], na, hb.dacc)?;
+            head.w.requant_to(hb.dacc, na, false, hb.hh)?;
+            self.attend(head, na, f, &mut hb, &mut s.logits, &mut s.probs)?;
             // head output codes are in codes[a*f + i]; widen and stream into out_att
             for i in 0..na * f {
-                s.wide2.as_flattened_mut()[i] = (s.codes.as_flattened()[i] as i32 - head.out.zero_point) as i16;
+                hb.wide2[i] = (hb.codes[i] as i32 - head.out.zero_point) as i16;
             }
             let wseg = ow.w.get(h * f..).ok_or(ModelError::Shape)?;
-            gemm::gemm_acc(wseg, ow.row_len, ow.rows, f, &s.wide2.as_flattened()[..na * f], na, s.out_acc.as_flattened_mut())?;
+            gemm::gemm_acc(wseg, ow.row_len, ow.rows, f, &hb.wide2[..na * f], na, hb.out_acc)?;
         }
-        ow.requant_to(s.out_acc.as_flattened(), na, false, s.hh.as_flattened_mut())?;
-        self.attend(&self.out_att, na, g, s)?;
+        ow.requant_to(hb.out_acc, na, false, hb.hh)?;
+        self.attend(&self.out_att, na, g, &mut hb, &mut s.logits, &mut s.probs)?;
         for a in 0..na {
-            s.gat_out[a][..g].copy_from_slice(&s.codes.as_flattened()[a * g..a * g + g]);
+            s.gat_out[a][..g].copy_from_slice(&hb.codes[a * g..a * g + g]);
         }
         Ok(())
     }
 
     /// Attention of one GAT layer over `hh` (`[agent][width]` codes) into `codes`
     /// (layer output codes, after its table).
-    fn attend<const N: usize>(&self, layer: &GatLayer<'_>, na: usize, width: usize, s: &mut Scratch<N>) -> Result<(), ModelError> {
+    fn attend(&self, layer: &GatLayer<'_>, na: usize, width: usize, hb: &mut HeadBuffers<'_>, logits: &mut [i32; MAX_AGENTS * MAX_AGENTS], probs: &mut [i32; MAX_AGENTS * MAX_AGENTS]) -> Result<(), ModelError> {
         let zh = layer.w.out.zero_point;
         for i in 0..na * width {
-            s.wide2.as_flattened_mut()[i] = (s.hh.as_flattened()[i] as i32 - zh) as i16;
+            hb.wide2[i] = (hb.hh[i] as i32 - zh) as i16;
         }
         // src / dst projections: rows of `a` times each agent's features
         let mut sd = [0i32; 2 * MAX_AGENTS];
-        gemm::gemm_acc(layer.a, width, 2, width, &s.wide2.as_flattened()[..na * width], na, &mut sd[..2 * na])?;
+        gemm::gemm_acc(layer.a, width, 2, width, &hb.wide2[..na * width], na, &mut sd[..2 * na])?;
         for i in 0..na {
             for j in 0..na {
                 let l = sd[2 * i].saturating_add(sd[2 * j + 1]);
-                s.logits[i * MAX_AGENTS + j] = leaky_relu_i32(l, self.leaky);
+                logits[i * MAX_AGENTS + j] = leaky_relu_i32(l, self.leaky);
             }
         }
-        attention_softmax(&s.logits, na, MAX_AGENTS, layer.softmax, self.config.softmax, &mut s.probs);
+        attention_softmax(logits, na, MAX_AGENTS, layer.softmax, self.config.softmax, probs);
         // h'_i = sum_j p_ij h_j, row by row (vectorisable), into `dacc` (free here)
         let n = na * width;
-        let agg = s.dacc.as_flattened_mut().get_mut(..n).ok_or(ModelError::Shape)?;
-        let h = s.wide2.as_flattened().get(..n).ok_or(ModelError::Shape)?;
+        let agg = hb.dacc.get_mut(..n).ok_or(ModelError::Shape)?;
+        let h = hb.wide2.get(..n).ok_or(ModelError::Shape)?;
         agg.fill(0);
         for (i, row) in agg.chunks_exact_mut(width).enumerate() {
             for (j, hj) in h.chunks_exact(width).enumerate() {
-                let p = s.probs[i * MAX_AGENTS + j];
+                let p = probs[i * MAX_AGENTS + j];
                 for (a, x) in row.iter_mut().zip(hj) {
                     *a += p * *x as i32;
                 }
@@ -1147,7 +1213,7 @@ impl<'a> Model<'a> {
         }
         let mut m: ChannelMultipliers<8> = ChannelMultipliers::new();
         m.fill(8, |_| layer.aggregate);
-        let codes = s.codes.as_flattened_mut().get_mut(..n).ok_or(ModelError::Shape)?;
+        let codes = hb.codes.get_mut(..n).ok_or(ModelError::Shape)?;
         requant8_rows(agg, &m, layer.pre.zero_point, false, codes);
         for v in codes.iter_mut() {
             *v = layer.lut[*v as u8 as usize];
@@ -1175,6 +1241,7 @@ impl<'a> Model<'a> {
         let z_tcn = self.blocks.last().map(|b| b.out.zero_point).unwrap_or(0);
         let z_ctx = self.context_linear.out.zero_point;
         let z_go = self.out_att.out.zero_point;
+        let hb = s.shared.heads();
         for a in 0..na {
             let row = &mut s.wide.as_flattened_mut()[a * d_in..(a + 1) * d_in];
             for (i, v) in z.iter().enumerate() {
@@ -1188,11 +1255,11 @@ impl<'a> Model<'a> {
         }
         let mut width = d_in;
         for layer in &self.decoder {
-            layer.dense.run(&s.wide.as_flattened()[..na * width], na, s.dacc.as_flattened_mut())?;
+            layer.dense.run(&s.wide.as_flattened()[..na * width], na, hb.dacc)?;
             let d = layer.dense.rows;
-            layer.dense.requant_to(s.dacc.as_flattened(), na, false, s.codes.as_flattened_mut())?;
+            layer.dense.requant_to(hb.dacc, na, false, hb.codes)?;
             for i in 0..na * d {
-                let q = layer.lut[s.codes.as_flattened()[i] as u8 as usize];
+                let q = layer.lut[hb.codes[i] as u8 as usize];
                 s.wide.as_flattened_mut()[i] = (q as i32 - layer.out.zero_point) as i16;
             }
             width = d;
@@ -1200,13 +1267,13 @@ impl<'a> Model<'a> {
         // (3, P) per agent -> 3 columns of P; linear_decoder's int32 straight to mm
         let ld = &self.linear_decoder;
         let q = c.pred_len;
-        ld.run(&s.wide.as_flattened()[..na * width], na * 3, s.dacc.as_flattened_mut())?;
+        ld.run(&s.wide.as_flattened()[..na * width], na * 3, hb.dacc)?;
         for (a, pred) in out.iter_mut().enumerate().take(na) {
             let fr = s.frames[a];
             let mut pos = [[0i32; MAX_Q]; 3];
             for (axis, p) in pos.iter_mut().enumerate() {
                 let mut acc_mm = [0i32; MAX_Q];
-                let accs = &s.dacc.as_flattened()[(a * 3 + axis) * q..(a * 3 + axis + 1) * q];
+                let accs = &hb.dacc[(a * 3 + axis) * q..(a * 3 + axis + 1) * q];
                 for (k, (mm, acc)) in acc_mm.iter_mut().zip(accs).enumerate() {
                     *mm = ld.mult(k).apply(*acc);
                 }
@@ -1361,5 +1428,52 @@ impl ZGenerator {
                 Ok(Latent::Codes(&buf[..model.config.latent_size]))
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::boxed::Box;
+
+    /// What one phase leaves in the shared storage is never read by the other: any bytes
+    /// there give the same predictions as a zeroed scratch (the shipped default model, 8
+    /// agents, 2 latent samples).
+    #[test]
+    fn what_the_shared_storage_held_changes_no_prediction() {
+        let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/edge-a-q2.tjq8")).unwrap();
+        let model = Model::parse(&bytes).unwrap();
+        let agents: std::vec::Vec<AgentInput> = (0..8)
+            .map(|a| {
+                let mut inp = AgentInput { obs: [[0.0; 3]; MAX_T], wind: [[1.5, -2.0]; MAX_T] };
+                for (t, p) in inp.obs.iter_mut().enumerate() {
+                    let (a, t) = (a as f64, t as f64);
+                    *p = [-3.0 + 0.8 * a + 0.06 * t, 1.0 - 0.3 * a + 0.01 * t * a, 0.4 + 0.05 * a - 0.002 * t];
+                }
+                inp
+            })
+            .collect();
+        let run = |s: &mut Scratch<8>| {
+            model.encode(&agents, s).unwrap();
+            let mut zs = ZGenerator::new(9);
+            let mut buf = [0i8; MAX_LATENT];
+            let mut all = std::vec::Vec::new();
+            for k in 0..2 {
+                let z = zs.latent(&model, k, &mut buf).unwrap();
+                let mut out = [AgentPrediction::default(); 8];
+                model.decode(z, s, &mut out).unwrap();
+                all.push(out);
+            }
+            all
+        };
+        let want = run(&mut Box::default());
+        for fill in [0x5Ai8, -1, i8::MIN] {
+            let mut s: Box<Scratch<8>> = Box::default();
+            s.shared.words.fill(i32::from_ne_bytes([fill as u8; 4]));
+            s.shared.halves.fill(i16::from_ne_bytes([fill as u8; 2]));
+            s.shared.bytes.fill(fill);
+            assert_eq!(run(&mut s), want, "shared storage filled with {fill:#x}");
+        }
+        assert!(want[0][0].points[0].iter().all(|v| v.is_finite()));
     }
 }

@@ -10,9 +10,9 @@
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 capture="${CAPTURE:-$root/tests/captures/7days1-test-139.beast}"
-model="$root/models/edge-a-q2.tjq8"
+model="${FIRMWARE_MODEL:-$root/models/edge-a-q2.tjq8}"  # another model: the same check, its footprint
 cd "$root/firmware"
-cargo build --release --bin receiver --target-dir target  # the ELF path below, whatever CARGO_TARGET_DIR says
+TRAJAIR_FIRMWARE_MODEL="$model" cargo build --release --bin receiver --target-dir target  # the ELF path below, whatever CARGO_TARGET_DIR says
 elf="$root/firmware/target/thumbv7em-none-eabihf/release/receiver"
 cd "$root"
 cargo build --quiet --release -p trajair-core --example link_check
