@@ -422,7 +422,10 @@ const fn max_of(a: usize, b: usize) -> usize {
 /// smaller `N` costs host memory only. Under `mcu-capacity` this is what lets a wider model
 /// fit the receiver's 128 KiB of SRAM.
 const TCN_WORDS: usize = 2 * MAX_T * MAX_TCN_CHANNELS;
-const HEAD_WORDS: usize = MAX_AGENTS * (MAX_ROW + MAX_GAT_WIDTH);
+const HEAD_WORDS: usize = MAX_AGENTS * (MAX_ROW + OUT_ACC_WIDTH);
+/// `out_acc` holds the GAT output layer's accumulators while encoding, then the first
+/// decoder layer's context part (see [`Model::decode`]).
+const OUT_ACC_WIDTH: usize = max_of(MAX_GAT_WIDTH, MAX_DECODER);
 const SHARED_WORDS: usize = max_of(TCN_WORDS, HEAD_WORDS);
 const SHARED_HALVES: usize = max_of(MAX_T * MAX_COL, MAX_AGENTS * MAX_ROW);
 const TCN_BYTES: usize = 2 * MAX_T * MAX_TCN_CHANNELS;
@@ -476,7 +479,7 @@ impl SharedStorage {
         HeadBuffers {
             wide2: &mut self.halves[..MAX_AGENTS * MAX_ROW],
             dacc,
-            out_acc: &mut rest[..MAX_AGENTS * MAX_GAT_WIDTH],
+            out_acc: &mut rest[..MAX_AGENTS * OUT_ACC_WIDTH],
             hh,
             codes: &mut rest_b[..MAX_AGENTS * MAX_ROW],
         }
@@ -486,6 +489,9 @@ impl SharedStorage {
 /// All scratch memory of a scene with up to `N` agents, sized at compile time.
 pub struct Scratch<const N: usize> {
     agents: usize,
+    /// Whether `out_acc` holds the first decoder layer's context part of the scene last
+    /// encoded (cleared by [`Model::encode`]).
+    context_ready: bool,
     shared: SharedStorage,
     gat_in: [[i8; MAX_GAT_WIDTH]; N],
     gat_out: [[i8; MAX_GAT_WIDTH]; N],
@@ -501,6 +507,7 @@ impl<const N: usize> Scratch<N> {
     pub const fn new() -> Self {
         Scratch {
             agents: 0,
+            context_ready: false,
             shared: SharedStorage::new(),
             gat_in: [[0; MAX_GAT_WIDTH]; N],
             gat_out: [[0; MAX_GAT_WIDTH]; N],
@@ -1083,6 +1090,7 @@ impl<'a> Model<'a> {
             cl.requant_to(b.acc, 1, true, &mut s.gat_in[a][flat..flat + c.wind_out])?;
         }
         s.agents = na;
+        s.context_ready = false;
         self.gat(s)
     }
 
@@ -1242,19 +1250,66 @@ impl<'a> Model<'a> {
         let z_ctx = self.context_linear.out.zero_point;
         let z_go = self.out_att.out.zero_point;
         let hb = s.shared.heads();
-        for a in 0..na {
-            let row = &mut s.wide.as_flattened_mut()[a * d_in..(a + 1) * d_in];
-            for (i, v) in z.iter().enumerate() {
-                row[i] = (*v as i32 - self.z.zero_point) as i16;
+        let mut width = d_in;
+        let mut layers = self.decoder.iter();
+        if let Some(first) = layers.next() {
+            // The first layer's input is [z | gat_in | gat_out]: only z changes from one
+            // pass of the scene to the next. So `bias + W[:, Z..] . context` is multiplied
+            // once a scene (kept in `out_acc`, free after the GAT) and each pass adds
+            // `W[:, ..Z] . z`, the same for every agent. Integer sums split exactly, so the
+            // bits are those of the whole product (42-46 % of a pass's MACs saved for the
+            // edge models).
+            let d = first.dense.rows;
+            let k = 2 * g;
+            if first.dense.row_len != d_in || d > MAX_DECODER {
+                return Err(ModelError::Shape);
             }
-            for i in 0..g {
-                let zp = if i < flat { z_tcn } else { z_ctx };
-                row[zl + i] = (s.gat_in[a][i] as i32 - zp) as i16;
-                row[zl + g + i] = (s.gat_out[a][i] as i32 - z_go) as i16;
+            let ctx = hb.out_acc.get_mut(..na * d).ok_or(ModelError::Shape)?;
+            if !s.context_ready {
+                let x = s.wide.as_flattened_mut().get_mut(..na * k).ok_or(ModelError::Shape)?;
+                for (a, row) in x.chunks_exact_mut(k).enumerate() {
+                    for i in 0..g {
+                        let zp = if i < flat { z_tcn } else { z_ctx };
+                        row[i] = (s.gat_in[a][i] as i32 - zp) as i16;
+                        row[g + i] = (s.gat_out[a][i] as i32 - z_go) as i16;
+                    }
+                }
+                first.dense.init_acc(na, ctx)?;
+                gemm::gemm_acc(first.dense.w.get(zl..).ok_or(ModelError::Shape)?, d_in, d, k, x, na, ctx)?;
+                s.context_ready = true;
+            }
+            let mut z_row = [0i16; MAX_LATENT];
+            for (r, v) in z_row.iter_mut().zip(z) {
+                *r = (*v as i32 - self.z.zero_point) as i16;
+            }
+            let mut z_part = [0i32; MAX_DECODER];
+            gemm::gemm_acc(first.dense.w, d_in, d, zl, &z_row[..zl], 1, &mut z_part[..d])?;
+            let acc = hb.dacc.get_mut(..na * d).ok_or(ModelError::Shape)?;
+            for (acc_row, ctx_row) in acc.chunks_exact_mut(d).zip(ctx.chunks_exact(d)) {
+                for ((a, c), zp) in acc_row.iter_mut().zip(ctx_row).zip(&z_part[..d]) {
+                    *a = c.wrapping_add(*zp);
+                }
+            }
+            first.dense.requant_to(hb.dacc, na, false, hb.codes)?;
+            for i in 0..na * d {
+                let q = first.lut[hb.codes[i] as u8 as usize];
+                s.wide.as_flattened_mut()[i] = (q as i32 - first.out.zero_point) as i16;
+            }
+            width = d;
+        } else {
+            for a in 0..na {
+                let row = &mut s.wide.as_flattened_mut()[a * d_in..(a + 1) * d_in];
+                for (i, v) in z.iter().enumerate() {
+                    row[i] = (*v as i32 - self.z.zero_point) as i16;
+                }
+                for i in 0..g {
+                    let zp = if i < flat { z_tcn } else { z_ctx };
+                    row[zl + i] = (s.gat_in[a][i] as i32 - zp) as i16;
+                    row[zl + g + i] = (s.gat_out[a][i] as i32 - z_go) as i16;
+                }
             }
         }
-        let mut width = d_in;
-        for layer in &self.decoder {
+        for layer in layers {
             layer.dense.run(&s.wide.as_flattened()[..na * width], na, hb.dacc)?;
             let d = layer.dense.rows;
             layer.dense.requant_to(hb.dacc, na, false, hb.codes)?;
