@@ -29,6 +29,8 @@
 #           the STM32F405's flash): is the model the limit? A little: seed 0 validation
 #           0.3912/0.6906 (ADE + FDE 1.0818, edge-h5's best seed 1.0879); int8 on test better
 #           than edge-a-q2 on 11 of 12 figures (7days3's ASCENT FDE 0.720 against 0.718).
+#           Seed 1: validation 0.3889/0.6861 (1.0750), better on 7days1-2, worse on all of
+#           7days3 (ASCENT FDE 0.736).
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
