@@ -31,6 +31,10 @@
 #           than edge-a-q2 on 11 of 12 figures (7days3's ASCENT FDE 0.720 against 0.718).
 #           Seed 1: validation 0.3889/0.6861 (1.0750), better on 7days1-2, worse on all of
 #           7days3 (ASCENT FDE 0.736).
+#   edge-w5e edge-w5 with an exponential moving average of the weights (--ema-decay 0.999,
+#           about a quarter epoch) validated, selected and exported: the same seed's data
+#           order and draws as edge-w5, so seed 0 against edge-w5 seed 0 is the average's
+#           effect alone.
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -51,6 +55,7 @@ edge-h) flags=(--epochs 3 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.
 edge-h5) flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 edge-h8) flags=(--epochs 8 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 edge-w5) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
+edge-w5e) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac
 out="checkpoints/$run-s$seed"

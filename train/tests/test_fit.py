@@ -138,3 +138,32 @@ def test_half_turn_maps_runway_ends_onto_each_other_and_twice_is_the_identity():
     assert torch.allclose(d(o2), d(o))
     o3, p3, w3 = rotate_half_turn(o2, p2, w2, m, flip)
     assert torch.allclose(o3, o, atol=1e-6) and torch.allclose(p3, p, atol=1e-6) and torch.equal(w3, w)
+
+
+def test_weight_average_resumes_exactly_and_is_what_best_holds(tmp_path):
+    flags = ("--ema-decay", "0.9", "--rotate-p", "0.5")
+    straight = tmp_path / "straight"
+    fit(straight, *flags)
+    chunked = tmp_path / "chunked"
+    assert "stopped at epoch 0 step 20" in fit(chunked, "--stop-after", "1e-6", *flags)
+    assert "done; best" in fit(chunked, "--resume", *flags)
+    load = lambda p: torch.load(p, map_location="cpu", weights_only=False)  # noqa: E731
+    a, b = load(straight / "checkpoint.pt"), load(chunked / "checkpoint.pt")
+    for key in a["model_state_dict"]:
+        assert torch.equal(a["model_state_dict"][key], b["model_state_dict"][key]), key
+        assert torch.equal(a["extra"]["average"][key], b["extra"]["average"][key]), key
+    # The average is not the raw weights, and best.pt holds the average of its epoch.
+    raw, avg = a["model_state_dict"], a["extra"]["average"]
+    assert any(not torch.equal(raw[k], avg[k]) for k in raw if raw[k].dtype.is_floating_point)
+    best = load(straight / "best.pt")
+    if best["epoch"] == a["epoch"]:
+        assert all(torch.equal(best["model_state_dict"][k], avg[k]) for k in avg)
+    else:
+        assert any(not torch.equal(best["model_state_dict"][k], raw[k]) for k in raw if raw[k].dtype.is_floating_point)
+    # A checkpoint made without the average does not resume silently with one.
+    plain = tmp_path / "plain"
+    fit(plain, "--stop-after", "1e-6")
+    cmd = [sys.executable, "-m", "trajair_train", "fit", "--config", "tiny", "--train", SAMPLE, "--out", str(plain), "--stride", "2",
+           "--epochs", "2", "--batch", "8", "--val-stride", "5", "--seed", "3", "--resume", "--ema-decay", "0.9"]
+    done = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": TRAIN}, cwd=TRAIN, timeout=600)
+    assert done.returncode != 0 and "no weight average" in done.stderr

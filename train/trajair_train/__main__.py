@@ -30,6 +30,8 @@ def main(argv=None) -> int:
     fit.add_argument("--fde-weight", type=float, default=0.5, help="modes loss: a sample's error is ADE + this x FDE")
     fit.add_argument("--clip", type=float, default=1.0, help="gradient norm clip (0 = off)")
     fit.add_argument("--wta-relax", type=float, default=0.05)
+    fit.add_argument("--ema-decay", type=float, default=0.0,
+                     help="validate, select and save an exponential moving average of the weights (0 = off)")
     fit.add_argument("--seed", type=int, default=0)
     fit.add_argument("--val-seed", type=int, default=None,
                      help="seed of the validation scene split (default: --seed); fix it to compare seeds")

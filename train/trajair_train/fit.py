@@ -25,6 +25,7 @@ writes the checkpoints, whose format does not depend on the number of processes.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -153,6 +154,30 @@ class Distributed:
             dist.destroy_process_group()
 
 
+class WeightAverage:
+    """An exponential moving average of the weights (Polyak averaging), updated after every
+    optimiser step: `avg = d avg + (1 - d) w`, with `d = min(decay, (1 + n) / (10 + n))` at
+    update `n` so the early, far-off weights fade fast. Validation, selection and best.pt use
+    the average; training goes on from the raw weights. `n` is the global step, so a resumed
+    run (which restores the average from its checkpoint) updates exactly as one straight
+    through. Integer buffers are copied, not averaged."""
+
+    def __init__(self, model: torch.nn.Module, decay: float):
+        self.decay = decay
+        self.model = copy.deepcopy(model)
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module, step: int) -> None:
+        d = min(self.decay, (1 + step) / (10 + step))
+        for avg, w in zip(self.model.state_dict().values(), model.state_dict().values()):
+            if avg.dtype.is_floating_point:
+                avg.mul_(d).add_(w, alpha=1 - d)
+            else:
+                avg.copy_(w)
+
+
 def selection_score(val, select: str) -> float:
     if select == "ascent":
         return val.ascent_ade + val.ascent_fde
@@ -220,6 +245,7 @@ def run_fit(args) -> None:
         warm = min(1.0, (step + 1) / 200)
         return args.lr * warm * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * progress(step))))
 
+    average = WeightAverage(model, args.ema_decay) if args.ema_decay else None
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
     best_path = os.path.join(args.out, "best.pt")
     start_epoch, start_step, best = 0, 0, {"score": float("inf"), "val_paper_ade": float("inf")}
@@ -235,6 +261,10 @@ def run_fit(args) -> None:
         else:
             start_epoch, start_step = ckpt["epoch"], ckpt["step_in_epoch"]
             sums.update(ckpt.get("extra", {}).get("sums", {}))
+        if average is not None:
+            if "average" not in ckpt.get("extra", {}):
+                raise SystemExit("--ema-decay: this checkpoint has no weight average to resume (it was made without --ema-decay)")
+            average.model.load_state_dict(ckpt["extra"]["average"])
         clock["elapsed"] = ckpt["meta"].get("elapsed_s", 0.0)
         say(f"resumed at epoch {start_epoch} step {start_step} of {steps_per_epoch} (best so far {best})")
 
@@ -250,8 +280,10 @@ def run_fit(args) -> None:
     def checkpoint(epoch: int, next_step: int | None) -> None:
         meta["elapsed_s"] = run_time()
         if ddp.main:
-            save_checkpoint(ckpt_path, model, optimizer, epoch, best, meta, step_in_epoch=next_step,
-                            extra={"sums": dict(sums)})
+            extra = {"sums": dict(sums)}
+            if average is not None:
+                extra["average"] = average.model.state_dict()
+            save_checkpoint(ckpt_path, model, optimizer, epoch, best, meta, step_in_epoch=next_step, extra=extra)
 
     stopped = False
     for epoch in range(start_epoch, args.epochs):
@@ -309,6 +341,8 @@ def run_fit(args) -> None:
             if args.clip:
                 torch.nn.utils.clip_grad_norm_(model.parameters(), args.clip)
             optimizer.step()
+            if average is not None:
+                average.update(model, step)
             sums["total"] += float(loss.detach()) * n_windows
             sums["seen"] += len(idx)  # this rank's windows: the ranks' sum is the global count
             if ddp.main and (i % 20 == 0 or i + 1 == steps_per_epoch):
@@ -328,7 +362,8 @@ def run_fit(args) -> None:
         total, seen = ddp.sum([sums["total"], sums["seen"]])
         is_best = False
         if ddp.main:
-            val = evaluate_model(model, val_w, k=5, seed=args.seed, batch=256)
+            chosen = model if average is None else average.model
+            val = evaluate_model(chosen, val_w, k=5, seed=args.seed, batch=256)
             score = selection_score(val, args.select)
             is_best = score < best["score"]
             if is_best:
@@ -342,7 +377,7 @@ def run_fit(args) -> None:
             )
             meta["elapsed_s"] = run_time()
             if is_best:
-                save_checkpoint(best_path, model, None, epoch, best, meta)
+                save_checkpoint(best_path, chosen, None, epoch, best, meta)
         checkpoint(epoch, None)
         last_ckpt = time.time()
         ddp.barrier()
