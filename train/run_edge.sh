@@ -30,7 +30,8 @@
 #           0.3912/0.6906 (ADE + FDE 1.0818, edge-h5's best seed 1.0879); int8 on test better
 #           than edge-a-q2 on 11 of 12 figures (7days3's ASCENT FDE 0.720 against 0.718).
 #           Seed 1: validation 0.3889/0.6861 (1.0750), better on 7days1-2, worse on all of
-#           7days3 (ASCENT FDE 0.736).
+#           7days3 (ASCENT FDE 0.736). Seed 2: 0.3935/0.7002 (1.0937), best of the three on
+#           7days1-2, worse on all of 7days3: not the default (README, the spread).
 #   edge-w5e edge-w5 with an exponential moving average of the weights (--ema-decay 0.999,
 #           about a quarter epoch) validated, selected and exported: the same seed's data
 #           order and draws as edge-w5, so seed 0 against edge-w5 seed 0 is the average's
