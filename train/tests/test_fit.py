@@ -167,3 +167,77 @@ def test_weight_average_resumes_exactly_and_is_what_best_holds(tmp_path):
            "--epochs", "2", "--batch", "8", "--val-stride", "5", "--seed", "3", "--resume", "--ema-decay", "0.9"]
     done = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": TRAIN}, cwd=TRAIN, timeout=600)
     assert done.returncode != 0 and "no weight average" in done.stderr
+
+
+class FixedLogits(torch.nn.Module):
+    """Stands in for the mode head: the same (B, A, M) logits whatever the condition."""
+
+    def __init__(self, logits):
+        super().__init__()
+        self.logits = logits
+
+    def forward(self, c):
+        return self.logits.expand(*c.shape[:-1], self.logits.shape[-1])
+
+
+def test_mode_head_samples_are_each_agents_most_probable_modes():
+    from trajair_train.model import CONFIGS, build
+    model = build(CONFIGS["tiny_head"], seed=1).eval()
+    torch.manual_seed(0)
+    obs = torch.randn(2, 3, 11, 3).cumsum(2) * 0.1
+    wind = torch.randn(2, 3, 11, 2)
+    mask = torch.ones(2, 3, dtype=torch.bool)
+    logits = torch.randn(2, 3, 6)
+    model.mode_logits = FixedLogits(logits)
+    with torch.no_grad():
+        every = model(obs, wind, mask)[0]  # (6, B, A, 12, 3): every mode's futures
+        got = model.samples(obs, wind, mask, 3)
+    assert got.shape == (3, 2, 3, 12, 3)
+    order = logits.argsort(-1, descending=True)
+    assert len({tuple(order[b, a, :3].tolist()) for b in range(2) for a in range(3)}) > 1  # agents differ
+    for b in range(2):
+        for a in range(3):
+            for i in range(3):
+                torch.testing.assert_close(got[i, b, a], every[order[b, a, i], b, a])
+
+
+def test_mode_head_loss_is_the_cross_entropy_of_each_real_agents_best_mode():
+    from trajair_train.fit import mode_head_loss, sample_error
+    torch.manual_seed(2)
+    pred = torch.randn(4, 3, 2, 12, 3)
+    truth = torch.randn(3, 2, 12, 3)
+    mask = torch.tensor([[1, 1], [1, 0], [1, 1]], dtype=torch.bool)
+    best = sample_error(pred, truth).argmin(0)  # (B, A)
+    right = torch.nn.functional.one_hot(best, 4).float() * 20.0
+    wrong = torch.nn.functional.one_hot((best + 1) % 4, 4).float() * 20.0
+    assert float(mode_head_loss(pred, right, truth, mask)) < 1e-6
+    assert float(mode_head_loss(pred, wrong, truth, mask)) > 19.0
+    # the padded agent (window 1, agent 1) does not count, whatever its logits
+    bad_pad = right.clone()
+    bad_pad[1, 1] = wrong[1, 1]
+    assert float(mode_head_loss(pred, bad_pad, truth, mask)) < 1e-6
+    uniform = torch.zeros(3, 2, 4)
+    torch.testing.assert_close(mode_head_loss(pred, uniform, truth, mask), torch.log(torch.tensor(4.0)))
+
+
+def test_a_mode_head_config_trains_resumes_exactly_and_export_refuses_it(tmp_path):
+    straight = tmp_path / "straight"
+    fit(straight, "--config", "tiny_head", "--mode-weight", "0.5")
+    stopped = tmp_path / "stopped"
+    out = fit(stopped, "--config", "tiny_head", "--mode-weight", "0.5", "--stop-after", "1e-6")
+    assert "stopped at epoch 0 step 20" in out
+    fit(stopped, "--config", "tiny_head", "--mode-weight", "0.5", "--resume")
+    a, b = weights(straight / "checkpoint.pt"), weights(stopped / "checkpoint.pt")
+    assert "mode_logits.weight" in a
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    # the head learnt something: its weights moved from their initial values
+    from trajair_train.model import CONFIGS, build
+    init = build(CONFIGS["tiny_head"], seed=3).state_dict()
+    assert not torch.equal(init["mode_logits.weight"], a["mode_logits.weight"])
+    done = subprocess.run([sys.executable, "-m", "trajair_train", "export", "--model", str(straight / "best.pt"),
+                           "--out", str(tmp_path / "m.tjq8"), "--calib", SAMPLE],
+                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": TRAIN}, cwd=TRAIN, timeout=600)
+    assert done.returncode != 0
+    assert "mode head" in done.stderr
+    assert not (tmp_path / "m.tjq8").exists()

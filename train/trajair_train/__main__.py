@@ -28,6 +28,8 @@ def main(argv=None) -> int:
     fit.add_argument("--joint-weight", type=float, default=1.0,
                      help="modes loss: weight of the window-joint best mode (each agent's own best mode weighs 1)")
     fit.add_argument("--fde-weight", type=float, default=0.5, help="modes loss: a sample's error is ADE + this x FDE")
+    fit.add_argument("--mode-weight", type=float, default=0.1,
+                     help="configs with a mode head: weight of its cross-entropy against each agent's best mode")
     fit.add_argument("--clip", type=float, default=1.0, help="gradient norm clip (0 = off)")
     fit.add_argument("--wta-relax", type=float, default=0.05)
     fit.add_argument("--ema-decay", type=float, default=0.0,

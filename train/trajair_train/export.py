@@ -321,6 +321,9 @@ class QuantizedModel:
 
     def __init__(self, model: TrajAirNet, ranges: dict) -> None:
         self.cfg = cfg = model.cfg
+        if cfg.mode_head:
+            # the file format has no mode-probability head yet (docs/model-format.md)
+            raise ValueError("export: configs with a mode head (mode_head = true) have no int8 format yet")
         w = float_weights(model)
         self.tensors: dict = {}
         q = {}  # activation name -> (s, zp)

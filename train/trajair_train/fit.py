@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.distributed as dist
+import torch.nn.functional as F
 
 from .checkpoint import read_checkpoint, save_checkpoint
 from .data import load_windows, train_val_split
@@ -101,6 +102,16 @@ def modes_loss(pred_k, truth, mask, relax: float, n_windows=None, n_agents=None,
     joint = (_wta_weights(win, relax) * win).sum() / n_windows
     per_agent = ((_wta_weights(err, relax) * err).sum(0) * mask).sum() / n_agents
     return joint_weight * joint + per_agent
+
+
+def mode_head_loss(pred_k, logits, truth, mask, n_agents=None, fde_weight: float = 0.5) -> torch.Tensor:
+    """Cross-entropy of the mode logits (B, A, K) against each real agent's best mode (the
+    lowest ADE + fde_weight FDE of pred_k (K, B, A, 12, 3)), mean over agents (`n_agents`
+    the normaliser, as in `modes_loss`)."""
+    target = sample_error(pred_k, truth, fde_weight).argmin(0).detach()  # (B, A)
+    ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), target.reshape(-1), reduction="none")
+    n_agents = mask.sum() if n_agents is None else n_agents
+    return (ce.reshape(target.shape) * mask).sum() / n_agents
 
 
 def cvae_loss(pred, mu, logvar, truth, mask, n_windows=None) -> torch.Tensor:
@@ -328,7 +339,12 @@ def run_fit(args) -> None:
                 # drawn after the step's seed too (and after the noise), so a resume draws the same
                 o, p, w = rotate_half_turn(o, p, w, m, torch.rand(len(idx)) < args.rotate_p)
             n_windows, n_agents = len(global_idx), mask[global_idx].sum()
-            if cfg.latent == "modes":
+            if cfg.latent == "modes" and cfg.mode_head:
+                futures, logits = train_model(o, w, m)
+                loss = modes_loss(futures, p, m, args.wta_relax, n_windows, n_agents,
+                                  args.joint_weight, args.fde_weight)
+                loss = loss + args.mode_weight * mode_head_loss(futures, logits, p, m, n_agents, args.fde_weight)
+            elif cfg.latent == "modes":
                 loss = modes_loss(train_model(o, w, m), p, m, args.wta_relax, n_windows, n_agents,
                                   args.joint_weight, args.fde_weight)
             else:

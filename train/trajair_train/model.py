@@ -44,6 +44,10 @@ class ModelConfig:
     latent: str = "cvae"  # cvae | modes
     z_dim: int = 128
     n_modes: int = 5
+    # latent = modes: a linear head scoring every agent's modes from its condition; the K
+    # futures of `samples` are then each agent's K most probable modes (n_modes may exceed
+    # K), trained by cross-entropy against the agent's best mode (fit --mode-weight).
+    mode_head: bool = False
     decoder_hidden: list = field(default_factory=lambda: [128, 128])
     mlp_p: int = 32
     cvae_encoder_hidden: list = field(default_factory=lambda: [128, 128])
@@ -62,6 +66,8 @@ class ModelConfig:
             raise ValueError(f"frame must be absolute or agent, not {self.frame!r}")
         if self.tcn_channels[-1] < 1 or self.n_modes < 1 or self.max_agents < 1:
             raise ValueError("dims must be positive")
+        if self.mode_head and self.latent != "modes":
+            raise ValueError("mode_head needs latent = modes")
 
     @property
     def input_channels(self) -> int:
@@ -122,6 +128,23 @@ CONFIGS = {
         mlp_p=32,
         frame="agent",
     ),
+    # edge-w with 10 modes and a mode-probability head (issue 17): each agent's 5 most
+    # probable of 10 hypotheses, instead of 5 fixed ones. The pooled best of an ensemble's
+    # 30 futures was 0.29/0.44 km against one model's 0.39/0.70 (README): more hypotheses
+    # help if something picks among them.
+    "edge-wp": ModelConfig(
+        tcn_channels=[128, 128, 16],
+        gat_heads=4,
+        gat_hidden=96,
+        softmax="row",
+        latent="modes",
+        z_dim=16,
+        n_modes=10,
+        mode_head=True,
+        decoder_hidden=[320, 320],
+        mlp_p=32,
+        frame="agent",
+    ),
     # Tiny configuration for tests, golden vectors and the CI smoke run.
     "tiny": ModelConfig(
         tcn_channels=[8, 8, 4],
@@ -131,6 +154,21 @@ CONFIGS = {
         latent="modes",
         z_dim=4,
         n_modes=3,
+        decoder_hidden=[16],
+        mlp_p=8,
+        frame="agent",
+        wind_out=3,
+    ),
+    # Tiny with the mode head (6 modes, 3 taken), for its tests.
+    "tiny_head": ModelConfig(
+        tcn_channels=[8, 8, 4],
+        gat_heads=2,
+        gat_hidden=8,
+        softmax="row",
+        latent="modes",
+        z_dim=4,
+        n_modes=6,
+        mode_head=True,
         decoder_hidden=[16],
         mlp_p=8,
         frame="agent",
@@ -356,6 +394,8 @@ class TrajAirNet(nn.Module):
         if cfg.latent == "modes":
             # Spread-out initial modes so they start as distinct hypotheses.
             self.modes = nn.Parameter(torch.randn(cfg.n_modes, cfg.z_dim))
+        if cfg.mode_head:
+            self.mode_logits = nn.Linear(2 * cfg.gat_in, cfg.n_modes)
 
     # -- encoder -----------------------------------------------------------------------
     def _inputs(self, obs: torch.Tensor, wind: torch.Tensor):
@@ -393,9 +433,14 @@ class TrajAirNet(nn.Module):
 
     def forward(self, obs, wind, mask, pred=None):
         """The training pass (what DistributedDataParallel wraps): every mode's futures
-        (K, B, A, 12, 3) for latent = modes; (recon, mu, logvar) from the posterior for cvae."""
+        (K, B, A, 12, 3) for latent = modes, with the mode logits (B, A, K) as a pair when
+        the config has the mode head; (recon, mu, logvar) from the posterior for cvae."""
         if self.cfg.latent == "modes":
-            return self.predict(obs, wind, mask, self.modes)
+            c, frame = self.encode(obs, wind, mask)
+            futures = self.decode(self.modes[:, None, None, :], c, obs, frame)
+            if self.cfg.mode_head:
+                return futures, self.mode_logits(c)
+            return futures
         return self.cvae_forward(obs, wind, pred, mask)
 
     def predict(self, obs, wind, mask, z: torch.Tensor) -> torch.Tensor:
@@ -404,6 +449,13 @@ class TrajAirNet(nn.Module):
         return self.decode(z[:, None, None, :], c, obs, frame)
 
     def samples(self, obs, wind, mask, k: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        if self.cfg.latent == "modes" and self.cfg.mode_head:
+            # sample i is each agent's i-th most probable mode (ties: the lower mode)
+            c, frame = self.encode(obs, wind, mask)
+            logits = self.mode_logits(c)  # (B, A, M)
+            order = torch.sort(logits, dim=-1, descending=True, stable=True).indices[..., :k]  # (B, A, k)
+            z = self.modes[order].permute(2, 0, 1, 3)  # (k, B, A, Z)
+            return self.decode(z, c, obs, frame)
         if self.cfg.latent == "modes":
             return self.predict(obs, wind, mask, self.modes[:k])
         # As test.py: per window, k draws of z ~ N(0, I), each shared by the window's agents.
