@@ -36,6 +36,12 @@
 #           about a quarter epoch) validated, selected and exported: the same seed's data
 #           order and draws as edge-w5, so seed 0 against edge-w5 seed 0 is the average's
 #           effect alone.
+#   edge-wp5e edge-w5e on `edge-wp`: 10 modes and a mode-probability head (cross-entropy
+#           against each agent's best mode, --mode-weight 0.1); each agent's 5 most probable
+#           modes are its futures. An ensemble's pooled 30 futures held a far better best
+#           (0.29/0.44 km) than any 5 picked without probabilities: does one model with
+#           more hypotheses and a head that ranks them gain? No int8 format yet (export
+#           refuses it); compared in float on validation first.
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -57,6 +63,7 @@ edge-h5) flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1
 edge-h8) flags=(--epochs 8 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 edge-w5) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 edge-w5e) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999) ;;
+edge-wp5e) config=edge-wp; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 0.1) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac
 out="checkpoints/$run-s$seed"
