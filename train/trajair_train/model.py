@@ -375,10 +375,29 @@ def rotate_xy(v: torch.Tensor, c: torch.Tensor, s: torch.Tensor, inverse: bool =
     return torch.cat([xr[..., None], yr[..., None], v[..., 2:]], dim=-1)
 
 
+def real_slots(mask: torch.Tensor):
+    """mask (B, A) -> (idx, src): `idx` (N,) the flat indices of the real agents, and `src`
+    (B*A,) for every slot the row of the packed (N, ...) tensor it takes: its own when real,
+    else its window's first agent's (what `pad_windows` repeats into the padding)."""
+    b, a = mask.shape
+    flat = mask.reshape(-1)
+    idx = flat.nonzero().squeeze(1)
+    pos = (torch.cumsum(flat.long(), 0) - 1).clamp_min(0)
+    first = (torch.arange(b, device=mask.device) * a).repeat_interleave(a)
+    return idx, torch.where(flat, pos, pos[first])
+
+
 class TrajAirNet(nn.Module):
     def __init__(self, cfg: ModelConfig) -> None:
         super().__init__()
         self.cfg = cfg
+        # The per-agent parts (TCN, wind context, decoder) run on the real agents only, the
+        # padding taking its window's first agent's results: the public windows hold 1.4
+        # agents on average padded to 5, so that is 3.5x less of the work (a step of 64
+        # windows took 227 ms padded to 5 agents, 102 ms at 2). Real agents' outputs do
+        # not change (the GAT masks the padding; tests/test_model_packing.py). False: the
+        # padded computation, for that test.
+        self.pack_agents = True
         k = cfg.tcn_kernel
         self.tcn_encoder_x = TemporalConvNet(cfg.input_channels, cfg.tcn_channels, k, cfg.dropout)
         if cfg.latent == "cvae":
@@ -413,16 +432,40 @@ class TrajAirNet(nn.Module):
         """obs (B, A, 11, 3), wind (B, A, 11, 2), mask (B, A) -> condition c (B, A, 2*gat_in)."""
         b, a = obs.shape[:2]
         x, w, frame = self._inputs(obs, wind)
-        tcn = self.tcn_encoder_x(x.reshape(b * a, x.shape[-2], OBS_LEN)).reshape(b, a, -1)
-        ctx = F.relu(self.context_linear(self.context_conv(w.reshape(b * a, 2, OBS_LEN)))).reshape(b, a, -1)
+        x, w = x.reshape(b * a, x.shape[-2], OBS_LEN), w.reshape(b * a, 2, OBS_LEN)
+        packed = self.pack_agents and bool(mask.any())
+        if packed:
+            idx, src = real_slots(mask)
+            x, w = x[idx], w[idx]
+        tcn = self.tcn_encoder_x(x).reshape(x.shape[0], -1)
+        ctx = F.relu(self.context_linear(self.context_conv(w))).reshape(w.shape[0], -1)
         enc = torch.cat([tcn, ctx], dim=-1)
+        enc = (enc[src] if packed else enc).reshape(b, a, -1)
         gat = self.gat(enc, mask, self.cfg.softmax)
         return torch.cat([enc, gat], dim=-1), frame
 
     # -- decoder -----------------------------------------------------------------------
-    def decode(self, z: torch.Tensor, c: torch.Tensor, obs: torch.Tensor, frame) -> torch.Tensor:
-        """z broadcastable to (..., B, A, Z), c (B, A, 2*gat_in) -> positions (..., B, A, 12, 3)."""
+    def decode(self, z: torch.Tensor, c: torch.Tensor, obs: torch.Tensor, frame, mask=None) -> torch.Tensor:
+        """z broadcastable to (..., B, A, Z), c (B, A, 2*gat_in) -> positions (..., B, A, 12, 3).
+        With `mask` (B, A) (and `pack_agents`), only the real agents are decoded and each
+        padded slot repeats its window's first agent."""
         shape = torch.broadcast_shapes(z.shape[:-1], c.shape[:-1])
+        if mask is not None and self.pack_agents and bool(mask.any()) and c.dim() == 3:
+            b, a = mask.shape
+            lead = shape[:-2]
+            idx, src = real_slots(mask)
+            zp = z.expand(*shape, z.shape[-1]).reshape(*lead, b * a, z.shape[-1])[..., idx, :]
+            cp = c.reshape(b * a, c.shape[-1])[idx].expand(*lead, len(idx), c.shape[-1])
+            h = self.cvae.decoder(torch.cat([zp, cp], dim=-1))
+            acc = self.linear_decoder(h.reshape(*lead, len(idx), 3, self.cfg.mlp_p)).transpose(-1, -2)
+            pick = lambda t: t.reshape(b * a, *t.shape[2:])[idx]  # noqa: E731
+            if frame is None:
+                o = pick(obs)
+                out = verlet(acc, o[..., 0, :], o[..., 10, :])
+            else:
+                origin, cos, sin, local = (pick(t) for t in frame)
+                out = rotate_xy(verlet(acc, local[..., 0, :], local[..., 10, :]), cos, sin, inverse=True) + origin[..., None, :]
+            return out[..., src, :, :].reshape(*lead, b, a, N_PRED, 3)
         h = self.cvae.decoder(torch.cat([z.expand(*shape, z.shape[-1]), c.expand(*shape, c.shape[-1])], dim=-1))
         acc = self.linear_decoder(h.reshape(*shape, 3, self.cfg.mlp_p)).transpose(-1, -2)  # (..., 12, 3)
         if frame is None:
@@ -437,7 +480,7 @@ class TrajAirNet(nn.Module):
         the config has the mode head; (recon, mu, logvar) from the posterior for cvae."""
         if self.cfg.latent == "modes":
             c, frame = self.encode(obs, wind, mask)
-            futures = self.decode(self.modes[:, None, None, :], c, obs, frame)
+            futures = self.decode(self.modes[:, None, None, :], c, obs, frame, mask)
             if self.cfg.mode_head:
                 return futures, self.mode_logits(c)
             return futures
@@ -446,7 +489,7 @@ class TrajAirNet(nn.Module):
     def predict(self, obs, wind, mask, z: torch.Tensor) -> torch.Tensor:
         """z (K, Z): one z per sample shared by every agent -> (K, B, A, 12, 3)."""
         c, frame = self.encode(obs, wind, mask)
-        return self.decode(z[:, None, None, :], c, obs, frame)
+        return self.decode(z[:, None, None, :], c, obs, frame, mask)
 
     def samples(self, obs, wind, mask, k: int, generator: torch.Generator | None = None) -> torch.Tensor:
         if self.cfg.latent == "modes" and self.cfg.mode_head:
@@ -455,13 +498,13 @@ class TrajAirNet(nn.Module):
             logits = self.mode_logits(c)  # (B, A, M)
             order = torch.sort(logits, dim=-1, descending=True, stable=True).indices[..., :k]  # (B, A, k)
             z = self.modes[order].permute(2, 0, 1, 3)  # (k, B, A, Z)
-            return self.decode(z, c, obs, frame)
+            return self.decode(z, c, obs, frame, mask)
         if self.cfg.latent == "modes":
             return self.predict(obs, wind, mask, self.modes[:k])
         # As test.py: per window, k draws of z ~ N(0, I), each shared by the window's agents.
         z = torch.randn(k, obs.shape[0], self.cfg.z_dim, generator=generator, dtype=obs.dtype)
         c, frame = self.encode(obs, wind, mask)
-        return self.decode(z[:, :, None, :], c, obs, frame)
+        return self.decode(z[:, :, None, :], c, obs, frame, mask)
 
     def cvae_forward(self, obs, wind, pred, mask):
         """Training pass of the CVAE: z from the encoder's posterior, per agent."""
@@ -476,7 +519,7 @@ class TrajAirNet(nn.Module):
         hy = self.tcn_encoder_y(y.reshape(b * a, y.shape[-2], N_PRED)).reshape(b, a, -1)
         mu, logvar = self.cvae.encoder(torch.cat([hy, c], dim=-1))
         z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
-        return self.decode(z, c, obs, frame), mu, logvar
+        return self.decode(z, c, obs, frame, mask), mu, logvar
 
 
 def parameter_count(model: nn.Module, inference_only: bool = True) -> int:
