@@ -35,7 +35,8 @@
 #   edge-w5e edge-w5 with an exponential moving average of the weights (--ema-decay 0.999,
 #           about a quarter epoch) validated, selected and exported: the same seed's data
 #           order and draws as edge-w5, so seed 0 against edge-w5 seed 0 is the average's
-#           effect alone.
+#           effect alone (up to epoch 2 step 2000: session 11 resumed it with the packed
+#           agents, whose dropout draws differ).
 #   edge-wp5e edge-w5e on `edge-wp`: 10 modes and a mode-probability head (cross-entropy
 #           against each agent's best mode, --mode-weight 0.1); each agent's 5 most probable
 #           modes are its futures. An ensemble's pooled 30 futures held a far better best
