@@ -1,6 +1,6 @@
 //! Puts `memory.x` where cortex-m-rt's `link.x` looks for it, and the int8 model the
 //! predict and receiver binaries carry in flash at `$OUT_DIR/model.tjq8`:
-//! `TRAJAIR_FIRMWARE_MODEL` (a path; relative to firmware/) or models/edge-a-q2.tjq8, so CI
+//! `TRAJAIR_FIRMWARE_MODEL` (a path; relative to firmware/) or models/edge-w5e-q2.tjq8, so CI
 //! measures another model on the M4 (tests/ci.d/32-firmware-m4-all.sh) with the same code.
 use std::{env, fs, path::PathBuf};
 
@@ -11,7 +11,7 @@ fn main() {
     println!("cargo:rerun-if-changed=memory.x");
     let (model, name) = match env::var("TRAJAIR_FIRMWARE_MODEL") {
         Ok(path) => (path.clone(), path),
-        Err(_) => ("../models/edge-a-q2.tjq8".to_string(), "models/edge-a-q2.tjq8".to_string()),
+        Err(_) => ("../models/edge-w5e-q2.tjq8".to_string(), "models/edge-w5e-q2.tjq8".to_string()),
     };
     fs::copy(&model, out.join("model.tjq8")).unwrap_or_else(|e| panic!("TRAJAIR_FIRMWARE_MODEL {model}: {e}"));
     // the name the receiver's Boot message gives (the daemon stores predictions under it)

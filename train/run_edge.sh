@@ -42,7 +42,13 @@
 #           modes are its futures. An ensemble's pooled 30 futures held a far better best
 #           (0.29/0.44 km) than any 5 picked without probabilities: does one model with
 #           more hypotheses and a head that ranks them gain? No int8 format yet (export
-#           refuses it); compared in float on validation first.
+#           refuses it); compared in float on validation first. Seed 0, stopped after
+#           epoch 1 (session 11): validation 0.4944/0.8973, 0.4662/0.8686, far behind
+#           edge-w5e's 0.4388/0.7748, 0.4033/0.7147; yet the best of all 10 modes was
+#           0.3349/0.5440 (every 8th validation window): the modes are there, the head is not
+#           (its top 5 held the best of 10 for 61 % of the agents, 50 % by chance; mean top
+#           probability 0.145).
+#   edge-wp5e1 edge-wp5e with the head's cross-entropy weighted 1.0 instead of 0.1.
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -65,6 +71,7 @@ edge-h8) flags=(--epochs 8 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1
 edge-w5) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5) ;;
 edge-w5e) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999) ;;
 edge-wp5e) config=edge-wp; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 0.1) ;;
+edge-wp5e1) config=edge-wp; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac
 out="checkpoints/$run-s$seed"

@@ -1496,7 +1496,7 @@ mod tests {
     /// agents, 2 latent samples).
     #[test]
     fn what_the_shared_storage_held_changes_no_prediction() {
-        let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/edge-a-q2.tjq8")).unwrap();
+        let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/edge-w5e-q2.tjq8")).unwrap();
         let model = Model::parse(&bytes).unwrap();
         let agents: std::vec::Vec<AgentInput> = (0..8)
             .map(|a| {

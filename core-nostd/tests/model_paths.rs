@@ -3,7 +3,7 @@
 //! requantisation whenever a SIMD path is active, and the `sdot` / `vpdpbusd` code form of
 //! the TCN convolutions on the paths that have it) gives the same predictions bit for bit
 //! on the shipped models (`models/paper-7days1.tjq8`, the paper configuration, and
-//! `models/m4-all.tjq8` and the default `models/edge-a-q2.tjq8`) for scenes of 1 to 8 agents, each with 5 latent
+//! `models/m4-all.tjq8` and the default `models/edge-w5e-q2.tjq8`) for scenes of 1 to 8 agents, each with 5 latent
 //! samples or modes. Paths this CPU lacks are reported as not run. The Cortex-M4 path is
 //! compared with the host's output by `tests/ci.d/30-firmware-predict.sh`.
 //!
@@ -19,7 +19,7 @@ fn every_path_predicts_the_same_bits() {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/");
     let mut s: Box<Scratch<8>> = Box::new(Scratch::new());
     let mut rng = common::Rng::new(77);
-    for name in ["paper-7days1.tjq8", "m4-all.tjq8", "edge-a-q2.tjq8"] {
+    for name in ["paper-7days1.tjq8", "m4-all.tjq8", "edge-w5e-q2.tjq8"] {
         let bytes = std::fs::read(format!("{root}{name}")).unwrap();
         let model = Model::parse(&bytes).unwrap();
         for agents in 1..=8 {

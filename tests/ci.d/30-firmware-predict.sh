@@ -6,11 +6,11 @@
 # kernels) byte for byte. Prints the cost figures and the flash/RAM footprint, and checks
 # them against the M4 budget (issue 17): model and code within 1 MiB of flash, .bss plus the
 # stack's high water within 160 KiB of RAM, 8 aircraft x 5 futures within one second at
-# 168 MHz (168 M instructions). FIRMWARE_MODEL (default models/edge-a-q2.tjq8) measures another
+# 168 MHz (168 M instructions). FIRMWARE_MODEL (default models/edge-w5e-q2.tjq8) measures another
 # model with the same code (tests/ci.d/32-firmware-m4-all.sh), built in FIRMWARE_TARGET.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
-model="${FIRMWARE_MODEL:-$root/models/edge-a-q2.tjq8}"
+model="${FIRMWARE_MODEL:-$root/models/edge-w5e-q2.tjq8}"
 target_dir="${FIRMWARE_TARGET:-target}"
 cd "$root/firmware"
 # its own target directory whatever CARGO_TARGET_DIR says: the ELF path below is in it

@@ -10,7 +10,7 @@
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 capture="${CAPTURE:-$root/tests/captures/7days1-test-139.beast}"
-model="${FIRMWARE_MODEL:-$root/models/edge-a-q2.tjq8}"  # another model: the same check, its footprint
+model="${FIRMWARE_MODEL:-$root/models/edge-w5e-q2.tjq8}"  # another model: the same check, its footprint
 cd "$root/firmware"
 TRAJAIR_FIRMWARE_MODEL="$model" cargo build --release --bin receiver --target-dir target  # the ELF path below, whatever CARGO_TARGET_DIR says
 elf="$root/firmware/target/thumbv7em-none-eabihf/release/receiver"

@@ -44,7 +44,7 @@ print(f"frames={frames} of {want} fixes={fixes} firmware_predictions={fw} in {fw
 # seeds: the firmware's seed + t0 (its base seed 0), consecutive with host t0 (one offset)
 ok = frames == want and fixes > 500 and fw > 400 and fw == seeds_ok == distinct and host <= 8 and mcu.get("link_frames", 0) > want
 # the daemon's Hello at open got the firmware's Boot: predictions under its model's name
-ok = ok and ids == ["mcu:models/edge-a-q2.tjq8"]
+ok = ok and ids == ["mcu:models/edge-w5e-q2.tjq8"]
 ok = ok and all(v == 0 for v in mcu.get("link_rejected", {}).values()) and mcu.get("restarts", 1) == 0
 sys.exit(0 if ok else 1)
 PY

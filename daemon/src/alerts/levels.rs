@@ -103,17 +103,17 @@ impl Default for LevelSet {
 
 /// The predictor id of the compiled-in model (`predict::model::DEFAULT_MODEL_ID`, which a
 /// test keeps equal), for which the default levels carry their calibration.
-pub const DEFAULT_CALIBRATION_MODEL: &str = "models/edge-a-q2.tjq8";
+pub const DEFAULT_CALIBRATION_MODEL: &str = "models/edge-w5e-q2.tjq8";
 
 /// The default levels' calibration for the compiled-in model: the isotonic fits measured by
-/// `alerts-eval --calibrate` for `edge-a-q2` on the 76 scene files edge-a (like m4-all
-/// before it) held out for validation (docs/alerts/validation-scenes.txt; README,
-/// "Calibration"). The warning level has none: 28 NMAC-loss ticks above share 0, under the
-/// 30 the command asks for.
+/// `alerts-eval --calibrate` for `edge-w5e-q2` on the 76 scene files its training (like
+/// edge-a's and m4-all's before it) held out for validation (docs/alerts/validation-scenes.txt;
+/// README, "Calibration"). The warning level has none: 29 NMAC-loss ticks above share 0,
+/// under the 30 the command asks for.
 fn default_calibration(name: &str) -> Option<Calibration> {
     let points: &[[f64; 2]] = match name {
-        "advisory" => &[[0.0, 0.0114], [0.2, 0.0741], [0.4, 0.1300], [0.6, 0.2549], [0.8, 0.2549], [1.0, 0.6179]],
-        "caution" => &[[0.0, 0.0029], [0.2, 0.0302], [0.4, 0.1180], [0.6, 0.1364], [0.8, 0.3500], [1.0, 0.9306]],
+        "advisory" => &[[0.0, 0.0080], [0.2, 0.0931], [0.4, 0.1204], [0.6, 0.2347], [0.8, 0.3446], [1.0, 0.6442]],
+        "caution" => &[[0.0, 0.0023], [0.2, 0.0266], [0.4, 0.1150], [0.6, 0.3523], [0.8, 0.4103], [1.0, 0.8871]],
         _ => return None,
     };
     Some(Calibration { model_id: DEFAULT_CALIBRATION_MODEL.to_string(), points: points.to_vec() })

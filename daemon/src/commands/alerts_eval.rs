@@ -29,7 +29,7 @@ use crate::trajair_data::{scene_files, SceneFile, WindowAgent, OBS_LEN};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// int8 model file, or `default` (the compiled-in models/edge-a-q2.tjq8).
+    /// int8 model file, or `default` (the compiled-in models/edge-w5e-q2.tjq8).
     #[arg(long)]
     pub model: PathBuf,
     /// Directory of TrajAir scene files (`*.txt`), or one scene file; repeat for several.

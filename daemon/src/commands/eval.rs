@@ -31,7 +31,7 @@ use trajair_data::{constant_velocity, scene_files, SceneFile, WindowAgent, OBS_L
 #[derive(clap::Args)]
 pub struct Args {
     /// int8 model file (`docs/model-format.md`), or `default`: the model compiled into
-    /// trajaird (models/edge-a-q2.tjq8 at build time).
+    /// trajaird (models/edge-w5e-q2.tjq8 at build time).
     #[arg(long)]
     pub model: PathBuf,
     /// Directory of TrajAir scene files (`*.txt`), e.g. .../7days1/test.

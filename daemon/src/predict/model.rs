@@ -16,8 +16,8 @@ pub use trajair_core::protocol::Track12;
 
 /// The compiled-in default model: `m4` trained on all four TrajAir train parts
 /// (`models/README.md`), 5 learned modes, 326 KiB.
-pub static DEFAULT_MODEL: &[u8] = include_bytes!("../../../models/edge-a-q2.tjq8");
-pub const DEFAULT_MODEL_ID: &str = "models/edge-a-q2.tjq8";
+pub static DEFAULT_MODEL: &[u8] = include_bytes!("../../../models/edge-w5e-q2.tjq8");
+pub const DEFAULT_MODEL_ID: &str = "models/edge-w5e-q2.tjq8";
 
 /// The largest model file read (the paper configuration is 2.1 MB, the M4 ones a third of
 /// a megabyte): a wrong path to a huge or sparse file is refused before it is read.

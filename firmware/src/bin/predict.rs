@@ -1,5 +1,5 @@
 //! Predict harness: runs the int8 TrajAirNet (`trajair_core::model`) on the bundled model
-//! (`models/edge-a-q2.tjq8`, read in place from flash) and the fixed scene of
+//! (`models/edge-w5e-q2.tjq8`, read in place from flash) and the fixed scene of
 //! `predict_scene.rs`, printing the same lines as the host twin
 //! (`core-nostd/examples/predict_host.rs`) over semihosting; then the cost figures:
 //! instructions per MAC of a TCN-sized convolution (weights in flash) and of the whole

@@ -3,7 +3,7 @@
 //! USART1, frames and decodes it with trajair-core, keeps the aircraft table, resamples the
 //! fixes to 1 Hz in the KBTP runway frame with TrajAir's filters and gap filling (as the
 //! daemon's predict loop does), and every second runs the int8 TrajAirNet
-//! (`models/edge-a-q2.tjq8`, read in place from flash) for the aircraft with 11 s of history;
+//! (`models/edge-w5e-q2.tjq8`, read in place from flash) for the aircraft with 11 s of history;
 //! it sends every raw frame, fix, aircraft state, prediction, its statistics and a heartbeat
 //! to the host on USART2 over the link of `docs/link.md` (`trajair_core::link`), and takes
 //! the host's wind, hello and flow-control messages back.
