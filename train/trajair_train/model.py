@@ -128,23 +128,6 @@ CONFIGS = {
         mlp_p=32,
         frame="agent",
     ),
-    # edge-w with 10 modes and a mode-probability head (issue 17): each agent's 5 most
-    # probable of 10 hypotheses, instead of 5 fixed ones. The pooled best of an ensemble's
-    # 30 futures was 0.29/0.44 km against one model's 0.39/0.70 (README): more hypotheses
-    # help if something picks among them.
-    "edge-wp": ModelConfig(
-        tcn_channels=[128, 128, 16],
-        gat_heads=4,
-        gat_hidden=96,
-        softmax="row",
-        latent="modes",
-        z_dim=16,
-        n_modes=10,
-        mode_head=True,
-        decoder_hidden=[320, 320],
-        mlp_p=32,
-        frame="agent",
-    ),
     # Tiny configuration for tests, golden vectors and the CI smoke run.
     "tiny": ModelConfig(
         tcn_channels=[8, 8, 4],
@@ -154,21 +137,6 @@ CONFIGS = {
         latent="modes",
         z_dim=4,
         n_modes=3,
-        decoder_hidden=[16],
-        mlp_p=8,
-        frame="agent",
-        wind_out=3,
-    ),
-    # Tiny with the mode head (6 modes, 3 taken), for its tests.
-    "tiny_head": ModelConfig(
-        tcn_channels=[8, 8, 4],
-        gat_heads=2,
-        gat_hidden=8,
-        softmax="row",
-        latent="modes",
-        z_dim=4,
-        n_modes=6,
-        mode_head=True,
         decoder_hidden=[16],
         mlp_p=8,
         frame="agent",
@@ -189,6 +157,13 @@ CONFIGS = {
         wind_out=3,
     ),
 }
+# edge-w with 10 modes and a mode-probability head (issue 17): each agent's 5 most probable
+# of 10 hypotheses, instead of 5 fixed ones. The pooled best of an ensemble's 30 futures was
+# 0.29/0.44 km against one model's 0.39/0.70 (README): more hypotheses help if something
+# picks among them.
+CONFIGS["edge-wp"] = dataclasses.replace(CONFIGS["edge-w"], n_modes=10, mode_head=True)
+# Tiny with the mode head (6 modes, 3 taken), for its tests.
+CONFIGS["tiny_head"] = dataclasses.replace(CONFIGS["tiny"], n_modes=6, mode_head=True)
 
 
 class WeightNormConv1d(nn.Module):
