@@ -48,7 +48,11 @@
 #           0.3349/0.5440 (every 8th validation window): the modes are there, the head is not
 #           (its top 5 held the best of 10 for 61 % of the agents, 50 % by chance; mean top
 #           probability 0.145).
-#   edge-wp5e1 edge-wp5e with the head's cross-entropy weighted 1.0 instead of 0.1.
+#   edge-wp5e1 edge-wp5e with the head's cross-entropy weighted 1.0 instead of 0.1. Stopped
+#           in epoch 1 (session 11): validation 0.4819/0.8909 after epoch 0, the head's top 5
+#           held the best of 10 for 62 % (mean top probability 0.147): the weight was not it.
+#   edge-wd5e edge-wp5e1 on `edge-wd`: each mode scored from its own decoder output (the
+#           features its trajectory is made of) instead of from the agent's condition.
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -72,6 +76,7 @@ edge-w5) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5
 edge-w5e) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999) ;;
 edge-wp5e) config=edge-wp; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 0.1) ;;
 edge-wp5e1) config=edge-wp; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0) ;;
+edge-wd5e) config=edge-wd; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac
 out="checkpoints/$run-s$seed"

@@ -180,15 +180,27 @@ class FixedLogits(torch.nn.Module):
         return self.logits.expand(*c.shape[:-1], self.logits.shape[-1])
 
 
-def test_mode_head_samples_are_each_agents_most_probable_modes():
+class FixedScores(torch.nn.Module):
+    """Stands in for the decoder-scored head: per mode the logit of fixed (B, A, M) logits."""
+
+    def __init__(self, logits):
+        super().__init__()
+        self.logits = logits
+
+    def forward(self, h):
+        return self.logits.permute(2, 0, 1)[..., None].expand(*h.shape[:-1], 1)
+
+
+@pytest.mark.parametrize("name", ["tiny_head", "tiny_head_decoder"])
+def test_mode_head_samples_are_each_agents_most_probable_modes(name):
     from trajair_train.model import CONFIGS, build
-    model = build(CONFIGS["tiny_head"], seed=1).eval()
+    model = build(CONFIGS[name], seed=1).eval()
     torch.manual_seed(0)
     obs = torch.randn(2, 3, 11, 3).cumsum(2) * 0.1
     wind = torch.randn(2, 3, 11, 2)
     mask = torch.ones(2, 3, dtype=torch.bool)
     logits = torch.randn(2, 3, 6)
-    model.mode_logits = FixedLogits(logits)
+    model.mode_logits = FixedScores(logits) if name == "tiny_head_decoder" else FixedLogits(logits)
     with torch.no_grad():
         every = model(obs, wind, mask)[0]  # (6, B, A, 12, 3): every mode's futures
         got = model.samples(obs, wind, mask, 3)
@@ -220,20 +232,21 @@ def test_mode_head_loss_is_the_cross_entropy_of_each_real_agents_best_mode():
     torch.testing.assert_close(mode_head_loss(pred, uniform, truth, mask), torch.log(torch.tensor(4.0)))
 
 
-def test_a_mode_head_config_trains_resumes_exactly_and_export_refuses_it(tmp_path):
+@pytest.mark.parametrize("name", ["tiny_head", "tiny_head_decoder"])
+def test_a_mode_head_config_trains_resumes_exactly_and_export_refuses_it(tmp_path, name):
     straight = tmp_path / "straight"
-    fit(straight, "--config", "tiny_head", "--mode-weight", "0.5")
+    fit(straight, "--config", name, "--mode-weight", "0.5")
     stopped = tmp_path / "stopped"
-    out = fit(stopped, "--config", "tiny_head", "--mode-weight", "0.5", "--stop-after", "1e-6")
+    out = fit(stopped, "--config", name, "--mode-weight", "0.5", "--stop-after", "1e-6")
     assert "stopped at epoch 0 step 20" in out
-    fit(stopped, "--config", "tiny_head", "--mode-weight", "0.5", "--resume")
+    fit(stopped, "--config", name, "--mode-weight", "0.5", "--resume")
     a, b = weights(straight / "checkpoint.pt"), weights(stopped / "checkpoint.pt")
     assert "mode_logits.weight" in a
     for k in a:
         assert torch.equal(a[k], b[k]), k
     # the head learnt something: its weights moved from their initial values
     from trajair_train.model import CONFIGS, build
-    init = build(CONFIGS["tiny_head"], seed=3).state_dict()
+    init = build(CONFIGS[name], seed=3).state_dict()
     assert not torch.equal(init["mode_logits.weight"], a["mode_logits.weight"])
     done = subprocess.run([sys.executable, "-m", "trajair_train", "export", "--model", str(straight / "best.pt"),
                            "--out", str(tmp_path / "m.tjq8"), "--calib", SAMPLE],

@@ -28,7 +28,7 @@ def test_real_slots_index_the_real_agents_and_send_padding_to_the_first():
     assert src.tolist() == [0, 1, 0, 2, 2, 2, 3, 4, 5]
 
 
-@pytest.mark.parametrize("name", ["edge", "tiny_head", "tiny_cvae", "paper"])
+@pytest.mark.parametrize("name", ["edge", "tiny_head", "tiny_head_decoder", "tiny_cvae", "paper"])
 def test_packed_equals_padded_on_real_agents(name):
     model = build(CONFIGS[name], seed=5).eval()
     obs, wind, mask = scene(1)

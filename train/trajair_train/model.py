@@ -44,10 +44,14 @@ class ModelConfig:
     latent: str = "cvae"  # cvae | modes
     z_dim: int = 128
     n_modes: int = 5
-    # latent = modes: a linear head scoring every agent's modes from its condition; the K
-    # futures of `samples` are then each agent's K most probable modes (n_modes may exceed
-    # K), trained by cross-entropy against the agent's best mode (fit --mode-weight).
+    # latent = modes: a linear head scoring every agent's modes; the K futures of `samples`
+    # are then each agent's K most probable modes (n_modes may exceed K), trained by
+    # cross-entropy against the agent's best mode (fit --mode-weight). `mode_score` says
+    # from what: "condition" (the agent's condition c, one logit per mode) or "decoder"
+    # (each mode's own decoder output, the 3 x mlp_p features its trajectory is made of,
+    # one logit each: the head sees the future it scores).
     mode_head: bool = False
+    mode_score: str = "condition"  # condition | decoder
     decoder_hidden: list = field(default_factory=lambda: [128, 128])
     mlp_p: int = 32
     cvae_encoder_hidden: list = field(default_factory=lambda: [128, 128])
@@ -68,6 +72,8 @@ class ModelConfig:
             raise ValueError("dims must be positive")
         if self.mode_head and self.latent != "modes":
             raise ValueError("mode_head needs latent = modes")
+        if self.mode_score not in ("condition", "decoder"):
+            raise ValueError(f"mode_score must be condition or decoder, not {self.mode_score!r}")
 
     @property
     def input_channels(self) -> int:
@@ -162,8 +168,12 @@ CONFIGS = {
 # 0.29/0.44 km against one model's 0.39/0.70 (README): more hypotheses help if something
 # picks among them.
 CONFIGS["edge-wp"] = dataclasses.replace(CONFIGS["edge-w"], n_modes=10, mode_head=True)
+# edge-wp with each mode scored from its own decoder output (edge-wp's head, on the
+# condition alone, ranked the 10 modes little better than chance).
+CONFIGS["edge-wd"] = dataclasses.replace(CONFIGS["edge-wp"], mode_score="decoder")
 # Tiny with the mode head (6 modes, 3 taken), for its tests.
 CONFIGS["tiny_head"] = dataclasses.replace(CONFIGS["tiny"], n_modes=6, mode_head=True)
+CONFIGS["tiny_head_decoder"] = dataclasses.replace(CONFIGS["tiny_head"], mode_score="decoder")
 
 
 class WeightNormConv1d(nn.Module):
@@ -388,7 +398,9 @@ class TrajAirNet(nn.Module):
         if cfg.latent == "modes":
             # Spread-out initial modes so they start as distinct hypotheses.
             self.modes = nn.Parameter(torch.randn(cfg.n_modes, cfg.z_dim))
-        if cfg.mode_head:
+        if cfg.mode_head and cfg.mode_score == "decoder":
+            self.mode_logits = nn.Linear(3 * cfg.mlp_p, 1)
+        elif cfg.mode_head:
             self.mode_logits = nn.Linear(2 * cfg.gat_in, cfg.n_modes)
 
     # -- encoder -----------------------------------------------------------------------
@@ -420,8 +432,9 @@ class TrajAirNet(nn.Module):
         return torch.cat([enc, gat], dim=-1), frame
 
     # -- decoder -----------------------------------------------------------------------
-    def decode(self, z: torch.Tensor, c: torch.Tensor, obs: torch.Tensor, frame, mask=None) -> torch.Tensor:
-        """z broadcastable to (..., B, A, Z), c (B, A, 2*gat_in) -> positions (..., B, A, 12, 3).
+    def decode(self, z: torch.Tensor, c: torch.Tensor, obs: torch.Tensor, frame, mask=None, features: bool = False):
+        """z broadcastable to (..., B, A, Z), c (B, A, 2*gat_in) -> positions (..., B, A, 12, 3),
+        with `features` also the decoder outputs (..., B, A, 3*mlp_p) as a pair.
         With `mask` (B, A) (and `pack_agents`), only the real agents are decoded and each
         padded slot repeats its window's first agent."""
         shape = torch.broadcast_shapes(z.shape[:-1], c.shape[:-1])
@@ -440,14 +453,23 @@ class TrajAirNet(nn.Module):
             else:
                 origin, cos, sin, local = (pick(t) for t in frame)
                 out = rotate_xy(verlet(acc, local[..., 0, :], local[..., 10, :]), cos, sin, inverse=True) + origin[..., None, :]
-            return out[..., src, :, :].reshape(*lead, b, a, N_PRED, 3)
+            out = out[..., src, :, :].reshape(*lead, b, a, N_PRED, 3)
+            return (out, h[..., src, :].reshape(*lead, b, a, h.shape[-1])) if features else out
         h = self.cvae.decoder(torch.cat([z.expand(*shape, z.shape[-1]), c.expand(*shape, c.shape[-1])], dim=-1))
         acc = self.linear_decoder(h.reshape(*shape, 3, self.cfg.mlp_p)).transpose(-1, -2)  # (..., 12, 3)
         if frame is None:
-            return verlet(acc, obs[..., 0, :], obs[..., 10, :])
-        origin, cos, sin, local = frame
-        pred_local = verlet(acc, local[..., 0, :], local[..., 10, :])
-        return rotate_xy(pred_local, cos, sin, inverse=True) + origin[..., None, :]
+            out = verlet(acc, obs[..., 0, :], obs[..., 10, :])
+        else:
+            origin, cos, sin, local = frame
+            out = rotate_xy(verlet(acc, local[..., 0, :], local[..., 10, :]), cos, sin, inverse=True) + origin[..., None, :]
+        return (out, h) if features else out
+
+    def mode_logits_of(self, c: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        """The head's logits (B, A, K) from the condition c (B, A, .) or every mode's decoder
+        output h (K, B, A, 3*mlp_p), as `mode_score` says."""
+        if self.cfg.mode_score == "decoder":
+            return self.mode_logits(h).squeeze(-1).permute(1, 2, 0)
+        return self.mode_logits(c)
 
     def forward(self, obs, wind, mask, pred=None):
         """The training pass (what DistributedDataParallel wraps): every mode's futures
@@ -455,10 +477,10 @@ class TrajAirNet(nn.Module):
         the config has the mode head; (recon, mu, logvar) from the posterior for cvae."""
         if self.cfg.latent == "modes":
             c, frame = self.encode(obs, wind, mask)
-            futures = self.decode(self.modes[:, None, None, :], c, obs, frame, mask)
             if self.cfg.mode_head:
-                return futures, self.mode_logits(c)
-            return futures
+                futures, h = self.decode(self.modes[:, None, None, :], c, obs, frame, mask, features=True)
+                return futures, self.mode_logits_of(c, h)
+            return self.decode(self.modes[:, None, None, :], c, obs, frame, mask)
         return self.cvae_forward(obs, wind, pred, mask)
 
     def predict(self, obs, wind, mask, z: torch.Tensor) -> torch.Tensor:
@@ -470,8 +492,15 @@ class TrajAirNet(nn.Module):
         if self.cfg.latent == "modes" and self.cfg.mode_head:
             # sample i is each agent's i-th most probable mode (ties: the lower mode)
             c, frame = self.encode(obs, wind, mask)
-            logits = self.mode_logits(c)  # (B, A, M)
+            if self.cfg.mode_score == "decoder":
+                every, h = self.decode(self.modes[:, None, None, :], c, obs, frame, mask, features=True)
+                logits = self.mode_logits_of(c, h)
+            else:
+                logits = self.mode_logits(c)  # (B, A, M)
             order = torch.sort(logits, dim=-1, descending=True, stable=True).indices[..., :k]  # (B, A, k)
+            if self.cfg.mode_score == "decoder":
+                pick = order.permute(2, 0, 1)[..., None, None].expand(k, *order.shape[:2], N_PRED, 3)
+                return every.gather(0, pick)
             z = self.modes[order].permute(2, 0, 1, 3)  # (k, B, A, Z)
             return self.decode(z, c, obs, frame, mask)
         if self.cfg.latent == "modes":
