@@ -254,3 +254,18 @@ def test_a_mode_head_config_trains_resumes_exactly_and_export_refuses_it(tmp_pat
     assert done.returncode != 0
     assert "mode head" in done.stderr
     assert not (tmp_path / "m.tjq8").exists()
+
+
+def test_modes_report_bounds_the_head_by_the_best_of_all_modes(tmp_path):
+    from trajair_train.data import load_windows
+    from trajair_train.model import CONFIGS, build
+    from trajair_train.modes_report import report
+    model = build(CONFIGS["tiny_head"], seed=2)
+    r = report(model, load_windows(SAMPLE, stride=10), k=3)
+    assert r["modes"] == 6 and r["windows"] > 0
+    # the best of all 6 modes is at least as good as any 3 of them, per agent
+    assert r["best_of_all"][0] <= r["head_top"][0] and r["best_of_all"][1] <= r["head_top"][1]
+    assert r["best_of_all"][0] <= r["first_modes"][0]
+    assert 0.0 <= r["best_held_in_top"] <= 1.0 and 1 / 6 <= r["mean_top_probability"] <= 1.0
+    with pytest.raises(ValueError):
+        report(build(CONFIGS["tiny"], seed=2), load_windows(SAMPLE, stride=10))
