@@ -53,6 +53,11 @@
 #           held the best of 10 for 62 % (mean top probability 0.147): the weight was not it.
 #   edge-wd5e edge-wp5e1 on `edge-wd`: each mode scored from its own decoder output (the
 #           features its trajectory is made of) instead of from the agent's condition.
+#           Stopped in epoch 1 (session 11): validation 0.5095/0.9570 after epoch 0; the
+#           head's top 5 held the best of 10 for 63 % (mean top probability 0.150), the best
+#           of all 10 modes 0.3633/0.5890 (`python -m trajair_train.modes_report`). Three
+#           heads, all near chance: the best-mode target itself may be the problem (modes
+#           that are near ties make it noise); a soft target is the next thing to try.
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
