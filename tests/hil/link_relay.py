@@ -11,7 +11,10 @@ Relays QEMU's USART2 (a unix socket QEMU serves) to a pseudo-terminal the daemon
     (a host that stops reading without saying so: QEMU then holds the firmware);
   * a pause: from --pause-at bytes for --pause-s seconds it has paused the link
     (HostMessage::Flow, what RTS/CTS would say), reading on: the firmware's queue drops;
-  * a reset: after --reset-at bytes from the firmware, `system_reset` on the QEMU monitor.
+  * a reset: after --reset-at bytes from the firmware, `system_reset` on the QEMU monitor,
+    sent from a thread while the relay goes on reading the firmware: a relay that stopped
+    reading until the monitor answered could leave QEMU blocked in a write to the link
+    and so unable to answer (session 11: the monitor timed out once in CI).
 Prints what it did as key=value lines when stopped (SIGTERM).
 """
 import argparse
@@ -21,6 +24,7 @@ import select
 import signal
 import socket
 import sys
+import threading
 import time
 import tty
 
@@ -67,6 +71,7 @@ def main():
     from_fw = noise_bytes = noise_bursts = to_fw_noise = 0
     next_noise = a.noise_every
     reset_done = stall_done = False
+    reset_thread, reset_errors = None, []
     pause_until = None
     pause_done = False
     last_fw_noise = time.time()
@@ -101,8 +106,16 @@ def main():
             os.write(master, bytes(out))
             if a.reset_at and not reset_done and from_fw >= a.reset_at:
                 reset_done = True
-                monitor(a.monitor, "system_reset")
-                print(f"reset_after_byte={from_fw}", flush=True)
+
+                def reset(at=from_fw):
+                    try:
+                        monitor(a.monitor, "system_reset")
+                        print(f"reset_after_byte={at}", flush=True)
+                    except Exception as e:  # reported at the end, and the checks see no restart
+                        reset_errors.append(repr(e))
+
+                reset_thread = threading.Thread(target=reset, daemon=True)
+                reset_thread.start()
         if master in r:
             try:
                 to_fw = os.read(master, 65536)  # the daemon's Hello, forwarded
@@ -116,6 +129,12 @@ def main():
             junk = bytes(rng.randrange(1, 256) for _ in range(15)) + b"\x00"
             link.sendall(junk)
             to_fw_noise += len(junk)
+    if reset_thread is not None:
+        reset_thread.join(timeout=30)
+        if reset_thread.is_alive():
+            reset_errors.append("the monitor did not answer system_reset in 30 s")
+    for e in reset_errors:
+        print(f"reset_failed={e}", flush=True)
     print(f"from_firmware_bytes={from_fw} noise_bursts={noise_bursts} noise_bytes={noise_bytes} to_firmware_noise_bytes={to_fw_noise} reset={int(reset_done)} stalled={int(stall_done)} paused={int(pause_done)}", flush=True)
     return 0
 
