@@ -438,23 +438,16 @@ class TrajAirNet(nn.Module):
         With `mask` (B, A) (and `pack_agents`), only the real agents are decoded and each
         padded slot repeats its window's first agent."""
         shape = torch.broadcast_shapes(z.shape[:-1], c.shape[:-1])
-        if mask is not None and self.pack_agents and bool(mask.any()) and c.dim() == 3:
+        packed = mask is not None and self.pack_agents and bool(mask.any()) and c.dim() == 3
+        if packed:
             b, a = mask.shape
             lead = shape[:-2]
             idx, src = real_slots(mask)
-            zp = z.expand(*shape, z.shape[-1]).reshape(*lead, b * a, z.shape[-1])[..., idx, :]
-            cp = c.reshape(b * a, c.shape[-1])[idx].expand(*lead, len(idx), c.shape[-1])
-            h = self.cvae.decoder(torch.cat([zp, cp], dim=-1))
-            acc = self.linear_decoder(h.reshape(*lead, len(idx), 3, self.cfg.mlp_p)).transpose(-1, -2)
             pick = lambda t: t.reshape(b * a, *t.shape[2:])[idx]  # noqa: E731
-            if frame is None:
-                o = pick(obs)
-                out = verlet(acc, o[..., 0, :], o[..., 10, :])
-            else:
-                origin, cos, sin, local = (pick(t) for t in frame)
-                out = rotate_xy(verlet(acc, local[..., 0, :], local[..., 10, :]), cos, sin, inverse=True) + origin[..., None, :]
-            out = out[..., src, :, :].reshape(*lead, b, a, N_PRED, 3)
-            return (out, h[..., src, :].reshape(*lead, b, a, h.shape[-1])) if features else out
+            z = z.expand(*shape, z.shape[-1]).reshape(*lead, b * a, z.shape[-1])[..., idx, :]
+            c, obs = pick(c), pick(obs)
+            frame = None if frame is None else tuple(pick(t) for t in frame)
+            shape = (*lead, len(idx))
         h = self.cvae.decoder(torch.cat([z.expand(*shape, z.shape[-1]), c.expand(*shape, c.shape[-1])], dim=-1))
         acc = self.linear_decoder(h.reshape(*shape, 3, self.cfg.mlp_p)).transpose(-1, -2)  # (..., 12, 3)
         if frame is None:
@@ -462,6 +455,10 @@ class TrajAirNet(nn.Module):
         else:
             origin, cos, sin, local = frame
             out = rotate_xy(verlet(acc, local[..., 0, :], local[..., 10, :]), cos, sin, inverse=True) + origin[..., None, :]
+        if packed:
+            out = out[..., src, :, :].reshape(*lead, b, a, N_PRED, 3)
+            if features:
+                h = h[..., src, :].reshape(*lead, b, a, h.shape[-1])
         return (out, h) if features else out
 
     def mode_logits_of(self, c: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
