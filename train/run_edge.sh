@@ -58,6 +58,9 @@
 #           of all 10 modes 0.3633/0.5890 (`python -m trajair_train.modes_report`). Three
 #           heads, all near chance: the best-mode target itself may be the problem (modes
 #           that are near ties make it noise); a soft target is the next thing to try.
+#   edge-ws5e edge-wd5e with a soft target for the head: softmax(-error / 0.1 km) over the
+#           10 modes (--mode-temperature-km 0.1) instead of the best mode alone, so near-ties
+#           share the probability. Does the head then pick?
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -82,6 +85,7 @@ edge-w5e) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.
 edge-wp5e) config=edge-wp; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 0.1) ;;
 edge-wp5e1) config=edge-wp; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0) ;;
 edge-wd5e) config=edge-wd; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0) ;;
+edge-ws5e) config=edge-wd; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0 --mode-temperature-km 0.1) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac
 out="checkpoints/$run-s$seed"

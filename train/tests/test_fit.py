@@ -191,6 +191,37 @@ class FixedScores(torch.nn.Module):
         return self.logits.permute(2, 0, 1)[..., None].expand(*h.shape[:-1], 1)
 
 
+def test_mode_head_soft_target_shares_near_ties_and_sharpens_to_the_hard_one():
+    from trajair_train.fit import mode_head_loss, sample_error
+    torch.manual_seed(3)
+    truth = torch.randn(2, 2, 12, 3)
+    mask = torch.tensor([[1, 1], [1, 0]], dtype=torch.bool)
+    # modes 0 and 1 are the truth moved by 10 m and 11 m (a near-tie), 2 and 3 by 2 km and 3 km
+    shift = torch.tensor([0.010, 0.011, 2.0, 3.0])[:, None, None, None, None]
+    pred = truth[None] + shift
+    err = sample_error(pred, truth)
+    assert err.argmin(0).eq(0).all()
+    tie = torch.tensor([5.0, 5.0, -5.0, -5.0]).expand(2, 2, 4)
+    only_best = torch.tensor([10.0, -10.0, -10.0, -10.0]).expand(2, 2, 4)
+    soft = dict(temperature_km=0.1)
+    # the soft target prefers logits that split the tie over ones that pick mode 0 alone
+    assert float(mode_head_loss(pred, tie, truth, mask, **soft)) < float(mode_head_loss(pred, only_best, truth, mask, **soft))
+    # the hard target says the opposite
+    assert float(mode_head_loss(pred, tie, truth, mask)) > float(mode_head_loss(pred, only_best, truth, mask))
+    # its minimum is at the target itself: the entropy of softmax(-err / T) per agent
+    target = torch.softmax(-err / 0.1, 0).permute(1, 2, 0)
+    at_target = mode_head_loss(pred, target.log(), truth, mask, **soft)
+    entropy = -(target * target.log()).sum(-1)[mask].mean()
+    torch.testing.assert_close(at_target, entropy)
+    # a tiny temperature is the hard target
+    torch.testing.assert_close(mode_head_loss(pred, tie, truth, mask, temperature_km=1e-4),
+                               mode_head_loss(pred, tie, truth, mask))
+    # the padded agent does not count
+    garbage = tie.clone()
+    garbage[1, 1] = torch.tensor([-50.0, 50.0, 0.0, 0.0])
+    torch.testing.assert_close(mode_head_loss(pred, garbage, truth, mask, **soft), mode_head_loss(pred, tie, truth, mask, **soft))
+
+
 @pytest.mark.parametrize("name", ["tiny_head", "tiny_head_decoder"])
 def test_mode_head_samples_are_each_agents_most_probable_modes(name):
     from trajair_train.model import CONFIGS, build

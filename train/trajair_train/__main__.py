@@ -30,6 +30,8 @@ def main(argv=None) -> int:
     fit.add_argument("--fde-weight", type=float, default=0.5, help="modes loss: a sample's error is ADE + this x FDE")
     fit.add_argument("--mode-weight", type=float, default=0.1,
                      help="configs with a mode head: weight of its cross-entropy against each agent's best mode")
+    fit.add_argument("--mode-temperature-km", type=float, default=0.0,
+                     help="mode head: a soft target, softmax(-error / T) over the modes (0 = the best mode alone)")
     fit.add_argument("--clip", type=float, default=1.0, help="gradient norm clip (0 = off)")
     fit.add_argument("--wta-relax", type=float, default=0.05)
     fit.add_argument("--ema-decay", type=float, default=0.0,

@@ -104,14 +104,23 @@ def modes_loss(pred_k, truth, mask, relax: float, n_windows=None, n_agents=None,
     return joint_weight * joint + per_agent
 
 
-def mode_head_loss(pred_k, logits, truth, mask, n_agents=None, fde_weight: float = 0.5) -> torch.Tensor:
+def mode_head_loss(pred_k, logits, truth, mask, n_agents=None, fde_weight: float = 0.5,
+                   temperature_km: float = 0.0) -> torch.Tensor:
     """Cross-entropy of the mode logits (B, A, K) against each real agent's best mode (the
     lowest ADE + fde_weight FDE of pred_k (K, B, A, 12, 3)), mean over agents (`n_agents`
-    the normaliser, as in `modes_loss`)."""
-    target = sample_error(pred_k, truth, fde_weight).argmin(0).detach()  # (B, A)
-    ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), target.reshape(-1), reduction="none")
+    the normaliser, as in `modes_loss`). With `temperature_km` > 0 the target is soft:
+    softmax(-error / temperature) over the modes, so modes within a fraction of the
+    temperature of the best share its probability instead of one of them being the answer
+    at random (near-ties made the hard target noise: three heads stayed near chance)."""
+    err = sample_error(pred_k, truth, fde_weight).detach()  # (K, B, A)
+    flat = logits.reshape(-1, logits.shape[-1])
+    if temperature_km > 0:
+        target = torch.softmax(-err / temperature_km, dim=0).permute(1, 2, 0).reshape(flat.shape)
+    else:
+        target = err.argmin(0).reshape(-1)
+    ce = F.cross_entropy(flat, target, reduction="none")
     n_agents = mask.sum() if n_agents is None else n_agents
-    return (ce.reshape(target.shape) * mask).sum() / n_agents
+    return (ce.reshape(mask.shape) * mask).sum() / n_agents
 
 
 def cvae_loss(pred, mu, logvar, truth, mask, n_windows=None) -> torch.Tensor:
@@ -343,7 +352,8 @@ def run_fit(args) -> None:
                 futures, logits = train_model(o, w, m)
                 loss = modes_loss(futures, p, m, args.wta_relax, n_windows, n_agents,
                                   args.joint_weight, args.fde_weight)
-                loss = loss + args.mode_weight * mode_head_loss(futures, logits, p, m, n_agents, args.fde_weight)
+                loss = loss + args.mode_weight * mode_head_loss(futures, logits, p, m, n_agents, args.fde_weight,
+                                                                 args.mode_temperature_km)
             elif cfg.latent == "modes":
                 loss = modes_loss(train_model(o, w, m), p, m, args.wta_relax, n_windows, n_agents,
                                   args.joint_weight, args.fde_weight)
