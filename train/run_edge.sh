@@ -60,7 +60,17 @@
 #           that are near ties make it noise); a soft target is the next thing to try.
 #   edge-ws5e edge-wd5e with a soft target for the head: softmax(-error / 0.1 km) over the
 #           10 modes (--mode-temperature-km 0.1) instead of the best mode alone, so near-ties
-#           share the probability. Does the head then pick?
+#           share the probability. Does the head then pick? No: stopped in epoch 2 (session
+#           12): validation 0.5133/0.9559, 0.4717/0.8774 after epochs 0-1; after epoch 1 the
+#           head's top 5 held the best of 10 for 64 % (63 % with the hard target), mean top
+#           probability 0.150; its top 5 0.4705/0.8725, worse than modes 0-4 (0.4446/0.8031),
+#           the best of all 10 0.3322/0.5339. Picking by the head with non-maximum
+#           suppression of endpoints within 1 km: 0.4229/0.7626, still behind edge-w5e's
+#           0.4033/0.7147 after epoch 1. Which of 10 hypotheses comes true is not predictable
+#           from the 11 s of history; the 10 modes' advantage is coverage, which best-of-5
+#           training of 5 modes already optimises.
+#   edge-wj5e edge-w5e with the window-joint best mode weighted 0.2 instead of 0.5: the loss
+#           nearer ASCENT's per-agent reading, at some cost to the paper's window-joint one.
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -86,6 +96,7 @@ edge-wp5e) config=edge-wp; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 
 edge-wp5e1) config=edge-wp; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0) ;;
 edge-wd5e) config=edge-wd; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0) ;;
 edge-ws5e) config=edge-wd; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0 --mode-temperature-km 0.1) ;;
+edge-wj5e) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.2 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac
 out="checkpoints/$run-s$seed"

@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 
@@ -298,5 +299,20 @@ def test_modes_report_bounds_the_head_by_the_best_of_all_modes(tmp_path):
     assert r["best_of_all"][0] <= r["head_top"][0] and r["best_of_all"][1] <= r["head_top"][1]
     assert r["best_of_all"][0] <= r["first_modes"][0]
     assert 0.0 <= r["best_held_in_top"] <= 1.0 and 1 / 6 <= r["mean_top_probability"] <= 1.0
+    # suppression at 0 km suppresses nothing: the head's own top 3
+    r0 = report(model, load_windows(SAMPLE, stride=10), k=3, nms_km=(0.0, 50.0))
+    assert r0["nms_top_by_km"]["0.0"] == r0["head_top"]
+    assert r0["best_of_all"][0] <= r0["nms_top_by_km"]["50.0"][0]
     with pytest.raises(ValueError):
         report(build(CONFIGS["tiny"], seed=2), load_windows(SAMPLE, stride=10))
+
+
+def test_nms_pick_skips_endpoints_near_a_picked_one_and_fills_up_by_probability():
+    from trajair_train.modes_report import nms_pick
+    # one agent, 4 modes; endpoints: 0 and 1 are 0.5 km apart, 2 is 3 km away, 3 is 10 km
+    end = np.array([[0.0, 0.0], [0.5, 0.0], [3.0, 0.0], [10.0, 0.0]])[:, None, None, :]
+    logits = np.array([4.0, 3.0, 2.0, 1.0])[None, None, :]
+    assert nms_pick(end, logits, 3, 0.0)[:, 0, 0].tolist() == [0, 1, 2]
+    assert nms_pick(end, logits, 3, 1.0)[:, 0, 0].tolist() == [0, 2, 3]
+    # 5 km: only 0 and 3 are far enough apart; the third is the most probable left
+    assert nms_pick(end, logits, 3, 5.0)[:, 0, 0].tolist() == [0, 3, 1]
