@@ -316,3 +316,20 @@ def test_nms_pick_skips_endpoints_near_a_picked_one_and_fills_up_by_probability(
     assert nms_pick(end, logits, 3, 1.0)[:, 0, 0].tolist() == [0, 2, 3]
     # 5 km: only 0 and 3 are far enough apart; the third is the most probable left
     assert nms_pick(end, logits, 3, 5.0)[:, 0, 0].tolist() == [0, 3, 1]
+
+
+def test_half_turn_report_turns_back_exactly_and_its_scene_reading_is_the_evaluators():
+    from trajair_train.data import load_windows
+    from trajair_train.evaluate import evaluate_model
+    from trajair_train.half_turn_report import report, turn_back
+    from trajair_train.model import CONFIGS, build
+    x = torch.randn(2, 3, 12, 3)
+    torch.testing.assert_close(turn_back(turn_back(x)), x)
+    assert not torch.allclose(turn_back(x), x)
+    model = build(CONFIGS["tiny"], seed=1)
+    windows = load_windows(SAMPLE, stride=10)
+    r = report(model, windows, k=3)
+    s = evaluate_model(model, windows, k=3)
+    assert r["scene"] == pytest.approx([s.ascent_ade, s.ascent_fde])
+    # an untrained model is not symmetric under the half turn, so the readings differ
+    assert r["turned"] != pytest.approx(r["scene"])
