@@ -348,15 +348,14 @@ def run_fit(args) -> None:
                 # drawn after the step's seed too (and after the noise), so a resume draws the same
                 o, p, w = rotate_half_turn(o, p, w, m, torch.rand(len(idx)) < args.rotate_p)
             n_windows, n_agents = len(global_idx), mask[global_idx].sum()
-            if cfg.latent == "modes" and cfg.mode_head:
-                futures, logits = train_model(o, w, m)
+            if cfg.latent == "modes":
+                out = train_model(o, w, m)
+                futures, logits = out if cfg.mode_head else (out, None)
                 loss = modes_loss(futures, p, m, args.wta_relax, n_windows, n_agents,
                                   args.joint_weight, args.fde_weight)
-                loss = loss + args.mode_weight * mode_head_loss(futures, logits, p, m, n_agents, args.fde_weight,
-                                                                 args.mode_temperature_km)
-            elif cfg.latent == "modes":
-                loss = modes_loss(train_model(o, w, m), p, m, args.wta_relax, n_windows, n_agents,
-                                  args.joint_weight, args.fde_weight)
+                if logits is not None:
+                    loss = loss + args.mode_weight * mode_head_loss(futures, logits, p, m, n_agents, args.fde_weight,
+                                                                     args.mode_temperature_km)
             else:
                 recon, mu, logvar = train_model(o, w, m, p)
                 loss = cvae_loss(recon, mu, logvar, p, m, n_windows)
