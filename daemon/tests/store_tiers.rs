@@ -432,14 +432,149 @@ fn pages(conn: &Connection, names: &[&str]) -> u64 {
     total as u64
 }
 
+/// What a soak has counted, saved beside a copy of its database at each snapshot so that a
+/// run of hours (the full rate over 30 days: 2.5 h of a core) resumes in a later session
+/// from its last snapshot (`TRAJAIRD_SOAK_RESUME=1`), as a training run resumes from its
+/// checkpoint. Totals over the writers before the current one (each restart starts a
+/// writer whose counters are 0).
+#[derive(serde::Serialize, serde::Deserialize, Default, Debug, PartialEq)]
+struct SoakState {
+    /// The first day still to run.
+    next_day: u32,
+    sent: u64,
+    fixes_sent: u64,
+    predictions_sent: u64,
+    compacted: u64,
+    evicted: u64,
+    chunks_evicted: u64,
+    /// Fixes, predictions and predictions with samples compacted.
+    earlier_compacted: [u64; 3],
+    /// The writer threads' (write_bytes, wchar), and write_bytes by activity.
+    io_earlier: (u64, u64),
+    by_activity_earlier: [u64; 5],
+    budget: u64,
+    max_size: u64,
+    max_step: f64,
+    max_wal: u64,
+    /// Seconds spent writing, over every process that ran this soak.
+    write_s: f64,
+}
+
+impl SoakState {
+    /// Adds the current writer's counters to the totals and stops it (read before the stop:
+    /// the thread's /proc entry goes with it).
+    fn retire(&mut self, handle: store::StoreHandle, writer_tid: &str) {
+        let stats = handle.stats.clone();
+        // The WAL checkpointed by the writer first, so that the close writes nothing its
+        // counters miss: the tick after it says it is done (the writer takes them in order).
+        let ticks = stats.ticks.load(Ordering::Relaxed);
+        handle.sender.blocking_send(StoreCommand::Checkpoint).unwrap();
+        handle.sender.blocking_send(StoreCommand::Tick).unwrap();
+        let wait = Instant::now();
+        while stats.ticks.load(Ordering::Relaxed) <= ticks {
+            assert!(wait.elapsed() < Duration::from_secs(120), "the writer did not take the checkpoint");
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        self.compacted += stats.frames_compacted.load(Ordering::Relaxed);
+        self.evicted += stats.frames_evicted.load(Ordering::Relaxed);
+        self.chunks_evicted += stats.chunks_evicted.load(Ordering::Relaxed);
+        for (k, n) in [&stats.fixes_compacted, &stats.predictions_compacted, &stats.predictions_with_samples].iter().enumerate() {
+            self.earlier_compacted[k] += n.load(Ordering::Relaxed);
+        }
+        let io = io_written(writer_tid);
+        self.io_earlier = (self.io_earlier.0 + io.0, self.io_earlier.1 + io.1);
+        for (k, a) in store::wear::Activity::ALL.iter().enumerate() {
+            self.by_activity_earlier[k] += stats.device_writes.get(*a);
+        }
+        self.max_size = self.max_size.max(stats.db_bytes.get() as u64);
+        self.max_step = self.max_step.max(stats.max_step_s.get());
+        handle.shutdown();
+    }
+
+    /// The database (stopped) and this state into `snapshot`, the state file last, by
+    /// rename, so a snapshot dir holds a whole snapshot or the one before.
+    fn save(&self, db: &Path, snapshot: &Path) {
+        std::fs::create_dir_all(snapshot).unwrap();
+        let _ = std::fs::remove_file(snapshot.join("state.json"));
+        for ext in ["sqlite", "sqlite-wal"] {
+            let (from, to) = (db.with_extension(ext), snapshot.join("t").with_extension(ext));
+            let _ = std::fs::remove_file(&to);
+            if from.exists() {
+                std::fs::copy(&from, &to).unwrap();
+            }
+        }
+        let tmp = snapshot.join("state.json.tmp");
+        std::fs::write(&tmp, serde_json::to_string_pretty(self).unwrap()).unwrap();
+        std::fs::rename(&tmp, snapshot.join("state.json")).unwrap();
+    }
+
+    /// The state saved in `snapshot`.
+    fn load(snapshot: &Path) -> Option<SoakState> {
+        Some(serde_json::from_str(&std::fs::read_to_string(snapshot.join("state.json")).ok()?).unwrap())
+    }
+
+    /// The state of the snapshot in `snapshot`, its database moved back to `db` and saved
+    /// again, so the snapshot stays for the next resume. (A resumed run's wear over the days
+    /// after is read with care: on the CI soak, a writer working on a file the snapshot's
+    /// copy made wrote 0.45x a day's rows more than on its own file, by write_bytes, so the
+    /// running soak does not restore the snapshots it takes.)
+    fn restore(db: &Path, snapshot: &Path) -> Option<SoakState> {
+        let state = SoakState::load(snapshot)?;
+        for ext in ["sqlite", "sqlite-wal", "sqlite-shm"] {
+            let _ = std::fs::remove_file(db.with_extension(ext));
+        }
+        for ext in ["sqlite", "sqlite-wal"] {
+            let from = snapshot.join("t").with_extension(ext);
+            if from.exists() {
+                std::fs::rename(&from, db.with_extension(ext)).unwrap();
+            }
+        }
+        state.save(db, snapshot);
+        Some(state)
+    }
+}
+
+#[test]
+fn soak_snapshot_restores_the_database_and_the_counts() {
+    let dir = scratch("snapshot-unit");
+    let (db, snapshot) = (dir.join("t.sqlite"), dir.join("snapshot"));
+    let rows = |db: &Path| -> i64 { Connection::open(db).unwrap().query_row("SELECT count(*) FROM t", [], |r| r.get(0)).unwrap() };
+    let conn = Connection::open(&db).unwrap();
+    conn.execute_batch("PRAGMA journal_mode = WAL; CREATE TABLE t (x); INSERT INTO t VALUES (1), (2);").unwrap();
+    drop(conn);
+    let st = SoakState { next_day: 5, sent: 1_234_567, io_earlier: (10, 20), by_activity_earlier: [1, 2, 3, 4, 5], max_step: 0.125, write_s: 99.5, ..SoakState::default() };
+    assert!(SoakState::load(&snapshot).is_none() && SoakState::restore(&db, &snapshot).is_none(), "no snapshot yet");
+    st.save(&db, &snapshot);
+    // the run goes on past the snapshot, then dies
+    Connection::open(&db).unwrap().execute("INSERT INTO t VALUES (3)", []).unwrap();
+    assert_eq!(rows(&db), 3);
+    // a resume: the snapshot's database and counts, and twice (the snapshot stays)
+    for _ in 0..2 {
+        let back = SoakState::restore(&db, &snapshot).unwrap();
+        assert_eq!(back, st);
+        assert_eq!(rows(&db), 2);
+        Connection::open(&db).unwrap().execute("INSERT INTO t VALUES (4)", []).unwrap();
+    }
+    // a snapshot whose state file is missing (killed while saving) is no snapshot
+    std::fs::remove_file(snapshot.join("state.json")).unwrap();
+    assert!(SoakState::restore(&db, &snapshot).is_none());
+}
+
 #[test]
 fn accelerated_soak_30_days_within_the_budget() {
     // TRAJAIRD_SOAK_DAYS (at least 4) shortens a full-rate run, to measure its wear in less
     // than the 30 days' hours.
     let days = std::env::var("TRAJAIRD_SOAK_DAYS").ok().and_then(|d| d.parse::<u32>().ok()).filter(|&d| d >= 4).unwrap_or(30);
-    let soak = if std::env::var("TRAJAIRD_SOAK_FULL").is_ok() { Soak { days, burst_s: 3600 } } else { Soak { days, burst_s: 8 } };
+    let full = std::env::var("TRAJAIRD_SOAK_FULL").is_ok();
+    let soak = if full { Soak { days, burst_s: 3600 } } else { Soak { days, burst_s: 8 } };
+    // A snapshot after every this many days (TRAJAIRD_SOAK_SNAPSHOT_DAYS), none after the
+    // last: the writer stopped (as at a resume), the database copied, the counters written
+    // and read back; `soak_snapshot_restores_the_database_and_the_counts` tests the restore.
+    let snapshot_days = std::env::var("TRAJAIRD_SOAK_SNAPSHOT_DAYS").ok().and_then(|d| d.parse::<u32>().ok()).filter(|&d| d >= 1).unwrap_or(if full { 2 } else { 14 });
     let rate = 300u64;
-    let dir = scratch(&format!("soak{}", std::env::var("TRAJAIRD_SOAK_TAG").unwrap_or_default()));
+    let tag = format!("soak{}", std::env::var("TRAJAIRD_SOAK_TAG").unwrap_or_default());
+    let dir = scratch(&tag);
+    let snapshot = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("store-tiers-{tag}-snapshot"));
     let db = dir.join("t.sqlite");
     let per_hour = rate * u64::from(soak.burst_s);
     // Recent: 6 simulated hours as rows; the budget is set after day 3 to about 12 days.
@@ -448,20 +583,17 @@ fn accelerated_soak_30_days_within_the_budget() {
         let s = StoreSettings { recent_s, budget_bytes: budget, max_batch_rows: 50_000, ..StoreSettings::plain(db.clone()) };
         spawn_watched(s)
     };
-    let (mut handle, mut writer_tid) = spawn(0);
-    // Bytes the writers before the current one wrote (write_bytes, wchar), and by activity.
-    let mut io_earlier = (0u64, 0u64);
-    let mut by_activity_earlier = [0u64; 5];
-    let mut sent = 0u64;
+    let resumed = if std::env::var("TRAJAIRD_SOAK_RESUME").is_ok() { SoakState::restore(&db, &snapshot) } else { None };
+    if resumed.is_none() {
+        let _ = std::fs::remove_dir_all(&snapshot);
+    }
+    let mut st = resumed.unwrap_or_default();
+    if st.next_day > 0 {
+        eprintln!("soak: resumed from the snapshot after day {} ({} frames sent)", st.next_day - 1, st.sent);
+    }
+    let (mut handle, mut writer_tid) = spawn(st.budget);
     // Frames sent to the writers before the current one (its counters start at 0).
-    let mut sent_to_earlier = 0u64;
-    let mut evicted = 0u64;
-    let mut compacted = 0u64;
-    // Fixes, predictions and predictions with samples the first writer compacted.
-    let mut earlier_compacted = [0u64; 3];
-    let mut budget = 0u64;
-    let mut max_size = 0u64;
-    let mut max_step = 0.0f64;
+    let mut sent_to_earlier = st.sent;
     // The last day's noon: compacted by the end (the recent tier is 6 h), and the newest
     // chunks, so the last the budget would evict (an older day can go in a short run, whose
     // budget is tight).
@@ -469,34 +601,32 @@ fn accelerated_soak_30_days_within_the_budget() {
     let mut before: Option<(String, String)> = None;
     let mut fixes_before = String::new();
     let mut predictions_before = String::new();
-    let (mut fixes_sent, mut predictions_sent) = (0u64, 0u64);
     let wal = db.with_extension("sqlite-wal");
-    let mut max_wal = 0u64;
-    let started = Instant::now();
-    for day in 0..soak.days {
+    let mut started = Instant::now();
+    for day in st.next_day..soak.days {
         for hour in 0..24u32 {
             let hour_start = T0 + f64::from(day) * 86_400.0 + f64::from(hour) * 3600.0;
             // The burst: frames at 300/s, fixes of 5 aircraft at 1 Hz each, a batch a second.
             for s in 0..soak.burst_s {
                 let t = hour_start + f64::from(s);
                 let frames: Vec<RawFrameRow> = (0..rate)
-                    .map(|k| RawFrameRow { rx_time: t + k as f64 / rate as f64, ..frame(sent + k, rate) })
+                    .map(|k| RawFrameRow { rx_time: t + k as f64 / rate as f64, ..frame(st.sent + k, rate) })
                     .collect();
-                sent += rate;
+                st.sent += rate;
                 handle.sender.blocking_send(StoreCommand::Frames(frames)).unwrap();
                 // 60 fixes a second (30 aircraft at 2 Hz), 5 aircraft predicted in one scene.
                 for j in 0..60u32 {
-                    let f = tracker_fix(t + 0.5 * f64::from(j / 30) + 0.01 * f64::from(j % 30), j % 30, fixes_sent);
-                    fixes_sent += 1;
+                    let f = tracker_fix(t + 0.5 * f64::from(j / 30) + 0.01 * f64::from(j % 30), j % 30, st.fixes_sent);
+                    st.fixes_sent += 1;
                     handle.sender.blocking_send(StoreCommand::Fix(f)).unwrap();
                 }
-                let (p, score) = predictions_at(t, 5, predictions_sent);
-                predictions_sent += 5;
+                let (p, score) = predictions_at(t, 5, st.predictions_sent);
+                st.predictions_sent += 5;
                 handle.sender.blocking_send(StoreCommand::Predictions(p, vec![score])).unwrap();
                 handle.sender.blocking_send(StoreCommand::Tick).unwrap();
             }
             let stats = handle.stats.clone();
-            let want = sent - sent_to_earlier;
+            let want = st.sent - sent_to_earlier;
             let wait = Instant::now();
             while stats.frames_committed.load(Ordering::Relaxed) < want {
                 assert!(wait.elapsed() < Duration::from_secs(60));
@@ -514,20 +644,12 @@ fn accelerated_soak_30_days_within_the_budget() {
                 fixes_before = query_table(&db, QueryTable::Fixes, hour_start, hour_start + 3600.0).0;
                 predictions_before = query_table(&db, QueryTable::Predictions, hour_start, hour_start + 3600.0).0;
             }
-            max_wal = max_wal.max(std::fs::metadata(&wal).map_or(0, |m| m.len()));
+            st.max_wal = st.max_wal.max(std::fs::metadata(&wal).map_or(0, |m| m.len()));
         }
         if day == 2 {
             // Measured bytes a day so far -> a budget of about 12 days; the writer restarts
             // with it (as a reconfigured daemon would).
-            let stats = handle.stats.clone();
-            compacted += stats.frames_compacted.load(Ordering::Relaxed);
-            earlier_compacted = [stats.fixes_compacted.load(Ordering::Relaxed), stats.predictions_compacted.load(Ordering::Relaxed), stats.predictions_with_samples.load(Ordering::Relaxed)];
-            let io = io_written(&writer_tid);
-            io_earlier = (io_earlier.0 + io.0, io_earlier.1 + io.1);
-            for (k, a) in store::wear::Activity::ALL.iter().enumerate() {
-                by_activity_earlier[k] += stats.device_writes.get(*a);
-            }
-            handle.shutdown();
+            st.retire(handle, &writer_tid);
             // The budget: today's size, plus 27 more days of compacted fixes and predictions
             // (never evicted), plus 8 more days of frame chunks: so the last ~11 days of
             // frames fit and the rest must go.
@@ -539,14 +661,27 @@ fn accelerated_soak_30_days_within_the_budget() {
             let chunk_day = pages(&conn, &["frame_chunks", "frame_chunks_t_start"]) * 4 / 11;
             // (30 days: 27 and 8; a shorter run keeps the same share of its days.)
             let more_days = u64::from(soak.days - 3);
-            budget = used + more_days * fix_day + more_days * 8 / 27 * chunk_day;
-            eprintln!("after 3 days: {used} bytes, fixes {fix_day} a day, chunks {chunk_day} a day; budget {budget}");
-            (handle, writer_tid) = spawn(budget);
-            sent_to_earlier = sent;
+            st.budget = used + more_days * fix_day + more_days * 8 / 27 * chunk_day;
+            eprintln!("after 3 days: {used} bytes, fixes {fix_day} a day, chunks {chunk_day} a day; budget {}", st.budget);
+            (handle, writer_tid) = spawn(st.budget);
+            sent_to_earlier = st.sent;
         }
         let stats = handle.stats.clone();
-        max_size = max_size.max(stats.db_bytes.get() as u64);
-        max_step = max_step.max(stats.max_step_s.get());
+        st.max_size = st.max_size.max(stats.db_bytes.get() as u64);
+        st.max_step = st.max_step.max(stats.max_step_s.get());
+        if (day + 1) % snapshot_days == 0 && day + 1 < soak.days {
+            st.retire(handle, &writer_tid);
+            st.next_day = day + 1;
+            st.write_s += started.elapsed().as_secs_f64();
+            st.save(&db, &snapshot);
+            let back = SoakState::load(&snapshot).expect("the snapshot just saved");
+            assert_eq!(back, st, "the snapshot's state reads back as saved");
+            st = back;
+            eprintln!("soak: snapshot after day {day} ({:.0} s of writing so far)", st.write_s);
+            started = Instant::now();
+            (handle, writer_tid) = spawn(st.budget);
+            sent_to_earlier = st.sent;
+        }
     }
     // Let the writer finish the compaction it can do, then stop it.
     let stats = handle.stats.clone();
@@ -559,28 +694,30 @@ fn accelerated_soak_30_days_within_the_budget() {
         }
         last = now;
     }
-    compacted += stats.frames_compacted.load(Ordering::Relaxed);
-    evicted += stats.frames_evicted.load(Ordering::Relaxed);
-    let chunks_evicted = stats.chunks_evicted.load(Ordering::Relaxed);
-    max_step = max_step.max(stats.max_step_s.get());
+    let (sent, fixes_sent, predictions_sent, budget) = (st.sent, st.fixes_sent, st.predictions_sent, st.budget);
+    let compacted = st.compacted + stats.frames_compacted.load(Ordering::Relaxed);
+    let evicted = st.evicted + stats.frames_evicted.load(Ordering::Relaxed);
+    let chunks_evicted = st.chunks_evicted + stats.chunks_evicted.load(Ordering::Relaxed);
+    let max_step = st.max_step.max(stats.max_step_s.get());
+    let mut max_size = st.max_size;
     assert_eq!(stats.compaction_errors.load(Ordering::Relaxed), 0, "no compaction step failed");
     let rows_left_old: i64 = Connection::open(&db).unwrap().query_row("SELECT count(*) FROM raw_frames WHERE rx_time < ?1", [T0 + f64::from(soak.days) * 86_400.0 - 2.0 * 86_400.0], |r| r.get(0)).unwrap();
     eprintln!("soak: rows older than 2 days left uncompacted: {rows_left_old}");
     let steps = stats.step_latency.read();
     let commits = stats.commit_latency.read();
-    // Both writers' (the first stopped after day 3).
+    // Every writer's (the first stopped after day 3, one more at each snapshot).
     let (fixes_compacted, predictions_compacted, with_samples) = (
-        earlier_compacted[0] + stats.fixes_compacted.load(Ordering::Relaxed),
-        earlier_compacted[1] + stats.predictions_compacted.load(Ordering::Relaxed),
-        earlier_compacted[2] + stats.predictions_with_samples.load(Ordering::Relaxed),
+        st.earlier_compacted[0] + stats.fixes_compacted.load(Ordering::Relaxed),
+        st.earlier_compacted[1] + stats.predictions_compacted.load(Ordering::Relaxed),
+        st.earlier_compacted[2] + stats.predictions_with_samples.load(Ordering::Relaxed),
     );
     let (checkpoints, checkpoints_busy) = (stats.checkpoints.load(Ordering::Relaxed), stats.checkpoints_busy.load(Ordering::Relaxed));
     let io_last = io_written(&writer_tid);
-    let io_total = (io_earlier.0 + io_last.0, io_earlier.1 + io_last.1);
-    let by_activity: Vec<(&str, u64)> = store::wear::Activity::ALL.iter().enumerate().map(|(k, a)| (a.label(), by_activity_earlier[k] + stats.device_writes.get(*a))).collect();
+    let io_total = (st.io_earlier.0 + io_last.0, st.io_earlier.1 + io_last.1);
+    let by_activity: Vec<(&str, u64)> = store::wear::Activity::ALL.iter().enumerate().map(|(k, a)| (a.label(), st.by_activity_earlier[k] + stats.device_writes.get(*a))).collect();
     handle.shutdown();
-    let write_time = started.elapsed();
-    max_wal = max_wal.max(std::fs::metadata(&wal).map_or(0, |m| m.len()));
+    let write_time = Duration::from_secs_f64(st.write_s) + started.elapsed();
+    let max_wal = st.max_wal.max(std::fs::metadata(&wal).map_or(0, |m| m.len()));
 
     let conn = Connection::open(&db).unwrap();
     let used = chunks::used_bytes(&conn).unwrap();
