@@ -351,6 +351,31 @@ fn kill_9_during_compaction_leaves_every_frame_exactly_once() {
     assert_eq!(checked, next);
 }
 
+/// `trajaird query --what WHAT --format jsonl` of `[from, to)` into a pipe that counts the
+/// lines: (lines, wall seconds).
+fn cli_query_lines(db: &Path, from: f64, to: f64, what: &str) -> (u64, f64) {
+    use std::io::Read;
+    let t = Instant::now();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_trajaird"))
+        .args(["query", "--db"])
+        .arg(db)
+        .args(["--from", &format!("{from}"), "--to", &format!("{to}"), "--what", what, "--format", "jsonl"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = child.stdout.take().unwrap();
+    let (mut lines, mut buf) = (0u64, vec![0u8; 1 << 16]);
+    loop {
+        let n = out.read(&mut buf).unwrap();
+        if n == 0 {
+            break;
+        }
+        lines += buf[..n].iter().filter(|&&b| b == b'\n').count() as u64;
+    }
+    assert!(child.wait().unwrap().success());
+    (lines, t.elapsed().as_secs_f64())
+}
+
 /// Soak parameters: CI default, or the full rate with `TRAJAIRD_SOAK_FULL=1` (continuous
 /// 300 frames/s for the whole window: hours of run time).
 struct Soak {
@@ -875,6 +900,17 @@ fn accelerated_soak_30_days_within_the_budget() {
     }
     assert!(max_wal <= 2 * store::JOURNAL_SIZE_LIMIT as u64, "the WAL reached {max_wal} bytes");
     eprintln!("soak: query of one compacted hour ({n} frames): {:.1} ms", latency.as_secs_f64() * 1e3);
+    // `trajaird query` (the CLI, JSONL) of the checked hour (compacted) and of the last
+    // hour (rows: the recent tier is 6 h) in the aged database: issue 13's "one hour of a
+    // 30-day database in at most 1 s" at the full rate.
+    let last_hour = T0 + f64::from(soak.days - 1) * 86_400.0 + 23.0 * 3600.0;
+    for (tier, from) in [("compacted", hour_start), ("rows", last_hour)] {
+        for (what, want) in [("frames", per_hour), ("fixes", 60 * u64::from(soak.burst_s))] {
+            let (lines, secs) = cli_query_lines(&db, from, from + 3600.0, what);
+            assert_eq!(lines, want, "trajaird query of the {tier} hour's {what}");
+            eprintln!("soak: trajaird query of one {tier} hour after {} days: {lines} {what} in {secs:.2} s", soak.days);
+        }
+    }
 }
 
 
@@ -1141,7 +1177,6 @@ fn design_load_fixes_and_predictions_fit_the_projection() {
 #[test]
 #[ignore = "measurement: two hours at the design rate, minutes"]
 fn measure_query_of_a_full_rate_hour() {
-    use std::io::Read;
     let (rate, fixes_per_s, hours) = (300u64, 60u32, 2u64);
     let dir = scratch("full-hour");
     let db = dir.join("t.sqlite");
@@ -1175,25 +1210,7 @@ fn measure_query_of_a_full_rate_hour() {
     println!("written: {} frames, {fixes_sent} fixes in {:.0} s; compacted {compacted} frames, {fixes_compacted} fixes", hours * 3600 * rate, started.elapsed().as_secs_f64());
     for (tier, from) in [("compacted", T0), ("rows", T0 + 3600.0)] {
         for what in ["frames", "fixes"] {
-            let t = Instant::now();
-            let mut child = Command::new(env!("CARGO_BIN_EXE_trajaird"))
-                .args(["query", "--db"])
-                .arg(&db)
-                .args(["--from", &format!("{from}"), "--to", &format!("{}", from + 3600.0), "--what", what, "--format", "jsonl"])
-                .stdout(std::process::Stdio::piped())
-                .spawn()
-                .unwrap();
-            let mut out = child.stdout.take().unwrap();
-            let (mut lines, mut buf) = (0u64, vec![0u8; 1 << 16]);
-            loop {
-                let n = out.read(&mut buf).unwrap();
-                if n == 0 {
-                    break;
-                }
-                lines += buf[..n].iter().filter(|&&b| b == b'\n').count() as u64;
-            }
-            assert!(child.wait().unwrap().success());
-            let secs = t.elapsed().as_secs_f64();
+            let (lines, secs) = cli_query_lines(&db, from, from + 3600.0, what);
             let want = if what == "frames" { 3600 * rate } else { 3600 * u64::from(fixes_per_s) };
             assert_eq!(lines, want, "{tier} {what}");
             println!("query of one hour ({tier}): {lines} {what} in {secs:.2} s ({:.0} a second)", lines as f64 / secs);
