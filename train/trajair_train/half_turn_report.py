@@ -10,16 +10,12 @@ their per-mode mean.
 
 from __future__ import annotations
 
-import argparse
-import json
-
 import numpy as np
 import torch
 
-from .checkpoint import load_model
-from .data import load_windows
 from .fit import RUNWAY_MID_X_KM, rotate_half_turn
 from .metrics import MetricAccumulator, pad_windows
+from .validation_cli import run_report
 
 
 def turn_back(futures: torch.Tensor) -> torch.Tensor:
@@ -52,13 +48,7 @@ def report(model, windows, k: int = 5, batch: int = 512) -> dict:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--model", required=True)
-    ap.add_argument("--data", nargs="+", required=True, help="validation scene directories or files")
-    ap.add_argument("--stride", type=int, default=4)
-    args = ap.parse_args(argv)
-    torch.set_num_threads(1)
-    print(json.dumps(report(load_model(args.model), load_windows(args.data, stride=args.stride))))
+    run_report(__doc__, report, 4, argv)
 
 
 if __name__ == "__main__":

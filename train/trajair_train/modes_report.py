@@ -12,16 +12,12 @@ top probability. Prints one JSON line.
 
 from __future__ import annotations
 
-import argparse
-import json
-
 import numpy as np
 import torch
 
-from .checkpoint import load_model
-from .data import load_windows
 from .fit import sample_error
 from .metrics import MetricAccumulator, pad_windows
+from .validation_cli import run_report
 
 
 def nms_pick(end: np.ndarray, logits: np.ndarray, k: int, d_km: float) -> np.ndarray:
@@ -88,13 +84,7 @@ def report(model, windows, k: int = 5, nms_km=(1.0, 2.0)) -> dict:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--model", required=True)
-    ap.add_argument("--data", nargs="+", required=True, help="validation scene directories or files")
-    ap.add_argument("--stride", type=int, default=8)
-    args = ap.parse_args(argv)
-    torch.set_num_threads(1)
-    print(json.dumps(report(load_model(args.model), load_windows(args.data, stride=args.stride))))
+    run_report(__doc__, report, 8, argv)
 
 
 if __name__ == "__main__":
