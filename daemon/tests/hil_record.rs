@@ -102,3 +102,78 @@ fn synthetic_beast_auto_detected_and_options_sent() {
     assert_eq!(cable.read_from_daemon(want.len(), Duration::from_secs(10)), want);
     assert!(daemon.stop().success());
 }
+
+/// Needs no shared data: issue 13's compaction inside a running `trajaird run`, not only
+/// through the store writer's API. The bundled near-miss scene (two KBTP tracks, 221 s)
+/// synthesised as Beast and replayed at 10x into a daemon whose test clock runs at 10x
+/// and whose recent tier is 0 h (`store.recent_hours = 0`: everything before the newest
+/// frame's minute is compacted while it records). Then every frame is in the database
+/// exactly once, in order, with its bytes, read through both tiers by `trajaird query`;
+/// some are in chunks, as are fixes; the fixes query gives every stored fix once.
+#[test]
+fn compaction_inside_a_running_daemon_keeps_every_frame_once_in_order() {
+    let dir = scratch("compacting-run");
+    let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/near-miss/7days1-test-7-24.txt");
+    let capture = dir.join("scene.beast");
+    let out = std::process::Command::new(BIN)
+        .args(["synth", "--format", "beast", "--seed", "3", "--scene"])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "synth: {}", String::from_utf8_lossy(&out.stderr));
+    let expected = expected_frames(&std::fs::read(&capture).unwrap(), &mut BeastFramer::new());
+    assert!(expected.len() > 1000, "{} frames", expected.len());
+    let config = dir.join("trajaird.toml");
+    std::fs::write(&config, "[store]\nrecent_hours = 0\n").unwrap();
+    let cable = Cable::new(&dir);
+    let speed = 10;
+    let clock = format!("{}@{speed}", jiff::Timestamp::now());
+    let config_arg = config.display().to_string();
+    let daemon = Daemon::start(&dir, &cable.dongle, &["--format", "beast", "--no-window", "--debug-clock", &clock, "--seed", "7", "--config", &config_arg]);
+    daemon.wait_for("the input to connect", Duration::from_secs(20), |s| s["input"]["connected"] == true);
+    replay(&capture, &cable.replay_tty, &["--speed", &speed.to_string()]);
+    let want = expected.len() as u64;
+    daemon.wait_for("every frame committed", Duration::from_secs(120), |s| n(s, "store.frames_committed") >= want);
+    // The scene spans at least 221 s of the clock, so its first minutes are before the
+    // newest frame's minute whatever the machine's speed: compaction has work.
+    daemon.wait_for("frames and fixes compacted", Duration::from_secs(120), |s| {
+        n(s, "store.frames_compacted") > 0 && n(s, "store.fixes_compacted") > 0
+    });
+    let fixes_committed = n(&daemon.status().unwrap(), "store.fixes_committed");
+    let status = daemon.stop();
+    assert!(status.success(), "daemon exit {status:?}");
+    let db = dir.join("trajaird.sqlite");
+    assert!(integrity_ok(&db));
+
+    let query = |what: &str| -> Vec<serde_json::Value> {
+        let o = std::process::Command::new(BIN)
+            .args(["query", "--db"])
+            .arg(&db)
+            .args(["--from", "0", "--to", "1e12", "--what", what, "--format", "jsonl"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "query: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    };
+    let frames = query("frames");
+    assert_eq!(frames.len(), expected.len(), "every frame once, rows and chunks");
+    for (i, (got, (_, bytes))) in frames.iter().zip(&expected).enumerate() {
+        let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+        assert_eq!(got["bytes"], hex, "frame {i}");
+    }
+    let times: Vec<f64> = frames.iter().map(|f| f["rx_time"].as_f64().unwrap()).collect();
+    assert!(times.windows(2).all(|w| w[0] <= w[1]), "in arrival order");
+    let conn = rusqlite::Connection::open(&db).unwrap();
+    let count = |sql: &str| -> i64 { conn.query_row(sql, [], |r| r.get(0)).unwrap() };
+    let (in_chunks, rows) = (count("SELECT coalesce(sum(count), 0) FROM frame_chunks"), count("SELECT count(*) FROM raw_frames"));
+    eprintln!("{} frames: {in_chunks} in {} chunks, {rows} rows", expected.len(), count("SELECT count(*) FROM frame_chunks"));
+    assert!(in_chunks > 0 && rows > 0, "both tiers hold frames");
+    assert_eq!((in_chunks + rows) as usize, expected.len());
+    let fixes = query("fixes");
+    let fixes_in_chunks = count("SELECT coalesce(sum(count), 0) FROM fix_chunks");
+    eprintln!("{} fixes: {fixes_in_chunks} in chunks", fixes.len());
+    assert!(fixes_in_chunks > 0);
+    assert_eq!(fixes.len() as u64, fixes_committed, "every committed fix once, rows and chunks");
+}
