@@ -163,6 +163,24 @@ fn compaction_inside_a_running_daemon_keeps_every_frame_once_in_order() {
         let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
         assert_eq!(got["bytes"], hex, "frame {i}");
     }
+    // One aircraft's frames (--hex) over both tiers: those of the capture with its address.
+    let address = expected.iter().find_map(|(kind, bytes)| trajaird::store::chunks::frame_address(*kind, bytes)).expect("a Mode S frame");
+    let hex = format!("{address:06x}");
+    let o = std::process::Command::new(BIN)
+        .args(["query", "--db"])
+        .arg(&db)
+        .args(["--from", "0", "--to", "1e12", "--what", "frames", "--format", "jsonl", "--hex", &hex])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let got: Vec<serde_json::Value> = String::from_utf8(o.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let want: Vec<String> = expected
+        .iter()
+        .filter(|(kind, bytes)| trajaird::store::chunks::frame_address(*kind, bytes) == Some(address))
+        .map(|(_, bytes)| bytes.iter().map(|b| format!("{b:02x}")).collect())
+        .collect();
+    assert!(want.len() > 100 && want.len() < expected.len(), "{} of {} frames are {hex}'s", want.len(), expected.len());
+    assert_eq!(got.iter().map(|f| f["bytes"].as_str().unwrap().to_string()).collect::<Vec<_>>(), want, "{hex}'s frames");
     let times: Vec<f64> = frames.iter().map(|f| f["rx_time"].as_f64().unwrap()).collect();
     assert!(times.windows(2).all(|w| w[0] <= w[1]), "in arrival order");
     let conn = rusqlite::Connection::open(&db).unwrap();

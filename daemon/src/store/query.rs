@@ -156,6 +156,15 @@ impl OpenChunk {
     }
 }
 
+/// A chunk table's rows without their data, by first id, as the query streams them.
+type Metas<'s, M> = Box<dyn Iterator<Item = Result<M, QueryError>> + 's>;
+
+/// The frame chunks that may hold frames of `[?1, ?2)` (?3: the longest a chunk spans), by
+/// first id: [`ChunkMeta`]s.
+const CHUNK_METAS_SQL: &str = "SELECT c.id, c.kind, c.id_first, f.name, k.name, c.addresses, c.encoding, c.raw_bytes FROM frame_chunks c \
+     LEFT JOIN input_formats f ON f.code = c.format LEFT JOIN frame_kinds k ON k.code = c.kind \
+     WHERE c.t_start >= ?1 - ?3 AND c.t_start < ?2 AND c.t_end >= ?1 ORDER BY c.id_first, c.id";
+
 /// A chunk's row without its data (read only when the merge opens it).
 struct ChunkMeta {
     id: i64,
@@ -361,16 +370,11 @@ impl Reader {
         }
     }
 
-    /// The chunks that may hold frames of `[from, to)`, by first id (none before schema 4).
-    fn chunk_metas(&self, q: &Query) -> Result<Vec<ChunkMeta>, QueryError> {
-        if self.version()? < 4 {
-            return Ok(Vec::new());
-        }
-        let mut st = self.prepare(
-            "SELECT c.id, c.kind, c.id_first, f.name, k.name, c.addresses, c.encoding, c.raw_bytes FROM frame_chunks c \
-             LEFT JOIN input_formats f ON f.code = c.format LEFT JOIN frame_kinds k ON k.code = c.kind \
-             WHERE c.t_start >= ?1 - ?3 AND c.t_start < ?2 AND c.t_end >= ?1 ORDER BY c.id_first, c.id",
-        )?;
+    /// The chunks that may hold frames of `[from, to)`, by first id, streamed from `st` (the
+    /// statement [`CHUNK_METAS_SQL`]; `None` before schema 4: no chunks), so a year-long range
+    /// does not hold its chunks' rows in memory (SQLite's sorter spills to disk).
+    fn chunk_metas<'s>(&'s self, st: Option<&'s mut rusqlite::Statement<'_>>, q: &'s Query) -> Result<Metas<'s, ChunkMeta>, QueryError> {
+        let Some(st) = st else { return Ok(Box::new(std::iter::empty())) };
         let rows = st
             .query_map(rusqlite::params![q.from, q.to, chunks::MAX_CHUNK_SPAN_S], |r| {
                 Ok(ChunkMeta {
@@ -385,16 +389,12 @@ impl Reader {
                 })
             })
             .map_err(|e| self.query_error(e))?;
-        let mut out = Vec::new();
-        for row in rows {
-            let meta = row.map_err(|e| self.query_error(e))?;
+        Ok(Box::new(rows.filter_map(move |row| match row {
+            Err(e) => Some(Err(self.query_error(e).into())),
             // With --hex, a chunk whose address set lacks the aircraft has none of its frames.
-            if q.address.is_some_and(|a| !chunks::set_contains(&meta.addresses, a)) {
-                continue;
-            }
-            out.push(meta);
-        }
-        Ok(out)
+            Ok(meta) if q.address.is_some_and(|a| !chunks::set_contains(&meta.addresses, a)) => None,
+            Ok(meta) => Some(Ok(meta)),
+        })))
     }
 
     /// Decodes one chunk, keeping the frames the query selects.
@@ -422,7 +422,8 @@ impl Reader {
 
     /// Frames of both tiers, merged by id (see the module documentation).
     fn frames_merged(&self, q: &Query, mut sink: impl FnMut(&[Cell<'_>; 8]) -> std::io::Result<()>) -> Result<u64, QueryError> {
-        let mut metas = self.chunk_metas(q)?.into_iter().peekable();
+        let mut meta_statement = if self.version()? < 4 { None } else { Some(self.prepare(CHUNK_METAS_SQL)?) };
+        let mut metas = self.chunk_metas(meta_statement.as_mut(), q)?.peekable();
         let (formats, kinds) = (self.code_names("input_formats")?, self.code_names("frame_kinds")?);
         // Names by code in a table (the codes are small; a hash a row and column showed in
         // the profile). (A code the tables lack cannot be stored, they are foreign keys;
@@ -458,9 +459,14 @@ impl Reader {
             };
             // Open every chunk that may hold a frame before the smallest id at hand (a chunk
             // holds no id below its id_first).
-            while metas.peek().is_some_and(|m| m.id_first <= smallest_at_hand(&open, row)) {
-                let meta = metas.next().expect("peeked");
-                if let Some(chunk) = self.open_chunk(meta, q)? {
+            loop {
+                match metas.peek() {
+                    None => break,
+                    Some(Ok(m)) if m.id_first > smallest_at_hand(&open, row) => break,
+                    _ => {}
+                }
+                let Some(meta) = metas.next() else { break };
+                if let Some(chunk) = self.open_chunk(meta?, q)? {
                     open.push(chunk);
                 }
                 open.retain(|c| c.head().is_some());
@@ -646,11 +652,11 @@ pub enum QueryError {
 /// reaches its first id, so the records come out in id order whichever tier holds them.
 fn merge_by_id<R, M>(
     mut next_row: impl FnMut() -> Result<Option<(i64, R)>, QueryError>,
-    metas: Vec<(i64, M)>,
+    metas: impl Iterator<Item = Result<(i64, M), QueryError>>,
     mut open: impl FnMut(M) -> Result<Vec<(i64, R)>, QueryError>,
     mut sink: impl FnMut(R) -> Result<(), QueryError>,
 ) -> Result<u64, QueryError> {
-    let mut metas = metas.into_iter().peekable();
+    let mut metas = metas.peekable();
     let mut row = next_row()?;
     let mut chunks: Vec<std::collections::VecDeque<(i64, R)>> = Vec::new();
     let mut n = 0;
@@ -658,10 +664,13 @@ fn merge_by_id<R, M>(
         loop {
             let heads = chunks.iter().filter_map(|c| c.front().map(|r| r.0)).min().unwrap_or(i64::MAX);
             let smallest = heads.min(row.as_ref().map_or(i64::MAX, |r| r.0));
-            if metas.peek().is_none_or(|m| m.0 > smallest) {
-                break;
+            match metas.peek() {
+                None => break,
+                Some(Ok(m)) if m.0 > smallest => break,
+                _ => {}
             }
-            let Some((_, meta)) = metas.next() else { break };
+            let Some(next) = metas.next() else { break };
+            let (_, meta) = next?;
             let mut records = open(meta)?;
             records.sort_by_key(|r| r.0);
             if !records.is_empty() {
@@ -714,25 +723,27 @@ impl Reader {
 
     /// Fixes of both tiers, merged by id.
     fn query_fixes(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
-        let metas: Vec<(i64, (i64, i64, i64, i64))> = if self.version()? < 6 {
-            Vec::new()
-        } else {
-            let (sql, by) = match q.address {
-                Some(_) => ("SELECT id_first, id, address | (address_type << 24), encoding, raw_bytes FROM fix_chunks WHERE address = ?4 AND address_type = ?5 AND t_first >= ?1 - ?3 AND t_first < ?2 AND t_last >= ?1 ORDER BY id_first", true),
-                None => ("SELECT id_first, id, address | (address_type << 24), encoding, raw_bytes FROM fix_chunks WHERE t_first >= ?1 - ?3 AND t_first < ?2 AND t_last >= ?1 ORDER BY id_first", false),
-            };
-            let mut st = self.prepare(sql)?;
-            let a = q.address.unwrap_or(0);
-            let map = |r: &rusqlite::Row<'_>| Ok((r.get(0)?, (r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?)));
-            let rows = if by {
-                st.query_map(rusqlite::params![q.from, q.to, super::fix_chunks::SLICE_S, a & 0xff_ffff, a >> 24], map)
-            } else {
-                st.query_map(rusqlite::params![q.from, q.to, super::fix_chunks::SLICE_S], map)
-            }
-            .map_err(|e| self.query_error(e))?;
-            rows.collect::<rusqlite::Result<_>>().map_err(|e| self.query_error(e))?
+        // The chunks by first id, streamed (none before schema 6).
+        let (meta_sql, by_address) = match q.address {
+            Some(_) => ("SELECT id_first, id, address | (address_type << 24), encoding, raw_bytes FROM fix_chunks WHERE address = ?4 AND address_type = ?5 AND t_first >= ?1 - ?3 AND t_first < ?2 AND t_last >= ?1 ORDER BY id_first", true),
+            None => ("SELECT id_first, id, address | (address_type << 24), encoding, raw_bytes FROM fix_chunks WHERE t_first >= ?1 - ?3 AND t_first < ?2 AND t_last >= ?1 ORDER BY id_first", false),
         };
-        let kinds = if metas.is_empty() { Default::default() } else { self.code_names("frame_kinds")? };
+        let mut meta_statement = if self.version()? < 6 { None } else { Some(self.prepare(meta_sql)?) };
+        let metas: Metas<'_, (i64, (i64, i64, i64, i64))> = match meta_statement.as_mut() {
+            None => Box::new(std::iter::empty()),
+            Some(st) => {
+                let a = q.address.unwrap_or(0);
+                let map = |r: &rusqlite::Row<'_>| Ok((r.get(0)?, (r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?)));
+                let rows = if by_address {
+                    st.query_map(rusqlite::params![q.from, q.to, super::fix_chunks::SLICE_S, a & 0xff_ffff, a >> 24], map)
+                } else {
+                    st.query_map(rusqlite::params![q.from, q.to, super::fix_chunks::SLICE_S], map)
+                }
+                .map_err(|e| self.query_error(e))?;
+                Box::new(rows.map(|r| r.map_err(|e| self.query_error(e).into())))
+            }
+        };
+        let kinds = self.code_names("frame_kinds")?;
         let sql = match q.address {
             Some(_) => "SELECT id, time, address | (address_type << 24), lat, lon, alt_baro_ft, alt_geom_ft, gs_kt, track_deg, vert_rate_fpm, on_ground, \
                  (SELECT name FROM frame_kinds WHERE code = source_kind) FROM fixes WHERE time >= ?1 AND time < ?2 AND (address | (address_type << 24)) = ?3 AND id >= ?4 AND id <= ?5 ORDER BY id",
@@ -780,26 +791,29 @@ impl Reader {
 
     /// Predictions of both tiers, merged by id, with `has_samples`.
     fn query_predictions(&self, q: &Query, mut sink: impl FnMut(&[Value]) -> std::io::Result<()>) -> Result<u64, QueryError> {
-        let metas: Vec<(i64, (i64, String, i64, i64))> = if self.version()? < 6 {
-            Vec::new()
+        // The chunks by first id, streamed (none before schema 6); with --hex, those whose
+        // address set lacks the aircraft are skipped.
+        let mut meta_statement = if self.version()? < 6 {
+            None
         } else {
-            let mut st = self.prepare(
+            Some(self.prepare(
                 "SELECT id_first, id, model_id, addresses, encoding, raw_bytes FROM prediction_chunks WHERE t_first >= ?1 - ?3 AND t_first < ?2 AND t_last >= ?1 ORDER BY id_first",
-            )?;
-            let rows = st
-                .query_map(rusqlite::params![q.from, q.to, super::prediction_chunks::SLICE_S], |r| {
-                    Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, String>(2)?, r.get::<_, Vec<u8>>(3)?, r.get::<_, i64>(4)?, r.get::<_, i64>(5)?))
-                })
-                .map_err(|e| self.query_error(e))?;
-            let mut out = Vec::new();
-            for row in rows {
-                let (first, id, model, set, encoding, raw_bytes) = row.map_err(|e| self.query_error(e))?;
-                if q.address.is_some_and(|a| !super::prediction_chunks::set_contains(&set, a)) {
-                    continue;
-                }
-                out.push((first, (id, model, encoding, raw_bytes)));
+            )?)
+        };
+        let metas: Metas<'_, (i64, (i64, String, i64, i64))> = match meta_statement.as_mut() {
+            None => Box::new(std::iter::empty()),
+            Some(st) => {
+                let rows = st
+                    .query_map(rusqlite::params![q.from, q.to, super::prediction_chunks::SLICE_S], |r| {
+                        Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, String>(2)?, r.get::<_, Vec<u8>>(3)?, r.get::<_, i64>(4)?, r.get::<_, i64>(5)?))
+                    })
+                    .map_err(|e| self.query_error(e))?;
+                Box::new(rows.filter_map(move |row| match row {
+                    Err(e) => Some(Err(self.query_error(e).into())),
+                    Ok((_, _, _, set, _, _)) if q.address.is_some_and(|a| !super::prediction_chunks::set_contains(&set, a)) => None,
+                    Ok((first, id, model, _, encoding, raw_bytes)) => Some(Ok((first, (id, model, encoding, raw_bytes)))),
+                }))
             }
-            out
         };
         let sql = match q.address {
             Some(_) => "SELECT id, t0, address, scene_agents, model_id, seed, samples, wind_x, wind_y, wind_status, wind_age_s, points, 1 \
