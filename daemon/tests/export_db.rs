@@ -143,6 +143,56 @@ fn raw_folders_are_the_days_of_the_data() {
     assert_eq!(rows, n_fixes, "every airborne fix in exactly one folder");
 }
 
+/// Export reads a long range a UTC day at a time (so a season's fixes are never in memory
+/// at once), over the days `Reader::fix_time_extent` bounds: the days' reads put together
+/// are the one read of the whole range, and the days between two bursts of data are skipped.
+#[test]
+fn a_long_range_is_read_a_day_at_a_time_and_equals_one_read() {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajair-export-day-windows");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let db = dir.join("rec.sqlite");
+    // Two bursts, each across a midnight, three days apart: 09-13/14 and 09-16/17 of 2020.
+    let n_fixes = build_db_shifted(&db, 1200.0);
+    {
+        let second = dir.join("second.sqlite");
+        build_db_shifted(&second, 1200.0 + 3.0 * 86_400.0);
+        let conn = Connection::open(&db).unwrap();
+        conn.execute("ATTACH ?1 AS b", [second.to_str().unwrap()]).unwrap();
+        conn.execute_batch("INSERT INTO fixes (time, address, lat, lon, alt_baro_ft, gs_kt, track_deg, on_ground) SELECT time, address, lat, lon, alt_baro_ft, gs_kt, track_deg, on_ground FROM b.fixes ORDER BY id").unwrap();
+    }
+    let reader = trajaird::store::read::Reader::open(&db, 1, "recorded data").unwrap();
+    let whole = reader.fixes_between(0.0, 2e9).unwrap();
+    assert_eq!(whole.len(), 2 * n_fixes);
+    let (lo, hi) = reader.fix_time_extent(0.0, 2e9).unwrap().expect("fixes there");
+    assert!(lo <= whole[0].time && hi >= whole.last().unwrap().time);
+    assert!(reader.fix_time_extent(0.0, 1e9).unwrap().is_none(), "no fix before 2001");
+    let mut by_day = Vec::new();
+    let mut day = (lo / 86_400.0).floor() * 86_400.0;
+    let mut empty_days = 0;
+    while day <= hi {
+        let part = reader.fixes_between(day, day + 86_400.0).unwrap();
+        empty_days += usize::from(part.is_empty());
+        by_day.extend(part);
+        day += 86_400.0;
+    }
+    assert_eq!(empty_days, 1, "09-15 has no data");
+    assert!(by_day.len() == whole.len() && by_day.iter().zip(&whole).all(|(a, b)| a.time == b.time && a.address == b.address && a.lat == b.lat));
+    let out = dir.join("dataset");
+    let o = Command::new(env!("CARGO_BIN_EXE_trajaird"))
+        .args(["export", "--db", db.to_str().unwrap(), "--from", "0", "--to", "2000000000", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut folders: Vec<String> = std::fs::read_dir(out.join("raw_data")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    folders.sort();
+    assert_eq!(folders, ["09-13-20_adsb", "09-14-20_adsb", "09-16-20_adsb", "09-17-20_adsb"]);
+    let rows: usize = folders.iter().map(|f| std::fs::read_to_string(out.join("raw_data").join(f).join("1.csv")).unwrap().lines().count() - 1).sum();
+    assert_eq!(rows, 2 * n_fixes, "every airborne fix in exactly one folder");
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(summary["scenes"].as_array().unwrap().len() >= 2, "a scene for each burst at least");
+}
+
 #[test]
 fn bad_arguments_and_databases_are_clear_errors() {
     let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajair-export-bad");

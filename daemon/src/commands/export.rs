@@ -19,7 +19,6 @@
 use anyhow::{bail, Context};
 use crate::store::read::Reader;
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::path::PathBuf;
 use trajair_core::frame::{LatLon, RunwayFrame};
 use trajair_core::metar::{self, civil_from_days, days_from_civil, WindHistory, WindObservation};
@@ -144,6 +143,64 @@ impl WindLookup {
     }
 }
 
+/// The raw CSVs, written as the rows come: one file open at a time, the day's, since the rows
+/// come in time order (a day met again later, which that order rules out, is appended to).
+struct RawDays {
+    root: PathBuf,
+    file_number: u32,
+    /// The day being written: its sort key (`YYYYMMDD`), path and file.
+    open: Option<(String, PathBuf, std::io::BufWriter<std::fs::File>)>,
+    /// Every day's file, by sort key.
+    paths: BTreeMap<String, PathBuf>,
+}
+
+impl RawDays {
+    const HEADER: &'static str = "ID,Time,Date,Altitude,Speed,Heading,Lat,Lon,Age,Range,Bearing,Tail,AltisGNSS\n";
+
+    fn new(root: PathBuf, file_number: u32) -> Self {
+        RawDays { root, file_number, open: None, paths: BTreeMap::new() }
+    }
+
+    /// Appends `line` to the file of the day `date` (`MM/DD/YYYY`).
+    fn write(&mut self, date: &str, line: &str) -> anyhow::Result<()> {
+        use std::io::Write;
+        // Sorted by (year, month, day) so the folders come out in the data's order.
+        let key = format!("{}{}{}", &date[6..10], &date[0..2], &date[3..5]);
+        if self.open.as_ref().is_none_or(|(k, _, _)| *k != key) {
+            self.close()?;
+            let folder = format!("{}-{}-{}_adsb", &key[4..6], &key[6..8], &key[2..4]);
+            let dir = self.root.join(folder);
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            let path = dir.join(format!("{}.csv", self.file_number));
+            let again = self.paths.contains_key(&key);
+            let file = std::fs::OpenOptions::new().create(true).append(again).write(true).truncate(!again).open(&path).with_context(|| format!("writing {}", path.display()))?;
+            let mut out = std::io::BufWriter::new(file);
+            if !again {
+                out.write_all(Self::HEADER.as_bytes())?;
+            }
+            self.paths.insert(key.clone(), path.clone());
+            self.open = Some((key, path, out));
+        }
+        let (_, path, out) = self.open.as_mut().expect("opened above");
+        out.write_all(line.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+        Ok(())
+    }
+
+    fn close(&mut self) -> anyhow::Result<()> {
+        use std::io::Write;
+        if let Some((_, path, mut out)) = self.open.take() {
+            out.flush().with_context(|| format!("writing {}", path.display()))?;
+        }
+        Ok(())
+    }
+
+    /// Closes the last file: every day's path, in the data's order.
+    fn finish(mut self) -> anyhow::Result<Vec<String>> {
+        self.close()?;
+        Ok(self.paths.values().map(|p| p.display().to_string()).collect())
+    }
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (from, to) = args.range.seconds()?;
     let reader = Reader::open(&args.range.db, 1, "recorded data")?;
@@ -154,71 +211,68 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => crate::site::Site::kbtp(),
     };
     let frame = site.frame;
-    let fixes = reader.fixes_between(from, to)?;
     let identities = reader.callsigns_before(to)?;
     let mut winds = WindLookup { reports: read_winds(&reader, &frame)?, previous: (0.0, 0.0) };
-    tracing::info!(fixes = fixes.len(), metars = winds.reports.len(), "exporting {} .. {}", args.range.from, args.range.to);
+    tracing::info!(metars = winds.reports.len(), "exporting {} .. {}", args.range.from, args.range.to);
 
+    // The fixes are read a UTC day at a time (each day in one read snapshot; a day's
+    // fixes are in memory, not the range's: a season of them would not fit a receiver's),
+    // over the days the data spans, in time order as one read of the whole range gives them.
     // Raw CSV: one `MM-DD-YY_adsb` folder per day of the data itself (the UTC day of each
     // row's Date column, as TrajAir's recorder started a folder a day), so `--from 0` or a
-    // multi-day range lands each row under its own day.
-    let header = "ID,Time,Date,Altitude,Speed,Heading,Lat,Lon,Age,Range,Bearing,Tail,AltisGNSS\n";
-    let mut days: BTreeMap<String, String> = BTreeMap::new();
+    // multi-day range lands each row under its own day. Processed scenes: the same fixes
+    // through the filters and the resampler, as TrajAir would have read them from that CSV.
+    let mut raw = RawDays::new(args.out.join("raw_data"), args.raw_file_number);
     let mut skipped = 0u64;
-    for f in &fixes {
-        if f.on_ground {
-            continue; // TrajAir's recorder wrote airborne traffic only
-        }
-        let (altitude, gnss) = match (f.alt_baro_ft, f.alt_geom_ft) {
-            (Some(a), _) => (a, false),
-            (None, Some(g)) => (g, true),
-            (None, None) => {
-                skipped += 1;
-                continue;
-            }
-        };
-        let Ok((range, bearing)) = frame.range_bearing(LatLon::new(f.lat, f.lon)) else {
-            skipped += 1;
-            continue;
-        };
-        let tail = identities
-            .get(&f.address)
-            .and_then(|v| v.iter().rev().find(|(t, _)| *t <= f.time))
-            .map_or("", |(_, cs)| cs.as_str());
-        let (d, t) = date_time_strings(f.time);
-        // Sorted by (year, month, day) so the folders come out in the data's order.
-        let key = format!("{}{}{}", &d[6..10], &d[0..2], &d[3..5]);
-        let csv = days.entry(key).or_insert_with(|| header.to_string());
-        let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
-        writeln!(
-            csv,
-            "{},{t},{d},{altitude},{},{},{},{},0.0,{range},{bearing},{tail},{}",
-            f.address,
-            opt(f.gs_kt),
-            opt(f.track_deg),
-            f.lat,
-            f.lon,
-            if gnss { "True" } else { "False" }
-        )?;
-    }
-    let mut raw_paths = Vec::new();
-    for (key, csv) in &days {
-        let folder = format!("{}-{}-{}_adsb", &key[4..6], &key[6..8], &key[2..4]);
-        let raw_dir = args.out.join("raw_data").join(folder);
-        std::fs::create_dir_all(&raw_dir).with_context(|| format!("creating {}", raw_dir.display()))?;
-        let raw_path = raw_dir.join(format!("{}.csv", args.raw_file_number));
-        std::fs::write(&raw_path, csv)?;
-        raw_paths.push(raw_path.display().to_string());
-    }
-
-    // Processed scenes, from the same fixes TrajAir would have read from that CSV.
     let mut resampler: Resampler<256> = Resampler::new(frame, site.filters, GapFill::default());
     let mut points: Vec<TrackPoint> = Vec::new();
-    for f in &fixes {
-        let altitude = f.alt_baro_ft.or(f.alt_geom_ft).map_or(f64::NAN, f64::from);
-        let sample = Sample { address: f.address, time_s: f.time, position: LatLon::new(f.lat, f.lon), altitude_ft: altitude, airborne: !f.on_ground };
-        let _ = resampler.push(&sample, |p| points.push(p));
+    let mut n_fixes = 0u64;
+    if let Some((lo, hi)) = reader.fix_time_extent(from, to)? {
+        let mut day = (lo / 86_400.0).floor() * 86_400.0;
+        while day <= hi {
+            let fixes = reader.fixes_between(from.max(day), to.min(day + 86_400.0))?;
+            day += 86_400.0;
+            n_fixes += fixes.len() as u64;
+            for f in &fixes {
+                let altitude = f.alt_baro_ft.or(f.alt_geom_ft).map_or(f64::NAN, f64::from);
+                let sample = Sample { address: f.address, time_s: f.time, position: LatLon::new(f.lat, f.lon), altitude_ft: altitude, airborne: !f.on_ground };
+                let _ = resampler.push(&sample, |p| points.push(p));
+                if f.on_ground {
+                    continue; // TrajAir's recorder wrote airborne traffic only
+                }
+                let (altitude, gnss) = match (f.alt_baro_ft, f.alt_geom_ft) {
+                    (Some(a), _) => (a, false),
+                    (None, Some(g)) => (g, true),
+                    (None, None) => {
+                        skipped += 1;
+                        continue;
+                    }
+                };
+                let Ok((range, bearing)) = frame.range_bearing(LatLon::new(f.lat, f.lon)) else {
+                    skipped += 1;
+                    continue;
+                };
+                let tail = identities
+                    .get(&f.address)
+                    .and_then(|v| v.iter().rev().find(|(t, _)| *t <= f.time))
+                    .map_or("", |(_, cs)| cs.as_str());
+                let (d, t) = date_time_strings(f.time);
+                let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x}"));
+                let line = format!(
+                    "{},{t},{d},{altitude},{},{},{},{},0.0,{range},{bearing},{tail},{}\n",
+                    f.address,
+                    opt(f.gs_kt),
+                    opt(f.track_deg),
+                    f.lat,
+                    f.lon,
+                    if gnss { "True" } else { "False" }
+                );
+                raw.write(&d, &line)?;
+            }
+        }
     }
+    let raw_paths = raw.finish()?;
+    tracing::info!(fixes = n_fixes, "fixes read");
     resampler.flush(|p| points.push(p));
     points.sort_by_key(|p| (p.second, p.address));
     let processed = args.out.join("processed_data");

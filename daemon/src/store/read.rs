@@ -204,6 +204,34 @@ impl Reader {
         Ok(all.into_iter().map(|f| f.1).collect())
     }
 
+    /// The first and last time a fix of `[from, to)` can have, in either tier (`None`: no
+    /// fix there): bounds for reading a long range a day at a time. From the spans and the
+    /// chunks' time columns, so it may be wider than the fixes themselves, never narrower.
+    pub fn fix_time_extent(&self, from: f64, to: f64) -> Result<Option<(f64, f64)>, ReadError> {
+        let pair = |sql: &str, params: &[&dyn rusqlite::ToSql]| -> Result<(Option<f64>, Option<f64>), ReadError> {
+            self.q(self.conn.prepare(sql).and_then(|mut st| st.query_row(params, |r| Ok((r.get(0)?, r.get(1)?)))))
+        };
+        let rows = if self.version()? >= super::periods::SPANS_VERSION {
+            pair(
+                "SELECT min(max(t_min, ?2)), max(min(t_max, ?3)) FROM tier_spans WHERE tier = ?1 AND t_max >= ?2 AND t_min < ?3",
+                &[&super::periods::FIXES.code, &from, &to],
+            )?
+        } else {
+            pair("SELECT min(time), max(time) FROM fixes WHERE time >= ?1 AND time < ?2", &[&from, &to])?
+        };
+        let chunks = if self.version()? >= 6 {
+            pair(
+                "SELECT max(min(t_first), ?1), min(max(t_last), ?2) FROM fix_chunks WHERE t_first >= ?1 - ?3 AND t_first < ?2 AND t_last >= ?1",
+                &[&from, &to, &super::fix_chunks::SLICE_S],
+            )?
+        } else {
+            (None, None)
+        };
+        let lo = [rows.0, chunks.0].into_iter().flatten().reduce(f64::min);
+        let hi = [rows.1, chunks.1].into_iter().flatten().reduce(f64::max);
+        Ok(lo.zip(hi))
+    }
+
     /// Callsigns by address, in time order, of the identity reports before `to`.
     pub fn callsigns_before(&self, to: f64) -> Result<BTreeMap<u32, Vec<(f64, String)>>, ReadError> {
         let mut st = self.q(self.conn.prepare("SELECT time, address, callsign FROM identities WHERE time < ?1 AND callsign IS NOT NULL ORDER BY time"))?;
