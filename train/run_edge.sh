@@ -71,6 +71,12 @@
 #           training of 5 modes already optimises.
 #   edge-wj5e edge-w5e with the window-joint best mode weighted 0.2 instead of 0.5: the loss
 #           nearer ASCENT's per-agent reading, at some cost to the paper's window-joint one.
+#           Seed 0 (session 12): validation 0.4372/0.7785, 0.4001/0.7115, 0.3883/0.6888,
+#           0.3842/0.6795, 0.3842/0.6797 (best epoch 3, ADE + FDE 1.0637: inside edge-w5e's
+#           seeds, 1.0596-1.0762); int8 test, paper / ASCENT: 7days1 0.423/0.837 /
+#           0.360/0.641, 7days2 0.435/0.856 / 0.403/0.720, 7days3 0.449/0.866 / 0.407/0.702:
+#           worse than the default in the paper's reading everywhere, in ASCENT's better on
+#           7days3 only. Seed 1 is training for the spread.
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
