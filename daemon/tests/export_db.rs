@@ -111,26 +111,42 @@ fn exported_scene_holds_every_original_row_with_the_metar_wind() {
     assert_eq!(exported.len(), scene.len(), "no extra rows: the scene's tracks have no gaps");
 }
 
-/// The raw folders are named by the data's own days: `--from 0` does not give `01-01-70`,
-/// and data across midnight lands in two folders, each row under its own Date.
-#[test]
-fn raw_folders_are_the_days_of_the_data() {
-    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajair-export-days");
+/// A fresh scratch directory of this test binary.
+fn fresh_dir(tag: &str) -> std::path::PathBuf {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(tag);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let db = dir.join("rec.sqlite");
-    // Scene second 40,240 is 23:37:20; 20 minutes later the data runs across midnight.
-    let n_fixes = build_db_shifted(&db, 1200.0);
-    let out = dir.join("dataset");
+    dir
+}
+
+/// `trajaird export` of everything in `db` into `out` (it must succeed): its stdout summary.
+fn export_everything(db: &std::path::Path, out: &std::path::Path) -> serde_json::Value {
     let o = Command::new(env!("CARGO_BIN_EXE_trajaird"))
         .args(["export", "--db", db.to_str().unwrap(), "--from", "0", "--to", "2000000000", "--out", out.to_str().unwrap()])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// The raw folder names under `out`, sorted.
+fn raw_folders(out: &std::path::Path) -> Vec<String> {
     let mut folders: Vec<String> = std::fs::read_dir(out.join("raw_data")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     folders.sort();
-    assert_eq!(folders, ["09-13-20_adsb", "09-14-20_adsb"]);
-    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    folders
+}
+
+/// The raw folders are named by the data's own days: `--from 0` does not give `01-01-70`,
+/// and data across midnight lands in two folders, each row under its own Date.
+#[test]
+fn raw_folders_are_the_days_of_the_data() {
+    let dir = fresh_dir("trajair-export-days");
+    let db = dir.join("rec.sqlite");
+    // Scene second 40,240 is 23:37:20; 20 minutes later the data runs across midnight.
+    let n_fixes = build_db_shifted(&db, 1200.0);
+    let out = dir.join("dataset");
+    let summary = export_everything(&db, &out);
+    assert_eq!(raw_folders(&out), ["09-13-20_adsb", "09-14-20_adsb"]);
     assert_eq!(summary["raw_csvs"].as_array().unwrap().len(), 2);
     let mut rows = 0;
     for (folder, date) in [("09-13-20_adsb", "09/13/2020"), ("09-14-20_adsb", "09/14/2020")] {
@@ -148,9 +164,7 @@ fn raw_folders_are_the_days_of_the_data() {
 /// are the one read of the whole range, and the days between two bursts of data are skipped.
 #[test]
 fn a_long_range_is_read_a_day_at_a_time_and_equals_one_read() {
-    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("trajair-export-day-windows");
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = fresh_dir("trajair-export-day-windows");
     let db = dir.join("rec.sqlite");
     // Two bursts, each across a midnight, three days apart: 09-13/14 and 09-16/17 of 2020.
     let n_fixes = build_db_shifted(&db, 1200.0);
@@ -179,17 +193,11 @@ fn a_long_range_is_read_a_day_at_a_time_and_equals_one_read() {
     assert_eq!(empty_days, 1, "09-15 has no data");
     assert!(by_day.len() == whole.len() && by_day.iter().zip(&whole).all(|(a, b)| a.time == b.time && a.address == b.address && a.lat == b.lat));
     let out = dir.join("dataset");
-    let o = Command::new(env!("CARGO_BIN_EXE_trajaird"))
-        .args(["export", "--db", db.to_str().unwrap(), "--from", "0", "--to", "2000000000", "--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let mut folders: Vec<String> = std::fs::read_dir(out.join("raw_data")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
-    folders.sort();
+    let summary = export_everything(&db, &out);
+    let folders = raw_folders(&out);
     assert_eq!(folders, ["09-13-20_adsb", "09-14-20_adsb", "09-16-20_adsb", "09-17-20_adsb"]);
     let rows: usize = folders.iter().map(|f| std::fs::read_to_string(out.join("raw_data").join(f).join("1.csv")).unwrap().lines().count() - 1).sum();
     assert_eq!(rows, 2 * n_fixes, "every airborne fix in exactly one folder");
-    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(summary["scenes"].as_array().unwrap().len() >= 2, "a scene for each burst at least");
 }
 
