@@ -516,45 +516,56 @@ impl SoakState {
         handle.shutdown();
     }
 
-    /// The database (stopped) and this state into `snapshot`, the state file last, by
-    /// rename, so a snapshot dir holds a whole snapshot or the one before.
+    /// The database (stopped) and this state into `snapshot`: written whole into
+    /// `<snapshot>.new` first, then renamed into place (the one before kept as
+    /// `<snapshot>.old` until then), so a kill at any point leaves a whole snapshot.
     fn save(&self, db: &Path, snapshot: &Path) {
-        std::fs::create_dir_all(snapshot).unwrap();
-        let _ = std::fs::remove_file(snapshot.join("state.json"));
+        let (new, old) = (snapshot.with_extension("new"), snapshot.with_extension("old"));
+        let _ = std::fs::remove_dir_all(&new);
+        std::fs::create_dir_all(&new).unwrap();
         for ext in ["sqlite", "sqlite-wal"] {
-            let (from, to) = (db.with_extension(ext), snapshot.join("t").with_extension(ext));
-            let _ = std::fs::remove_file(&to);
+            let from = db.with_extension(ext);
             if from.exists() {
-                std::fs::copy(&from, &to).unwrap();
+                std::fs::copy(&from, new.join("t").with_extension(ext)).unwrap();
             }
         }
-        let tmp = snapshot.join("state.json.tmp");
-        std::fs::write(&tmp, serde_json::to_string_pretty(self).unwrap()).unwrap();
-        std::fs::rename(&tmp, snapshot.join("state.json")).unwrap();
+        std::fs::write(new.join("state.json"), serde_json::to_string_pretty(self).unwrap()).unwrap();
+        let _ = std::fs::remove_dir_all(&old);
+        if snapshot.exists() {
+            std::fs::rename(snapshot, &old).unwrap();
+        }
+        std::fs::rename(&new, snapshot).unwrap();
+        let _ = std::fs::remove_dir_all(&old);
     }
 
-    /// The state saved in `snapshot`.
+    /// The whole snapshot: `snapshot`, else the one before (a kill between the renames).
+    fn whole(snapshot: &Path) -> Option<PathBuf> {
+        [snapshot.to_path_buf(), snapshot.with_extension("old")].into_iter().find(|d| d.join("state.json").exists())
+    }
+
+    /// The state of the last whole snapshot.
     fn load(snapshot: &Path) -> Option<SoakState> {
-        Some(serde_json::from_str(&std::fs::read_to_string(snapshot.join("state.json")).ok()?).unwrap())
+        let dir = SoakState::whole(snapshot)?;
+        Some(serde_json::from_str(&std::fs::read_to_string(dir.join("state.json")).unwrap()).unwrap())
     }
 
-    /// The state of the snapshot in `snapshot`, its database moved back to `db` and saved
-    /// again, so the snapshot stays for the next resume. (A resumed run's wear over the days
-    /// after is read with care: on the CI soak, a writer working on a file the snapshot's
-    /// copy made wrote 0.45x a day's rows more than on its own file, by write_bytes, so the
-    /// running soak does not restore the snapshots it takes.)
+    /// The state of the last whole snapshot, its database copied to `db` (the snapshot
+    /// stays, for the next resume). A resumed run's wear over the days after is read with
+    /// care: on the CI soak, a writer working on a file a copy made wrote 0.45x a day's
+    /// rows more than on its own file, by write_bytes, so the running soak does not restore
+    /// the snapshots it takes.
     fn restore(db: &Path, snapshot: &Path) -> Option<SoakState> {
+        let dir = SoakState::whole(snapshot)?;
         let state = SoakState::load(snapshot)?;
         for ext in ["sqlite", "sqlite-wal", "sqlite-shm"] {
             let _ = std::fs::remove_file(db.with_extension(ext));
         }
         for ext in ["sqlite", "sqlite-wal"] {
-            let from = snapshot.join("t").with_extension(ext);
+            let from = dir.join("t").with_extension(ext);
             if from.exists() {
-                std::fs::rename(&from, db.with_extension(ext)).unwrap();
+                std::fs::copy(&from, db.with_extension(ext)).unwrap();
             }
         }
-        state.save(db, snapshot);
         Some(state)
     }
 }
@@ -580,8 +591,15 @@ fn soak_snapshot_restores_the_database_and_the_counts() {
         assert_eq!(rows(&db), 2);
         Connection::open(&db).unwrap().execute("INSERT INTO t VALUES (4)", []).unwrap();
     }
-    // a snapshot whose state file is missing (killed while saving) is no snapshot
-    std::fs::remove_file(snapshot.join("state.json")).unwrap();
+    // a kill between the renames of the next save: the one before is still whole
+    let later = SoakState { next_day: 7, ..SoakState::default() };
+    later.save(&db, &snapshot);
+    assert_eq!(SoakState::load(&snapshot).unwrap(), later);
+    std::fs::rename(&snapshot, snapshot.with_extension("old")).unwrap();
+    assert_eq!(SoakState::restore(&db, &snapshot).unwrap(), later);
+    // a kill while writing `<snapshot>.new`: that is no snapshot
+    std::fs::create_dir_all(snapshot.with_extension("new")).unwrap();
+    std::fs::remove_dir_all(snapshot.with_extension("old")).unwrap();
     assert!(SoakState::restore(&db, &snapshot).is_none());
 }
 
