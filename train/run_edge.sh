@@ -76,7 +76,12 @@
 #           seeds, 1.0596-1.0762); int8 test, paper / ASCENT: 7days1 0.423/0.837 /
 #           0.360/0.641, 7days2 0.435/0.856 / 0.403/0.720, 7days3 0.449/0.866 / 0.407/0.702:
 #           worse than the default in the paper's reading everywhere, in ASCENT's better on
-#           7days3 only. Seed 1 is training for the spread.
+#           7days3 only. Seed 1: validation 0.4272/0.7542, 0.3928/0.6958, 0.3826/0.6742,
+#           0.3809/0.6711, 0.3818/0.6729 (best epoch 3, ADE + FDE 1.0520, the best of any
+#           run); int8 validation 0.3815/0.6725; test 7days1 0.416/0.821 / 0.354/0.625,
+#           7days2 0.425/0.828 / 0.392/0.695, 7days3 0.447/0.868 / 0.410/0.713: better than
+#           the default on 9 of 12 figures, worse on 7days3's paper ADE and FDE and ASCENT
+#           FDE. Seed 2 is training (session 12).
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
