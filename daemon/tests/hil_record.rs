@@ -147,16 +147,18 @@ fn compaction_inside_a_running_daemon_keeps_every_frame_once_in_order() {
     let db = dir.join("trajaird.sqlite");
     assert!(integrity_ok(&db));
 
-    let query = |what: &str| -> Vec<serde_json::Value> {
+    let query_with = |what: &str, extra: &[&str]| -> Vec<serde_json::Value> {
         let o = std::process::Command::new(BIN)
             .args(["query", "--db"])
             .arg(&db)
             .args(["--from", "0", "--to", "1e12", "--what", what, "--format", "jsonl"])
+            .args(extra)
             .output()
             .unwrap();
         assert!(o.status.success(), "query: {}", String::from_utf8_lossy(&o.stderr));
         String::from_utf8(o.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
     };
+    let query = |what: &str| query_with(what, &[]);
     let frames = query("frames");
     assert_eq!(frames.len(), expected.len(), "every frame once, rows and chunks");
     for (i, (got, (_, bytes))) in frames.iter().zip(&expected).enumerate() {
@@ -166,14 +168,7 @@ fn compaction_inside_a_running_daemon_keeps_every_frame_once_in_order() {
     // One aircraft's frames (--hex) over both tiers: those of the capture with its address.
     let address = expected.iter().find_map(|(kind, bytes)| trajaird::store::chunks::frame_address(*kind, bytes)).expect("a Mode S frame");
     let hex = format!("{address:06x}");
-    let o = std::process::Command::new(BIN)
-        .args(["query", "--db"])
-        .arg(&db)
-        .args(["--from", "0", "--to", "1e12", "--what", "frames", "--format", "jsonl", "--hex", &hex])
-        .output()
-        .unwrap();
-    assert!(o.status.success());
-    let got: Vec<serde_json::Value> = String::from_utf8(o.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let got = query_with("frames", &["--hex", &hex]);
     let want: Vec<String> = expected
         .iter()
         .filter(|(kind, bytes)| trajaird::store::chunks::frame_address(*kind, bytes) == Some(address))

@@ -545,8 +545,12 @@ impl SoakState {
 
     /// The state of the last whole snapshot.
     fn load(snapshot: &Path) -> Option<SoakState> {
-        let dir = SoakState::whole(snapshot)?;
-        Some(serde_json::from_str(&std::fs::read_to_string(dir.join("state.json")).unwrap()).unwrap())
+        Some(SoakState::read(&SoakState::whole(snapshot)?))
+    }
+
+    /// The state saved in the snapshot directory `dir`.
+    fn read(dir: &Path) -> SoakState {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("state.json")).unwrap()).unwrap()
     }
 
     /// The state of the last whole snapshot, its database copied to `db` (the snapshot
@@ -556,7 +560,7 @@ impl SoakState {
     /// the snapshots it takes.
     fn restore(db: &Path, snapshot: &Path) -> Option<SoakState> {
         let dir = SoakState::whole(snapshot)?;
-        let state = SoakState::load(snapshot)?;
+        let state = SoakState::read(&dir);
         for ext in ["sqlite", "sqlite-wal", "sqlite-shm"] {
             let _ = std::fs::remove_file(db.with_extension(ext));
         }
