@@ -81,7 +81,16 @@
 #           run); int8 validation 0.3815/0.6725; test 7days1 0.416/0.821 / 0.354/0.625,
 #           7days2 0.425/0.828 / 0.392/0.695, 7days3 0.447/0.868 / 0.410/0.713: better than
 #           the default on 9 of 12 figures, worse on 7days3's paper ADE and FDE and ASCENT
-#           FDE. Seed 2 is training (session 12).
+#           FDE. Seed 2 (sessions 12-13): validation 0.4329/0.7630, 0.3961/0.7033, 0.3864/0.6835,
+#           0.3847/0.6796, 0.3850/0.6815 (best epoch 3, ADE + FDE 1.0643).
+#           Int8 test, paper / ASCENT: 7days1 0.424/0.834 / 0.360/0.634, 7days2 0.430/0.841 /
+#           0.400/0.708, 7days3 0.453/0.875 / 0.418/0.723. The three seeds' means against
+#           edge-w5e's: the paper's reading equal or worse on every split, ASCENT's equal on
+#           7days1, worse on 7days2, better on 7days3 only: the validation gain (ADE + FDE
+#           1.0520-1.0643 against 1.0596-1.0762) did not carry to test; edge-w5e stays.
+#   edge-wf5e edge-w5e with the final point weighted 2.0 instead of 1.0 (--fde-weight 2.0):
+#           ASCENT's FDE gap (9-25 %) is larger than its ADE gap (3-18 %); does a loss that
+#           leans further toward the endpoint move it? Seed 0 is training (session 13).
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -108,6 +117,7 @@ edge-wp5e1) config=edge-wp; flags=(--epochs 5 --weight-decay 0.01 --joint-weight
 edge-wd5e) config=edge-wd; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0) ;;
 edge-ws5e) config=edge-wd; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0 --mode-temperature-km 0.1) ;;
 edge-wj5e) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.2 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999) ;;
+edge-wf5e) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 2.0 --rotate-p 0.5 --ema-decay 0.999) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac
 out="checkpoints/$run-s$seed"
