@@ -90,7 +90,14 @@
 #           1.0520-1.0643 against 1.0596-1.0762) did not carry to test; edge-w5e stays.
 #   edge-wf5e edge-w5e with the final point weighted 2.0 instead of 1.0 (--fde-weight 2.0):
 #           ASCENT's FDE gap (9-25 %) is larger than its ADE gap (3-18 %); does a loss that
-#           leans further toward the endpoint move it? Seed 0 is training (session 13).
+#           leans further toward the endpoint move it? Seed 0 (session 13): validation
+#           0.4450/0.7588, 0.4102/0.7057, 0.3961/0.6852, 0.3912/0.6797, 0.3916/0.6819 (best
+#           epoch 3, ADE + FDE 1.0708, edge-w5e seed 0 1.0732; the paper's reading 0.4749/0.9205
+#           against 0.4765/0.9345); int8 validation 0.3920/0.6806; int8 test, paper / ASCENT:
+#           7days1 0.423/0.821 / 0.366/0.634, 7days2 0.435/0.839 / 0.407/0.713, 7days3
+#           0.453/0.855 / 0.418/0.712: against edge-w5e seed 0 every ADE worse (1-2.5 %), the
+#           FDEs equal but 7days2's paper FDE (0.839 against 0.850): the weight moves error
+#           from the endpoint to the path, not off it. Seed 1 is training (session 13).
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
