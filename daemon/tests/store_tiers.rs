@@ -165,6 +165,28 @@ fn io_written(tid: &str) -> (u64, u64) {
     (field("write_bytes:").saturating_sub(field("cancelled_write_bytes:")), field("wchar:"))
 }
 
+/// Bytes written to the block device that holds `path` (`/sys/dev/block/MAJ:MIN/stat`, its
+/// seventh field: sectors of 512 B written, whatever the device's sector size), after
+/// `syncfs` has sent that filesystem's dirty pages to it. What the card receives, unlike a
+/// thread's `write_bytes`: this machine's kernel (6.18) keeps ext4 file data in large page
+/// folios (up to 128 KiB from readahead), and dirtying one counts the whole folio in
+/// `write_bytes` while writeback sends only its dirty 4 KiB blocks (`bench/write_bytes_vs_device.py`
+/// measures both). The count is the whole device's, so it is the database's alone only on
+/// a filesystem of its own (a loop-mounted image: README, "Card wear"). `None` where
+/// `/sys` does not say.
+fn device_written(path: &Path) -> Option<u64> {
+    use std::os::unix::fs::MetadataExt;
+    use std::os::unix::io::AsRawFd;
+    let dir = if path.is_dir() { path } else { path.parent()? };
+    let handle = std::fs::File::open(dir).ok()?;
+    // SAFETY: syncfs on a descriptor this function owns for the call.
+    unsafe { libc::syncfs(handle.as_raw_fd()) };
+    let dev = std::fs::metadata(dir).ok()?.dev();
+    let (major, minor) = (libc::major(dev), libc::minor(dev));
+    let text = std::fs::read_to_string(format!("/sys/dev/block/{major}:{minor}/stat")).ok()?;
+    text.split_whitespace().nth(6)?.parse::<u64>().ok().map(|sectors| sectors * 512)
+}
+
 /// The seeds of every prediction and of every score stored, rows and chunks (the chunks
 /// decoded with the store's own decoder; the query over both tiers is checked elsewhere).
 fn stored_prediction_and_score_seeds(db: &Path) -> (Vec<u64>, Vec<u64>) {
@@ -483,12 +505,34 @@ struct SoakState {
     max_wal: u64,
     /// Seconds spent writing, over every process that ran this soak.
     write_s: f64,
+    /// Bytes the block device under the database received while writers ran
+    /// ([`device_written`], synced at each writer's start and stop: the snapshots' copies
+    /// are outside), and the simulated days those writers wrote. (Older snapshots lack
+    /// them: their days were measured by `write_bytes` only.)
+    #[serde(default)]
+    device_earlier: u64,
+    #[serde(default)]
+    device_days: f64,
+}
+
+/// The block device's count when a writer started, and the day it started at.
+struct DeviceMark {
+    bytes: Option<u64>,
+    day: u32,
+}
+
+impl DeviceMark {
+    fn now(db: &Path, day: u32) -> DeviceMark {
+        DeviceMark { bytes: device_written(db), day }
+    }
 }
 
 impl SoakState {
     /// Adds the current writer's counters to the totals and stops it (read before the stop:
     /// the thread's /proc entry goes with it).
-    fn retire(&mut self, handle: store::StoreHandle, writer_tid: &str) {
+    /// `mark`: the device's count at the writer's start; `end_day`: the first day it did
+    /// not write.
+    fn retire(&mut self, handle: store::StoreHandle, writer_tid: &str, db: &Path, mark: &DeviceMark, end_day: u32) {
         let stats = handle.stats.clone();
         // The WAL checkpointed by the writer first, so that the close writes nothing its
         // counters miss: the tick after it says it is done (the writer takes them in order).
@@ -500,20 +544,27 @@ impl SoakState {
             assert!(wait.elapsed() < Duration::from_secs(120), "the writer did not take the checkpoint");
             std::thread::sleep(Duration::from_millis(1));
         }
+        let io = io_written(writer_tid);
+        // Joined: the counters below are final. (Read before the join, a compaction or
+        // eviction step the writer took after the tick went uncounted: the 30-day soak of
+        // sessions 12-13 then found 99,534 fewer frames read + evicted than sent.)
+        handle.shutdown();
         self.compacted += stats.frames_compacted.load(Ordering::Relaxed);
         self.evicted += stats.frames_evicted.load(Ordering::Relaxed);
         self.chunks_evicted += stats.chunks_evicted.load(Ordering::Relaxed);
         for (k, n) in [&stats.fixes_compacted, &stats.predictions_compacted, &stats.predictions_with_samples].iter().enumerate() {
             self.earlier_compacted[k] += n.load(Ordering::Relaxed);
         }
-        let io = io_written(writer_tid);
         self.io_earlier = (self.io_earlier.0 + io.0, self.io_earlier.1 + io.1);
         for (k, a) in store::wear::Activity::ALL.iter().enumerate() {
             self.by_activity_earlier[k] += stats.device_writes.get(*a);
         }
         self.max_size = self.max_size.max(stats.db_bytes.get() as u64);
         self.max_step = self.max_step.max(stats.max_step_s.get());
-        handle.shutdown();
+        if let (Some(start), Some(end)) = (mark.bytes, device_written(db)) {
+            self.device_earlier += end.saturating_sub(start);
+            self.device_days += f64::from(end_day - mark.day);
+        }
     }
 
     /// The database (stopped) and this state into `snapshot`: written whole into
@@ -582,7 +633,7 @@ fn soak_snapshot_restores_the_database_and_the_counts() {
     let conn = Connection::open(&db).unwrap();
     conn.execute_batch("PRAGMA journal_mode = WAL; CREATE TABLE t (x); INSERT INTO t VALUES (1), (2);").unwrap();
     drop(conn);
-    let st = SoakState { next_day: 5, sent: 1_234_567, io_earlier: (10, 20), by_activity_earlier: [1, 2, 3, 4, 5], max_step: 0.125, write_s: 99.5, ..SoakState::default() };
+    let st = SoakState { next_day: 5, sent: 1_234_567, io_earlier: (10, 20), by_activity_earlier: [1, 2, 3, 4, 5], max_step: 0.125, write_s: 99.5, device_earlier: 4096, device_days: 2.0, ..SoakState::default() };
     assert!(SoakState::load(&snapshot).is_none() && SoakState::restore(&db, &snapshot).is_none(), "no snapshot yet");
     st.save(&db, &snapshot);
     // the run goes on past the snapshot, then dies
@@ -605,6 +656,31 @@ fn soak_snapshot_restores_the_database_and_the_counts() {
     std::fs::create_dir_all(snapshot.with_extension("new")).unwrap();
     std::fs::remove_dir_all(snapshot.with_extension("old")).unwrap();
     assert!(SoakState::restore(&db, &snapshot).is_none());
+    // a snapshot from before the device's count (session 12) still loads, with none
+    let mut old_json: serde_json::Value = serde_json::to_value(&st).unwrap();
+    old_json.as_object_mut().unwrap().retain(|k, _| !k.starts_with("device_"));
+    let old: SoakState = serde_json::from_value(old_json).unwrap();
+    assert_eq!((old.device_earlier, old.device_days, old.sent), (0, 0.0, st.sent));
+}
+
+#[test]
+fn device_written_counts_what_reaches_the_block_device() {
+    // 4 MiB written and synced: the device under the file received at least that. (Other
+    // writers only add; /sys must say, as it does on Linux.)
+    let dir = scratch("device-count");
+    let Some(before) = device_written(&dir) else {
+        // Only where /sys has no block device for the filesystem (an overlay or tmpfs in a
+        // container: an anonymous device, major 0).
+        use std::os::unix::fs::MetadataExt;
+        let dev = std::fs::metadata(&dir).unwrap().dev();
+        let sys = format!("/sys/dev/block/{}:{}", libc::major(dev), libc::minor(dev));
+        assert!(!Path::new(&sys).exists(), "{sys} exists but was not read");
+        eprintln!("no block device under {} ({sys}): nothing to count", dir.display());
+        return;
+    };
+    std::fs::write(dir.join("f"), vec![7u8; 4 << 20]).unwrap();
+    let after = device_written(&dir).unwrap();
+    assert!(after >= before + (4 << 20), "{before} -> {after}");
 }
 
 #[test]
@@ -620,7 +696,17 @@ fn accelerated_soak_30_days_within_the_budget() {
     let snapshot_days = std::env::var("TRAJAIRD_SOAK_SNAPSHOT_DAYS").ok().and_then(|d| d.parse::<u32>().ok()).filter(|&d| d >= 1).unwrap_or(if full { 2 } else { 14 });
     let rate = 300u64;
     let tag = format!("soak{}", std::env::var("TRAJAIRD_SOAK_TAG").unwrap_or_default());
-    let dir = scratch(&tag);
+    // TRAJAIRD_SOAK_DIR puts the database on another filesystem (the snapshots stay in
+    // the target directory): on one of its own, the device's count is the database's.
+    let dir = match std::env::var_os("TRAJAIRD_SOAK_DIR") {
+        Some(d) => {
+            let d = PathBuf::from(d).join(format!("store-tiers-{tag}"));
+            let _ = std::fs::remove_dir_all(&d);
+            std::fs::create_dir_all(&d).unwrap();
+            d
+        }
+        None => scratch(&tag),
+    };
     let snapshot = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("store-tiers-{tag}-snapshot"));
     let db = dir.join("t.sqlite");
     let per_hour = rate * u64::from(soak.burst_s);
@@ -634,11 +720,22 @@ fn accelerated_soak_30_days_within_the_budget() {
     if resumed.is_none() {
         let _ = std::fs::remove_dir_all(&snapshot);
     }
+    if resumed.is_none() {
+        // TRAJAIRD_SOAK_PAGE_SIZE: an experiment's page size instead of the store's (a new
+        // database keeps the page size it already has, store::open).
+        if let Some(size) = std::env::var("TRAJAIRD_SOAK_PAGE_SIZE").ok().and_then(|v| v.parse::<u32>().ok()) {
+            let conn = Connection::open(&db).unwrap();
+            conn.execute_batch(&format!("PRAGMA page_size = {size}; CREATE TABLE soak_page_size (x); DROP TABLE soak_page_size;")).unwrap();
+            let got: u32 = conn.query_row("PRAGMA page_size", [], |r| r.get(0)).unwrap();
+            assert_eq!(got, size, "TRAJAIRD_SOAK_PAGE_SIZE");
+        }
+    }
     let mut st = resumed.unwrap_or_default();
     if st.next_day > 0 {
         eprintln!("soak: resumed from the snapshot after day {} ({} frames sent)", st.next_day - 1, st.sent);
     }
     let (mut handle, mut writer_tid) = spawn(st.budget);
+    let mut mark = DeviceMark::now(&db, st.next_day);
     // Frames sent to the writers before the current one (its counters start at 0).
     let mut sent_to_earlier = st.sent;
     // The last day's noon: compacted by the end (the recent tier is 6 h), and the newest
@@ -696,7 +793,7 @@ fn accelerated_soak_30_days_within_the_budget() {
         if day == 2 {
             // Measured bytes a day so far -> a budget of about 12 days; the writer restarts
             // with it (as a reconfigured daemon would).
-            st.retire(handle, &writer_tid);
+            st.retire(handle, &writer_tid, &db, &mark, day + 1);
             // The budget: today's size, plus 27 more days of compacted fixes and predictions
             // (never evicted), plus 8 more days of frame chunks: so the last ~11 days of
             // frames fit and the rest must go.
@@ -711,13 +808,14 @@ fn accelerated_soak_30_days_within_the_budget() {
             st.budget = used + more_days * fix_day + more_days * 8 / 27 * chunk_day;
             eprintln!("after 3 days: {used} bytes, fixes {fix_day} a day, chunks {chunk_day} a day; budget {}", st.budget);
             (handle, writer_tid) = spawn(st.budget);
+            mark = DeviceMark::now(&db, day + 1);
             sent_to_earlier = st.sent;
         }
         let stats = handle.stats.clone();
         st.max_size = st.max_size.max(stats.db_bytes.get() as u64);
         st.max_step = st.max_step.max(stats.max_step_s.get());
         if (day + 1) % snapshot_days == 0 && day + 1 < soak.days {
-            st.retire(handle, &writer_tid);
+            st.retire(handle, &writer_tid, &db, &mark, day + 1);
             st.next_day = day + 1;
             st.write_s += started.elapsed().as_secs_f64();
             st.save(&db, &snapshot);
@@ -727,6 +825,7 @@ fn accelerated_soak_30_days_within_the_budget() {
             eprintln!("soak: snapshot after day {day} ({:.0} s of writing so far)", st.write_s);
             started = Instant::now();
             (handle, writer_tid) = spawn(st.budget);
+            mark = DeviceMark::now(&db, day + 1);
             sent_to_earlier = st.sent;
         }
     }
@@ -742,6 +841,14 @@ fn accelerated_soak_30_days_within_the_budget() {
         last = now;
     }
     let (sent, fixes_sent, predictions_sent, budget) = (st.sent, st.fixes_sent, st.predictions_sent, st.budget);
+    // The thread's I/O before the join (its /proc entry goes with it); every other counter
+    // after, when it is final.
+    let io_last = io_written(&writer_tid);
+    handle.shutdown();
+    let device_last = match (mark.bytes, device_written(&db)) {
+        (Some(start), Some(end)) => Some((end.saturating_sub(start), f64::from(soak.days - mark.day))),
+        _ => None,
+    };
     let compacted = st.compacted + stats.frames_compacted.load(Ordering::Relaxed);
     let evicted = st.evicted + stats.frames_evicted.load(Ordering::Relaxed);
     let chunks_evicted = st.chunks_evicted + stats.chunks_evicted.load(Ordering::Relaxed);
@@ -759,10 +866,8 @@ fn accelerated_soak_30_days_within_the_budget() {
         st.earlier_compacted[2] + stats.predictions_with_samples.load(Ordering::Relaxed),
     );
     let (checkpoints, checkpoints_busy) = (stats.checkpoints.load(Ordering::Relaxed), stats.checkpoints_busy.load(Ordering::Relaxed));
-    let io_last = io_written(&writer_tid);
     let io_total = (st.io_earlier.0 + io_last.0, st.io_earlier.1 + io_last.1);
     let by_activity: Vec<(&str, u64)> = store::wear::Activity::ALL.iter().enumerate().map(|(k, a)| (a.label(), st.by_activity_earlier[k] + stats.device_writes.get(*a))).collect();
-    handle.shutdown();
     let write_time = Duration::from_secs_f64(st.write_s) + started.elapsed();
     let max_wal = st.max_wal.max(std::fs::metadata(&wal).map_or(0, |m| m.len()));
 
@@ -795,6 +900,21 @@ fn accelerated_soak_30_days_within_the_budget() {
         by_activity.iter().map(|(a, b)| format!("{a} {:.0} = {:.2}x", *b as f64 / days, *b as f64 / days / rows_day)).collect::<Vec<_>>().join(", "),
         attributed as f64 / io_total.0.max(1) as f64 * 100.0
     );
+    // What the block device received (the whole device's count: the database's own only on
+    // a filesystem of its own, TRAJAIRD_SOAK_DIR), over the days measured that way.
+    let device = device_last.map(|(b, d)| (st.device_earlier + b, st.device_days + d)).filter(|(_, d)| *d > 0.0);
+    if let Some((bytes, device_days)) = device {
+        let dev = std::fs::metadata(&db).map(|m| {
+            use std::os::unix::fs::MetadataExt;
+            format!("{}:{}", libc::major(m.dev()), libc::minor(m.dev()))
+        });
+        eprintln!(
+            "soak: the block device {} received {:.0} bytes a simulated day over the last {device_days} days = {:.2}x a day as rows (the whole device's writes)",
+            dev.unwrap_or_default(),
+            bytes as f64 / device_days,
+            bytes as f64 / device_days / rows_day
+        );
+    }
     // Every write of the writer thread happens inside one of the measured activities.
     if io_total.0 > 0 {
         assert!(attributed as f64 >= 0.95 * io_total.0 as f64, "only {attributed} of {} written bytes were attributed", io_total.0);
@@ -932,6 +1052,13 @@ fn accelerated_soak_30_days_within_the_budget() {
             assert_eq!(lines, want, "trajaird query of the {tier} hour's {what}");
             eprintln!("soak: trajaird query of one {tier} hour after {} days: {lines} {what} in {secs:.2} s", soak.days);
         }
+    }
+    // Issue 13's wear bound by what the card receives, where the device is the database's
+    // own (TRAJAIRD_SOAK_EXCLUSIVE_DEVICE, with TRAJAIRD_SOAK_DIR on a filesystem of its
+    // own): checked last, so that a run over it still gives every other figure.
+    if std::env::var("TRAJAIRD_SOAK_EXCLUSIVE_DEVICE").is_ok() {
+        let (bytes, device_days) = device.expect("TRAJAIRD_SOAK_EXCLUSIVE_DEVICE: the database's block device was counted");
+        assert!(bytes as f64 / device_days <= 3.0 * rows_day, "the card received {:.2}x a day's rows", bytes as f64 / device_days / rows_day);
     }
 }
 

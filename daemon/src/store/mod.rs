@@ -28,7 +28,7 @@
 //! compaction wrote to the card). The names readers use are views over the period tables.
 //!
 //! The WAL is bounded: `journal_size_limit` truncates it after a checkpoint that resets it,
-//! a passive checkpoint runs every [`WAL_AUTOCHECKPOINT_PAGES`] (SQLite's auto-checkpoint,
+//! a passive checkpoint runs every [`WAL_AUTOCHECKPOINT_BYTES`] of WAL (SQLite's auto-checkpoint,
 //! run by the writer so that its device writes are counted apart, [`wear`]), and when
 //! maintenance has nothing left to do the writer runs `wal_checkpoint(TRUNCATE)` once
 //! [`CHECKPOINT_EVERY`] or [`CHECKPOINT_EVERY_COMMITS`] batch commits have passed since the
@@ -59,7 +59,8 @@ pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(300);
 pub const CHECKPOINT_EVERY_COMMITS: u64 = 300;
 /// Page size of a new database (SQLite's default is 4,096; see [`open`]).
 pub const PAGE_SIZE: i64 = 1024;
-/// WAL pages between passive checkpoints: 16 MiB of 1 KiB pages. Each checkpoint writes the
+/// WAL between passive checkpoints, 16 MiB (16,384 of the 1 KiB pages of a new database;
+/// a database with larger pages checkpoints after as many bytes). Each checkpoint writes the
 /// pages the commits since touched into the database file, where (once compaction and the
 /// budget have freed pages all over it) a 1 KiB page often shares its 4 KiB kernel page
 /// with pages of other tables, so the kernel writes four times the page; fewer, larger
@@ -67,7 +68,7 @@ pub const PAGE_SIZE: i64 = 1024;
 /// load wear 2.69-2.79x -> 2.25x, ulss7's 3.15-3.51x -> 2.95x; at continuous full rate on
 /// an aged file the checkpoints' share moves with timing (3.9-4.9 GB a day with 16,384
 /// pages against 4.53 in one run with 4,096), so not the lever there.
-pub const WAL_AUTOCHECKPOINT_PAGES: i64 = 16384;
+pub const WAL_AUTOCHECKPOINT_BYTES: i64 = 16 << 20;
 /// `PRAGMA journal_size_limit`: the WAL is truncated to this after a checkpoint resets it.
 pub const JOURNAL_SIZE_LIMIT: i64 = 16 << 20;
 
@@ -255,11 +256,9 @@ pub fn open(settings: &StoreSettings) -> Result<Connection, StoreError> {
     conn.pragma_update(None, "synchronous", "NORMAL").map_err(configure)?;
     conn.pragma_update(None, "journal_size_limit", JOURNAL_SIZE_LIMIT).map_err(configure)?;
     // SQLite's passive checkpoint after this many WAL pages (its default is 1,000 pages).
-    conn.pragma_update(None, "wal_autocheckpoint", WAL_AUTOCHECKPOINT_PAGES).map_err(configure)?;
+    let page_size: i64 = conn.pragma_query_value(None, "page_size", |r| r.get(0)).map_err(configure)?;
+    conn.pragma_update(None, "wal_autocheckpoint", WAL_AUTOCHECKPOINT_BYTES / page_size.max(512)).map_err(configure)?;
     if settings.max_bytes > 0 {
-        let page_size: i64 = conn
-            .pragma_query_value(None, "page_size", |r| r.get(0))
-            .map_err(configure)?;
         let pages = (settings.max_bytes / page_size.max(512) as u64).max(1) as i64;
         conn.pragma_update(None, "max_page_count", pages).map_err(configure)?;
     }
@@ -296,7 +295,9 @@ pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters)
     stats.budget_bytes.set_u64(settings.budget_bytes);
     // The WAL hook replaces SQLite's auto-checkpoint (which is itself a WAL hook): it only
     // notes the WAL's pages, and the writer checkpoints when they reach
-    // WAL_AUTOCHECKPOINT_PAGES, as SQLite would, measured apart from the commit (wear).
+    // WAL_AUTOCHECKPOINT_BYTES, as SQLite would, measured apart from the commit (wear).
+    let page_size: i64 = conn.pragma_query_value(None, "page_size", |r| r.get(0)).map_err(configure)?;
+    let wal_checkpoint_pages = WAL_AUTOCHECKPOINT_BYTES / page_size.max(512);
     let wal_pages = Arc::new(std::sync::atomic::AtomicI64::new(0));
     let hook_pages = wal_pages.clone();
     conn.wal_hook(Some(move |_: &mut rusqlite::hooks::Wal, pages: std::ffi::c_int| {
@@ -315,6 +316,7 @@ pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters)
         budget_log: BudgetLog::default(),
         evict_first: false,
         wal_pages,
+        wal_checkpoint_pages,
         conn,
         settings,
         stats: stats.clone(),
@@ -395,6 +397,8 @@ struct Writer {
     /// Pages in the WAL after the last commit (SQLite's WAL hook sets it): the writer runs
     /// SQLite's passive auto-checkpoint itself, so its writes count as checkpoint writes.
     wal_pages: Arc<std::sync::atomic::AtomicI64>,
+    /// [`WAL_AUTOCHECKPOINT_BYTES`] in this database's pages.
+    wal_checkpoint_pages: i64,
 }
 
 /// Eviction is logged at its first chunk and then at most once an hour, with totals.
@@ -493,10 +497,10 @@ impl Writer {
     }
 
     /// SQLite's auto-checkpoint, run by the writer: a passive checkpoint once the WAL holds
-    /// [`WAL_AUTOCHECKPOINT_PAGES`] (what `wal_autocheckpoint` does in its WAL hook, which
+    /// [`WAL_AUTOCHECKPOINT_BYTES`] (what `wal_autocheckpoint` does in its WAL hook, which
     /// the writer's hook replaces, [`spawn_writer`]).
     fn checkpoint_if_due(&mut self) {
-        if self.wal_pages.load(Ordering::Relaxed) < WAL_AUTOCHECKPOINT_PAGES {
+        if self.wal_pages.load(Ordering::Relaxed) < self.wal_checkpoint_pages {
             return;
         }
         self.wal_pages.store(0, Ordering::Relaxed);

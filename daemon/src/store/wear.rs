@@ -4,11 +4,18 @@
 //! (SQLite's passive ones and the idle-time TRUNCATE) and retention.
 //!
 //! The figure is Linux's per-thread I/O accounting, `/proc/thread-self/io` (proc(5)):
-//! `write_bytes - cancelled_write_bytes`, counted when a clean page-cache page is dirtied,
-//! in the kernel's 4 KiB pages (so a 1 KiB SQLite page dirtying a clean kernel page counts
-//! 4 KiB, as the card sees it). Only the writer thread writes the database, so its threads'
-//! sum is the process's. Where the kernel keeps no such accounting (no `/proc`, or a
-//! container that reports 0) every activity reads 0 and nothing else changes.
+//! `write_bytes - cancelled_write_bytes`, counted when a clean page-cache folio is dirtied,
+//! by the folio's size. With 4 KiB folios that is what the card receives (a 1 KiB SQLite
+//! page dirtying a clean 4 KiB block counts 4 KiB, and writeback sends the block). Kernels
+//! that cache file data in large folios count more than the card receives: this machine's
+//! 6.18 keeps ext4 data read through readahead in folios of up to 128 KiB, and a 1 KiB
+//! write into one counted 127 KiB where the device received 3.9 KiB
+//! (`bench/write_bytes_vs_device.py`), so on such a kernel the counters rank the
+//! activities but overstate them; the card's own figure is its block device's (node
+//! exporter's `node_disk_written_bytes_total`; README, "Card wear"). Only the writer
+//! thread writes the database, so its threads' sum is the process's. Where the kernel
+//! keeps no such accounting (no `/proc`, or a container that reports 0) every activity
+//! reads 0 and nothing else changes.
 use crate::telemetry::{Counter, Registry};
 
 /// What the writer was doing when it wrote.
@@ -63,7 +70,7 @@ impl DeviceWrites {
         let counter = |a: Activity| {
             r.counter_with(
                 "trajaird_store_device_write_bytes_total",
-                "Bytes the database writer made the kernel write to the device (Linux write_bytes less cancelled_write_bytes), by what it was doing.",
+                "Bytes the database writer dirtied in the page cache for the device (Linux write_bytes less cancelled_write_bytes: whole folios, so more than the device receives where the kernel caches files in large folios), by what it was doing.",
                 &[("activity", a.label())],
                 None,
             )
