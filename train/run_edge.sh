@@ -97,7 +97,15 @@
 #           7days1 0.423/0.821 / 0.366/0.634, 7days2 0.435/0.839 / 0.407/0.713, 7days3
 #           0.453/0.855 / 0.418/0.712: against edge-w5e seed 0 every ADE worse (1-2.5 %), the
 #           FDEs equal but 7days2's paper FDE (0.839 against 0.850): the weight moves error
-#           from the endpoint to the path, not off it. Seed 1 is training (session 13).
+#           from the endpoint to the path, not off it. Seed 1: validation 0.4422/0.7574,
+#           0.4065/0.7080, 0.3971/0.6909, 0.3961/0.6904, 0.3962/0.6911 (best epoch 3, ADE + FDE
+#           1.0865 against edge-w5e seed 1's 1.0750); int8 test 7days1 0.419/0.815 /
+#           0.365/0.632, 7days2 0.435/0.841 / 0.405/0.705, 7days3 0.457/0.867 / 0.423/0.718:
+#           every ADE worse than edge-w5e seed 1's again; the line is dropped.
+#   edge-wb5e edge-w5e on `edge-wb`: the TCN's last block 24 channels wide instead of 16, so
+#           the GAT and the decoder see 24 x 11 numbers of each agent's history instead of
+#           16 x 11 (741,796 parameters, 1.21x). Is that summary the bottleneck? Float validation first (the core's
+#           capacities would have to grow for it). Seed 0 is training (session 13).
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
@@ -124,6 +132,7 @@ edge-wp5e1) config=edge-wp; flags=(--epochs 5 --weight-decay 0.01 --joint-weight
 edge-wd5e) config=edge-wd; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0) ;;
 edge-ws5e) config=edge-wd; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999 --mode-weight 1.0 --mode-temperature-km 0.1) ;;
 edge-wj5e) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.2 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999) ;;
+edge-wb5e) config=edge-wb; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 1.0 --rotate-p 0.5 --ema-decay 0.999) ;;
 edge-wf5e) config=edge-w; flags=(--epochs 5 --weight-decay 0.01 --joint-weight 0.5 --fde-weight 2.0 --rotate-p 0.5 --ema-decay 0.999) ;;
 *) echo "unknown run $run" >&2; exit 2 ;;
 esac

@@ -167,6 +167,11 @@ CONFIGS = {
 # of 10 hypotheses, instead of 5 fixed ones. The pooled best of an ensemble's 30 futures was
 # 0.29/0.44 km against one model's 0.39/0.70 (README): more hypotheses help if something
 # picks among them.
+# edge-w with 1.5x the TCN's last channels (24 x 11 time steps into the GAT instead of 16 x
+# 11): is the history's summary the bottleneck? 741,796 parameters (32 channels would be
+# 872,828, past the receiver's flash). The core's GAT capacities would have to grow for it:
+# 271 inputs an agent against MAX_GAT_WIDTH's 184 on the MCU, 256 on a host.
+CONFIGS["edge-wb"] = dataclasses.replace(CONFIGS["edge-w"], tcn_channels=[128, 128, 24])
 CONFIGS["edge-wp"] = dataclasses.replace(CONFIGS["edge-w"], n_modes=10, mode_head=True)
 # edge-wp with each mode scored from its own decoder output (edge-wp's head, on the
 # condition alone, ranked the 10 modes little better than chance).
