@@ -48,8 +48,9 @@ pub const MAX_COL: usize = if MCU { 512 } else { 1024 };
 pub const MAX_HEADS: usize = 32;
 /// GAT hidden size per head (`edge-w` 96).
 pub const MAX_GAT_HIDDEN: usize = if MCU { 128 } else { 512 };
-/// GAT width G (= TCN output * T + wind features; paper 139, `edge-w` 184).
-pub const MAX_GAT_WIDTH: usize = if MCU { 184 } else { 256 };
+/// GAT width G (= TCN output * T + wind features; paper 139, `edge-w` 184, the `edge-wb`
+/// experiment 271: host only so far).
+pub const MAX_GAT_WIDTH: usize = if MCU { 184 } else { 384 };
 /// Latent size Z.
 pub const MAX_LATENT: usize = if MCU { 32 } else { 256 };
 /// Decoder layer width (320 under `mcu-capacity`: `edge-w`; the row buffers are sized by
