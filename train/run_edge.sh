@@ -105,7 +105,14 @@
 #   edge-wb5e edge-w5e on `edge-wb`: the TCN's last block 24 channels wide instead of 16, so
 #           the GAT and the decoder see 24 x 11 numbers of each agent's history instead of
 #           16 x 11 (741,796 parameters, 1.21x). Is that summary the bottleneck? Float validation first (the core's
-#           capacities would have to grow for it). Seed 0 is training (session 13).
+#           capacities would have to grow for it). Seed 0 (session 13): validation
+#           0.4242/0.7568, 0.3929/0.6972, 0.3847/0.6814, 0.3877/0.6844, 0.3919/0.6919 (best
+#           epoch 2, ADE + FDE 1.0661, inside edge-w5e's seeds; the best epoch 0-2 of any run,
+#           then it overfits); int8 validation 0.3852/0.6822; int8 test, paper / ASCENT:
+#           7days1 0.419/0.826 / 0.361/0.641, 7days2 0.433/0.853 / 0.403/0.721, 7days3
+#           0.442/0.851 / 0.404/0.701: against edge-w5e seed 0 a little worse on 7days1-2,
+#           better on 7days3 (ASCENT 0.404/0.701 against 0.410/0.712). Seed 1 is training
+#           (session 13).
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
