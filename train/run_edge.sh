@@ -111,8 +111,13 @@
 #           then it overfits); int8 validation 0.3852/0.6822; int8 test, paper / ASCENT:
 #           7days1 0.419/0.826 / 0.361/0.641, 7days2 0.433/0.853 / 0.403/0.721, 7days3
 #           0.442/0.851 / 0.404/0.701: against edge-w5e seed 0 a little worse on 7days1-2,
-#           better on 7days3 (ASCENT 0.404/0.701 against 0.410/0.712). Seed 1 is training
-#           (session 13).
+#           better on 7days3 (ASCENT 0.404/0.701 against 0.410/0.712). Seed 1: validation
+#           0.4286/0.7578, 0.3953/0.7066, 0.3846/0.6825, 0.3840/0.6794, 0.3864/0.6843 (best
+#           epoch 3, 1.0634); int8 validation 0.3849/0.6807; int8 test 7days1 0.415/0.813 /
+#           0.360/0.636, 7days2 0.433/0.848 / 0.406/0.723, 7days3 0.446/0.864 / 0.410/0.716:
+#           worse than edge-w5e seed 1 on 11 of 12 figures. Two seeds, no gain: the summary
+#           is not the bottleneck at this training. Seed 2 started (session 13) to finish the
+#           three; stopping it is fair.
 # It checkpoints every 10 minutes and on SIGTERM; `--resume` continues exactly (same data
 # order, noise draws, dropout masks, learning rate and optimizer state; tests/test_fit.py).
 # The runs live in train/checkpoints/ (tracked: a session's checkout starts from what was
