@@ -33,7 +33,12 @@ const CHILD_ENV: &str = "STORE_TIERS_CHILD";
 const T0: f64 = 1_797_000_000.0;
 
 fn scratch(tag: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("store-tiers-{tag}"));
+    scratch_in(Path::new(env!("CARGO_TARGET_TMPDIR")), tag)
+}
+
+/// [`scratch`] under `base`.
+fn scratch_in(base: &Path, tag: &str) -> PathBuf {
+    let d = base.join(format!("store-tiers-{tag}"));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -175,16 +180,21 @@ fn io_written(tid: &str) -> (u64, u64) {
 /// a filesystem of its own (a loop-mounted image: README, "Card wear"). `None` where
 /// `/sys` does not say.
 fn device_written(path: &Path) -> Option<u64> {
-    use std::os::unix::fs::MetadataExt;
     use std::os::unix::io::AsRawFd;
     let dir = if path.is_dir() { path } else { path.parent()? };
     let handle = std::fs::File::open(dir).ok()?;
     // SAFETY: syncfs on a descriptor this function owns for the call.
     unsafe { libc::syncfs(handle.as_raw_fd()) };
-    let dev = std::fs::metadata(dir).ok()?.dev();
-    let (major, minor) = (libc::major(dev), libc::minor(dev));
-    let text = std::fs::read_to_string(format!("/sys/dev/block/{major}:{minor}/stat")).ok()?;
+    let text = std::fs::read_to_string(format!("{}/stat", block_device(dir)?)).ok()?;
     text.split_whitespace().nth(6)?.parse::<u64>().ok().map(|sectors| sectors * 512)
+}
+
+/// `/sys/dev/block/MAJ:MIN` of the filesystem holding `path` (which need not exist in
+/// `/sys`: an overlay or tmpfs has an anonymous device, major 0).
+fn block_device(path: &Path) -> Option<String> {
+    use std::os::unix::fs::MetadataExt;
+    let dev = std::fs::metadata(path).ok()?.dev();
+    Some(format!("/sys/dev/block/{}:{}", libc::major(dev), libc::minor(dev)))
 }
 
 /// The seeds of every prediction and of every score stored, rows and chunks (the chunks
@@ -525,6 +535,12 @@ impl DeviceMark {
     fn now(db: &Path, day: u32) -> DeviceMark {
         DeviceMark { bytes: device_written(db), day }
     }
+
+    /// Bytes the device received since the mark, and the days written since (`end_day`
+    /// the first not written); `None` where the device is not counted.
+    fn since(&self, db: &Path, end_day: u32) -> Option<(u64, f64)> {
+        Some((device_written(db)?.saturating_sub(self.bytes?), f64::from(end_day - self.day)))
+    }
 }
 
 impl SoakState {
@@ -561,9 +577,9 @@ impl SoakState {
         }
         self.max_size = self.max_size.max(stats.db_bytes.get() as u64);
         self.max_step = self.max_step.max(stats.max_step_s.get());
-        if let (Some(start), Some(end)) = (mark.bytes, device_written(db)) {
-            self.device_earlier += end.saturating_sub(start);
-            self.device_days += f64::from(end_day - mark.day);
+        if let Some((bytes, days)) = mark.since(db, end_day) {
+            self.device_earlier += bytes;
+            self.device_days += days;
         }
     }
 
@@ -671,9 +687,7 @@ fn device_written_counts_what_reaches_the_block_device() {
     let Some(before) = device_written(&dir) else {
         // Only where /sys has no block device for the filesystem (an overlay or tmpfs in a
         // container: an anonymous device, major 0).
-        use std::os::unix::fs::MetadataExt;
-        let dev = std::fs::metadata(&dir).unwrap().dev();
-        let sys = format!("/sys/dev/block/{}:{}", libc::major(dev), libc::minor(dev));
+        let sys = block_device(&dir).unwrap();
         assert!(!Path::new(&sys).exists(), "{sys} exists but was not read");
         eprintln!("no block device under {} ({sys}): nothing to count", dir.display());
         return;
@@ -699,12 +713,7 @@ fn accelerated_soak_30_days_within_the_budget() {
     // TRAJAIRD_SOAK_DIR puts the database on another filesystem (the snapshots stay in
     // the target directory): on one of its own, the device's count is the database's.
     let dir = match std::env::var_os("TRAJAIRD_SOAK_DIR") {
-        Some(d) => {
-            let d = PathBuf::from(d).join(format!("store-tiers-{tag}"));
-            let _ = std::fs::remove_dir_all(&d);
-            std::fs::create_dir_all(&d).unwrap();
-            d
-        }
+        Some(d) => scratch_in(Path::new(&d), &tag),
         None => scratch(&tag),
     };
     let snapshot = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("store-tiers-{tag}-snapshot"));
@@ -719,8 +728,6 @@ fn accelerated_soak_30_days_within_the_budget() {
     let resumed = if std::env::var("TRAJAIRD_SOAK_RESUME").is_ok() { SoakState::restore(&db, &snapshot) } else { None };
     if resumed.is_none() {
         let _ = std::fs::remove_dir_all(&snapshot);
-    }
-    if resumed.is_none() {
         // TRAJAIRD_SOAK_PAGE_SIZE: an experiment's page size instead of the store's (a new
         // database keeps the page size it already has, store::open).
         if let Some(size) = std::env::var("TRAJAIRD_SOAK_PAGE_SIZE").ok().and_then(|v| v.parse::<u32>().ok()) {
@@ -845,10 +852,7 @@ fn accelerated_soak_30_days_within_the_budget() {
     // after, when it is final.
     let io_last = io_written(&writer_tid);
     handle.shutdown();
-    let device_last = match (mark.bytes, device_written(&db)) {
-        (Some(start), Some(end)) => Some((end.saturating_sub(start), f64::from(soak.days - mark.day))),
-        _ => None,
-    };
+    let device_last = mark.since(&db, soak.days);
     let compacted = st.compacted + stats.frames_compacted.load(Ordering::Relaxed);
     let evicted = st.evicted + stats.frames_evicted.load(Ordering::Relaxed);
     let chunks_evicted = st.chunks_evicted + stats.chunks_evicted.load(Ordering::Relaxed);
@@ -904,13 +908,9 @@ fn accelerated_soak_30_days_within_the_budget() {
     // a filesystem of its own, TRAJAIRD_SOAK_DIR), over the days measured that way.
     let device = device_last.map(|(b, d)| (st.device_earlier + b, st.device_days + d)).filter(|(_, d)| *d > 0.0);
     if let Some((bytes, device_days)) = device {
-        let dev = std::fs::metadata(&db).map(|m| {
-            use std::os::unix::fs::MetadataExt;
-            format!("{}:{}", libc::major(m.dev()), libc::minor(m.dev()))
-        });
         eprintln!(
             "soak: the block device {} received {:.0} bytes a simulated day over the last {device_days} days = {:.2}x a day as rows (the whole device's writes)",
-            dev.unwrap_or_default(),
+            block_device(&dir).unwrap_or_default(),
             bytes as f64 / device_days,
             bytes as f64 / device_days / rows_day
         );

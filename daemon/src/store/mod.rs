@@ -296,8 +296,8 @@ pub fn spawn_writer(settings: StoreSettings, queue: usize, stats: StoreCounters)
     // The WAL hook replaces SQLite's auto-checkpoint (which is itself a WAL hook): it only
     // notes the WAL's pages, and the writer checkpoints when they reach
     // WAL_AUTOCHECKPOINT_BYTES, as SQLite would, measured apart from the commit (wear).
-    let page_size: i64 = conn.pragma_query_value(None, "page_size", |r| r.get(0)).map_err(configure)?;
-    let wal_checkpoint_pages = WAL_AUTOCHECKPOINT_BYTES / page_size.max(512);
+    // (`open` set it from the page size.)
+    let wal_checkpoint_pages: i64 = conn.pragma_query_value(None, "wal_autocheckpoint", |r| r.get(0)).map_err(configure)?;
     let wal_pages = Arc::new(std::sync::atomic::AtomicI64::new(0));
     let hook_pages = wal_pages.clone();
     conn.wal_hook(Some(move |_: &mut rusqlite::hooks::Wal, pages: std::ffi::c_int| {
